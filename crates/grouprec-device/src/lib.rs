@@ -1,0 +1,181 @@
+//! Chooses a burn [`Device`] by name — the only place that maps the project's device names
+//! (`cpu`, `ndarray`, `flex`, `wgpu`) to backends; libraries just take `&Device`.
+//!
+//! `cpu` means the faster of the two CPU backends **as measured on the project's 2-core
+//! reference machine** (`grouprec bench smpl`; see the README): currently [`FASTEST_CPU`].
+#![warn(missing_docs)]
+
+use std::fmt;
+use std::str::FromStr;
+
+use burn::prelude::Device;
+
+/// A device name as written in config files and on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DeviceName {
+    /// The faster measured CPU backend ([`FASTEST_CPU`]).
+    Cpu,
+    /// burn-ndarray (deprecated in burn 0.22, kept because users asked for it).
+    Ndarray,
+    /// burn-flex, burn's pure-Rust CPU backend.
+    Flex,
+    /// wgpu (Vulkan/Metal/DX12; needs the `wgpu` cargo feature).
+    Wgpu,
+}
+
+/// The CPU backend `cpu` resolves to: flex measured faster than ndarray for SMPL forward
+/// (`grouprec bench smpl`, numbers in the README).
+pub const FASTEST_CPU: DeviceName = DeviceName::Flex;
+
+/// All names, in the order help texts list them.
+pub const ALL_DEVICE_NAMES: [DeviceName; 4] =
+    [DeviceName::Cpu, DeviceName::Ndarray, DeviceName::Flex, DeviceName::Wgpu];
+
+impl DeviceName {
+    /// The spelling used in configs and flags.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DeviceName::Cpu => "cpu",
+            DeviceName::Ndarray => "ndarray",
+            DeviceName::Flex => "flex",
+            DeviceName::Wgpu => "wgpu",
+        }
+    }
+
+    /// `cpu` replaced by the concrete backend it stands for.
+    pub fn resolved(self) -> DeviceName {
+        match self {
+            DeviceName::Cpu => FASTEST_CPU,
+            other => other,
+        }
+    }
+}
+
+impl fmt::Display for DeviceName {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A device name that is not known, or a backend that is not compiled in.
+#[derive(Debug, thiserror::Error)]
+pub enum DeviceError {
+    /// The name is none of `cpu`, `ndarray`, `flex`, `wgpu`.
+    #[error("unknown device `{0}` (expected one of: cpu, ndarray, flex, wgpu)")]
+    Unknown(String),
+    /// `wgpu` was asked for but the binary was built without the `wgpu` feature.
+    #[error("device `wgpu` is not available: rebuild with `--features wgpu`")]
+    WgpuNotCompiled,
+}
+
+impl FromStr for DeviceName {
+    type Err = DeviceError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        ALL_DEVICE_NAMES
+            .into_iter()
+            .find(|d| d.as_str() == s.trim().to_ascii_lowercase())
+            .ok_or_else(|| DeviceError::Unknown(s.to_owned()))
+    }
+}
+
+/// The burn-ndarray device.
+///
+/// burn 0.22 deprecates ndarray in favour of flex; the users asked for ndarray as the test
+/// backend, so this is the one place that calls the deprecated constructor.
+#[allow(deprecated)]
+pub fn ndarray() -> Device {
+    Device::ndarray()
+}
+
+/// The burn-flex device.
+pub fn flex() -> Device {
+    Device::flex()
+}
+
+/// Creates the device a name stands for (without autodiff; call `.autodiff()` to train).
+pub fn device(name: DeviceName) -> Result<Device, DeviceError> {
+    match name.resolved() {
+        DeviceName::Ndarray => Ok(ndarray()),
+        DeviceName::Flex | DeviceName::Cpu => Ok(flex()),
+        DeviceName::Wgpu => wgpu_device(),
+    }
+}
+
+#[cfg(feature = "wgpu")]
+fn wgpu_device() -> Result<Device, DeviceError> {
+    Ok(Device::wgpu(burn::prelude::DeviceKind::DefaultDevice))
+}
+
+#[cfg(not(feature = "wgpu"))]
+fn wgpu_device() -> Result<Device, DeviceError> {
+    Err(DeviceError::WgpuNotCompiled)
+}
+
+/// Whether this binary was built with the wgpu backend.
+pub const fn wgpu_compiled() -> bool {
+    cfg!(feature = "wgpu")
+}
+
+/// Why a wgpu run cannot happen on this machine, or `None` when it can be tried: the backend
+/// must be compiled in and a Vulkan driver (real or Mesa's software lavapipe) installed.
+pub fn wgpu_unavailable_reason() -> Option<String> {
+    if !wgpu_compiled() {
+        return Some("built without the `wgpu` feature".to_owned());
+    }
+    let dirs = ["/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d"];
+    let has_icd = std::env::var_os("VK_ICD_FILENAMES").is_some()
+        || dirs.iter().any(|d| {
+            std::fs::read_dir(d)
+                .map(|entries| {
+                    entries.flatten().any(|e| e.path().extension().is_some_and(|x| x == "json"))
+                })
+                .unwrap_or(false)
+        });
+    if has_icd {
+        None
+    } else {
+        Some("no Vulkan driver found (install mesa-vulkan-drivers for the software one)".to_owned())
+    }
+}
+
+/// The two CPU backends the numeric tests run on, named.
+pub fn cpu_test_devices() -> [(DeviceName, Device); 2] {
+    [(DeviceName::Ndarray, ndarray()), (DeviceName::Flex, flex())]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_and_unknown_is_an_error() {
+        for name in ALL_DEVICE_NAMES {
+            assert_eq!(name.as_str().parse::<DeviceName>().ok(), Some(name));
+        }
+        assert_eq!(" FLEX ".parse::<DeviceName>().ok(), Some(DeviceName::Flex));
+        let err = "cuda".parse::<DeviceName>().err().map(|e| e.to_string());
+        assert_eq!(
+            err.as_deref(),
+            Some("unknown device `cuda` (expected one of: cpu, ndarray, flex, wgpu)")
+        );
+        assert_eq!(DeviceName::Cpu.resolved(), FASTEST_CPU);
+    }
+
+    #[test]
+    fn cpu_devices_compute() {
+        for (name, device) in cpu_test_devices() {
+            let t = burn::prelude::Tensor::<1>::from_floats([1.0, 2.0, 3.0], &device);
+            let s: f32 = t.sum().into_scalar();
+            assert_eq!(s, 6.0, "{name}");
+        }
+    }
+
+    #[cfg(not(feature = "wgpu"))]
+    #[test]
+    fn wgpu_without_feature_is_a_clear_error() {
+        assert!(matches!(device(DeviceName::Wgpu), Err(DeviceError::WgpuNotCompiled)));
+        assert!(wgpu_unavailable_reason().is_some());
+    }
+}
