@@ -1,0 +1,101 @@
+//! Golden comparisons against the official PyTorch implementation: one row per golden file and
+//! output key, relative L2 error against its tolerance — the code behind both
+//! `grouprec parity` and the test suite, so the two can never disagree.
+#![warn(missing_docs)]
+
+mod check_geometry;
+mod check_smpl;
+mod golden;
+mod report;
+
+use std::path::{Path, PathBuf};
+
+use burn::prelude::Device;
+
+pub use golden::{Golden, GoldenTensor};
+pub use report::{ParityReport, ParityRow, relative_l2};
+
+/// Environment variable that overrides the reference-fixture directory everywhere.
+pub const REFERENCE_DIR_ENV: &str = "GROUPREC_REFERENCE_DIR";
+
+/// The reference fixtures: `$GROUPREC_REFERENCE_DIR`, else `../shared/fixtures/reference`
+/// resolved from the workspace root this crate was built in.
+pub fn reference_dir() -> PathBuf {
+    match std::env::var_os(REFERENCE_DIR_ENV) {
+        Some(dir) if !dir.is_empty() => PathBuf::from(dir),
+        _ => {
+            let dir =
+                Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures/reference");
+            std::fs::canonicalize(&dir).unwrap_or(dir)
+        }
+    }
+}
+
+/// What can stop a parity run before it produces rows.
+#[derive(Debug, thiserror::Error)]
+pub enum ParityError {
+    /// The directory does not exist or cannot be listed.
+    #[error("{path}: {source}")]
+    Io {
+        /// Directory or file concerned.
+        path: PathBuf,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+    /// A golden file is malformed or lacks a key.
+    #[error("{file}: {reason}")]
+    Golden {
+        /// Golden file.
+        file: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A body-model file the golden needs could not be loaded.
+    #[error(transparent)]
+    Smpl(#[from] grouprec_smpl::SmplError),
+}
+
+/// A golden this crate knows how to check, by file stem.
+struct Check {
+    stem: &'static str,
+    run: fn(&Golden, &Path, &Device) -> Result<Vec<ParityRow>, ParityError>,
+}
+
+const CHECKS: [Check; 2] = [
+    Check { stem: "smpl_golden", run: check_smpl::check },
+    Check { stem: "geometry_golden", run: check_geometry::check },
+];
+
+/// Runs every known golden present in `dir` on `device`.
+///
+/// Body-model files (`smpl_synthetic.pkl`, `.npz`, the regressors) are taken from `dir` when
+/// present, else from [`reference_dir`]. Golden files (`*_golden.safetensors`) that are not
+/// known yet are listed in [`ParityReport::skipped`].
+pub fn run(dir: &Path, device: &Device) -> Result<ParityReport, ParityError> {
+    let entries = std::fs::read_dir(dir)
+        .map_err(|source| ParityError::Io { path: dir.to_owned(), source })?;
+    let mut stems: Vec<String> = entries
+        .flatten()
+        .filter_map(|e| e.file_name().to_str().map(str::to_owned))
+        .filter_map(|n| n.strip_suffix(".safetensors").map(str::to_owned))
+        .filter(|n| n.ends_with("_golden"))
+        .collect();
+    stems.sort();
+    let mut report = ParityReport::default();
+    for stem in stems {
+        match CHECKS.iter().find(|c| c.stem == stem) {
+            Some(check) => {
+                let golden = Golden::open(&dir.join(format!("{stem}.safetensors")))?;
+                report.rows.extend((check.run)(&golden, dir, device)?);
+            }
+            None => report.skipped.push(stem),
+        }
+    }
+    Ok(report)
+}
+
+/// Finds a body-model side file: in `dir` if present, else in the default reference dir.
+pub(crate) fn side_file(dir: &Path, name: &str) -> PathBuf {
+    let local = dir.join(name);
+    if local.exists() { local } else { reference_dir().join(name) }
+}

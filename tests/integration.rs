@@ -1,0 +1,9 @@
+//! One integration binary (one link, shared build) holding every fixture-based test.
+#![allow(clippy::unwrap_used)]
+
+mod geometry;
+mod parity;
+mod smpl_golden;
+mod smpl_grad;
+mod smpl_loaders;
+mod wgpu_smoke;

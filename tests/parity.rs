@@ -1,0 +1,22 @@
+//! `grouprec parity` and the tests share this entry point: every known golden passes.
+
+use grouprec_tests::{devices, reference_dir};
+
+#[test]
+fn every_known_golden_passes_on_each_cpu_backend() {
+    for (name, device) in devices() {
+        let report = grouprec_parity::run(&reference_dir(), &device).unwrap();
+        println!("{name}:\n{report}");
+        for golden in ["smpl_golden[pkl]", "smpl_golden[npz]", "geometry_golden"] {
+            assert!(report.rows.iter().any(|r| r.golden == golden), "{name}: no rows for {golden}");
+        }
+        assert!(report.all_pass(), "{name}: failures {:?}", report.failures());
+    }
+}
+
+#[test]
+fn missing_directory_is_an_error() {
+    let (_, device) = devices().into_iter().next().unwrap();
+    let err = grouprec_parity::run(std::path::Path::new("/nonexistent/dir"), &device).unwrap_err();
+    assert!(err.to_string().contains("/nonexistent/dir"), "{err}");
+}
