@@ -1,0 +1,68 @@
+//! `grouprec`: the command-line front end — the only crate that parses arguments or picks a
+//! backend.
+
+mod bench;
+mod smpl_cmd;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use grouprec_device::DeviceName;
+
+/// GroupRec in Rust: reconstruct groups of people in 3D with hypergraph relational reasoning.
+#[derive(Debug, Parser)]
+#[command(name = "grouprec", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Body-model files: convert, inspect, export meshes.
+    Smpl {
+        #[command(subcommand)]
+        command: smpl_cmd::SmplCommand,
+    },
+    /// Compare against the golden outputs of the official PyTorch code.
+    Parity {
+        /// Directory holding `*_golden.safetensors` (and the body-model files they need).
+        #[arg(long, default_value_os_t = grouprec_parity::reference_dir())]
+        reference: PathBuf,
+        /// Device to compute on (cpu, ndarray, flex, wgpu).
+        #[arg(long, default_value = "cpu")]
+        device: DeviceName,
+    },
+    /// Benchmarks, printed as tables.
+    Bench {
+        #[command(subcommand)]
+        command: bench::BenchCommand,
+    },
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(code) => code,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Smpl { command } => smpl_cmd::run(command).map(|()| ExitCode::SUCCESS),
+        Command::Parity { reference, device } => {
+            let dev = grouprec_device::device(device)?;
+            let report = grouprec_parity::run(&reference, &dev)
+                .with_context(|| format!("parity against {}", reference.display()))?;
+            println!("parity against {} on {device}", reference.display());
+            println!("{report}");
+            Ok(if report.all_pass() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+        }
+        Command::Bench { command } => bench::run(command).map(|()| ExitCode::SUCCESS),
+    }
+}
