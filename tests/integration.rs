@@ -2,6 +2,7 @@
 #![allow(clippy::unwrap_used)]
 
 mod geometry;
+mod losses;
 mod parity;
 mod smpl_golden;
 mod smpl_grad;

@@ -4,6 +4,7 @@
 #![warn(missing_docs)]
 
 mod check_geometry;
+mod check_losses;
 mod check_smpl;
 mod golden;
 mod report;
@@ -61,9 +62,10 @@ struct Check {
     run: fn(&Golden, &Path, &Device) -> Result<Vec<ParityRow>, ParityError>,
 }
 
-const CHECKS: [Check; 2] = [
+const CHECKS: [Check; 3] = [
     Check { stem: "smpl_golden", run: check_smpl::check },
     Check { stem: "geometry_golden", run: check_geometry::check },
+    Check { stem: "losses_golden", run: check_losses::check },
 ];
 
 /// Runs every known golden present in `dir` on `device`.
