@@ -134,6 +134,12 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
                     batch as f64 / secs
                 );
             }
+            if torch {
+                match torch_row(batch, iters) {
+                    Ok(row) => println!("{row}"),
+                    Err(why) => println!("| torch   | not run: {why} |"),
+                }
+            }
         }
     }
     Ok(())
