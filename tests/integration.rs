@@ -4,6 +4,7 @@
 mod geometry;
 mod losses;
 mod parity;
+mod relation_head;
 mod smpl_golden;
 mod smpl_grad;
 mod smpl_loaders;

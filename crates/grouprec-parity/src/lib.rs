@@ -5,6 +5,7 @@
 
 mod check_geometry;
 mod check_losses;
+mod check_relation_head;
 mod check_smpl;
 mod golden;
 mod report;
@@ -62,10 +63,11 @@ struct Check {
     run: fn(&Golden, &Path, &Device) -> Result<Vec<ParityRow>, ParityError>,
 }
 
-const CHECKS: [Check; 3] = [
+const CHECKS: [Check; 4] = [
     Check { stem: "smpl_golden", run: check_smpl::check },
     Check { stem: "geometry_golden", run: check_geometry::check },
     Check { stem: "losses_golden", run: check_losses::check },
+    Check { stem: "relation_head_golden", run: check_relation_head::check },
 ];
 
 /// Runs every known golden present in `dir` on `device`.

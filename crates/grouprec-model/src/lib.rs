@@ -1,0 +1,37 @@
+//! The GroupRec relation head and its decoding into meshes — no losses, no datasets; the only IO is weight import/export in [`weights`].
+//!
+//! A re-implementation of the official `model/relation_head.py` (GroupRec, ICCV 2023) on burn,
+//! following the reference spec §4. Official module → Rust item:
+//!
+//! | official | Rust |
+//! |---|---|
+//! | `relation_head` | [`RelationHead`] (built from [`RelationHeadConfig`]) |
+//! | `relation_head.forward` (network part) | [`RelationHead::forward`] → [`RelationHeadOutput`] |
+//! | `relation_head.forward` (rotations, camera, SMPL, projection) | [`decode::decode`] → [`Prediction`] |
+//! | `nn.Sequential(LayerNorm, Linear)` (`project`, `project1`, `head`, `shape_head`, `cam_head`) | [`head::NormLinear`] |
+//! | `PastEncoder` | [`relation::PastEncoder`] |
+//! | `MS_HGNN_oridinary` / `MS_HGNN_hyper` | [`relation::graph::GraphModule`] with [`relation::graph::Incidence`] `Pairwise` / `TopK(k)` |
+//! | `MLP` | [`mlp::Mlp`] |
+//! | `gumbel_softmax` / `sample_gumbel` | [`relation::gumbel::gumbel_softmax`], [`GumbelNoise`], [`GumbelRng`] |
+//! | forward hooks (`zero.hook.*` goldens) | [`RelationHeadTrace`] |
+//! | `torch.load` / `load_state_dict` (strict) | [`RelationHead::load_checkpoint`], [`RelationHead::load_safetensors`] |
+#![warn(missing_docs)]
+
+pub mod config;
+pub mod decode;
+pub mod head;
+pub mod input;
+pub mod mlp;
+pub mod output;
+pub mod relation;
+pub mod weights;
+
+pub use config::{ConfigError, RelationHeadConfig};
+pub use head::RelationHead;
+pub use input::RelationHeadInput;
+pub use output::{Prediction, RelationHeadOutput, RelationHeadTrace};
+pub use relation::gumbel::{GumbelNoise, GumbelRng};
+pub use weights::WeightsError;
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,129 @@
+//! Relational reasoning: the official `PastEncoder` and its graph modules (spec §4.2–4.5).
+
+pub mod graph;
+pub mod gumbel;
+
+use burn::prelude::*;
+
+use crate::ConfigError;
+use crate::config::{HYPER_EDGE_TYPES, PAIRWISE_EDGE_TYPES, RELATION_SLOTS, RelationHeadConfig};
+use graph::{GraphModule, Incidence};
+use gumbel::GumbelNoise;
+
+/// The official `PastEncoder`: masked node features, then the pairwise and hyper modules run
+/// in parallel on the same `V`, concatenated with `V`.
+#[derive(Module, Debug)]
+pub struct PastEncoder {
+    /// Official `interaction` (`MS_HGNN_oridinary`, G0); absent in the Individual and
+    /// hyper-only ablations.
+    pub interaction: Option<GraphModule>,
+    /// Official `interaction_hyper`, `interaction_hyper2`, … (`MS_HGNN_hyper`), in call order.
+    pub interaction_hyper: Vec<GraphModule>,
+    /// Node width.
+    #[module(skip)]
+    pub hidden_dim: usize,
+    /// Gumbel temperature.
+    #[module(skip)]
+    pub tau: f64,
+}
+
+/// What [`PastEncoder::forward`] returns.
+#[derive(Debug, Clone)]
+pub struct PastEncoderOutput {
+    /// Relation feature `[V, G0, G3, G5]`, `[B·N, 1024]`.
+    pub relation: Tensor<2>,
+    /// Pairwise module output, `[B, N, 256]`.
+    pub interaction: Option<Tensor<3>>,
+    /// Hyper module outputs in call order, `[B, N, 256]` each.
+    pub interaction_hyper: Vec<Tensor<3>>,
+}
+
+impl PastEncoder {
+    /// Builds the encoder for `config`.
+    pub fn new(config: &RelationHeadConfig, device: &Device) -> Self {
+        let h = config.hidden_dim;
+        Self {
+            interaction: config
+                .has_pairwise()
+                .then(|| GraphModule::new(h, PAIRWISE_EDGE_TYPES, Incidence::Pairwise, device)),
+            interaction_hyper: config
+                .active_scales()
+                .iter()
+                .map(|&k| GraphModule::new(h, HYPER_EDGE_TYPES, Incidence::TopK(k), device))
+                .collect(),
+            hidden_dim: h,
+            tau: config.tau,
+        }
+    }
+
+    /// All graph modules in call order (pairwise first).
+    pub fn modules(&self) -> impl Iterator<Item = &GraphModule> {
+        self.interaction.iter().chain(self.interaction_hyper.iter())
+    }
+
+    /// Runs the relational reasoning.
+    ///
+    /// # Shapes
+    /// - `v`: `[B·N, D]` projected features; `valid`: host mask, row-major `(B, N)`
+    /// - returns a relation feature of `[B·N, 4·D]`
+    pub fn forward(
+        &self,
+        v: Tensor<2>,
+        valid: &[f32],
+        [b, n]: [usize; 2],
+        noise: &mut GumbelNoise<'_>,
+    ) -> Result<PastEncoderOutput, ConfigError> {
+        let device = v.device();
+        let d = self.hidden_dim;
+        for m in self.modules() {
+            if let Incidence::TopK(k) = m.incidence {
+                if k == 0 {
+                    return Err(ConfigError::ZeroScale);
+                }
+                if k > n {
+                    return Err(ConfigError::ScaleTooLarge { k, slots: n });
+                }
+            }
+        }
+        let count = self.modules().count();
+        if let GumbelNoise::Injected(list) = noise
+            && list.len() != count
+        {
+            return Err(ConfigError::Noise(format!(
+                "{} noise tensors given for {count} graph modules",
+                list.len()
+            )));
+        }
+        let mask = Tensor::<1>::from_floats(valid, &device).reshape([b * n, 1]);
+        // Padding rows become exact zeros.
+        let nodes = (v * mask).reshape([b, n, d]);
+        let mut outputs = Vec::new();
+        for (index, m) in self.modules().enumerate() {
+            let shape = [b, m.num_edges(n), m.edge_types()];
+            let g = noise.next(index, shape, &device)?;
+            let incidence = m.incidence_matrix(&nodes, valid);
+            outputs.push(m.forward(nodes.clone(), incidence, g, self.tau));
+        }
+        // Four fixed slots [V, G0, G_K1, G_K2]: missing blocks are zero, extra hyper blocks
+        // are added onto the last slot (keeps the head input at 2051, spec §11).
+        let mut slots = vec![nodes.clone()];
+        for o in &outputs {
+            if slots.len() < RELATION_SLOTS {
+                slots.push(o.clone());
+            } else if let Some(last) = slots.pop() {
+                slots.push(last + o.clone());
+            }
+        }
+        while slots.len() < RELATION_SLOTS {
+            slots.push(nodes.zeros_like());
+        }
+        let relation = Tensor::cat(slots, 2).reshape([b * n, RELATION_SLOTS * d]);
+        let interaction = self.interaction.as_ref().and_then(|_| outputs.first().cloned());
+        let skip = usize::from(self.interaction.is_some());
+        Ok(PastEncoderOutput {
+            relation,
+            interaction,
+            interaction_hyper: outputs.into_iter().skip(skip).collect(),
+        })
+    }
+}

@@ -1,0 +1,177 @@
+//! Unit tests that need no fixtures: parameter counts, configuration errors, incidence
+//! weighting, Gumbel modes.
+#![allow(clippy::unwrap_used)]
+
+use burn::module::Module;
+use burn::prelude::*;
+
+use crate::relation::graph::{pair_mask, pairwise_incidence, topk_incidence};
+use crate::{ConfigError, GumbelNoise, GumbelRng, RelationHeadConfig, RelationHeadInput};
+
+/// ResNet-50 without fc (spec §11), added to the head in the paper's Table 5.
+const RESNET50: usize = 23_508_032;
+
+fn device() -> Device {
+    grouprec_device::flex()
+}
+
+#[test]
+fn parameter_counts_match_spec_section_11() {
+    let d = device();
+    let cases = [
+        ("official", RelationHeadConfig::official(), 5_669_612),
+        ("individual", RelationHeadConfig::individual(), 26_474_188 - RESNET50),
+        ("(1)", RelationHeadConfig::pairwise_only(), 27_154_836 - RESNET50),
+        ("(1,3)", RelationHeadConfig::scales_1_3(), 28_166_240 - RESNET50),
+        ("(1,3,5)", RelationHeadConfig::scales_1_3_5(), 29_177_644 - RESNET50),
+        ("(1,2,3,5)", RelationHeadConfig::scales_1_2_3_5(), 30_189_048 - RESNET50),
+        ("(1,3,5,11)", RelationHeadConfig::scales_1_3_5_11(), 30_189_048 - RESNET50),
+    ];
+    for (name, config, expected) in cases {
+        assert_eq!(config.init(&d).num_params(), expected, "{name}");
+    }
+    // Component counts of spec §11.
+    let head = RelationHeadConfig::official().init(&d);
+    assert_eq!(head.project.num_params(), 529_414);
+    assert_eq!(head.project1.num_params(), 2_102_272);
+    assert_eq!(head.head.num_params(), 299_590);
+    assert_eq!(head.cam_head.num_params(), 10_258);
+    assert_eq!(head.shape_head.num_params(), 24_622);
+    assert_eq!(head.past_encoder.interaction.as_ref().unwrap().num_params(), 680_648);
+    for m in &head.past_encoder.interaction_hyper {
+        assert_eq!(m.num_params(), 1_011_404);
+    }
+}
+
+/// A small random input with `valid[b]` people per sample out of `n` slots.
+pub(crate) fn random_input(
+    valid: &[usize],
+    n: usize,
+    feature_dim: usize,
+    d: &Device,
+) -> RelationHeadInput {
+    use burn::tensor::Distribution;
+    let b = valid.len();
+    let mask: Vec<f32> =
+        valid.iter().flat_map(|&v| (0..n).map(move |i| if i < v { 1.0 } else { 0.0 })).collect();
+    let m2 = Tensor::<1>::from_floats(mask.as_slice(), d).reshape([b, n]);
+    let features = Tensor::<3>::random([b, n, feature_dim], Distribution::Uniform(0.0, 1.0), d)
+        * m2.clone().reshape([b, n, 1]);
+    RelationHeadInput {
+        features,
+        valid: m2.clone(),
+        center: Tensor::<3>::random([b, n, 2], Distribution::Uniform(200.0, 800.0), d)
+            * m2.clone().reshape([b, n, 1]),
+        scale: m2.clone() * 2.0,
+        img_h: m2.clone() * 720.0,
+        img_w: m2.clone() * 1280.0,
+        focal: m2.clone() * 1468.0 + (m2.ones_like() - m2),
+    }
+}
+
+#[test]
+fn top_k_larger_than_slot_count_is_a_config_error() {
+    let d = device();
+    let head = RelationHeadConfig::scales_1_3_5_11().init(&d);
+    let input = random_input(&[3], 8, 2048, &d);
+    let err = head.forward(&input, GumbelNoise::Off, false).unwrap_err();
+    assert_eq!(err, ConfigError::ScaleTooLarge { k: 11, slots: 8 });
+    assert!(err.to_string().contains("11"), "{err}");
+    // With 11 slots the same head runs.
+    let input = random_input(&[3], 11, 2048, &d);
+    assert!(head.forward(&input, GumbelNoise::Off, false).is_ok());
+    assert_eq!(
+        RelationHeadConfig::default().with_hyper_scales(vec![0]).check_slots(8),
+        Err(ConfigError::ZeroScale)
+    );
+}
+
+#[test]
+fn pairwise_incidence_has_the_official_weighting() {
+    let d = device();
+    // N = 3, slots 0 and 1 valid.
+    let valid = [1.0, 1.0, 0.0];
+    let h: Vec<f32> = pairwise_incidence(&valid, 1, 3, &d).into_data().iter::<f32>().collect();
+    let row = |i: usize, j: usize| &h[(i * 3 + j) * 3..(i * 3 + j) * 3 + 3];
+    assert_eq!(row(0, 0), [2.0, 0.0, 0.0]); // self-pair: 2·v_i
+    assert_eq!(row(0, 1), [1.0, 1.0, 0.0]); // receiver 1, sender 0
+    assert_eq!(row(2, 1), [0.0, 1.0, 0.0]); // padding sender: only the receiver
+    assert_eq!(row(1, 2), [0.0, 0.0, 0.0]); // padding receiver: empty edge
+    assert_eq!(row(2, 2), [0.0, 0.0, 0.0]);
+}
+
+#[test]
+fn topk_incidence_ranks_all_slots_then_masks_padding() {
+    let d = device();
+    // Node 1 is anti-correlated with node 0; padding slot 2 has affinity 0 and wins K = 2.
+    let v = Tensor::<1>::from_floats([1.0, 0.0, -1.0, 0.1, 0.0, 0.0], &d).reshape([1, 3, 2]);
+    let valid = [1.0, 1.0, 0.0];
+    let h: Vec<f32> =
+        topk_incidence(v, pair_mask(&valid, 1, 3, &d), 2).into_data().iter::<f32>().collect();
+    assert_eq!(&h[0..3], [1.0, 0.0, 0.0]); // node 0 picked {0, 2}; 2 is masked away
+    assert_eq!(&h[6..9], [0.0, 0.0, 0.0]); // padding hyperedge is empty
+}
+
+#[test]
+fn gumbel_off_is_deterministic_and_sampled_reproduces_with_its_seed() {
+    let d = device();
+    let head = RelationHeadConfig::official().init(&d);
+    let input = random_input(&[4, 2], 8, 2048, &d);
+    let run = |noise: GumbelNoise<'_>| -> Vec<f32> {
+        head.forward(&input, noise, false).unwrap().pose6d.into_data().iter::<f32>().collect()
+    };
+    assert_eq!(run(GumbelNoise::Off), run(GumbelNoise::Off));
+    let mut a = GumbelRng::seeded(7);
+    let mut b = GumbelRng::seeded(7);
+    let first = run(GumbelNoise::Sampled(&mut a));
+    assert_eq!(first, run(GumbelNoise::Sampled(&mut b)));
+    assert_eq!(a, b);
+    // The saved state continues the same stream.
+    let mut resumed = GumbelRng::seeded(a.state());
+    assert_eq!(run(GumbelNoise::Sampled(&mut a)), run(GumbelNoise::Sampled(&mut resumed)));
+    assert_ne!(first, run(GumbelNoise::Off));
+    let mut other = GumbelRng::seeded(8);
+    assert_ne!(first, run(GumbelNoise::Sampled(&mut other)));
+}
+
+#[test]
+fn gumbel_samples_follow_the_official_transform() {
+    let mut rng = GumbelRng::seeded(1);
+    let n = 20_000;
+    let mean = (0..n).map(|_| f64::from(rng.gumbel())).sum::<f64>() / n as f64;
+    // E[Gumbel(0, 1)] = Euler–Mascheroni γ ≈ 0.5772.
+    assert!((mean - 0.5772).abs() < 0.03, "{mean}");
+}
+
+#[test]
+fn injected_noise_of_the_wrong_shape_or_count_is_an_error() {
+    let d = device();
+    let head = RelationHeadConfig::official().init(&d);
+    let input = random_input(&[2], 5, 2048, &d);
+    let g0 = Tensor::<3>::zeros([1, 25, 6], &d);
+    let g = Tensor::<3>::zeros([1, 5, 10], &d);
+    let ok = GumbelNoise::Injected(vec![g0.clone(), g.clone(), g.clone()]);
+    assert!(head.forward(&input, ok, false).is_ok());
+    let short = GumbelNoise::Injected(vec![g0.clone(), g.clone()]);
+    assert!(matches!(head.forward(&input, short, false), Err(ConfigError::Noise(_))));
+    let long = GumbelNoise::Injected(vec![g0.clone(), g.clone(), g.clone(), g.clone()]);
+    assert!(matches!(head.forward(&input, long, false), Err(ConfigError::Noise(_))));
+    let wrong = GumbelNoise::Injected(vec![g.clone(), g.clone(), g]);
+    assert!(matches!(head.forward(&input, wrong, false), Err(ConfigError::Noise(_))));
+}
+
+#[test]
+fn individual_ablation_keeps_head_input_2051_and_runs() {
+    let d = device();
+    let head = RelationHeadConfig::individual().init(&d);
+    assert!(head.past_encoder.interaction.is_none());
+    assert!(head.past_encoder.interaction_hyper.is_empty());
+    let input = random_input(&[3, 1], 8, 2048, &d);
+    let out = head.forward(&input, GumbelNoise::Off, true).unwrap();
+    assert_eq!(out.pose6d.dims(), [4, 144]);
+    let trace = out.trace.unwrap();
+    assert_eq!(trace.past_encoder.dims(), [16, 1024]);
+    // Slots 1..4 of the relation feature are zero.
+    let rest = trace.past_encoder.narrow(1, 256, 768).abs().sum().into_scalar::<f32>();
+    assert_eq!(rest, 0.0);
+}

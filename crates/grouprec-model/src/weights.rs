@@ -1,0 +1,213 @@
+//! Weight import/export in the official PyTorch format — the crate's only IO.
+//!
+//! Import is **strict**: every parameter of the model must be found with the right shape, and
+//! the only file keys allowed to stay unused are [`IGNORED_KEYS`] (and any
+//! `*.num_batches_tracked`). Export writes safetensors with the official key names and
+//! PyTorch layouts (Linear `(out, in)`, LayerNorm `weight`/`bias`), so the official model
+//! loads it, and burn's native burnpack record.
+
+use std::path::{Path, PathBuf};
+
+use burn::store::{
+    ApplyResult, BurnToPyTorchAdapter, BurnpackStore, KeyRemapper, ModuleSnapshot, ModuleStore,
+    PyTorchToBurnAdapter, PytorchStore, SafetensorsStore,
+};
+
+use crate::head::RelationHead;
+
+/// Official checkpoint keys that carry no network weights (the unused SMPL buffers the
+/// official code leaves in every checkpoint).
+pub const IGNORED_KEYS: [&str; 3] = ["smpl.pose", "smpl.shape", "smpl.name"];
+
+/// Suffix of BatchNorm counters, which burn does not have.
+pub const IGNORED_SUFFIX: &str = ".num_batches_tracked";
+
+/// Official key ↔ burn path, one `(official regex, burn replacement, burn regex, official
+/// replacement)` per line. Everything not listed is identical on both sides.
+const KEY_TABLE: [(&str, &str, &str, &str); 5] = [
+    // nn.Sequential(LayerNorm, Linear): index 0 is the LayerNorm → field `norm`.
+    (
+        r"^(project|project1|head|shape_head|cam_head)\.0\.",
+        "${1}.norm.",
+        r"^(project|project1|head|shape_head|cam_head)\.norm\.",
+        "${1}.0.",
+    ),
+    // … index 1 is the Linear → field `fc`.
+    (
+        r"^(project|project1|head|shape_head|cam_head)\.1\.",
+        "${1}.fc.",
+        r"^(project|project1|head|shape_head|cam_head)\.fc\.",
+        "${1}.1.",
+    ),
+    // CamelCase `init_MLP` → snake_case field.
+    (r"\.init_MLP\.", ".init_mlp.", r"\.init_mlp\.", ".init_MLP."),
+    // CamelCase `MLP_distribution` → snake_case field.
+    (r"\.MLP_distribution\.", ".mlp_distribution.", r"\.mlp_distribution\.", ".MLP_distribution."),
+    // CamelCase `MLP_factor` → snake_case field.
+    (r"\.MLP_factor\.", ".mlp_factor.", r"\.mlp_factor\.", ".MLP_factor."),
+];
+
+/// The official attribute name of the `i`-th hyper module: `interaction_hyper`,
+/// `interaction_hyper2`, `interaction_hyper3`, …
+pub fn hyper_module_name(i: usize) -> String {
+    if i == 0 { "interaction_hyper".to_owned() } else { format!("interaction_hyper{}", i + 1) }
+}
+
+/// The hyper modules live in one `Vec` field, so `past_encoder.interaction_hyperK.` (official)
+/// ↔ `past_encoder.interaction_hyper.{K-1}.` (burn); one rule pair per module.
+fn hyper_rules(count: usize) -> Vec<(String, String, String, String)> {
+    (0..count)
+        .map(|i| {
+            let name = hyper_module_name(i);
+            (
+                format!(r"^past_encoder\.{name}\."),
+                format!("past_encoder.interaction_hyper.{i}."),
+                format!(r"^past_encoder\.interaction_hyper\.{i}\."),
+                format!("past_encoder.{name}."),
+            )
+        })
+        .collect()
+}
+
+fn remapper(model: &RelationHead, import: bool) -> Result<KeyRemapper, WeightsError> {
+    let mut rules: Vec<(String, String)> = KEY_TABLE
+        .iter()
+        .map(|&(a, b, c, d)| if import { (a.into(), b.into()) } else { (c.into(), d.into()) })
+        .collect();
+    for (a, b, c, d) in hyper_rules(model.past_encoder.interaction_hyper.len()) {
+        rules.push(if import { (a, b) } else { (c, d) });
+    }
+    KeyRemapper::from_patterns(rules).map_err(|e| WeightsError::Store(e.to_string()))
+}
+
+/// Why weights could not be imported or exported.
+#[derive(Debug, thiserror::Error)]
+pub enum WeightsError {
+    /// The file could not be read or written, or is not in the expected format.
+    #[error("{path}: {reason}")]
+    File {
+        /// File concerned.
+        path: PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+    /// Internal store error.
+    #[error("weight store: {0}")]
+    Store(String),
+    /// Model parameters absent from the file (burn paths).
+    #[error("missing keys: {}", .0.join(", "))]
+    Missing(Vec<String>),
+    /// Parameters whose shape (or dtype) differs.
+    #[error("mismatched tensors: {}", .0.join("; "))]
+    Mismatch(Vec<String>),
+    /// File keys that match no parameter and are not in the ignore list.
+    #[error("unexpected keys: {}", .0.join(", "))]
+    Unexpected(Vec<String>),
+}
+
+fn is_ignored(key: &str) -> bool {
+    IGNORED_KEYS.contains(&key) || key.ends_with(IGNORED_SUFFIX)
+}
+
+/// Turns an [`ApplyResult`] into the strict verdict.
+fn strict(result: ApplyResult) -> Result<(), WeightsError> {
+    if !result.errors.is_empty() {
+        return Err(WeightsError::Mismatch(
+            result.errors.iter().map(ToString::to_string).collect(),
+        ));
+    }
+    if !result.missing.is_empty() {
+        return Err(WeightsError::Missing(result.missing.into_iter().map(|(k, _)| k).collect()));
+    }
+    let unexpected: Vec<String> = result.unused.into_iter().filter(|k| !is_ignored(k)).collect();
+    if !unexpected.is_empty() {
+        return Err(WeightsError::Unexpected(unexpected));
+    }
+    Ok(())
+}
+
+fn file_error(path: &Path, e: impl std::fmt::Display) -> WeightsError {
+    WeightsError::File { path: path.to_owned(), reason: e.to_string() }
+}
+
+impl RelationHead {
+    /// Loads an official checkpoint `torch.save({'model': state_dict, …})` (zip or legacy
+    /// pickle) — e.g. `relation_head_checkpoint.pkl`. Returns a new head; `self` only supplies
+    /// the architecture.
+    pub fn load_checkpoint(&self, path: &Path) -> Result<Self, WeightsError> {
+        self.load_pytorch(path, Some("model"))
+    }
+
+    /// Loads a bare PyTorch state dict (`torch.save(state_dict)`), or one under `top_level_key`.
+    pub fn load_pytorch(
+        &self,
+        path: &Path,
+        top_level_key: Option<&str>,
+    ) -> Result<Self, WeightsError> {
+        let mut store = PytorchStore::from_file(path)
+            .remap(remapper(self, true)?)
+            .validate(false)
+            .allow_partial(true);
+        if let Some(key) = top_level_key {
+            store = store.with_top_level_key(key);
+        }
+        let mut model = self.clone();
+        let result = model.load_from(&mut store).map_err(|e| file_error(path, e))?;
+        strict(result)?;
+        Ok(model)
+    }
+
+    /// Loads safetensors with the official key names and PyTorch layouts.
+    pub fn load_safetensors(&self, path: &Path) -> Result<Self, WeightsError> {
+        let mut store = SafetensorsStore::from_file(path)
+            .with_from_adapter(PyTorchToBurnAdapter)
+            .remap(remapper(self, true)?)
+            .validate(false)
+            .allow_partial(true);
+        let mut model = self.clone();
+        let result = model.load_from(&mut store).map_err(|e| file_error(path, e))?;
+        strict(result)?;
+        Ok(model)
+    }
+
+    /// Writes safetensors with the official key names and PyTorch layouts, atomically
+    /// (burn-store writes a sibling temporary file and renames it).
+    pub fn save_safetensors(&self, path: &Path) -> Result<(), WeightsError> {
+        let mut store = SafetensorsStore::from_file(path)
+            .with_to_adapter(BurnToPyTorchAdapter)
+            .remap(remapper(self, false)?)
+            .metadata("format", "pt")
+            .overwrite(true);
+        self.save_into(&mut store).map_err(|e| file_error(path, e))
+    }
+
+    /// Writes burn's native burnpack record (burn paths, burn layouts).
+    pub fn save_burnpack(&self, path: &Path) -> Result<(), WeightsError> {
+        let mut store = BurnpackStore::from_file(path).overwrite(true);
+        self.save_into(&mut store).map_err(|e| file_error(path, e))
+    }
+
+    /// Loads a burnpack record written by [`Self::save_burnpack`], strictly.
+    pub fn load_burnpack(&self, path: &Path) -> Result<Self, WeightsError> {
+        let mut store = BurnpackStore::from_file(path).validate(false).allow_partial(true);
+        let mut model = self.clone();
+        let result = model.load_from(&mut store).map_err(|e| file_error(path, e))?;
+        strict(result)?;
+        Ok(model)
+    }
+}
+
+/// Official key names of a head's parameters, as [`RelationHead::save_safetensors`] writes
+/// them (sorted).
+pub fn official_keys(model: &RelationHead) -> Result<Vec<String>, WeightsError> {
+    let mut store = SafetensorsStore::from_bytes(None)
+        .with_to_adapter(BurnToPyTorchAdapter)
+        .remap(remapper(model, false)?);
+    model.save_into(&mut store).map_err(|e| WeightsError::Store(e.to_string()))?;
+    let bytes = store.get_bytes().map_err(|e| WeightsError::Store(e.to_string()))?;
+    let mut keys: Vec<String> = SafetensorsStore::from_bytes(Some(bytes))
+        .keys()
+        .map_err(|e| WeightsError::Store(e.to_string()))?;
+    keys.sort();
+    Ok(keys)
+}

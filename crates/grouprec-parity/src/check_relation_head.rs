@@ -1,0 +1,136 @@
+//! `relation_head_golden`: the official relation head on precomputed features, weights from
+//! the official checkpoint format, with the recorded Gumbel noise (`noisy.*`) and without it
+//! (`zero.*`, plus every `zero.hook.*` intermediate).
+//!
+//! B, N and the valid mask are read from the golden's `input.*` tensors, never assumed.
+
+use std::path::Path;
+
+use burn::prelude::*;
+use grouprec_model::decode::decode;
+use grouprec_model::{GumbelNoise, Prediction, RelationHeadConfig, RelationHeadInput};
+use grouprec_smpl::load::{load_pkl, load_regressor_npy};
+use grouprec_smpl::{BodyModel, Smpl};
+
+use crate::{Golden, ParityError, ParityRow, side_file};
+
+/// Tolerance (relative L2) of relation-head outputs and intermediates.
+pub const RELATION_HEAD_TOLERANCE: f64 = 1e-4;
+
+fn model_error(golden: &Golden, e: impl std::fmt::Display) -> ParityError {
+    ParityError::Golden { file: golden.name.clone(), reason: e.to_string() }
+}
+
+/// The golden's `input.*` tensors as a head input.
+pub(crate) fn golden_input(
+    golden: &Golden,
+    device: &Device,
+) -> Result<RelationHeadInput, ParityError> {
+    let t2 = |key: &str| golden.tensor::<2>(key, device);
+    Ok(RelationHeadInput {
+        features: golden.tensor::<3>("input.features", device)?,
+        valid: t2("input.valid")?,
+        center: golden.tensor::<3>("input.center", device)?,
+        scale: t2("input.scale")?,
+        img_h: t2("input.img_h")?,
+        img_w: t2("input.img_w")?,
+        focal: t2("input.focal_length")?,
+    })
+}
+
+/// The recorded noise `gumbel.0`, `gumbel.1`, … in call order.
+pub(crate) fn golden_noise(
+    golden: &Golden,
+    device: &Device,
+) -> Result<Vec<Tensor<3>>, ParityError> {
+    let mut out = Vec::new();
+    while golden.keys().any(|k| k == format!("gumbel.{}", out.len())) {
+        out.push(golden.tensor::<3>(&format!("gumbel.{}", out.len()), device)?);
+    }
+    Ok(out)
+}
+
+fn prediction_rows(
+    golden: &Golden,
+    prefix: &str,
+    p: Prediction,
+) -> Result<Vec<ParityRow>, ParityError> {
+    let tol = RELATION_HEAD_TOLERANCE;
+    let g = |k: &str| golden.get(&format!("{prefix}.{k}"));
+    let name = golden.name.as_str();
+    let key = |k: &str| format!("{prefix}.{k}");
+    Ok(vec![
+        ParityRow::compare(name, key("pred_pose"), p.pred_pose, g("pred_pose")?, tol),
+        ParityRow::compare(name, key("pred_shape"), p.pred_shape, g("pred_shape")?, tol),
+        ParityRow::compare(name, key("pred_cam_t"), p.pred_cam_t, g("pred_cam_t")?, tol),
+        ParityRow::compare(name, key("pred_rotmat"), p.pred_rotmat, g("pred_rotmat")?, tol),
+        ParityRow::compare(name, key("pred_verts"), p.pred_verts, g("pred_verts")?, tol),
+        ParityRow::compare(name, key("pred_joints"), p.pred_joints, g("pred_joints")?, tol),
+        ParityRow::compare(name, key("focal_length"), p.focal_length, g("focal_length")?, tol),
+        ParityRow::compare(
+            name,
+            key("pred_keypoints_2d"),
+            p.pred_keypoints_2d,
+            g("pred_keypoints_2d")?,
+            tol,
+        ),
+    ])
+}
+
+pub(crate) fn check(
+    golden: &Golden,
+    dir: &Path,
+    device: &Device,
+) -> Result<Vec<ParityRow>, ParityError> {
+    let head = RelationHeadConfig::official()
+        .init(device)
+        .load_checkpoint(&side_file(dir, "relation_head_checkpoint.pkl"))
+        .map_err(|e| model_error(golden, e))?;
+    let data = load_pkl(&side_file(dir, "smpl_synthetic.pkl"))?;
+    let halpe = load_regressor_npy(&side_file(dir, "J_regressor_halpe.npy"), data.num_vertices)?;
+    let smpl = Smpl::new(&BodyModel { data, halpe: Some(halpe), h36m: None }, device);
+    let input = golden_input(golden, device)?;
+    let convention = head.config.rot6d;
+    let tol = RELATION_HEAD_TOLERANCE;
+    let name = golden.name.as_str();
+
+    let noise = GumbelNoise::Injected(golden_noise(golden, device)?);
+    let raw = head.forward(&input, noise, false).map_err(|e| model_error(golden, e))?;
+    let noisy = decode(&raw, &input, &smpl, convention).map_err(|e| model_error(golden, e))?;
+    let mut rows = prediction_rows(golden, "noisy", noisy)?;
+
+    let raw = head.forward(&input, GumbelNoise::Off, true).map_err(|e| model_error(golden, e))?;
+    let zero = decode(&raw, &input, &smpl, convention).map_err(|e| model_error(golden, e))?;
+    rows.extend(prediction_rows(golden, "zero", zero)?);
+    let hook = |k: &str| golden.get(&format!("zero.hook.{k}"));
+    let hook_key = |k: &str| format!("zero.hook.{k}");
+    rows.push(ParityRow::compare(name, hook_key("head"), raw.pose6d, hook("head")?, tol));
+    rows.push(ParityRow::compare(
+        name,
+        hook_key("shape_head"),
+        raw.betas,
+        hook("shape_head")?,
+        tol,
+    ));
+    rows.push(ParityRow::compare(name, hook_key("cam_head"), raw.cam, hook("cam_head")?, tol));
+    let trace = raw.trace.ok_or_else(|| model_error(golden, "no trace returned"))?;
+    for (module, t) in trace.graph_hooks() {
+        rows.push(ParityRow::compare(name, hook_key(&module), t, hook(&module)?, tol));
+    }
+    rows.push(ParityRow::compare(name, hook_key("project"), trace.project, hook("project")?, tol));
+    rows.push(ParityRow::compare(
+        name,
+        hook_key("project1"),
+        trace.project1,
+        hook("project1")?,
+        tol,
+    ));
+    rows.push(ParityRow::compare(
+        name,
+        hook_key("past_encoder"),
+        trace.past_encoder,
+        hook("past_encoder")?,
+        tol,
+    ));
+    Ok(rows)
+}
