@@ -1,6 +1,7 @@
 //! One integration binary (one link, shared build) holding every fixture-based test.
 #![allow(clippy::unwrap_used)]
 
+mod backbones;
 mod geometry;
 mod losses;
 mod parity;

@@ -3,10 +3,12 @@
 //! `grouprec parity` and the test suite, so the two can never disagree.
 #![warn(missing_docs)]
 
+mod check_backbones;
 mod check_geometry;
 mod check_losses;
 mod check_relation_head;
 mod check_smpl;
+pub mod formula;
 mod golden;
 mod report;
 
@@ -63,11 +65,13 @@ struct Check {
     run: fn(&Golden, &Path, &Device) -> Result<Vec<ParityRow>, ParityError>,
 }
 
-const CHECKS: [Check; 4] = [
+const CHECKS: [Check; 6] = [
     Check { stem: "smpl_golden", run: check_smpl::check },
     Check { stem: "geometry_golden", run: check_geometry::check },
     Check { stem: "losses_golden", run: check_losses::check },
     Check { stem: "relation_head_golden", run: check_relation_head::check },
+    Check { stem: "relation_hrnet_w48_golden", run: check_backbones::check_hrnet },
+    Check { stem: "relation_joint_resnet50_golden", run: check_backbones::check_resnet },
 ];
 
 /// Runs every known golden present in `dir` on `device`.
