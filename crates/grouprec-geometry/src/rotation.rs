@@ -202,7 +202,8 @@ pub fn axis_angle_to_matrix_smpl(axis_angle: Tensor<2>) -> Tensor<3> {
         1,
     )
     .reshape([n, 3, 3]);
-    let outer = r_hat.clone().reshape([n, 3, 1]).matmul(r_hat.reshape([n, 1, 3])); // [n, 3, 3]
+    // Outer product by broadcasting (a batch of 3×1·1×3 matmuls is far slower on the CPU).
+    let outer = r_hat.clone().reshape([n, 3, 1]) * r_hat.reshape([n, 1, 3]); // [n, 3, 3]
     let eye = Tensor::<2>::eye(3, &device).reshape([1, 3, 3]);
     let cos = theta.clone().cos().reshape([n, 1, 1]);
     let sin = theta.sin().reshape([n, 1, 1]);

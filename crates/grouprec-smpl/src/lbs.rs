@@ -18,18 +18,20 @@ use burn::prelude::*;
 /// The device tensors of one body model, laid out for the products of [`lbs`].
 #[derive(Debug, Clone)]
 pub struct LbsTensors {
-    /// `[1, V·3]` rest template.
+    /// `[1, 3·V]` rest template, **coordinate-major** (entry `c·V + v`): all x, then all y,
+    /// then all z, so each coordinate of the whole mesh is one contiguous row.
     pub v_template: Tensor<2>,
-    /// `[S, V·3]` shape directions (row k = direction of β_k).
+    /// `[S, 3·V]` shape directions, coordinate-major (row k = direction of β_k).
     pub shapedirs: Tensor<2>,
-    /// `[207, V·3]` pose correctives, `None` when they are all zero (the surrogate).
+    /// `[207, 3·V]` pose correctives, coordinate-major; `None` when they are all zero (the
+    /// surrogate).
     pub posedirs: Option<Tensor<2>>,
     /// `[1, 24·3]` joints of the template, `J_regressor · v_template`.
     pub joints_template: Tensor<2>,
     /// `[S, 24·3]` joint shape directions, `J_regressor · shapedirs`.
     pub joints_shapedirs: Tensor<2>,
-    /// `[V, 24]` skinning weights.
-    pub weights: Tensor<2>,
+    /// `[24, V]` skinning weights, transposed.
+    pub weights_t: Tensor<2>,
     /// Parent of each joint (`parents[0]` is unused: the root).
     pub parents: Vec<usize>,
 }
@@ -37,7 +39,7 @@ pub struct LbsTensors {
 /// What [`lbs`] returns.
 #[derive(Debug, Clone)]
 pub struct LbsOutput {
-    /// Posed vertices without translation, `[n, V, 3]`.
+    /// Posed vertices without translation, coordinate-major `[n, 3, V]`.
     pub vertices: Tensor<3>,
     /// Posed kinematic joints (forward-kinematics positions) without translation, `[n, 24, 3]`.
     pub kinematic_joints: Tensor<3>,
@@ -59,8 +61,8 @@ pub fn lbs(model: &LbsTensors, betas: Tensor<2>, rotmats: Tensor<4>) -> LbsOutpu
     let nj = model.parents.len();
     let device = betas.device();
 
-    // 1–2. Shape blend and joint regression.
-    let v_shaped = betas.clone().matmul(model.shapedirs.clone()) + model.v_template.clone(); // [n, V·3]
+    // 1–2. Shape blend and joint regression (the mesh stays coordinate-major, [n, 3, V]).
+    let v_shaped = betas.clone().matmul(model.shapedirs.clone()) + model.v_template.clone(); // [n, 3·V]
     let joints = (betas.matmul(model.joints_shapedirs.clone()) + model.joints_template.clone())
         .reshape([n, nj, 3]);
 
@@ -74,7 +76,7 @@ pub fn lbs(model: &LbsTensors, betas: Tensor<2>, rotmats: Tensor<4>) -> LbsOutpu
         }
         None => v_shaped,
     }
-    .reshape([n, nv, 3]);
+    .reshape([n, 3, nv]);
 
     // 4. Forward kinematics along the tree (parents precede children).
     let mut rel = Vec::with_capacity(nj);
@@ -89,30 +91,51 @@ pub fn lbs(model: &LbsTensors, betas: Tensor<2>, rotmats: Tensor<4>) -> LbsOutpu
     let mut global: Vec<Tensor<3>> = Vec::with_capacity(nj);
     for j in 0..nj {
         let t = local.clone().narrow(1, j, 1).reshape([n, 4, 4]);
-        let g = if j == 0 { t } else { global[model.parents[j]].clone().matmul(t) };
+        let g = if j == 0 { t } else { compose(global[model.parents[j]].clone(), t) };
         global.push(g);
     }
     let global = Tensor::stack(global, 1).narrow(2, 0, 3); // [n, 24, 3, 4]
     let rot_global = global.clone().narrow(3, 0, 3); // [n, 24, 3, 3]
     let posed_joints = global.narrow(3, 3, 1); // [n, 24, 3, 1]
     // Remove the rest pose so the transform maps rest-pose vertices.
-    let t_rest = posed_joints.clone() - rot_global.clone().matmul(joints.reshape([n, nj, 3, 1]));
-    let affine = Tensor::cat(vec![rot_global, t_rest], 3).reshape([n, nj * 12]); // [n, 24·12]
+    // R_global · J as a broadcast product: batched 3×3 matmuls are slow on the CPU backends.
+    let rotated = (rot_global.clone() * joints.reshape([n, nj, 1, 3])).sum_dim(3); // [n, 24, 3, 1]
+    let t_rest = posed_joints.clone() - rotated;
+    let affine = Tensor::cat(vec![rot_global, t_rest], 3).reshape([n, nj, 12]); // [n, 24, 12]
 
-    // 6. Skinning: T_v = Σ_j w_vj A_j as one [V, 24] × [24, n·12] product.
-    let affine = affine.reshape([n, nj, 12]).swap_dims(0, 1).reshape([nj, n * 12]);
-    let per_vertex = model.weights.clone().matmul(affine).reshape([nv, n, 3, 4]).swap_dims(0, 1); // [n, V, 3, 4]
-    let rot = per_vertex.clone().narrow(3, 0, 3); // [n, V, 3, 3]
-    let trans = per_vertex.narrow(3, 3, 1).reshape([n, nv, 3]);
-    let vertices = (rot * v_posed.reshape([n, nv, 1, 3])).sum_dim(3).reshape([n, nv, 3]) + trans;
+    // 6. Skinning: T_v = Σ_j w_vj A_j as one [12, 24] × [24, V] product per body, giving
+    // [n, 12, V]: each of the 12 affine entries is a contiguous row over the vertices. Then
+    // v_c = T_c0·x + T_c1·y + T_c2·z + T_c3 row by row. This keeps every intermediate at
+    // [n, 1, V] — the per-vertex [n, V, 3, 4] layout moved ~80 MB per batch of 64 through
+    // fresh allocations and strided broadcasts, which dominated the forward pass.
+    let per_vertex = affine.swap_dims(1, 2).matmul(model.weights_t.clone().reshape([1, nj, nv])); // [n, 12, V]
+    let entry = |c: usize, k: usize| per_vertex.clone().narrow(1, 4 * c + k, 1); // [n, 1, V]
+    let coord = |k: usize| v_posed.clone().narrow(1, k, 1); // [n, 1, V]
+    let (x, y, z) = (coord(0), coord(1), coord(2));
+    let rows: Vec<Tensor<3>> = (0..3)
+        .map(|c| {
+            entry(c, 0) * x.clone()
+                + entry(c, 1) * y.clone()
+                + entry(c, 2) * z.clone()
+                + entry(c, 3)
+        })
+        .collect();
+    let vertices = Tensor::cat(rows, 1); // [n, 3, V]
 
     LbsOutput { vertices, kinematic_joints: posed_joints.reshape([n, nj, 3]) }
 }
 
-/// Applies a `[J, V]` regressor to a batch of meshes: `[n, V, 3] → [n, J, 3]`.
-pub fn regress_joints(regressor: &Tensor<2>, vertices: Tensor<3>) -> Tensor<3> {
-    let [n, nv, _] = vertices.dims();
-    let [nj, _] = regressor.dims();
-    let flat = vertices.swap_dims(0, 1).reshape([nv, n * 3]); // [V, n·3]
-    regressor.clone().matmul(flat).reshape([nj, n, 3]).swap_dims(0, 1)
+/// `a · b` for batches of 4×4 matrices, `[n, 4, 4]`, as a broadcast product and a sum: the
+/// CPU backends run a batch of tiny matmuls one small GEMM at a time, which dominated the
+/// whole forward pass.
+fn compose(a: Tensor<3>, b: Tensor<3>) -> Tensor<3> {
+    let [n, _, _] = a.dims();
+    (a.reshape([n, 4, 4, 1]) * b.reshape([n, 1, 4, 4])).sum_dim(2).reshape([n, 4, 4])
+}
+
+/// Applies a `[J, V]` regressor to coordinate-major meshes: `[n, 3, V] → [n, J, 3]`.
+pub fn regress_joints(regressor: &Tensor<2>, vertices_cm: Tensor<3>) -> Tensor<3> {
+    let [nj, nv] = regressor.dims();
+    // [n, 3, V] × [V, J]: a broadcast batched matmul reading the mesh in place.
+    vertices_cm.matmul(regressor.clone().swap_dims(0, 1).reshape([1, nv, nj])).swap_dims(1, 2)
 }

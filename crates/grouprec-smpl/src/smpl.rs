@@ -90,25 +90,32 @@ impl Smpl {
     pub fn new(model: &BodyModel, device: &Device) -> Self {
         let d = &model.data;
         let (nv, ns, nj) = (d.num_vertices, d.num_betas, NUM_SMPL_JOINTS);
-        // shapedirs is [V, 3, S]; the product wants [S, V·3].
-        let mut shapedirs_t = vec![0.0; ns * nv * 3];
-        for (i, chunk) in d.shapedirs.chunks_exact(ns).enumerate() {
-            for (k, &x) in chunk.iter().enumerate() {
-                shapedirs_t[k * nv * 3 + i] = x;
+        // The LBS products want coordinate-major rows: entry (c, v) at c·V + v.
+        // shapedirs is [V, 3, S] → [S, 3·V]; posedirs [V, 3, 207] → [207, 3·V].
+        let coordinate_major = |src: &[f64], k_count: usize| {
+            let mut t = vec![0.0; k_count * 3 * nv];
+            for (i, chunk) in src.chunks_exact(k_count).enumerate() {
+                let (v, c) = (i / 3, i % 3);
+                for (k, &x) in chunk.iter().enumerate() {
+                    t[k * 3 * nv + c * nv + v] = x;
+                }
             }
-        }
+            t
+        };
+        let shapedirs_t = coordinate_major(&d.shapedirs, ns);
         let posedirs = if d.posedirs.iter().all(|&x| x == 0.0) {
             None
         } else {
             let np = crate::data::NUM_POSE_BASIS;
-            let mut t = vec![0.0; np * nv * 3];
-            for (i, chunk) in d.posedirs.chunks_exact(np).enumerate() {
-                for (k, &x) in chunk.iter().enumerate() {
-                    t[k * nv * 3 + i] = x;
-                }
-            }
-            Some(tensor_2d(&t, np, nv * 3, device))
+            Some(tensor_2d(&coordinate_major(&d.posedirs, np), np, 3 * nv, device))
         };
+        let v_template_cm = coordinate_major(&d.v_template, 1);
+        let mut weights_t = vec![0.0; nj * nv];
+        for (v, row) in d.weights.chunks_exact(nj).enumerate() {
+            for (j, &w) in row.iter().enumerate() {
+                weights_t[j * nv + v] = w;
+            }
+        }
         // Joint regression of the template and of each shape direction, in f64 on the host.
         let mut joints_template = vec![0.0; nj * 3];
         let mut joints_shapedirs = vec![0.0; ns * nj * 3];
@@ -134,12 +141,12 @@ impl Smpl {
         let parents = d.parents.iter().map(|&p| p.max(0) as usize).collect();
         Self {
             lbs: LbsTensors {
-                v_template: tensor_2d(&d.v_template, 1, nv * 3, device),
+                v_template: tensor_2d(&v_template_cm, 1, nv * 3, device),
                 shapedirs: tensor_2d(&shapedirs_t, ns, nv * 3, device),
                 posedirs,
                 joints_template: tensor_2d(&joints_template, 1, nj * 3, device),
                 joints_shapedirs: tensor_2d(&joints_shapedirs, ns, nj * 3, device),
-                weights: tensor_2d(&d.weights, nv, nj, device),
+                weights_t: tensor_2d(&weights_t, nj, nv, device),
                 parents,
             },
             j_regressor: tensor_2d(&d.j_regressor, nj, nv, device),
@@ -183,18 +190,18 @@ impl Smpl {
             Pose::AxisAngle(aa) => axis_angle_to_matrix_smpl(aa.reshape([n * NUM_SMPL_JOINTS, 3]))
                 .reshape([n, NUM_SMPL_JOINTS, 3, 3]),
         };
-        let LbsOutput { mut vertices, mut kinematic_joints } = lbs(&self.lbs, input.betas, rotmats);
+        let LbsOutput { vertices: mut cm, mut kinematic_joints } =
+            lbs(&self.lbs, input.betas, rotmats);
         if let Some(t) = input.translation {
-            let t = t.reshape([n, 1, 3]);
-            vertices = vertices + t.clone();
-            kinematic_joints = kinematic_joints + t;
+            cm = cm + t.clone().reshape([n, 3, 1]);
+            kinematic_joints = kinematic_joints + t.reshape([n, 1, 3]);
         }
         SmplOutput {
-            joints: regress_joints(&self.j_regressor, vertices.clone()),
-            halpe: self.halpe.as_ref().map(|r| regress_joints(r, vertices.clone())),
-            h36m: self.h36m.as_ref().map(|r| regress_joints(r, vertices.clone())),
+            joints: regress_joints(&self.j_regressor, cm.clone()),
+            halpe: self.halpe.as_ref().map(|r| regress_joints(r, cm.clone())),
+            h36m: self.h36m.as_ref().map(|r| regress_joints(r, cm.clone())),
             kinematic_joints,
-            vertices,
+            vertices: cm.swap_dims(1, 2),
         }
     }
 }
