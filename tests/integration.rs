@@ -6,6 +6,7 @@ mod geometry;
 mod losses;
 mod parity;
 mod relation_head;
+mod relation_joint;
 mod smpl_golden;
 mod smpl_grad;
 mod smpl_loaders;

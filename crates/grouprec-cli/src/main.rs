@@ -2,6 +2,7 @@
 //! backend.
 
 mod bench;
+mod model_cmd;
 mod smpl_cmd;
 
 use std::path::PathBuf;
@@ -40,6 +41,16 @@ enum Command {
         #[command(subcommand)]
         command: bench::BenchCommand,
     },
+    /// Model architectures: parameter counts of the presets.
+    Model {
+        #[command(subcommand)]
+        command: model_cmd::ModelCommand,
+    },
+    /// Read official weights strictly and write burn's native record (.bpk).
+    ImportWeights(model_cmd::WeightsArgs),
+    /// Write safetensors with the official key names and PyTorch layouts (atomically) from a
+    /// .bpk or an official file.
+    ExportWeights(model_cmd::WeightsArgs),
 }
 
 fn main() -> ExitCode {
@@ -64,5 +75,12 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(if report.all_pass() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
         }
         Command::Bench { command } => bench::run(command).map(|()| ExitCode::SUCCESS),
+        Command::Model { command } => model_cmd::run(command).map(|()| ExitCode::SUCCESS),
+        Command::ImportWeights(a) => {
+            model_cmd::import_weights(&a.input, &a.out, &a.arch).map(|_| ExitCode::SUCCESS)
+        }
+        Command::ExportWeights(a) => {
+            model_cmd::export_weights(&a.input, &a.out, &a.arch).map(|_| ExitCode::SUCCESS)
+        }
     }
 }

@@ -25,6 +25,42 @@ pub enum ConfigError {
     /// An input tensor has the wrong shape.
     #[error("input: {0}")]
     Input(String),
+    /// A head of one kind was asked for the outputs of the other (e.g. SMPL parameters from
+    /// the `relation_joint` head).
+    #[error("this is a {found:?} head; the call needs a {expected:?} head")]
+    WrongHeadKind {
+        /// Kind the call needs.
+        expected: HeadKind,
+        /// Kind of the head it was called on.
+        found: HeadKind,
+    },
+}
+
+/// What the heads after the relational reasoning regress (official model classes, spec §5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum HeadKind {
+    /// `relation_head` / `relation`: `head` → 24 × 6D rotations (144), `shape_head` → 10 betas,
+    /// `cam_head` → crop camera; decoded through SMPL.
+    #[default]
+    Smpl,
+    /// `relation_joint`: `head` → 14 × 3D joints (42) written into Halpe slots 5..18,
+    /// `cam_head` → crop camera; no `shape_head`, no SMPL.
+    Joints,
+}
+
+impl HeadKind {
+    /// Output width of the `head` layer: 144 (SMPL) or 42 (joints).
+    pub fn head_dim(self) -> usize {
+        match self {
+            Self::Smpl => NUM_JOINTS * 6,
+            Self::Joints => NUM_REGRESSED_JOINTS * 3,
+        }
+    }
+
+    /// Whether a `shape_head` exists.
+    pub fn has_shape_head(self) -> bool {
+        self == Self::Smpl
+    }
 }
 
 /// Configuration of [`RelationHead`] (official `relation_head.__init__`, spec §4).
@@ -58,6 +94,8 @@ pub struct RelationHeadConfig {
     pub tau: f64,
     /// LayerNorm epsilon of every projection and head (1e-5).
     pub layer_norm_eps: f64,
+    /// SMPL parameters (`relation_head`, `relation`) or 14 joints (`relation_joint`).
+    pub head_kind: HeadKind,
 }
 
 impl Default for RelationHeadConfig {
@@ -73,6 +111,7 @@ impl Default for RelationHeadConfig {
             bbox_info: BboxInfoMode::Cliff,
             tau: 0.5,
             layer_norm_eps: 1e-5,
+            head_kind: HeadKind::Smpl,
         }
     }
 }
@@ -87,6 +126,10 @@ pub const RELATION_SLOTS: usize = 4;
 pub const NUM_JOINTS: usize = 24;
 /// SMPL shape coefficients.
 pub const NUM_BETAS: usize = 10;
+/// Joints regressed directly by the `relation_joint` head (written, in order, into Halpe
+/// slots 5..18).
+pub const NUM_REGRESSED_JOINTS: usize = grouprec_smpl::joints::RELATION_JOINT_HALPE_SLOTS.end
+    - grouprec_smpl::joints::RELATION_JOINT_HALPE_SLOTS.start;
 
 impl RelationHeadConfig {
     /// Same configuration with other hyper scales.
@@ -117,6 +160,18 @@ impl RelationHeadConfig {
     pub fn with_bbox_info(mut self, mode: BboxInfoMode) -> Self {
         self.bbox_info = mode;
         self
+    }
+
+    /// Same configuration with another head kind.
+    pub fn with_head_kind(mut self, kind: HeadKind) -> Self {
+        self.head_kind = kind;
+        self
+    }
+
+    /// The head of the official `relation_joint` model (JTA): the (1,3,5) relational reasoning
+    /// with the 42-output joint head and no `shape_head` (spec §5).
+    pub fn relation_joint() -> Self {
+        Self::default().with_head_kind(HeadKind::Joints)
     }
 
     /// The code default = the paper's hypergraph-(1,3,5).

@@ -5,9 +5,9 @@ use burn::prelude::*;
 use grouprec_geometry::bbox_info;
 
 use crate::ConfigError;
-use crate::config::{NUM_BETAS, NUM_JOINTS, RelationHeadConfig};
+use crate::config::{HeadKind, NUM_BETAS, RelationHeadConfig};
 use crate::input::{RelationHeadInput, gather_rows};
-use crate::output::{RelationHeadOutput, RelationHeadTrace};
+use crate::output::{JointHeadOutput, RelationHeadOutput, RelationHeadTrace};
 use crate::relation::PastEncoder;
 use crate::relation::gumbel::GumbelNoise;
 
@@ -36,8 +36,8 @@ impl NormLinear {
     }
 }
 
-/// The relation head (spec §4): `[q, b] → v`, `q → p`, relational reasoning on v, then
-/// `head`, `shape_head`, `cam_head` on `[p, relation, b]` of the valid people.
+/// The relation head (spec §4, §5): `[q, b] → v`, `q → p`, relational reasoning on v, then
+/// `head`, `shape_head` (SMPL kind only), `cam_head` on `[p, relation, b]` of the valid people.
 #[derive(Module, Debug)]
 pub struct RelationHead {
     /// `project`: LN(2051) → Linear(2051, 256).
@@ -46,10 +46,11 @@ pub struct RelationHead {
     pub project1: NormLinear,
     /// `past_encoder`.
     pub past_encoder: PastEncoder,
-    /// `head`: LN(2051) → Linear(2051, 144).
+    /// `head`: LN(2051) → Linear(2051, 144) (SMPL kind) or Linear(2051, 42) (joint kind).
     pub head: NormLinear,
-    /// `shape_head`: LN(2051) → Linear(2051, 10).
-    pub shape_head: NormLinear,
+    /// `shape_head`: LN(2051) → Linear(2051, 10); `None` in `relation_joint` (official
+    /// `shape_head = None`, so its checkpoint has no such keys).
+    pub shape_head: Option<NormLinear>,
     /// `cam_head`: LN(2051) → Linear(2051, 3).
     pub cam_head: NormLinear,
     /// The configuration this head was built with.
@@ -67,17 +68,21 @@ impl RelationHead {
             project: NormLinear::new(m + 3, config.hidden_dim, eps, device),
             project1: NormLinear::new(m, config.appearance_dim, eps, device),
             past_encoder: PastEncoder::new(config, device),
-            head: NormLinear::new(x_c, NUM_JOINTS * 6, eps, device),
-            shape_head: NormLinear::new(x_c, NUM_BETAS, eps, device),
+            head: NormLinear::new(x_c, config.head_kind.head_dim(), eps, device),
+            shape_head: config
+                .head_kind
+                .has_shape_head()
+                .then(|| NormLinear::new(x_c, NUM_BETAS, eps, device)),
             cam_head: NormLinear::new(x_c, 3, eps, device),
             config: config.clone(),
         }
     }
 
-    /// Runs the head.
+    /// Runs an SMPL-kind head (`relation_head`, `relation`).
     ///
     /// `trace = true` also returns the named intermediates. Errors when a top-K exceeds the
-    /// slot count N of this input, or when injected noise does not fit.
+    /// slot count N of this input, when injected noise does not fit, or when this is a
+    /// joint-kind head (use [`Self::forward_joints`]).
     ///
     /// # Shapes
     /// - `input`: see [`RelationHeadInput`] (`B`, `N` any)
@@ -85,9 +90,62 @@ impl RelationHead {
     pub fn forward(
         &self,
         input: &RelationHeadInput,
-        mut noise: GumbelNoise<'_>,
+        noise: GumbelNoise<'_>,
         trace: bool,
     ) -> Result<RelationHeadOutput, ConfigError> {
+        let shape_head = match (&self.shape_head, self.config.head_kind) {
+            (Some(shape_head), HeadKind::Smpl) => shape_head,
+            (_, found) => {
+                return Err(ConfigError::WrongHeadKind { expected: HeadKind::Smpl, found });
+            }
+        };
+        let shared = self.forward_shared(input, noise, trace)?;
+        Ok(RelationHeadOutput {
+            pose6d: shared.run(&self.head),
+            betas: shared.run(shape_head),
+            cam: shared.run(&self.cam_head),
+            rows: shared.rows,
+            trace: shared.trace,
+        })
+    }
+
+    /// Runs a joint-kind head (`relation_joint`): `head` → 42 numbers (14 joints × 3) and
+    /// `cam_head` → crop camera per valid person.
+    ///
+    /// Errors as [`Self::forward`], and when this is an SMPL-kind head.
+    ///
+    /// # Shapes
+    /// - `input`: see [`RelationHeadInput`] (`B`, `N` any; features are the ResNet-50 output)
+    /// - returns `n = Σ valid` rows, row-major over `(B, N)`
+    pub fn forward_joints(
+        &self,
+        input: &RelationHeadInput,
+        noise: GumbelNoise<'_>,
+        trace: bool,
+    ) -> Result<JointHeadOutput, ConfigError> {
+        if self.config.head_kind != HeadKind::Joints {
+            return Err(ConfigError::WrongHeadKind {
+                expected: HeadKind::Joints,
+                found: self.config.head_kind,
+            });
+        }
+        let shared = self.forward_shared(input, noise, trace)?;
+        Ok(JointHeadOutput {
+            joints: shared.run(&self.head),
+            cam: shared.run(&self.cam_head),
+            rows: shared.rows,
+            trace: shared.trace,
+        })
+    }
+
+    /// Everything up to the heads: projections, relational reasoning, the gathered head input
+    /// `x_c = [p, relation, b]` of the valid people.
+    fn forward_shared(
+        &self,
+        input: &RelationHeadInput,
+        mut noise: GumbelNoise<'_>,
+        trace: bool,
+    ) -> Result<SharedForward, ConfigError> {
         input.check()?;
         let [b, n] = input.batch_slots();
         self.config.check_slots(n)?;
@@ -106,18 +164,6 @@ impl RelationHead {
             ],
             1,
         );
-        // Zero-row matmuls panic on some backends: with nobody valid, return empty outputs.
-        let run = |head: &NormLinear, x: Tensor<2>| {
-            if rows.is_empty() {
-                let [_, d_out] = head.fc.weight.dims();
-                Tensor::zeros([0, d_out], &x.device())
-            } else {
-                head.forward(x)
-            }
-        };
-        let pose6d = run(&self.head, x_c.clone());
-        let betas = run(&self.shape_head, x_c.clone());
-        let cam = run(&self.cam_head, x_c);
         let trace = trace.then(|| RelationHeadTrace {
             project: v,
             project1: p,
@@ -125,7 +171,7 @@ impl RelationHead {
             interaction: enc.interaction,
             interaction_hyper: enc.interaction_hyper,
         });
-        Ok(RelationHeadOutput { pose6d, betas, cam, rows, trace })
+        Ok(SharedForward { x_c, rows, trace })
     }
 
     /// [`Self::forward`] followed by [`crate::decode::decode`] with this head's 6D convention.
@@ -137,5 +183,39 @@ impl RelationHead {
     ) -> Result<crate::Prediction, ConfigError> {
         let raw = self.forward(input, noise, false)?;
         crate::decode::decode(&raw, input, smpl, self.config.rot6d)
+    }
+
+    /// [`Self::forward_joints`] followed by [`crate::decode::decode_joints`]: the whole
+    /// `relation_joint` model after its backbone, on features `[B, N, 2048]`.
+    pub fn predict_joints(
+        &self,
+        input: &RelationHeadInput,
+        noise: GumbelNoise<'_>,
+    ) -> Result<crate::JointPrediction, ConfigError> {
+        let raw = self.forward_joints(input, noise, false)?;
+        crate::decode::decode_joints(&raw, input)
+    }
+}
+
+/// What [`RelationHead::forward_shared`] hands to the heads.
+struct SharedForward {
+    /// `[n, 2051]` head input of the valid people.
+    x_c: Tensor<2>,
+    /// Flat indices of the valid people.
+    rows: Vec<usize>,
+    /// Named intermediates, when asked for.
+    trace: Option<RelationHeadTrace>,
+}
+
+impl SharedForward {
+    /// One head on `x_c`. Zero-row matmuls panic on some backends, so with nobody valid the
+    /// output is an empty `[0, d_out]`.
+    fn run(&self, head: &NormLinear) -> Tensor<2> {
+        if self.rows.is_empty() {
+            let [_, d_out] = head.fc.weight.dims();
+            Tensor::zeros([0, d_out], &self.x_c.device())
+        } else {
+            head.forward(self.x_c.clone())
+        }
     }
 }

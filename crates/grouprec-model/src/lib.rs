@@ -6,6 +6,9 @@
 //! | official | Rust |
 //! |---|---|
 //! | `relation_head` | [`RelationHead`] (built from [`RelationHeadConfig`]) |
+//! | `relation_joint` heads (`head` → 42, no `shape_head`) | [`RelationHead`] with [`HeadKind::Joints`] ([`RelationHeadConfig::relation_joint`]) |
+//! | `relation_joint.forward` (after the backbone) | [`RelationHead::forward_joints`] → [`JointHeadOutput`], [`decode::decode_joints`] → [`JointPrediction`] |
+//! | config `model:` (`relation_head` / `relation` / `relation_joint`) | [`ModelConfig`], [`ModelKind`], [`BackboneKind`] |
 //! | `relation_head.forward` (network part) | [`RelationHead::forward`] → [`RelationHeadOutput`] |
 //! | `relation_head.forward` (rotations, camera, SMPL, projection) | [`decode::decode`] → [`Prediction`] |
 //! | `nn.Sequential(LayerNorm, Linear)` (`project`, `project1`, `head`, `shape_head`, `cam_head`) | [`head::NormLinear`] |
@@ -22,16 +25,20 @@ pub mod decode;
 pub mod head;
 pub mod input;
 pub mod mlp;
+pub mod model;
 pub mod output;
 pub mod relation;
 pub mod weights;
 
-pub use config::{ConfigError, RelationHeadConfig};
+pub use config::{ConfigError, HeadKind, RelationHeadConfig};
 pub use head::RelationHead;
 pub use input::RelationHeadInput;
-pub use output::{Prediction, RelationHeadOutput, RelationHeadTrace};
+pub use model::{BackboneKind, ModelConfig, ModelConfigError, ModelKind};
+pub use output::{
+    JointHeadOutput, JointPrediction, Prediction, RelationHeadOutput, RelationHeadTrace,
+};
 pub use relation::gumbel::{GumbelNoise, GumbelRng};
-pub use weights::WeightsError;
+pub use weights::{ImportReport, WeightFormat, WeightsError};
 
 #[cfg(test)]
 mod tests;

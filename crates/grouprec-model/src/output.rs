@@ -18,6 +18,19 @@ pub struct RelationHeadOutput {
     pub trace: Option<RelationHeadTrace>,
 }
 
+/// Raw outputs of the `relation_joint` heads for the valid people (row-major over `(B, N)`).
+#[derive(Debug, Clone)]
+pub struct JointHeadOutput {
+    /// `head`: 14 body-frame joints × 3, `[n, 42]` (official hook `head`).
+    pub joints: Tensor<2>,
+    /// `cam_head`: weak-perspective crop camera `(s, tx, ty)`, `[n, 3]`.
+    pub cam: Tensor<2>,
+    /// Flat indices into `B·N` of the valid people, in output order.
+    pub rows: Vec<usize>,
+    /// Named intermediates, when asked for.
+    pub trace: Option<RelationHeadTrace>,
+}
+
 /// Intermediates named after the official modules (forward-hook outputs).
 #[derive(Debug, Clone)]
 pub struct RelationHeadTrace {
@@ -65,5 +78,21 @@ pub struct Prediction {
     /// Focal lengths, `[n]`.
     pub focal_length: Tensor<1>,
     /// Projected joints relative to the crop centre, in units of 256 px, `[n, 26, 2]`.
+    pub pred_keypoints_2d: Tensor<3>,
+}
+
+/// The decoded `relation_joint` prediction, with the official output names (valid people
+/// only). Absolute camera-frame joints are `pred_joints + pred_cam_t`.
+#[derive(Debug, Clone)]
+pub struct JointPrediction {
+    /// Full-image camera translation, `[n, 3]`.
+    pub pred_cam_t: Tensor<2>,
+    /// Halpe-26 joints in the body frame, `[n, 26, 3]`: the 14 regressed joints in slots
+    /// 5..18 ([`grouprec_smpl::joints::RELATION_JOINT_HALPE_SLOTS`]), every other slot exactly 0.
+    pub pred_joints: Tensor<3>,
+    /// Focal lengths, `[n]`.
+    pub focal_length: Tensor<1>,
+    /// Projected `pred_joints + pred_cam_t` relative to the crop centre, in units of 256 px,
+    /// `[n, 26, 2]` (the zero slots project too, as in the official code).
     pub pred_keypoints_2d: Tensor<3>,
 }

@@ -5,8 +5,12 @@
 use burn::module::Module;
 use burn::prelude::*;
 
+use crate::model::{ModelConfig, ModelConfigError, ModelKind, presets};
 use crate::relation::graph::{pair_mask, pairwise_incidence, topk_incidence};
-use crate::{ConfigError, GumbelNoise, GumbelRng, RelationHeadConfig, RelationHeadInput};
+use crate::{
+    BackboneKind, ConfigError, GumbelNoise, GumbelRng, HeadKind, RelationHeadConfig,
+    RelationHeadInput,
+};
 
 /// ResNet-50 without fc (spec §11), added to the head in the paper's Table 5.
 const RESNET50: usize = 23_508_032;
@@ -36,7 +40,7 @@ fn parameter_counts_match_spec_section_11() {
     assert_eq!(head.project1.num_params(), 2_102_272);
     assert_eq!(head.head.num_params(), 299_590);
     assert_eq!(head.cam_head.num_params(), 10_258);
-    assert_eq!(head.shape_head.num_params(), 24_622);
+    assert_eq!(head.shape_head.as_ref().unwrap().num_params(), 24_622);
     assert_eq!(head.past_encoder.interaction.as_ref().unwrap().num_params(), 680_648);
     for m in &head.past_encoder.interaction_hyper {
         assert_eq!(m.num_params(), 1_011_404);
@@ -174,4 +178,118 @@ fn individual_ablation_keeps_head_input_2051_and_runs() {
     // Slots 1..4 of the relation feature are zero.
     let rest = trace.past_encoder.narrow(1, 256, 768).abs().sum().into_scalar::<f32>();
     assert_eq!(rest, 0.0);
+}
+
+#[test]
+fn relation_joint_head_has_the_spec_parameter_count_and_no_shape_head() {
+    let d = device();
+    let head = RelationHeadConfig::relation_joint().init(&d);
+    assert_eq!(head.num_params(), 5_435_686);
+    assert!(head.shape_head.is_none());
+    assert_eq!(head.head.num_params(), 2 * 2051 + 2051 * 42 + 42);
+    assert_eq!(head.head.fc.weight.dims(), [2051, 42]);
+}
+
+#[test]
+fn every_preset_builds_the_spec_head_count() {
+    let d = device();
+    let all = presets();
+    assert_eq!(all.len(), 9);
+    for p in all {
+        let head = p.config.relation_head().unwrap().init(&d);
+        assert_eq!(head.num_params(), p.spec_head_params, "{}", p.name);
+        if let Some((backbone, total)) = p.spec_total {
+            assert_eq!(head.num_params() + backbone.spec_num_params(), total, "{}", p.name);
+        }
+        assert_eq!(ModelConfig::preset(p.name).unwrap(), p.config);
+    }
+    assert!(matches!(ModelConfig::preset("1,3,7"), Err(ModelConfigError::UnknownName { .. })));
+}
+
+#[test]
+fn model_config_reads_strictly_and_builds_the_head_config() {
+    let c: ModelConfig = serde_json::from_str(
+        r#"{"model": "relation_joint", "scales": [1, 3, 5], "slots": 8, "individual": false,
+            "rot6d": "columns_spin", "bbox_info": "plain"}"#,
+    )
+    .unwrap();
+    assert_eq!(c.model, ModelKind::RelationJoint);
+    assert_eq!(c.backbone().unwrap(), Some(BackboneKind::Resnet50));
+    let h = c.relation_head().unwrap();
+    assert_eq!(h.head_kind, HeadKind::Joints);
+    assert!(h.pairwise);
+    assert_eq!(h.hyper_scales, vec![3, 5]);
+    assert_eq!(h.rot6d, grouprec_geometry::Rot6dConvention::ColumnsSpin);
+    assert_eq!(h.bbox_info, grouprec_geometry::BboxInfoMode::Plain);
+    // Missing keys take the defaults, which are the released relation_head.
+    let d: ModelConfig = serde_json::from_str("{}").unwrap();
+    assert_eq!(d, ModelConfig::default());
+    assert_eq!(d.relation_head().unwrap(), RelationHeadConfig::official());
+    assert_eq!(d.backbone().unwrap(), None);
+    // Round trip.
+    let text = serde_json::to_string(&c).unwrap();
+    assert_eq!(serde_json::from_str::<ModelConfig>(&text).unwrap(), c);
+    // Unknown keys and names are errors.
+    let e = serde_json::from_str::<ModelConfig>(r#"{"model": "relation", "scale": [1]}"#);
+    assert!(e.unwrap_err().to_string().contains("scale"));
+    assert!(serde_json::from_str::<ModelConfig>(r#"{"model": "relation_hrnet"}"#).is_err());
+    assert_eq!("relation_joint".parse::<ModelKind>().unwrap(), ModelKind::RelationJoint);
+}
+
+#[test]
+fn model_config_rejects_inconsistent_settings() {
+    let base = ModelConfig::default();
+    let bad = |c: ModelConfig| c.validate().unwrap_err();
+    assert_eq!(
+        bad(ModelConfig { scales: vec![1, 3, 3], ..base.clone() }),
+        ModelConfigError::BadScales(vec![1, 3, 3])
+    );
+    assert!(matches!(
+        bad(ModelConfig { scales: vec![0], ..base.clone() }),
+        ModelConfigError::BadScales(_)
+    ));
+    assert_eq!(
+        bad(ModelConfig { scales: vec![1, 3, 5, 11], ..base.clone() }),
+        ModelConfigError::ScaleTooLarge { k: 11, slots: 8 }
+    );
+    assert!(matches!(
+        bad(ModelConfig { individual: true, ..base.clone() }),
+        ModelConfigError::IndividualWithScales(_)
+    ));
+    assert_eq!(bad(ModelConfig { slots: 0, ..base.clone() }), ModelConfigError::NoSlots);
+    let head_with_backbone = ModelConfig { backbone: Some(BackboneKind::Resnet50), ..base.clone() };
+    assert!(matches!(bad(head_with_backbone), ModelConfigError::Backbone { .. }));
+    let joint_on_hrnet = ModelConfig {
+        model: ModelKind::RelationJoint,
+        backbone: Some(BackboneKind::HrnetW48),
+        ..base.clone()
+    };
+    assert!(matches!(bad(joint_on_hrnet), ModelConfigError::Backbone { .. }));
+    // relation on ResNet-50 is the paper's (and the 2023 code's) setting.
+    let relation_r50 =
+        ModelConfig { model: ModelKind::Relation, backbone: Some(BackboneKind::Resnet50), ..base };
+    assert_eq!(relation_r50.backbone().unwrap(), Some(BackboneKind::Resnet50));
+}
+
+#[test]
+fn heads_refuse_the_other_kind_of_forward() {
+    let d = device();
+    let input = random_input(&[2], 5, 2048, &d);
+    let smpl = RelationHeadConfig::official().init(&d);
+    let joint = RelationHeadConfig::relation_joint().init(&d);
+    let err = smpl.forward_joints(&input, GumbelNoise::Off, false).unwrap_err();
+    assert_eq!(
+        err,
+        ConfigError::WrongHeadKind { expected: HeadKind::Joints, found: HeadKind::Smpl }
+    );
+    let err = joint.forward(&input, GumbelNoise::Off, false).unwrap_err();
+    assert_eq!(
+        err,
+        ConfigError::WrongHeadKind { expected: HeadKind::Smpl, found: HeadKind::Joints }
+    );
+    let out = joint.forward_joints(&input, GumbelNoise::Off, true).unwrap();
+    assert_eq!(out.joints.dims(), [2, 42]);
+    assert_eq!(out.cam.dims(), [2, 3]);
+    assert_eq!(out.rows, vec![0, 1]);
+    assert!(out.trace.is_some());
 }

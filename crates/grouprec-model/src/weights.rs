@@ -100,7 +100,8 @@ pub enum WeightsError {
     /// Parameters whose shape (or dtype) differs.
     #[error("mismatched tensors: {}", .0.join("; "))]
     Mismatch(Vec<String>),
-    /// File keys that match no parameter and are not in the ignore list.
+    /// File keys that match no parameter and are not in the ignore list (as the file spells
+    /// them).
     #[error("unexpected keys: {}", .0.join(", "))]
     Unexpected(Vec<String>),
 }
@@ -109,8 +110,61 @@ fn is_ignored(key: &str) -> bool {
     IGNORED_KEYS.contains(&key) || key.ends_with(IGNORED_SUFFIX)
 }
 
-/// Turns an [`ApplyResult`] into the strict verdict.
-fn strict(result: ApplyResult) -> Result<(), WeightsError> {
+/// What a successful strict import did.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct ImportReport {
+    /// Number of model tensors set from the file (every parameter of the model).
+    pub applied: usize,
+    /// File keys left unused because they are allowed to be ([`IGNORED_KEYS`],
+    /// `*.num_batches_tracked`), sorted.
+    pub ignored: Vec<String>,
+}
+
+impl std::fmt::Display for ImportReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} tensors applied, {} keys ignored", self.applied, self.ignored.len())?;
+        if !self.ignored.is_empty() {
+            write!(f, " ({})", self.ignored.join(", "))?;
+        }
+        Ok(())
+    }
+}
+
+/// The file formats [`RelationHead::import`] reads, chosen by extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WeightFormat {
+    /// An official checkpoint `torch.save({'model': state_dict, …})`: `.pkl`, `.pth`, `.pt`,
+    /// `.tar` (the `.pkl` name is only a name, spec §8.8).
+    TorchCheckpoint,
+    /// Safetensors with the official key names and PyTorch layouts.
+    Safetensors,
+    /// burn's native burnpack record (`.bpk`), burn paths and layouts.
+    Burnpack,
+}
+
+impl WeightFormat {
+    /// The format of `path`, from its extension.
+    pub fn detect(path: &Path) -> Result<Self, WeightsError> {
+        let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+        match ext.as_deref() {
+            Some("pkl" | "pth" | "pt" | "tar") => Ok(Self::TorchCheckpoint),
+            Some("safetensors") => Ok(Self::Safetensors),
+            Some("bpk") => Ok(Self::Burnpack),
+            _ => Err(file_error(
+                path,
+                "unknown weight format: expected .pkl/.pth/.pt/.tar (torch checkpoint), \
+                 .safetensors (official keys) or .bpk (burnpack)",
+            )),
+        }
+    }
+}
+
+/// Turns an [`ApplyResult`] into the strict verdict. `file_names` maps the unused keys (seen
+/// after the import remap, i.e. as burn paths) back to the file's own spelling.
+fn strict(
+    result: ApplyResult,
+    file_names: Option<&KeyRemapper>,
+) -> Result<ImportReport, WeightsError> {
     if !result.errors.is_empty() {
         return Err(WeightsError::Mismatch(
             result.errors.iter().map(ToString::to_string).collect(),
@@ -119,11 +173,20 @@ fn strict(result: ApplyResult) -> Result<(), WeightsError> {
     if !result.missing.is_empty() {
         return Err(WeightsError::Missing(result.missing.into_iter().map(|(k, _)| k).collect()));
     }
-    let unexpected: Vec<String> = result.unused.into_iter().filter(|k| !is_ignored(k)).collect();
+    let respell = |key: String| match file_names {
+        Some(remapper) => remapper
+            .to_regex_pairs()
+            .iter()
+            .fold(key, |k, (re, to)| re.replace_all(&k, to.as_str()).into_owned()),
+        None => key,
+    };
+    let (mut ignored, unexpected): (Vec<String>, Vec<String>) =
+        result.unused.into_iter().map(respell).partition(|k| is_ignored(k));
     if !unexpected.is_empty() {
         return Err(WeightsError::Unexpected(unexpected));
     }
-    Ok(())
+    ignored.sort();
+    Ok(ImportReport { applied: result.applied.len(), ignored })
 }
 
 fn file_error(path: &Path, e: impl std::fmt::Display) -> WeightsError {
@@ -131,6 +194,16 @@ fn file_error(path: &Path, e: impl std::fmt::Display) -> WeightsError {
 }
 
 impl RelationHead {
+    /// Imports weights strictly from any [`WeightFormat`] (chosen by extension) and reports
+    /// what was applied and ignored. Returns a new head; `self` only supplies the architecture.
+    pub fn import(&self, path: &Path) -> Result<(Self, ImportReport), WeightsError> {
+        match WeightFormat::detect(path)? {
+            WeightFormat::TorchCheckpoint => self.import_pytorch(path, Some("model")),
+            WeightFormat::Safetensors => self.import_safetensors(path),
+            WeightFormat::Burnpack => self.import_burnpack(path),
+        }
+    }
+
     /// Loads an official checkpoint `torch.save({'model': state_dict, …})` (zip or legacy
     /// pickle) — e.g. `relation_head_checkpoint.pkl`. Returns a new head; `self` only supplies
     /// the architecture.
@@ -144,6 +217,15 @@ impl RelationHead {
         path: &Path,
         top_level_key: Option<&str>,
     ) -> Result<Self, WeightsError> {
+        self.import_pytorch(path, top_level_key).map(|(m, _)| m)
+    }
+
+    /// [`Self::load_pytorch`] with its report.
+    pub fn import_pytorch(
+        &self,
+        path: &Path,
+        top_level_key: Option<&str>,
+    ) -> Result<(Self, ImportReport), WeightsError> {
         let mut store = PytorchStore::from_file(path)
             .remap(remapper(self, true)?)
             .validate(false)
@@ -151,23 +233,22 @@ impl RelationHead {
         if let Some(key) = top_level_key {
             store = store.with_top_level_key(key);
         }
-        let mut model = self.clone();
-        let result = model.load_from(&mut store).map_err(|e| file_error(path, e))?;
-        strict(result)?;
-        Ok(model)
+        self.apply(path, &mut store, true)
     }
 
     /// Loads safetensors with the official key names and PyTorch layouts.
     pub fn load_safetensors(&self, path: &Path) -> Result<Self, WeightsError> {
+        self.import_safetensors(path).map(|(m, _)| m)
+    }
+
+    /// [`Self::load_safetensors`] with its report.
+    pub fn import_safetensors(&self, path: &Path) -> Result<(Self, ImportReport), WeightsError> {
         let mut store = SafetensorsStore::from_file(path)
             .with_from_adapter(PyTorchToBurnAdapter)
             .remap(remapper(self, true)?)
             .validate(false)
             .allow_partial(true);
-        let mut model = self.clone();
-        let result = model.load_from(&mut store).map_err(|e| file_error(path, e))?;
-        strict(result)?;
-        Ok(model)
+        self.apply(path, &mut store, true)
     }
 
     /// Writes safetensors with the official key names and PyTorch layouts, atomically
@@ -189,11 +270,28 @@ impl RelationHead {
 
     /// Loads a burnpack record written by [`Self::save_burnpack`], strictly.
     pub fn load_burnpack(&self, path: &Path) -> Result<Self, WeightsError> {
+        self.import_burnpack(path).map(|(m, _)| m)
+    }
+
+    /// [`Self::load_burnpack`] with its report.
+    pub fn import_burnpack(&self, path: &Path) -> Result<(Self, ImportReport), WeightsError> {
         let mut store = BurnpackStore::from_file(path).validate(false).allow_partial(true);
+        self.apply(path, &mut store, false)
+    }
+
+    /// Applies `store` to a copy of `self` and judges the result strictly; `official` files
+    /// get their unused keys reported with the official names.
+    fn apply<S: ModuleStore>(
+        &self,
+        path: &Path,
+        store: &mut S,
+        official: bool,
+    ) -> Result<(Self, ImportReport), WeightsError> {
+        let respell = if official { Some(remapper(self, false)?) } else { None };
         let mut model = self.clone();
-        let result = model.load_from(&mut store).map_err(|e| file_error(path, e))?;
-        strict(result)?;
-        Ok(model)
+        let result = model.load_from(store).map_err(|e| file_error(path, e))?;
+        let report = strict(result, respell.as_ref())?;
+        Ok((model, report))
     }
 }
 

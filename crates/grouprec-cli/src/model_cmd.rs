@@ -1,0 +1,394 @@
+//! `grouprec model info`, `grouprec import-weights`, `grouprec export-weights`: parameter
+//! counts of the presets, and official checkpoints ↔ burn records ↔ official safetensors.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use burn::module::Module;
+use clap::{Args, Subcommand};
+use grouprec_model::model::{
+    HRNET_W48_PARAMS, OFFICIAL_SMPL_BUFFER_PARAMS, Preset, RESNET50_PARAMS, presets,
+};
+use grouprec_model::{
+    ImportReport, ModelConfig, ModelKind, RelationHead, RelationHeadConfig, WeightFormat,
+    WeightsError,
+};
+
+#[derive(Debug, Subcommand)]
+pub enum ModelCommand {
+    /// Parameter counts of the paper's Table 5 presets and the official heads, beside the
+    /// reference numbers of spec §11.
+    Info {
+        /// Show only this preset, with its per-module breakdown (individual, 1, 1,3, 1,3,5,
+        /// 1,2,3,5, 1,3,5,11, relation_head, relation, relation_joint).
+        #[arg(long, conflicts_with = "config")]
+        preset: Option<String>,
+        /// Show a model config file (TOML, see `ModelConfig`) instead, with its breakdown.
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+}
+
+/// Reads a model config file (TOML, strict: unknown keys are errors) and validates it.
+pub fn read_config(path: &Path) -> anyhow::Result<ModelConfig> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let config: ModelConfig =
+        toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    config.validate().with_context(|| format!("checking {}", path.display()))?;
+    Ok(config)
+}
+
+/// Which head architecture a weight file is read into.
+#[derive(Debug, Args)]
+pub struct Architecture {
+    /// Official model type whose head the file holds (relation_head, relation, relation_joint).
+    #[arg(long, default_value = "relation_head")]
+    model: ModelKind,
+    /// A named preset instead (e.g. an ablation of Table 5); overrides --model.
+    #[arg(long, conflicts_with = "config")]
+    preset: Option<String>,
+    /// A model config file (TOML) instead; overrides --model.
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+impl Architecture {
+    /// An architecture for `model` with no preset.
+    #[cfg(test)]
+    pub fn official(model: ModelKind) -> Self {
+        Self { model, preset: None, config: None }
+    }
+
+    /// The head configuration selected.
+    pub fn head_config(&self) -> anyhow::Result<RelationHeadConfig> {
+        let config = match (&self.preset, &self.config) {
+            (Some(name), _) => ModelConfig::preset(name)?,
+            (None, Some(path)) => read_config(path)?,
+            (None, None) => ModelConfig::official(self.model),
+        };
+        Ok(config.relation_head()?)
+    }
+}
+
+fn thousands(n: usize) -> String {
+    let s = n.to_string();
+    let mut out = String::new();
+    for (i, c) in s.chars().enumerate() {
+        if i > 0 && (s.len() - i).is_multiple_of(3) {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
+fn scales(config: &ModelConfig) -> String {
+    if config.individual || config.scales.is_empty() {
+        "-".to_owned()
+    } else {
+        config.scales.iter().map(ToString::to_string).collect::<Vec<_>>().join(",")
+    }
+}
+
+/// One table row: our count of the preset's head beside the spec numbers.
+fn row(p: &Preset, head: &RelationHead) -> String {
+    let ours = head.num_params();
+    let ok = |a: usize, b: usize| if a == b { "ok" } else { "DIFFERS" };
+    // A config file that equals no preset has no reference count (0).
+    let (spec_head, head_ok) = match p.spec_head_params {
+        0 => ("-".to_owned(), "-"),
+        n => (thousands(n), ok(ours, n)),
+    };
+    let spec_total = p.spec_total.map_or("-".to_owned(), |(b, n)| {
+        let ours_total = ours + b.spec_num_params();
+        format!("{} ({}, {})", thousands(n), b.name(), ok(ours_total, n))
+    });
+    let paper = p.paper_millions.map_or("-".to_owned(), |m| format!("{m:.2}M"));
+    let backbone = p.config.backbone().ok().flatten().map_or("none", |b| b.name());
+    format!(
+        "{:<15} {:<15} {:<10} {:<9} {:>11} {:>11} {:<7} {:>12} {:>12}  {:<31} {:>7}",
+        p.name,
+        p.config.model.name(),
+        backbone,
+        scales(&p.config),
+        thousands(ours),
+        spec_head,
+        head_ok,
+        thousands(ours + RESNET50_PARAMS),
+        thousands(ours + HRNET_W48_PARAMS),
+        spec_total,
+        paper,
+    )
+}
+
+fn breakdown(head: &RelationHead) {
+    let line = |name: &str, n: usize| println!("  {name:<40} {:>11}", thousands(n));
+    line("project", head.project.num_params());
+    line("project1", head.project1.num_params());
+    if let Some(m) = &head.past_encoder.interaction {
+        line("past_encoder.interaction (1)", m.num_params());
+    }
+    for (i, m) in head.past_encoder.interaction_hyper.iter().enumerate() {
+        let k = head.config.active_scales().get(i).copied().unwrap_or(0);
+        let name =
+            format!("past_encoder.{} (K = {k})", grouprec_model::weights::hyper_module_name(i));
+        line(&name, m.num_params());
+    }
+    let [_, d_out] = head.head.fc.weight.dims();
+    line(&format!("head (-> {d_out})"), head.head.num_params());
+    if let Some(m) = &head.shape_head {
+        line("shape_head (-> 10)", m.num_params());
+    }
+    line("cam_head (-> 3)", head.cam_head.num_params());
+    line("total", head.num_params());
+}
+
+fn info(preset: Option<&str>, config: Option<&Path>) -> anyhow::Result<()> {
+    let device = grouprec_device::flex();
+    let mut all = presets();
+    if let Some(path) = config {
+        let config = read_config(path)?;
+        // A config file is compared with the preset it equals, if any (else no reference).
+        let reference = all.iter().find(|p| p.config == config).cloned();
+        all = vec![Preset {
+            name: "(config file)",
+            description: "model config file",
+            config,
+            ..reference.unwrap_or(Preset {
+                name: "",
+                description: "",
+                config: ModelConfig::default(),
+                spec_head_params: 0,
+                spec_total: None,
+                paper_millions: None,
+            })
+        }];
+    }
+    let selected: Vec<&Preset> = match preset {
+        Some(name) => {
+            let p = all.iter().find(|p| p.name == name).with_context(|| {
+                let names: Vec<&str> = all.iter().map(|p| p.name).collect();
+                format!("unknown preset {name:?}; known: {}", names.join(", "))
+            })?;
+            vec![p]
+        }
+        None => all.iter().collect(),
+    };
+    println!("parameter counts: ours = counted from the burn modules; spec = reference spec §11");
+    println!(
+        "backbone counts are the spec §11 constants until grouprec-backbone lands: \
+         ResNet-50 {} (no fc), HRNet-W48 {} (no classifier)",
+        thousands(RESNET50_PARAMS),
+        thousands(HRNET_W48_PARAMS)
+    );
+    println!(
+        "the official SMPL-kind checkpoints also register smpl.pose/smpl.shape ({} values, no \
+         weights), not counted here\n",
+        OFFICIAL_SMPL_BUFFER_PARAMS
+    );
+    println!(
+        "{:<15} {:<15} {:<10} {:<9} {:>11} {:>11} {:<7} {:>12} {:>12}  {:<31} {:>7}",
+        "preset",
+        "model",
+        "backbone",
+        "scales",
+        "head (ours)",
+        "head (spec)",
+        "match",
+        "+ ResNet-50",
+        "+ HRNet-W48",
+        "spec total (backbone, match)",
+        "paper"
+    );
+    for p in &selected {
+        let head = p.config.relation_head()?.init(&device);
+        println!("{}", row(p, &head));
+    }
+    if let [p] = selected.as_slice() {
+        println!("\n{}: {}", p.name, p.description);
+        breakdown(&p.config.relation_head()?.init(&device));
+    }
+    println!(
+        "\npaper = Table 5 (GigaCrowd, ResNet-50); its 29.17M for (1,3) is read as a typo for \
+         28.17M (spec §11)"
+    );
+    Ok(())
+}
+
+pub fn run(command: ModelCommand) -> anyhow::Result<()> {
+    match command {
+        ModelCommand::Info { preset, config } => info(preset.as_deref(), config.as_deref()),
+    }
+}
+
+/// Reads `input` (any [`WeightFormat`]) strictly into the selected head architecture.
+pub fn read_head(
+    input: &Path,
+    arch: &Architecture,
+) -> anyhow::Result<(RelationHead, ImportReport)> {
+    let device = grouprec_device::flex();
+    let config = arch.head_config()?;
+    let format = WeightFormat::detect(input)?;
+    match config.init(&device).import(input) {
+        Ok(loaded) => Ok(loaded),
+        Err(WeightsError::Unexpected(keys)) if keys.iter().any(|k| k.starts_with("backbone.")) => {
+            let n = keys.iter().filter(|k| k.starts_with("backbone.")).count();
+            bail!(
+                "{}: the file holds a full model ({n} backbone.* keys); only the head is \
+                 imported until grouprec-backbone is wired in — give a head-only file",
+                input.display()
+            )
+        }
+        Err(e) => Err(e).with_context(|| format!("importing {} ({format:?})", input.display())),
+    }
+}
+
+fn print_report(input: &Path, report: &ImportReport) {
+    println!("read {}: {report}", input.display());
+}
+
+/// `grouprec import-weights IN --out OUT.bpk`: official file → burn's native record.
+pub fn import_weights(
+    input: &Path,
+    out: &Path,
+    arch: &Architecture,
+) -> anyhow::Result<ImportReport> {
+    let (head, report) = read_head(input, arch)?;
+    print_report(input, &report);
+    head.save_burnpack(out).with_context(|| format!("writing {}", out.display()))?;
+    println!("wrote {} ({} parameters)", out.display(), thousands(head.num_params()));
+    Ok(report)
+}
+
+/// `grouprec export-weights IN --out OUT.safetensors`: `.bpk` (or official file) → safetensors
+/// with the official key names and PyTorch layouts, written atomically.
+pub fn export_weights(
+    input: &Path,
+    out: &Path,
+    arch: &Architecture,
+) -> anyhow::Result<ImportReport> {
+    let (head, report) = read_head(input, arch)?;
+    print_report(input, &report);
+    head.save_safetensors(out).with_context(|| format!("writing {}", out.display()))?;
+    let keys = grouprec_model::weights::official_keys(&head)?;
+    println!("wrote {} ({} official keys, PyTorch layouts)", out.display(), keys.len());
+    Ok(report)
+}
+
+/// Arguments shared by the two weight commands.
+#[derive(Debug, Args)]
+pub struct WeightsArgs {
+    /// Input: official checkpoint (.pkl/.pth/.pt/.tar with top-level `model`), official
+    /// .safetensors, or a burnpack .bpk.
+    pub input: PathBuf,
+    /// Output file.
+    #[arg(long)]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub arch: Architecture,
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    fn scratch(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("grouprec-cli-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    fn entries(path: &Path) -> Vec<(String, Vec<usize>, Vec<u8>)> {
+        let bytes = std::fs::read(path).unwrap();
+        let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+        let mut out: Vec<_> = st
+            .tensors()
+            .into_iter()
+            .map(|(k, v)| (k, v.shape().to_vec(), v.data().to_vec()))
+            .collect();
+        out.sort();
+        out
+    }
+
+    #[test]
+    fn import_then_export_reproduces_the_official_safetensors() {
+        let reference = grouprec_parity::reference_dir();
+        let checkpoint = reference.join("relation_head_checkpoint.pkl");
+        let official = reference.join("relation_head_weights.safetensors");
+        assert!(checkpoint.exists(), "fixture {} missing", checkpoint.display());
+        let dir = scratch("roundtrip");
+        let arch = Architecture::official(ModelKind::RelationHead);
+        let report = import_weights(&checkpoint, &dir.join("head.bpk"), &arch).unwrap();
+        assert_eq!(report.applied, 216);
+        assert_eq!(report.ignored, vec!["smpl.name", "smpl.pose", "smpl.shape"]);
+        export_weights(&dir.join("head.bpk"), &dir.join("head.safetensors"), &arch).unwrap();
+        assert_eq!(entries(&dir.join("head.safetensors")), entries(&official));
+        // The joint head rejects the SMPL head's file, naming the file.
+        let joint = Architecture::official(ModelKind::RelationJoint);
+        let err = import_weights(&official, &dir.join("joint.bpk"), &joint).unwrap_err();
+        assert!(format!("{err:#}").contains("relation_head_weights.safetensors"), "{err:#}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_full_checkpoint_is_refused_with_a_clear_message() {
+        let dir = scratch("full");
+        let joint = Architecture::official(ModelKind::RelationJoint);
+        let head = joint.head_config().unwrap().init(&grouprec_device::flex());
+        let head_only = dir.join("head.safetensors");
+        head.save_safetensors(&head_only).unwrap();
+        // The head's file plus one backbone tensor, as a full official state dict has.
+        let bytes = std::fs::read(&head_only).unwrap();
+        let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+        let extra = [0u8; 4];
+        let mut views: Vec<(String, safetensors::tensor::TensorView<'_>)> =
+            st.tensors().into_iter().collect();
+        views.push((
+            "backbone.conv1.weight".into(),
+            safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![1], &extra).unwrap(),
+        ));
+        let full = dir.join("full.safetensors");
+        std::fs::write(&full, safetensors::serialize(views, None).unwrap()).unwrap();
+        let err = format!("{:#}", import_weights(&full, &dir.join("x.bpk"), &joint).unwrap_err());
+        assert!(err.contains("full.safetensors") && err.contains("1 backbone.* keys"), "{err}");
+        let report = import_weights(&head_only, &dir.join("x.bpk"), &joint).unwrap();
+        assert_eq!(report.applied, 212);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn config_files_are_read_strictly() {
+        let dir = scratch("config");
+        let path = dir.join("joint.toml");
+        std::fs::write(&path, "model = \"relation_joint\"\nscales = [1, 3, 5]\nslots = 8\n")
+            .unwrap();
+        let config = read_config(&path).unwrap();
+        assert_eq!(config, ModelConfig::official(ModelKind::RelationJoint));
+        let arch =
+            Architecture { model: ModelKind::RelationHead, preset: None, config: Some(path) };
+        assert_eq!(arch.head_config().unwrap(), RelationHeadConfig::relation_joint());
+        let bad = dir.join("bad.toml");
+        std::fs::write(&bad, "model = \"relation\"\nbackbone_weights = \"x\"\n").unwrap();
+        let err = format!("{:#}", read_config(&bad).unwrap_err());
+        assert!(err.contains("bad.toml") && err.contains("backbone_weights"), "{err}");
+        let big = dir.join("big.toml");
+        std::fs::write(&big, "scales = [1, 3, 5, 11]\n").unwrap();
+        let err = format!("{:#}", read_config(&big).unwrap_err());
+        assert!(err.contains("big.toml") && err.contains("11"), "{err}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn every_preset_matches_its_spec_head_count() {
+        let device = grouprec_device::flex();
+        for p in presets() {
+            let head = p.config.relation_head().unwrap().init(&device);
+            assert!(!row(&p, &head).contains("DIFFERS"), "{}", row(&p, &head));
+        }
+        assert_eq!(thousands(5_435_686), "5,435,686");
+        assert_eq!(thousands(999), "999");
+    }
+}
