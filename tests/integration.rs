@@ -4,6 +4,7 @@
 mod backbones;
 mod geometry;
 mod losses;
+mod metrics;
 mod parity;
 mod relation_head;
 mod relation_joint;

@@ -6,6 +6,7 @@
 mod check_backbones;
 mod check_geometry;
 mod check_losses;
+mod check_metrics;
 mod check_relation_head;
 mod check_smpl;
 pub mod formula;
@@ -65,13 +66,14 @@ struct Check {
     run: fn(&Golden, &Path, &Device) -> Result<Vec<ParityRow>, ParityError>,
 }
 
-const CHECKS: [Check; 6] = [
+const CHECKS: [Check; 7] = [
     Check { stem: "smpl_golden", run: check_smpl::check },
     Check { stem: "geometry_golden", run: check_geometry::check },
     Check { stem: "losses_golden", run: check_losses::check },
     Check { stem: "relation_head_golden", run: check_relation_head::check },
     Check { stem: "relation_hrnet_w48_golden", run: check_backbones::check_hrnet },
     Check { stem: "relation_joint_resnet50_golden", run: check_backbones::check_resnet },
+    Check { stem: "metrics_golden", run: check_metrics::check },
 ];
 
 /// Runs every known golden present in `dir` on `device`.

@@ -1,0 +1,50 @@
+//! Evaluation metrics as pure functions with named inputs (metres and confidence masks in,
+//! millimetres or percent out) — no model or dataset types.
+//!
+//! Every metric works on host arrays in `f64` ([`Poses`], [`AnnotatedPoses`], plain slices):
+//! evaluation is never differentiated, and the official code runs its Procrustes step on the CPU
+//! too. The only device-side step is regressing joints from meshes
+//! ([`metrics::hybrid_h36m_joints`]), which is a matmul over 6890 vertices.
+//!
+//! | official code / benchmark | here |
+//! |---|---|
+//! | `loss_func.py::MPJPE.forward_instance` / `forward` (`MPJPE_instance`, `MPJPE`) | [`metrics::mpjpe_lsp`] |
+//! | `loss_func.py::MPJPE.pa_mpjpe` (`PA_MPJPE`) | [`metrics::pa_mpjpe_lsp`] |
+//! | `loss_func.py::MPJPE_H36M` (`MPJPE_H36M_instance`, `MPJPE_H36M`; Panoptic) | [`metrics::hybrid_h36m_joints`] + [`metrics::mpjpe_h36m`] |
+//! | `utils/eval_utils.py::compute_errors` vertex error | [`metrics::pve`] |
+//! | `loss_func.py::PCK.forward` (`PCK`, pooled over conf = 1 joints) | [`metrics::pck_pooled`] |
+//! | `loss_func.py::PCK.forward_instance` (`PCK_instance`) | [`metrics::pck_instance`] |
+//! | LoCO `joint_det_metrics` / GroupRec `f1_score` (JTA F1 @ 0.4/0.8/1.2 m) | [`metrics::joint_detection`], [`metrics::jta_f1`] |
+//! | `utils/eval_utils.py::PCOD` (SMAP-style, 0.3 m band) | [`metrics::pcod_official`] |
+//! | GigaCrowd-style PCOD (sign agreement × match rate) | [`metrics::pcod_gigacrowd`] |
+//! | COCO `computeOks` / GigaCrowd OKS (all 17 joints) | [`metrics::oks`] with [`metrics::OksVariant`] |
+//! | GigaCrowd PPDS, PA-PPDS, SS, RP | [`metrics::ppds`], [`metrics::pa_ppds`], [`metrics::redundancy_penalty`] |
+//! | `calcul_testloss` aggregation (mean of per-batch means) | [`metrics::mean_of_batch_means`] |
+//! | CRMH / BEV person-weighted mean | [`metrics::per_person_mean`] |
+//! | BEV `match_2d_greedy` (ported from CRMH) | [`metrics::match_greedy_2d`] |
+//! | CRMH `PanopticEvalHandler` per-GT arg-min | [`metrics::match_argmin_3d`] |
+//! | GigaCrowd OKS-greedy association | [`metrics::match_oks_greedy`] |
+//!
+//! **Non-finite predictions are reported, never averaged in.** A person whose prediction (or
+//! ground truth) holds a NaN or an infinity in the *evaluated* joints gets a NaN value, is
+//! listed in [`PerPerson::non_finite`] (or [`metrics::PooledPck::non_finite`], a count for the
+//! JTA and PCOD results), and is left out of every mean; the official code would propagate the
+//! NaN into the batch mean (MPJPE) or count the joints as wrong (PCK).
+//!
+//! **Empty and degenerate inputs are defined results, never a division by zero:** no person ⇒
+//! an empty [`PerPerson`] whose mean is `None`; a pooled PCK without a counted joint ⇒ `None`;
+//! PCOD with fewer than two people ⇒ `None` (not counted); JTA frames follow LoCO's empty-set
+//! rules; a degenerate Procrustes source (all points equal) uses `grouprec-geometry`'s
+//! least-squares answer (scale 0: every point on the target centroid) instead of the official
+//! 0/0.
+//!
+//! **GigaCrowd's official evaluator is not public** (Crowd3D README); PA-PPDS, SS, RP, the
+//! GigaCrowd OKS and the GigaCrowd PCOD here are a local reproduction of the formulas in the
+//! datasets doc §1.3, and numbers from them must be labelled unofficial.
+#![warn(missing_docs)]
+
+pub mod metrics;
+mod poses;
+
+pub use metrics::PerPerson;
+pub use poses::{AnnotatedPoses, Poses};
