@@ -2,6 +2,7 @@
 #![allow(clippy::unwrap_used)]
 
 mod backbones;
+mod full_models;
 mod geometry;
 mod losses;
 mod metrics;

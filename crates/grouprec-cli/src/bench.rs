@@ -30,6 +30,163 @@ pub enum BenchCommand {
         #[arg(long)]
         torch: bool,
     },
+    /// The model parts: relation head + SMPL decode (people / s, 32 samples × 8 people),
+    /// HRNet-W48 on 256×192 and ResNet-50 on 224×224 crops (crops / s, batch 8). Weights are
+    /// random: speed does not depend on their values.
+    Model {
+        /// Body model for the decode (pkl / npz / safetensors); default: the bundled surrogate.
+        #[arg(long)]
+        smpl: Option<PathBuf>,
+        /// Timed iterations per row (after one warm-up iteration).
+        #[arg(long, default_value_t = 5)]
+        iters: usize,
+        /// Devices to compare, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "flex")]
+        devices: Vec<DeviceName>,
+        /// Also time a PyTorch ResNet-50 (torchvision's when installed, else the same network
+        /// re-typed; needs `python3` with torch) in the same run, with 2 threads.
+        #[arg(long)]
+        torch: bool,
+    },
+}
+
+/// A PyTorch ResNet-50 trunk, run by `bench model --torch`.
+const TORCH_RESNET_SCRIPT: &str = include_str!("../benches/resnet_torch.py");
+
+/// Samples and people per sample of the head row; crops per backbone batch.
+const HEAD_SAMPLES: usize = 32;
+const HEAD_PEOPLE: usize = 8;
+const CROP_BATCH: usize = 8;
+
+/// Runs the PyTorch ResNet-50 and returns its table row, or why it could not run.
+fn torch_resnet_row(iters: usize) -> Result<String, String> {
+    let script =
+        std::env::temp_dir().join(format!("grouprec-resnet-torch-{}.py", std::process::id()));
+    std::fs::write(&script, TORCH_RESNET_SCRIPT).map_err(|e| e.to_string())?;
+    let output = std::process::Command::new("python3")
+        .arg(&script)
+        .args([CROP_BATCH.to_string(), iters.to_string(), "2".to_owned()])
+        .output();
+    let _ = std::fs::remove_file(&script);
+    let output = output.map_err(|e| format!("python3: {e}"))?;
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let fields: Vec<&str> = stdout.split_whitespace().collect();
+    match fields[..] {
+        ["torch", ms, rate, version, source] => Ok(format!(
+            "| torch {version} (2 threads, {source}) | ResNet-50 224×224, batch {CROP_BATCH} | \
+             {ms:>10} | {rate:>10} crops/s |"
+        )),
+        _ => Err(String::from_utf8_lossy(&output.stderr)
+            .lines()
+            .last()
+            .unwrap_or("no output")
+            .to_owned()),
+    }
+}
+
+/// Mean seconds per call of `step` over `iters` calls, after one warm-up call.
+fn time_it(iters: usize, mut step: impl FnMut()) -> f64 {
+    step();
+    let start = Instant::now();
+    for _ in 0..iters {
+        step();
+    }
+    start.elapsed().as_secs_f64() / iters.max(1) as f64
+}
+
+fn bench_model(
+    smpl: Option<PathBuf>,
+    iters: usize,
+    devices: Vec<DeviceName>,
+    torch: bool,
+) -> anyhow::Result<()> {
+    use burn::tensor::Distribution;
+    use grouprec_model::model::BackboneKind;
+    use grouprec_model::{Backbone, GumbelNoise, GumbelRng, RelationHeadConfig, RelationHeadInput};
+
+    let body = match &smpl {
+        Some(path) => {
+            let mut body = crate::smpl_cmd::body_model(Some(path))?;
+            if body.halpe.is_none() {
+                let halpe = grouprec_parity::reference_dir().join("J_regressor_halpe.npy");
+                body.halpe =
+                    Some(grouprec_smpl::load::load_regressor_npy(&halpe, body.data.num_vertices)?);
+            }
+            body
+        }
+        None => grouprec_smpl::BodyModel::surrogate(),
+    };
+    let name = smpl.map_or("surrogate (bundled)".to_owned(), |p| p.display().to_string());
+    println!(
+        "model parts, {iters} timed iterations after 1 warm-up, random weights; body model {name} \
+         ({} vertices)",
+        body.data.num_vertices
+    );
+    println!();
+    println!("| device | part | ms / iteration | throughput |");
+    println!("|--------|------|---------------:|-----------:|");
+    for dev_name in devices {
+        let device = grouprec_device::device(dev_name)?;
+        let dev = dev_name.resolved().as_str();
+        // (a) relation head + SMPL decode, every slot a person, sampled Gumbel noise as the
+        // official inference draws it.
+        let head = RelationHeadConfig::official().init(&device);
+        let smpl = Smpl::new(&body, &device);
+        let (b, n) = (HEAD_SAMPLES, HEAD_PEOPLE);
+        let ones = Tensor::<2>::ones([b, n], &device);
+        let input = RelationHeadInput {
+            features: Tensor::random([b, n, 2048], Distribution::Uniform(0.0, 2.0), &device),
+            valid: ones.clone(),
+            center: Tensor::random([b, n, 2], Distribution::Uniform(300.0, 900.0), &device),
+            scale: Tensor::random([b, n], Distribution::Uniform(0.5, 2.0), &device),
+            img_h: ones.clone() * 1080.0,
+            img_w: ones.clone() * 1920.0,
+            focal: ones * 2202.9,
+        };
+        let mut rng = GumbelRng::seeded(0);
+        let mut failure = None;
+        let secs =
+            time_it(iters, || match head.predict(&input, GumbelNoise::Sampled(&mut rng), &smpl) {
+                Ok(p) => {
+                    let _: f32 = (p.pred_verts.sum() + p.pred_keypoints_2d.sum()).into_scalar();
+                }
+                Err(e) => failure = Some(e),
+            });
+        if let Some(e) = failure {
+            anyhow::bail!("relation head: {e}");
+        }
+        println!(
+            "| {dev} | relation head + SMPL decode, {b} samples × {n} people | {:.1} | {:.0} people/s |",
+            secs * 1e3,
+            (b * n) as f64 / secs
+        );
+        // (b), (c) the backbones.
+        for kind in [BackboneKind::HrnetW48, BackboneKind::Resnet50] {
+            let backbone = Backbone::new(kind, &device);
+            let [h, w] = kind.input_hw();
+            let crops =
+                Tensor::<4>::random([CROP_BATCH, 3, h, w], Distribution::Normal(0.0, 1.0), &device);
+            let secs = time_it(iters, || {
+                let _: f32 = backbone.forward(crops.clone()).sum().into_scalar();
+            });
+            let label = match kind {
+                BackboneKind::HrnetW48 => "HRNet-W48",
+                BackboneKind::Resnet50 => "ResNet-50",
+            };
+            println!(
+                "| {dev} | {label} {h}×{w}, batch {CROP_BATCH} | {:.1} | {:.2} crops/s |",
+                secs * 1e3,
+                CROP_BATCH as f64 / secs
+            );
+        }
+    }
+    if torch {
+        match torch_resnet_row(iters) {
+            Ok(row) => println!("{row}"),
+            Err(why) => println!("| torch | ResNet-50 | not run: {why} | |"),
+        }
+    }
+    Ok(())
 }
 
 /// The official SMPL layer re-typed in PyTorch, run by `--torch`.
@@ -69,6 +226,9 @@ fn torch_row(batch: usize, iters: usize) -> Result<String, String> {
 
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
+        BenchCommand::Model { smpl, iters, devices, torch } => {
+            bench_model(smpl, iters, devices, torch)?;
+        }
         BenchCommand::Smpl { model, batch, iters, devices, torch } => {
             let default_model = grouprec_parity::reference_dir().join("smpl_synthetic.pkl");
             let path = model.or_else(|| default_model.exists().then_some(default_model));

@@ -7,10 +7,10 @@ use anyhow::{Context, bail};
 use burn::module::Module;
 use clap::{Args, Subcommand};
 use grouprec_model::model::{
-    HRNET_W48_PARAMS, OFFICIAL_SMPL_BUFFER_PARAMS, Preset, RESNET50_PARAMS, presets,
+    BackboneKind, HRNET_W48_PARAMS, OFFICIAL_SMPL_BUFFER_PARAMS, Preset, RESNET50_PARAMS, presets,
 };
 use grouprec_model::{
-    ImportReport, ModelConfig, ModelKind, RelationHead, RelationHeadConfig, WeightFormat,
+    Backbone, GroupRec, ImportReport, ModelConfig, ModelKind, RelationHead, WeightFormat,
     WeightsError,
 };
 
@@ -39,10 +39,12 @@ pub fn read_config(path: &Path) -> anyhow::Result<ModelConfig> {
     Ok(config)
 }
 
-/// Which head architecture a weight file is read into.
+/// Which architecture a weight file is read into (the head, or the full model when the file
+/// holds `backbone.*` keys too).
 #[derive(Debug, Args)]
 pub struct Architecture {
-    /// Official model type whose head the file holds (relation_head, relation, relation_joint).
+    /// Official model type whose head or full model the file holds (relation_head, relation,
+    /// relation_joint).
     #[arg(long, default_value = "relation_head")]
     model: ModelKind,
     /// A named preset instead (e.g. an ablation of Table 5); overrides --model.
@@ -60,14 +62,19 @@ impl Architecture {
         Self { model, preset: None, config: None }
     }
 
-    /// The head configuration selected.
-    pub fn head_config(&self) -> anyhow::Result<RelationHeadConfig> {
-        let config = match (&self.preset, &self.config) {
+    /// The model configuration selected.
+    pub fn model_config(&self) -> anyhow::Result<ModelConfig> {
+        Ok(match (&self.preset, &self.config) {
             (Some(name), _) => ModelConfig::preset(name)?,
             (None, Some(path)) => read_config(path)?,
             (None, None) => ModelConfig::official(self.model),
-        };
-        Ok(config.relation_head()?)
+        })
+    }
+
+    /// The head configuration selected.
+    #[cfg(test)]
+    pub fn head_config(&self) -> anyhow::Result<grouprec_model::RelationHeadConfig> {
+        Ok(self.model_config()?.relation_head()?)
     }
 }
 
@@ -91,8 +98,29 @@ fn scales(config: &ModelConfig) -> String {
     }
 }
 
+/// The backbones' trainable parameters, counted from the `grouprec-backbone` modules.
+#[derive(Debug, Clone, Copy)]
+struct BackboneCounts {
+    resnet50: usize,
+    hrnet_w48: usize,
+}
+
+impl BackboneCounts {
+    fn count(device: &burn::prelude::Device) -> Self {
+        let n = |kind| Backbone::new(kind, device).trainable_params();
+        Self { resnet50: n(BackboneKind::Resnet50), hrnet_w48: n(BackboneKind::HrnetW48) }
+    }
+
+    fn of(self, kind: BackboneKind) -> usize {
+        match kind {
+            BackboneKind::Resnet50 => self.resnet50,
+            BackboneKind::HrnetW48 => self.hrnet_w48,
+        }
+    }
+}
+
 /// One table row: our count of the preset's head beside the spec numbers.
-fn row(p: &Preset, head: &RelationHead) -> String {
+fn row(p: &Preset, head: &RelationHead, backbones: BackboneCounts) -> String {
     let ours = head.num_params();
     let ok = |a: usize, b: usize| if a == b { "ok" } else { "DIFFERS" };
     // A config file that equals no preset has no reference count (0).
@@ -101,7 +129,7 @@ fn row(p: &Preset, head: &RelationHead) -> String {
         n => (thousands(n), ok(ours, n)),
     };
     let spec_total = p.spec_total.map_or("-".to_owned(), |(b, n)| {
-        let ours_total = ours + b.spec_num_params();
+        let ours_total = ours + backbones.of(b);
         format!("{} ({}, {})", thousands(n), b.name(), ok(ours_total, n))
     });
     let paper = p.paper_millions.map_or("-".to_owned(), |m| format!("{m:.2}M"));
@@ -115,8 +143,8 @@ fn row(p: &Preset, head: &RelationHead) -> String {
         thousands(ours),
         spec_head,
         head_ok,
-        thousands(ours + RESNET50_PARAMS),
-        thousands(ours + HRNET_W48_PARAMS),
+        thousands(ours + backbones.resnet50),
+        thousands(ours + backbones.hrnet_w48),
         spec_total,
         paper,
     )
@@ -175,12 +203,18 @@ fn info(preset: Option<&str>, config: Option<&Path>) -> anyhow::Result<()> {
         }
         None => all.iter().collect(),
     };
+    let backbones = BackboneCounts::count(&device);
+    let ok = |a: usize, b: usize| if a == b { "ok" } else { "DIFFERS" };
     println!("parameter counts: ours = counted from the burn modules; spec = reference spec §11");
     println!(
-        "backbone counts are the spec §11 constants until grouprec-backbone lands: \
-         ResNet-50 {} (no fc), HRNet-W48 {} (no classifier)",
+        "backbones counted from the grouprec-backbone modules (BN running statistics excluded): \
+         ResNet-50 {} (no fc; spec {}, {}), HRNet-W48 {} (no classifier; spec {}, {})",
+        thousands(backbones.resnet50),
         thousands(RESNET50_PARAMS),
-        thousands(HRNET_W48_PARAMS)
+        ok(backbones.resnet50, RESNET50_PARAMS),
+        thousands(backbones.hrnet_w48),
+        thousands(HRNET_W48_PARAMS),
+        ok(backbones.hrnet_w48, HRNET_W48_PARAMS),
     );
     println!(
         "the official SMPL-kind checkpoints also register smpl.pose/smpl.shape ({} values, no \
@@ -203,7 +237,7 @@ fn info(preset: Option<&str>, config: Option<&Path>) -> anyhow::Result<()> {
     );
     for p in &selected {
         let head = p.config.relation_head()?.init(&device);
-        println!("{}", row(p, &head));
+        println!("{}", row(p, &head, backbones));
     }
     if let [p] = selected.as_slice() {
         println!("\n{}: {}", p.name, p.description);
@@ -222,26 +256,93 @@ pub fn run(command: ModelCommand) -> anyhow::Result<()> {
     }
 }
 
-/// Reads `input` (any [`WeightFormat`]) strictly into the selected head architecture.
-pub fn read_head(
-    input: &Path,
-    arch: &Architecture,
-) -> anyhow::Result<(RelationHead, ImportReport)> {
-    let device = grouprec_device::flex();
-    let config = arch.head_config()?;
-    let format = WeightFormat::detect(input)?;
-    match config.init(&device).import(input) {
-        Ok(loaded) => Ok(loaded),
-        Err(WeightsError::Unexpected(keys)) if keys.iter().any(|k| k.starts_with("backbone.")) => {
-            let n = keys.iter().filter(|k| k.starts_with("backbone.")).count();
-            bail!(
-                "{}: the file holds a full model ({n} backbone.* keys); only the head is \
-                 imported until grouprec-backbone is wired in — give a head-only file",
-                input.display()
-            )
+/// Weights read by the two weight commands: a head-only file, or a full model (backbone +
+/// head) for the models that have a backbone.
+#[derive(Debug)]
+pub enum Loaded {
+    /// The relation head alone.
+    Head(Box<RelationHead>),
+    /// A full `relation` / `relation_joint` model.
+    Full(Box<GroupRec>),
+}
+
+impl Loaded {
+    fn num_params(&self) -> usize {
+        match self {
+            Self::Head(h) => h.num_params(),
+            Self::Full(m) => m.num_params(),
         }
-        Err(e) => Err(e).with_context(|| format!("importing {} ({format:?})", input.display())),
     }
+
+    fn save_burnpack(&self, out: &Path) -> Result<(), WeightsError> {
+        match self {
+            Self::Head(h) => h.save_burnpack(out),
+            Self::Full(m) => m.save_burnpack(out),
+        }
+    }
+
+    fn save_safetensors(&self, out: &Path) -> Result<(), WeightsError> {
+        match self {
+            Self::Head(h) => h.save_safetensors(out),
+            Self::Full(m) => m.save_safetensors(out),
+        }
+    }
+
+    fn official_key_count(&self) -> Result<usize, WeightsError> {
+        match self {
+            Self::Head(h) => Ok(grouprec_model::weights::official_keys(h)?.len()),
+            Self::Full(m) => Ok(m.official_shapes()?.len()),
+        }
+    }
+
+    fn what(&self) -> &'static str {
+        match self {
+            Self::Head(_) => "head",
+            Self::Full(_) => "full model",
+        }
+    }
+}
+
+/// Reads `input` (any [`WeightFormat`]) strictly: into the selected head architecture, or —
+/// when the file holds a full model and the selected model has a backbone — into the full
+/// model (`backbone.*` + head keys).
+pub fn read_weights(input: &Path, arch: &Architecture) -> anyhow::Result<(Loaded, ImportReport)> {
+    let device = grouprec_device::flex();
+    let config = arch.model_config()?;
+    let format = WeightFormat::detect(input)?;
+    let head_error = match config.relation_head()?.init(&device).import(input) {
+        Ok((head, report)) => return Ok((Loaded::Head(Box::new(head)), report)),
+        Err(e) => e,
+    };
+    let backbone_keys = match &head_error {
+        WeightsError::Unexpected(keys) => {
+            keys.iter().filter(|k| k.starts_with("backbone.")).count()
+        }
+        _ => 0,
+    };
+    // A full model: official files name `backbone.*` keys; a full burnpack fails the head
+    // import in other ways, so the full model is tried whenever the model has a backbone.
+    if config.backbone()?.is_some() {
+        let full = GroupRec::new(&config, &device)?;
+        match full.import(input) {
+            Ok((model, report)) => return Ok((Loaded::Full(Box::new(model)), report)),
+            Err(full_error) if backbone_keys > 0 => bail!(
+                "{}: the file holds a full model ({backbone_keys} backbone.* keys) that does not \
+                 import as the full {} model: {full_error}",
+                input.display(),
+                config.model
+            ),
+            Err(_) => {}
+        }
+    } else if backbone_keys > 0 {
+        bail!(
+            "{}: the file holds a full model ({backbone_keys} backbone.* keys), but {} has no \
+             backbone — choose --model relation or relation_joint",
+            input.display(),
+            config.model
+        );
+    }
+    Err(head_error).with_context(|| format!("importing {} ({format:?})", input.display()))
 }
 
 fn print_report(input: &Path, report: &ImportReport) {
@@ -254,10 +355,15 @@ pub fn import_weights(
     out: &Path,
     arch: &Architecture,
 ) -> anyhow::Result<ImportReport> {
-    let (head, report) = read_head(input, arch)?;
+    let (model, report) = read_weights(input, arch)?;
     print_report(input, &report);
-    head.save_burnpack(out).with_context(|| format!("writing {}", out.display()))?;
-    println!("wrote {} ({} parameters)", out.display(), thousands(head.num_params()));
+    model.save_burnpack(out).with_context(|| format!("writing {}", out.display()))?;
+    println!(
+        "wrote {} ({}, {} parameters)",
+        out.display(),
+        model.what(),
+        thousands(model.num_params())
+    );
     Ok(report)
 }
 
@@ -268,11 +374,15 @@ pub fn export_weights(
     out: &Path,
     arch: &Architecture,
 ) -> anyhow::Result<ImportReport> {
-    let (head, report) = read_head(input, arch)?;
+    let (model, report) = read_weights(input, arch)?;
     print_report(input, &report);
-    head.save_safetensors(out).with_context(|| format!("writing {}", out.display()))?;
-    let keys = grouprec_model::weights::official_keys(&head)?;
-    println!("wrote {} ({} official keys, PyTorch layouts)", out.display(), keys.len());
+    model.save_safetensors(out).with_context(|| format!("writing {}", out.display()))?;
+    println!(
+        "wrote {} ({}, {} official keys, PyTorch layouts)",
+        out.display(),
+        model.what(),
+        model.official_key_count()?
+    );
     Ok(report)
 }
 
@@ -334,13 +444,14 @@ mod tests {
     }
 
     #[test]
-    fn a_full_checkpoint_is_refused_with_a_clear_message() {
+    fn full_checkpoints_are_read_as_full_models() {
         let dir = scratch("full");
         let joint = Architecture::official(ModelKind::RelationJoint);
-        let head = joint.head_config().unwrap().init(&grouprec_device::flex());
+        let device = grouprec_device::flex();
+        let head = joint.head_config().unwrap().init(&device);
         let head_only = dir.join("head.safetensors");
         head.save_safetensors(&head_only).unwrap();
-        // The head's file plus one backbone tensor, as a full official state dict has.
+        // The head's file plus one bogus backbone tensor: named as a broken full model.
         let bytes = std::fs::read(&head_only).unwrap();
         let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
         let extra = [0u8; 4];
@@ -350,12 +461,31 @@ mod tests {
             "backbone.conv1.weight".into(),
             safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![1], &extra).unwrap(),
         ));
-        let full = dir.join("full.safetensors");
-        std::fs::write(&full, safetensors::serialize(views, None).unwrap()).unwrap();
-        let err = format!("{:#}", import_weights(&full, &dir.join("x.bpk"), &joint).unwrap_err());
-        assert!(err.contains("full.safetensors") && err.contains("1 backbone.* keys"), "{err}");
+        let broken = dir.join("broken.safetensors");
+        std::fs::write(&broken, safetensors::serialize(views, None).unwrap()).unwrap();
+        let err = format!("{:#}", import_weights(&broken, &dir.join("x.bpk"), &joint).unwrap_err());
+        assert!(err.contains("broken.safetensors") && err.contains("1 backbone.* keys"), "{err}");
+        assert!(err.contains("backbone.conv1.weight"), "{err}");
+        // The head-only file still reads as a head.
         let report = import_weights(&head_only, &dir.join("x.bpk"), &joint).unwrap();
         assert_eq!(report.applied, 212);
+        // A real full model: official safetensors → .bpk → official safetensors, identical.
+        let model = GroupRec::official(ModelKind::RelationJoint, &device);
+        let full = dir.join("full.safetensors");
+        model.save_safetensors(&full).unwrap();
+        let report = import_weights(&full, &dir.join("full.bpk"), &joint).unwrap();
+        assert_eq!(report.applied, model.official_shapes().unwrap().len());
+        export_weights(&dir.join("full.bpk"), &dir.join("again.safetensors"), &joint).unwrap();
+        assert_eq!(entries(&dir.join("again.safetensors")), entries(&full));
+        // The feature-input model has no backbone to put a full SMPL-kind model in (here
+        // Table 5's (1,3,5) on ResNet-50, whose head is relation_head's).
+        let table5 = GroupRec::new(&ModelConfig::preset("1,3,5").unwrap(), &device).unwrap();
+        let smpl_full = dir.join("table5.safetensors");
+        table5.save_safetensors(&smpl_full).unwrap();
+        let head_arch = Architecture::official(ModelKind::RelationHead);
+        let err = import_weights(&smpl_full, &dir.join("y.bpk"), &head_arch).unwrap_err();
+        let err = format!("{err:#}");
+        assert!(err.contains("backbone.* keys") && err.contains("no backbone"), "{err}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 
@@ -369,7 +499,10 @@ mod tests {
         assert_eq!(config, ModelConfig::official(ModelKind::RelationJoint));
         let arch =
             Architecture { model: ModelKind::RelationHead, preset: None, config: Some(path) };
-        assert_eq!(arch.head_config().unwrap(), RelationHeadConfig::relation_joint());
+        assert_eq!(
+            arch.head_config().unwrap(),
+            grouprec_model::RelationHeadConfig::relation_joint()
+        );
         let bad = dir.join("bad.toml");
         std::fs::write(&bad, "model = \"relation\"\nbackbone_weights = \"x\"\n").unwrap();
         let err = format!("{:#}", read_config(&bad).unwrap_err());
@@ -384,9 +517,13 @@ mod tests {
     #[test]
     fn every_preset_matches_its_spec_head_count() {
         let device = grouprec_device::flex();
+        let backbones = BackboneCounts::count(&device);
+        assert_eq!(backbones.resnet50, RESNET50_PARAMS);
+        assert_eq!(backbones.hrnet_w48, HRNET_W48_PARAMS);
         for p in presets() {
             let head = p.config.relation_head().unwrap().init(&device);
-            assert!(!row(&p, &head).contains("DIFFERS"), "{}", row(&p, &head));
+            let line = row(&p, &head, backbones);
+            assert!(!line.contains("DIFFERS"), "{line}");
         }
         assert_eq!(thousands(5_435_686), "5,435,686");
         assert_eq!(thousands(999), "999");

@@ -17,11 +17,13 @@
 //! | `MLP` | [`mlp::Mlp`] |
 //! | `gumbel_softmax` / `sample_gumbel` | [`relation::gumbel::gumbel_softmax`], [`GumbelNoise`], [`GumbelRng`] |
 //! | forward hooks (`zero.hook.*` goldens) | [`RelationHeadTrace`] |
+//! | `relation` / `relation_joint` / `relation_head` (full models, `backbone.*` + head keys) | [`GroupRec`] ([`GroupRecInput`], [`GroupRec::import`], [`GroupRec::save_safetensors`]) |
 //! | `torch.load` / `load_state_dict` (strict) | [`RelationHead::load_checkpoint`], [`RelationHead::load_safetensors`] |
 #![warn(missing_docs)]
 
 pub mod config;
 pub mod decode;
+pub mod full;
 pub mod head;
 pub mod input;
 pub mod mlp;
@@ -31,6 +33,7 @@ pub mod relation;
 pub mod weights;
 
 pub use config::{ConfigError, HeadKind, RelationHeadConfig};
+pub use full::{Appearance, Backbone, GroupRec, GroupRecForward, GroupRecInput};
 pub use head::RelationHead;
 pub use input::RelationHeadInput;
 pub use model::{BackboneKind, ModelConfig, ModelConfigError, ModelKind};

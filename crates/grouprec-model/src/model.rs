@@ -7,11 +7,12 @@
 //! | `relation` | crops `(B, N, 3, 256, 192)` | HRNet-W48-C | SMPL |
 //! | `relation_joint` | crops `(B, N, 3, 224, 224)` | ResNet-50 | 14 joints |
 //!
-//! This crate holds the head only. The backbones come from the `grouprec-backbone` crate:
-//! burn modules for HRNet-W48-C (classification trunk, no classifier) and ResNet-50 (no fc)
-//! whose parameter paths are the official keys below the `backbone.` prefix, each mapping
-//! normalised crops `[B·N, 3, H, W]` to features `[B·N, 2048]`. A full model is that backbone,
-//! a reshape to `[B, N, 2048]`, then [`crate::RelationHead::predict`] (SMPL kind) or
+//! The backbones come from the `grouprec-backbone` crate: burn modules for HRNet-W48-C
+//! (classification trunk, no classifier) and ResNet-50 (no fc) whose parameter paths are the
+//! official keys below the `backbone.` prefix, each mapping normalised crops `[n, 3, H, W]` to
+//! features `[n, 2048]`. A full model ([`crate::GroupRec`], built from a [`ModelConfig`]) is
+//! that backbone on the valid crops, the features scattered into `[B, N, 2048]` (zeros for
+//! padding), then [`crate::RelationHead::predict`] (SMPL kind) or
 //! [`crate::RelationHead::predict_joints`] (joint kind) on a head built from
 //! [`ModelConfig::relation_head`].
 

@@ -5,6 +5,11 @@
 //! `*.num_batches_tracked`). Export writes safetensors with the official key names and
 //! PyTorch layouts (Linear `(out, in)`, LayerNorm `weight`/`bias`), so the official model
 //! loads it, and burn's native burnpack record.
+//!
+//! Both the head alone ([`RelationHead`]: `relation_head` checkpoints, head-only files) and
+//! the full models ([`GroupRec`]: `backbone.*` + the head's keys, e.g. a `relation` or
+//! `relation_joint` checkpoint) go through the same [`KEY_TABLE`]. A "missing" error of a full
+//! model names the keys as the official checkpoint spells them.
 
 use std::path::{Path, PathBuf};
 
@@ -13,6 +18,9 @@ use burn::store::{
     PyTorchToBurnAdapter, PytorchStore, SafetensorsStore,
 };
 
+use grouprec_backbone::WeightSource;
+
+use crate::full::GroupRec;
 use crate::head::RelationHead;
 
 /// Official checkpoint keys that carry no network weights (the unused SMPL buffers the
@@ -22,11 +30,24 @@ pub const IGNORED_KEYS: [&str; 3] = ["smpl.pose", "smpl.shape", "smpl.name"];
 /// Suffix of BatchNorm counters, which burn does not have.
 pub const IGNORED_SUFFIX: &str = ".num_batches_tracked";
 
-/// Official key ↔ burn path, one `(official regex, burn replacement, burn regex, official
-/// replacement)` per line. Everything not listed is identical on both sides.
-const KEY_TABLE: [(&str, &str, &str, &str); 5] = [
+/// Where a [`KEY_TABLE`] rule applies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Scope {
+    /// Every head file, alone or inside a full model.
+    Head,
+    /// Full models ([`GroupRec`]) only: applied after the head rules on import, before them on
+    /// export.
+    FullModel,
+}
+
+/// Official key ↔ burn path, one `(scope, official regex, burn replacement, burn regex,
+/// official replacement)` per line — all key remapping of this crate, plus the generated
+/// per-module rules of [`hyper_rules`]. Everything not listed is identical on both sides
+/// (the backbone's own paths are its official keys, see `grouprec-backbone`).
+const KEY_TABLE: [(Scope, &str, &str, &str, &str); 7] = [
     // nn.Sequential(LayerNorm, Linear): index 0 is the LayerNorm → field `norm`.
     (
+        Scope::Head,
         r"^(project|project1|head|shape_head|cam_head)\.0\.",
         "${1}.norm.",
         r"^(project|project1|head|shape_head|cam_head)\.norm\.",
@@ -34,17 +55,30 @@ const KEY_TABLE: [(&str, &str, &str, &str); 5] = [
     ),
     // … index 1 is the Linear → field `fc`.
     (
+        Scope::Head,
         r"^(project|project1|head|shape_head|cam_head)\.1\.",
         "${1}.fc.",
         r"^(project|project1|head|shape_head|cam_head)\.fc\.",
         "${1}.1.",
     ),
     // CamelCase `init_MLP` → snake_case field.
-    (r"\.init_MLP\.", ".init_mlp.", r"\.init_mlp\.", ".init_MLP."),
+    (Scope::Head, r"\.init_MLP\.", ".init_mlp.", r"\.init_mlp\.", ".init_MLP."),
     // CamelCase `MLP_distribution` → snake_case field.
-    (r"\.MLP_distribution\.", ".mlp_distribution.", r"\.mlp_distribution\.", ".MLP_distribution."),
+    (
+        Scope::Head,
+        r"\.MLP_distribution\.",
+        ".mlp_distribution.",
+        r"\.mlp_distribution\.",
+        ".MLP_distribution.",
+    ),
     // CamelCase `MLP_factor` → snake_case field.
-    (r"\.MLP_factor\.", ".mlp_factor.", r"\.mlp_factor\.", ".MLP_factor."),
+    (Scope::Head, r"\.MLP_factor\.", ".mlp_factor.", r"\.mlp_factor\.", ".MLP_factor."),
+    // Full model: the head's official keys sit at the top level of the state dict, its burn
+    // paths under the `head.` field …
+    (Scope::FullModel, r"^", "head.", r"^head\.", ""),
+    // … except the backbone's `backbone.*`, the same on both sides (its enum variant is
+    // skipped). On export the rule is the identity.
+    (Scope::FullModel, r"^head\.backbone\.", "backbone.", r"^backbone\.", "backbone."),
 ];
 
 /// The official attribute name of the `i`-th hyper module: `interaction_hyper`,
@@ -69,14 +103,32 @@ fn hyper_rules(count: usize) -> Vec<(String, String, String, String)> {
         .collect()
 }
 
-fn remapper(model: &RelationHead, import: bool) -> Result<KeyRemapper, WeightsError> {
-    let mut rules: Vec<(String, String)> = KEY_TABLE
-        .iter()
-        .map(|&(a, b, c, d)| if import { (a.into(), b.into()) } else { (c.into(), d.into()) })
-        .collect();
-    for (a, b, c, d) in hyper_rules(model.past_encoder.interaction_hyper.len()) {
+/// The rules of `scope` in table order, import or export direction.
+fn table_rules(scope: Scope, import: bool) -> impl Iterator<Item = (String, String)> {
+    KEY_TABLE.iter().filter(move |row| row.0 == scope).map(move |&(_, a, b, c, d)| {
+        if import { (a.to_owned(), b.to_owned()) } else { (c.to_owned(), d.to_owned()) }
+    })
+}
+
+fn head_rules(hyper_modules: usize, import: bool) -> Vec<(String, String)> {
+    let mut rules: Vec<(String, String)> = table_rules(Scope::Head, import).collect();
+    for (a, b, c, d) in hyper_rules(hyper_modules) {
         rules.push(if import { (a, b) } else { (c, d) });
     }
+    rules
+}
+
+fn remapper(model: &RelationHead, import: bool) -> Result<KeyRemapper, WeightsError> {
+    let rules = head_rules(model.past_encoder.interaction_hyper.len(), import);
+    KeyRemapper::from_patterns(rules).map_err(|e| WeightsError::Store(e.to_string()))
+}
+
+/// The remapper of a full model: official key ↔ burn path.
+fn full_remapper(model: &GroupRec, import: bool) -> Result<KeyRemapper, WeightsError> {
+    let head = head_rules(model.head.past_encoder.interaction_hyper.len(), import);
+    let full = table_rules(Scope::FullModel, import);
+    let rules: Vec<(String, String)> =
+        if import { head.into_iter().chain(full).collect() } else { full.chain(head).collect() };
     KeyRemapper::from_patterns(rules).map_err(|e| WeightsError::Store(e.to_string()))
 }
 
@@ -308,4 +360,159 @@ pub fn official_keys(model: &RelationHead) -> Result<Vec<String>, WeightsError> 
         .map_err(|e| WeightsError::Store(e.to_string()))?;
     keys.sort();
     Ok(keys)
+}
+
+/// burn-store settings shared by every full-model store: the backbone's enum variant is not
+/// part of the keys, and `transition2.2` must keep its index (see `grouprec-backbone`).
+macro_rules! full_store {
+    ($store:expr) => {
+        $store.skip_enum_variants(true).map_indices_contiguous(false)
+    };
+}
+
+/// A burn path in a "missing" report, spelled as the official checkpoint spells it.
+fn official_spelling(remapper: &KeyRemapper, path: &str) -> String {
+    let path = if let Some(p) = path.strip_suffix(".gamma") {
+        format!("{p}.weight")
+    } else if let Some(p) = path.strip_suffix(".beta") {
+        format!("{p}.bias")
+    } else {
+        path.to_owned()
+    };
+    remapper
+        .to_regex_pairs()
+        .iter()
+        .fold(path, |k, (re, to)| re.replace_all(&k, to.as_str()).into_owned())
+}
+
+impl GroupRec {
+    /// Imports a full official checkpoint strictly, the format chosen by extension
+    /// ([`WeightFormat`]): every parameter of backbone and head must be found with the right
+    /// shape; only [`IGNORED_KEYS`] and `*.num_batches_tracked` may stay unused. Errors name
+    /// the keys as the file spells them. Returns a new model; `self` only supplies the
+    /// architecture.
+    pub fn import(&self, path: &Path) -> Result<(Self, ImportReport), WeightsError> {
+        match WeightFormat::detect(path)? {
+            WeightFormat::TorchCheckpoint => self.import_source(WeightSource::Pytorch {
+                path: path.to_owned(),
+                top_level_key: Some("model".into()),
+            }),
+            WeightFormat::Safetensors => {
+                self.import_source(WeightSource::SafetensorsFile(path.to_owned()))
+            }
+            WeightFormat::Burnpack => {
+                let mut store = BurnpackStore::from_file(path).validate(false).allow_partial(true);
+                let mut model = self.clone();
+                let result = model.load_from(&mut store).map_err(|e| file_error(path, e))?;
+                Ok((model, strict(result, None)?))
+            }
+        }
+    }
+
+    /// Imports official-key weights from any [`WeightSource`] (a torch checkpoint with its
+    /// top-level key, a safetensors file or bytes), strictly as [`Self::import`].
+    pub fn import_source(
+        &self,
+        source: WeightSource,
+    ) -> Result<(Self, ImportReport), WeightsError> {
+        let (name, import) = (source_name(&source), full_remapper(self, true)?);
+        let respell = full_remapper(self, false)?;
+        let mut model = self.clone();
+        let failed = |e: &dyn std::fmt::Display| WeightsError::File {
+            path: PathBuf::from(&name),
+            reason: e.to_string(),
+        };
+        let result = match source {
+            WeightSource::Pytorch { path, top_level_key } => {
+                let mut store = full_store!(PytorchStore::from_file(path))
+                    .remap(import)
+                    .validate(false)
+                    .allow_partial(true);
+                if let Some(key) = top_level_key {
+                    store = store.with_top_level_key(key);
+                }
+                model.load_from(&mut store).map_err(|e| failed(&e))?
+            }
+            WeightSource::SafetensorsFile(path) => {
+                let mut store = full_store!(SafetensorsStore::from_file(path))
+                    .with_from_adapter(PyTorchToBurnAdapter)
+                    .remap(import)
+                    .validate(false)
+                    .allow_partial(true);
+                model.load_from(&mut store).map_err(|e| failed(&e))?
+            }
+            WeightSource::SafetensorsBytes(bytes) => {
+                let mut store = full_store!(SafetensorsStore::from_bytes(Some(bytes)))
+                    .with_from_adapter(PyTorchToBurnAdapter)
+                    .remap(import)
+                    .validate(false)
+                    .allow_partial(true);
+                model.load_from(&mut store).map_err(|e| failed(&e))?
+            }
+        };
+        let report = match strict(result, Some(&respell)) {
+            Err(WeightsError::Missing(keys)) => Err(WeightsError::Missing(
+                keys.iter().map(|k| official_spelling(&respell, k)).collect(),
+            )),
+            other => other,
+        }?;
+        Ok((model, report))
+    }
+
+    /// The whole model as an official-key, PyTorch-layout safetensors container
+    /// (`backbone.*` + the head's keys), as the official `model.state_dict()` names them
+    /// (no `num_batches_tracked`, no `smpl.*`).
+    pub fn to_safetensors_bytes(&self) -> Result<Vec<u8>, WeightsError> {
+        let mut store = full_store!(SafetensorsStore::from_bytes(None))
+            .with_to_adapter(BurnToPyTorchAdapter)
+            .remap(full_remapper(self, false)?)
+            .metadata("format", "pt");
+        self.save_into(&mut store).map_err(|e| WeightsError::Store(e.to_string()))?;
+        store.get_bytes().map_err(|e| WeightsError::Store(e.to_string()))
+    }
+
+    /// Writes [`Self::to_safetensors_bytes`] to `path` atomically (burn-store writes a
+    /// sibling temporary file and renames it).
+    pub fn save_safetensors(&self, path: &Path) -> Result<(), WeightsError> {
+        let mut store = full_store!(SafetensorsStore::from_file(path))
+            .with_to_adapter(BurnToPyTorchAdapter)
+            .remap(full_remapper(self, false)?)
+            .metadata("format", "pt")
+            .overwrite(true);
+        self.save_into(&mut store).map_err(|e| file_error(path, e))
+    }
+
+    /// Writes burn's native burnpack record (burn paths, burn layouts).
+    pub fn save_burnpack(&self, path: &Path) -> Result<(), WeightsError> {
+        let mut store = BurnpackStore::from_file(path).overwrite(true);
+        self.save_into(&mut store).map_err(|e| file_error(path, e))
+    }
+
+    /// The official keys and PyTorch-layout shapes of every tensor [`Self::save_safetensors`]
+    /// writes, sorted by key (computed without serialising any data).
+    pub fn official_shapes(&self) -> Result<Vec<(String, Vec<usize>)>, WeightsError> {
+        let remapper = full_remapper(self, false)?;
+        let pairs = remapper.to_regex_pairs();
+        let mut out: Vec<(String, Vec<usize>)> = self
+            .collect(None, Some(Box::new(BurnToPyTorchAdapter)), true)
+            .into_iter()
+            .map(|t| {
+                let key = pairs.iter().fold(t.name.clone(), |k, (re, to)| {
+                    re.replace_all(&k, to.as_str()).into_owned()
+                });
+                (key, t.shape.to_vec())
+            })
+            .collect();
+        out.sort();
+        Ok(out)
+    }
+}
+
+fn source_name(source: &WeightSource) -> String {
+    match source {
+        WeightSource::SafetensorsFile(p) | WeightSource::Pytorch { path: p, .. } => {
+            p.display().to_string()
+        }
+        WeightSource::SafetensorsBytes(_) => "<safetensors bytes>".to_owned(),
+    }
 }

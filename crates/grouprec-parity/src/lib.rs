@@ -3,7 +3,7 @@
 //! `grouprec parity` and the test suite, so the two can never disagree.
 #![warn(missing_docs)]
 
-mod check_backbones;
+mod check_full_models;
 mod check_geometry;
 mod check_losses;
 mod check_metrics;
@@ -12,6 +12,8 @@ mod check_smpl;
 pub mod formula;
 mod golden;
 mod report;
+
+pub use check_full_models::{FULL_MODEL_TOLERANCE, formula_model, manifest};
 
 use std::path::{Path, PathBuf};
 
@@ -71,8 +73,8 @@ const CHECKS: [Check; 7] = [
     Check { stem: "geometry_golden", run: check_geometry::check },
     Check { stem: "losses_golden", run: check_losses::check },
     Check { stem: "relation_head_golden", run: check_relation_head::check },
-    Check { stem: "relation_hrnet_w48_golden", run: check_backbones::check_hrnet },
-    Check { stem: "relation_joint_resnet50_golden", run: check_backbones::check_resnet },
+    Check { stem: "relation_hrnet_w48_golden", run: check_full_models::check_relation },
+    Check { stem: "relation_joint_resnet50_golden", run: check_full_models::check_relation_joint },
     Check { stem: "metrics_golden", run: check_metrics::check },
 ];
 
