@@ -9,6 +9,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
+
+/// Tensor ops allocate and free multi-megabyte buffers at every step; the system allocator
+/// hands each back to the kernel and re-faults it in (≈40% of a SMPL forward in `perf`).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use clap::{Parser, Subcommand};
 use grouprec_device::DeviceName;
 
