@@ -1,0 +1,282 @@
+use super::*;
+
+fn device() -> Device {
+    grouprec_device::flex()
+}
+
+fn generator() -> CrowdGenerator {
+    CrowdGenerator::surrogate(SyntheticConfig::default(), &device()).expect("generator")
+}
+
+fn scenes(g: &CrowdGenerator, seed: u64, count: usize) -> Vec<SyntheticScene> {
+    let mut rng = HostRng::seeded(seed);
+    (0..count).map(|_| g.scene(&mut rng)).collect()
+}
+
+#[test]
+fn rotation_helpers_round_trip_and_orient_is_upright() {
+    for aa in [[0.3, -0.2, 0.1], [0.0, 3.0, 0.0], [3.1, 0.05, 0.0], [0.0, 0.0, 0.0]] {
+        let r = axis_angle_to_matrix(&aa);
+        let back = axis_angle_to_matrix(&matrix_to_axis_angle(&r));
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!((r[i][j] - back[i][j]).abs() < 1e-6, "{aa:?}");
+            }
+        }
+    }
+    // yaw 0: body y-up → camera y-down, body +z (facing) → camera −z (towards the camera)
+    let r = axis_angle_to_matrix(&global_orient(0.0));
+    assert!((r[1][1] + 1.0).abs() < 1e-9 && (r[2][2] + 1.0).abs() < 1e-9);
+    let r = axis_angle_to_matrix(&global_orient(1.0));
+    assert!((r[1][1] + 1.0).abs() < 1e-9, "still upright with yaw");
+}
+
+#[test]
+fn deterministic_for_a_seed() {
+    let g = generator();
+    let a = scenes(&g, 5, 2);
+    let b = scenes(&g, 5, 2);
+    assert_eq!(a, b);
+    let c = scenes(&g, 6, 2);
+    assert_ne!(a, c);
+    // a restored RNG mid-run continues with the same scene
+    let mut rng = HostRng::seeded(5);
+    let _ = g.scene(&mut rng);
+    let mut restored = HostRng::from_state(rng.state());
+    assert_eq!(g.scene(&mut rng), g.scene(&mut restored));
+}
+
+#[test]
+fn groups_share_pose_and_orientation() {
+    let g = generator();
+    for s in scenes(&g, 11, 4) {
+        assert!(!s.people.is_empty());
+        for a in &s.people {
+            for b in s.people.iter().filter(|b| b.group == a.group) {
+                assert_eq!(a.canonical, b.canonical);
+                let dyaw = (a.yaw - b.yaw).sin().abs();
+                assert!(dyaw < 1.5, "group yaw spread {dyaw}");
+                let dpose = a.pose[3..]
+                    .iter()
+                    .zip(&b.pose[3..])
+                    .map(|(x, y)| (x - y).abs())
+                    .fold(0.0f32, f32::max);
+                assert!(dpose < 0.6, "body pose differs by {dpose}");
+            }
+        }
+    }
+}
+
+#[test]
+fn people_stand_on_the_ground_plane_at_valid_depths() {
+    let g = generator();
+    let ground = g.config().ground_y as f32;
+    for s in scenes(&g, 3, 4) {
+        for p in &s.people {
+            assert!((p.sole_y - ground).abs() < 1e-4, "sole {} vs {ground}", p.sole_y);
+            let z = p.translation[2];
+            assert!((4.0..=15.0).contains(&z), "depth {z}");
+            for a in ANKLES {
+                let y = p.joints_cam[a][1];
+                assert!(y < ground && ground - y < 0.35, "ankle {a} at {y}, ground {ground}");
+            }
+            // camera-frame joints = body joints + translation
+            for (jc, jb) in p.joints_cam.iter().zip(&p.joints_body) {
+                for k in 0..3 {
+                    assert!((jc[k] - jb[k] - p.translation[k]).abs() < 1e-4);
+                }
+            }
+            // head above the feet (y down)
+            assert!(p.joints_cam[halpe::HEAD_TOP][1] < p.joints_cam[halpe::PELVIS][1]);
+        }
+    }
+}
+
+#[test]
+fn keypoints_boxes_and_crops_are_consistent() {
+    let g = generator();
+    for s in scenes(&g, 21, 4) {
+        let (w, h) = (s.image_w as f32, s.image_h as f32);
+        for p in &s.people {
+            let [x1, y1, x2, y2] = p.bbox;
+            assert!(x1 < x2 && y1 < y2);
+            assert!((p.center[0] - (x1 + x2) / 2.0).abs() < 1e-3);
+            assert!((p.scale - 1.2 * (x2 - x1).max(y2 - y1) / 200.0).abs() < 1e-5);
+            for (k, jc) in p.keypoints_2d.iter().zip(&p.joints_cam) {
+                assert!(
+                    k[0] >= x1 - 1e-3
+                        && k[0] <= x2 + 1e-3
+                        && k[1] >= y1 - 1e-3
+                        && k[1] <= y2 + 1e-3
+                );
+                // projection with the scene focal and the image-centre principal point
+                let u = s.focal * jc[0] / jc[2] + w / 2.0;
+                assert!((u - k[0]).abs() < 1e-2);
+                let inside = k[0] >= 0.0 && k[0] < w && k[1] >= 0.0 && k[1] < h;
+                if !inside {
+                    assert_eq!(k[2], 0.0, "outside the image ⇒ conf 0");
+                } else {
+                    assert!(k[2] >= 0.0 && k[2] < 1.0);
+                }
+            }
+            assert_eq!(p.feature.len(), 2048);
+        }
+    }
+}
+
+#[test]
+fn occluded_people_get_lower_confidence_and_noisier_features() {
+    let cfg = SyntheticConfig { groups: (2, 4), group_size: (3, 5), ..SyntheticConfig::default() };
+    let g = CrowdGenerator::surrogate(cfg, &device()).expect("generator");
+    let mut rng = HostRng::seeded(77);
+    let (mut occ, mut clear) = (Vec::new(), Vec::new());
+    for _ in 0..6 {
+        for p in g.scene(&mut rng).people {
+            let visible: Vec<f32> =
+                p.keypoints_2d.iter().filter(|k| k[2] > 0.0).map(|k| k[2]).collect();
+            if visible.is_empty() {
+                continue;
+            }
+            let mean_conf = visible.iter().sum::<f32>() / visible.len() as f32;
+            // residual on the kept dimensions
+            let (mut err, mut cnt) = (0.0f64, 0usize);
+            for (x, c) in p.feature.iter().zip(&p.feature_clean) {
+                if *x != 0.0 {
+                    err += f64::from(x - c).powi(2);
+                    cnt += 1;
+                }
+            }
+            let rms = (err / cnt.max(1) as f64).sqrt();
+            let entry = (mean_conf, rms, p.feature_kept, p.feature_noise_std);
+            if p.occlusion > 0.5 {
+                occ.push(entry);
+            } else if p.occlusion == 0.0 {
+                clear.push(entry);
+            }
+        }
+    }
+    assert!(!occ.is_empty() && !clear.is_empty(), "{} occluded, {} clear", occ.len(), clear.len());
+    let mean = |v: &[(f32, f64, f32, f32)], f: fn(&(f32, f64, f32, f32)) -> f64| {
+        v.iter().map(f).sum::<f64>() / v.len() as f64
+    };
+    assert!(mean(&occ, |e| f64::from(e.0)) < mean(&clear, |e| f64::from(e.0)) - 0.2);
+    assert!(mean(&occ, |e| e.1) > 2.0 * mean(&clear, |e| e.1));
+    assert!(mean(&occ, |e| f64::from(e.2)) < mean(&clear, |e| f64::from(e.2)));
+    // unoccluded: σ₀ and ≈ 75 % kept
+    for e in &clear {
+        assert!((e.3 - 0.1).abs() < 1e-6);
+        assert!((e.2 - 0.75).abs() < 0.05, "kept {}", e.2);
+    }
+}
+
+#[test]
+fn collate_pads_like_the_official_loader() {
+    let g = generator();
+    let s = scenes(&g, 9, 3);
+    let samples: Vec<SyntheticScene> = s.iter().flat_map(|s| s.chunks(3)).take(3).collect();
+    let slots = 4;
+    let batch = collate(&samples, slots).expect("collate");
+    let f = batch.feature_dim;
+    let nv = batch.num_vertices;
+    for (si, smp) in samples.iter().enumerate() {
+        let n = smp.people.len();
+        for k in 0..slots {
+            let r = si * slots + k;
+            if k < n {
+                let p = &smp.people[k];
+                assert_eq!(batch.valid[r], 1.0);
+                assert_eq!(&batch.features[r * f..(r + 1) * f], p.feature.as_slice());
+                assert_eq!(batch.focal[r], smp.focal);
+                assert_eq!(batch.img_w[r], 1920.0);
+                let o = r * 26 * 3;
+                assert!(
+                    (batch.gt_keypoints_2d[o] - (p.keypoints_2d[0][0] - p.center[0]) / 256.0).abs()
+                        < 1e-6
+                );
+                assert_eq!(batch.gt_joints[r * 26 * 4 + 3], 1.0);
+            } else {
+                assert_eq!(batch.valid[r], 0.0);
+                assert!(batch.features[r * f..(r + 1) * f].iter().all(|&x| x == 0.0));
+                assert_eq!(&batch.center[r * 2..r * 2 + 2], &[0.0, 0.0]);
+                assert_eq!((batch.scale[r], batch.img_h[r], batch.img_w[r]), (0.0, 0.0, 0.0));
+                assert_eq!(batch.focal[r], 1.0);
+                assert!(batch.gt_verts[r * nv * 3..(r + 1) * nv * 3].iter().all(|&x| x == 0.0));
+                assert_eq!((batch.has_smpl[r], batch.has_3d[r]), (0.0, 0.0));
+            }
+        }
+    }
+    let too_few = collate(&samples, 1);
+    assert!(samples.iter().any(|s| s.people.len() > 1) == too_few.is_err());
+
+    let device = device();
+    let input = batch.head_input(&device);
+    input.check().expect("consistent head input");
+    assert_eq!(input.valid_rows(), batch.valid_rows());
+    let t = batch.targets(&device);
+    let n = batch.valid_rows().len();
+    assert_eq!(t.gt_pose.dims(), [n, 72]);
+    assert_eq!(t.gt_vertices.dims(), [n, nv, 3]);
+    assert_eq!(t.gt_joints.dims(), [n, 26, 4]);
+    assert_eq!(t.gt_keypoints_2d.dims(), [n, 26, 3]);
+    assert_eq!(t.has_3d.dims(), [n]);
+}
+
+#[test]
+fn gt_vertices_reproduce_the_body_model_at_gt_params() {
+    // Re-running the body model on the batch's GT pose/betas gives the GT vertices and joints.
+    let g = generator();
+    let s = scenes(&g, 13, 1);
+    let batch = collate(&s[..1], s[0].people.len()).expect("collate");
+    let device = device();
+    let t = batch.targets(&device);
+    let smpl = Smpl::new(&BodyModel::surrogate(), &device);
+    let out = smpl.forward(SmplInput {
+        betas: t.gt_betas.clone(),
+        pose: Pose::AxisAngle(t.gt_pose.clone()),
+        translation: None,
+    });
+    let d: f32 = (out.vertices - t.gt_vertices).abs().max().into_scalar();
+    assert!(d < 1e-5, "{d}");
+    let j = out.halpe.expect("halpe");
+    let gt_j = t.gt_joints.slice(s![.., .., 0..3]);
+    let dj: f32 = (j - gt_j).abs().max().into_scalar();
+    assert!(dj < 1e-5, "{dj}");
+}
+
+#[test]
+fn scene_statistics_are_plausible() {
+    let g = generator();
+    let s = scenes(&g, 101, 20);
+    let people: Vec<&SyntheticPerson> = s.iter().flat_map(|s| &s.people).collect();
+    let inside = people
+        .iter()
+        .filter(|p| {
+            p.center[0] >= 0.0 && p.center[0] < 1920.0 && p.center[1] >= 0.0 && p.center[1] < 1080.0
+        })
+        .count();
+    let occluded = people.iter().filter(|p| p.occlusion > 0.0).count();
+    let heights: Vec<f32> = people.iter().map(|p| p.bbox[3] - p.bbox[1]).collect();
+    eprintln!(
+        "{} people in 20 scenes, {inside} centred in the image, {occluded} partly occluded, box heights {:?}..{:?}",
+        people.len(),
+        heights.iter().copied().fold(f32::INFINITY, f32::min),
+        heights.iter().copied().fold(0.0f32, f32::max)
+    );
+    assert!(people.len() >= 20 && people.len() <= 20 * 20);
+    assert!(inside as f64 >= 0.9 * people.len() as f64);
+    assert!(occluded > 0 && occluded < people.len());
+    // a 1.7 m person at 4–15 m with f ≈ 2203 px is ≈ 250–950 px tall
+    assert!(heights.iter().all(|&h| (100.0..1300.0).contains(&h)));
+}
+
+#[test]
+fn an_all_padding_batch_has_empty_targets() {
+    let empty = SyntheticScene { people: vec![], image_w: 640, image_h: 480, focal: 800.0 };
+    let batch = collate(&[empty], 4).expect("collate");
+    assert!(batch.valid.iter().all(|&v| v == 0.0));
+    assert!(batch.focal.iter().all(|&f| f == 1.0));
+    let t = batch.targets(&device());
+    assert_eq!(t.gt_pose.dims(), [0, 72]);
+    assert_eq!(t.gt_joints.dims(), [0, 26, 4]);
+    assert_eq!(t.valid.dims(), [1, 4]);
+}
