@@ -13,8 +13,8 @@ use grouprec_model::{
 };
 use grouprec_parity::formula::{ManifestEntry, formula_state_dict, read_manifest};
 use grouprec_parity::{FULL_MODEL_TOLERANCE, Golden, ParityRow, formula_model, manifest};
-use grouprec_tests::{devices, fixture, reference_dir};
-use safetensors::{Dtype, SafeTensors};
+use grouprec_tests::{Entry, devices, entries_of, fixture, reference_dir, serialize_entries};
+use safetensors::Dtype;
 
 const HRNET_GOLDEN: &str = "relation_hrnet_w48_golden";
 const RESNET_GOLDEN: &str = "relation_joint_resnet50_golden";
@@ -80,29 +80,6 @@ fn parameter_counts_are_the_spec_totals() {
     let head = GroupRec::official(ModelKind::RelationHead, &device);
     assert!(head.backbone.is_none());
     assert_eq!(head.backbone_params(), 0);
-}
-
-type Entry = (String, Dtype, Vec<usize>, Vec<u8>);
-
-fn entries_of(bytes: &[u8]) -> Vec<Entry> {
-    let st = SafeTensors::deserialize(bytes).unwrap();
-    let mut out: Vec<Entry> = st
-        .tensors()
-        .into_iter()
-        .map(|(k, v)| (k, v.dtype(), v.shape().to_vec(), v.data().to_vec()))
-        .collect();
-    out.sort_by(|a, b| a.0.cmp(&b.0));
-    out
-}
-
-fn serialize(entries: &[Entry]) -> Vec<u8> {
-    let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = entries
-        .iter()
-        .map(|(k, d, s, b)| {
-            (k.clone(), safetensors::tensor::TensorView::new(*d, s.clone(), b).unwrap())
-        })
-        .collect();
-    safetensors::serialize(views, None).unwrap()
 }
 
 /// `valid` people out of `n` slots of one sample, random crops (zero padding) and boxes.
@@ -172,8 +149,9 @@ fn full_import_is_strict_and_names_official_keys() {
     let arch = GroupRec::official(ModelKind::RelationJoint, &device);
     let manifest = manifest_entries(ModelKind::RelationJoint);
     let base = entries_of(&formula_state_dict(&manifest).unwrap());
-    let load =
-        |entries: &[Entry]| arch.import_source(WeightSource::SafetensorsBytes(serialize(entries)));
+    let load = |entries: &[Entry]| {
+        arch.import_source(WeightSource::SafetensorsBytes(serialize_entries(entries)))
+    };
     // The full formula state dict with the counters and the smpl.* buffers: accepted, and
     // only those are ignored.
     let mut full = base.clone();
@@ -217,7 +195,7 @@ fn full_import_is_strict_and_names_official_keys() {
     assert!(err.to_string().contains("conv1.weight"), "{err}");
     // The other model's checkpoint does not fit (no HRNet keys, wrong head width).
     let err = GroupRec::official(ModelKind::Relation, &device)
-        .import_source(WeightSource::SafetensorsBytes(serialize(&base)))
+        .import_source(WeightSource::SafetensorsBytes(serialize_entries(&base)))
         .unwrap_err();
     assert!(err.to_string().contains("head"), "{err}");
 }

@@ -1,7 +1,7 @@
 //! The relation head (`grouprec-model`): golden parity, strict weight import, export round
 //! trips, the official padding behaviour and edge cases of the valid mask.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use burn::prelude::*;
 use grouprec_model::decode::decode;
@@ -11,8 +11,8 @@ use grouprec_model::{
 use grouprec_parity::Golden;
 use grouprec_smpl::load::{load_pkl, load_regressor_npy};
 use grouprec_smpl::{BodyModel, Smpl};
-use grouprec_tests::{devices, fixture};
-use safetensors::{Dtype, SafeTensors};
+use grouprec_tests::{Entry, devices, fixture, read_entries, write_entries};
+use safetensors::Dtype;
 
 const GOLDEN: &str = "relation_head_golden.safetensors";
 const CHECKPOINT: &str = "relation_head_checkpoint.pkl";
@@ -116,30 +116,6 @@ fn relation_head_golden_passes_on_each_cpu_backend() {
         assert!(report.all_pass(), "{name}: failures {:?}", report.failures());
     }
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-type Entry = (String, Dtype, Vec<usize>, Vec<u8>);
-
-fn read_entries(path: &Path) -> Vec<Entry> {
-    let bytes = std::fs::read(path).unwrap();
-    let st = SafeTensors::deserialize(&bytes).unwrap();
-    let mut out: Vec<Entry> = st
-        .tensors()
-        .into_iter()
-        .map(|(k, v)| (k, v.dtype(), v.shape().to_vec(), v.data().to_vec()))
-        .collect();
-    out.sort_by(|a, b| a.0.cmp(&b.0));
-    out
-}
-
-fn write_entries(path: &Path, entries: &[Entry]) {
-    let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = entries
-        .iter()
-        .map(|(k, d, s, b)| {
-            (k.clone(), safetensors::tensor::TensorView::new(*d, s.clone(), b).unwrap())
-        })
-        .collect();
-    std::fs::write(path, safetensors::serialize(views, None).unwrap()).unwrap();
 }
 
 #[test]

@@ -2,7 +2,7 @@
 //! parameter count, strict import, the decoded output layout, and the head part of the
 //! `relation_joint` golden run on the golden's own recorded backbone features.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use burn::module::Module;
 use burn::prelude::*;
@@ -14,8 +14,8 @@ use grouprec_model::{
 };
 use grouprec_parity::{Golden, ParityRow};
 use grouprec_smpl::joints::RELATION_JOINT_HALPE_SLOTS;
-use grouprec_tests::{devices, fixture};
-use safetensors::{Dtype, SafeTensors};
+use grouprec_tests::{Entry, devices, fixture, read_entries, write_entries};
+use safetensors::Dtype;
 
 const MANIFEST: &str = "relation_joint_resnet50_keys.json";
 const GOLDEN: &str = "relation_joint_resnet50_golden.safetensors";
@@ -84,30 +84,6 @@ fn head_manifest() -> Vec<ManifestEntry> {
         manifest().into_iter().filter(|e| !e.key.starts_with("backbone.")).collect();
     out.sort_by(|a, b| a.key.cmp(&b.key));
     out
-}
-
-type Entry = (String, Dtype, Vec<usize>, Vec<u8>);
-
-fn read_entries(path: &Path) -> Vec<Entry> {
-    let bytes = std::fs::read(path).unwrap();
-    let st = SafeTensors::deserialize(&bytes).unwrap();
-    let mut out: Vec<Entry> = st
-        .tensors()
-        .into_iter()
-        .map(|(k, v)| (k, v.dtype(), v.shape().to_vec(), v.data().to_vec()))
-        .collect();
-    out.sort_by(|a, b| a.0.cmp(&b.0));
-    out
-}
-
-fn write_entries(path: &Path, entries: &[Entry]) {
-    let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = entries
-        .iter()
-        .map(|(k, d, s, b)| {
-            (k.clone(), safetensors::tensor::TensorView::new(*d, s.clone(), b).unwrap())
-        })
-        .collect();
-    std::fs::write(path, safetensors::serialize(views, None).unwrap()).unwrap();
 }
 
 /// The fixtures' formula weights (reference README "Formula weights"), re-derived here from

@@ -1,7 +1,7 @@
 //! Shared helpers of the integration tests: fixture paths and device lists.
 #![allow(missing_docs)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 pub use grouprec_parity::reference_dir;
 
@@ -21,4 +21,42 @@ pub fn fixture(name: &str) -> PathBuf {
 /// The CPU devices every numeric test runs on.
 pub fn devices() -> [(grouprec_device::DeviceName, burn::prelude::Device); 2] {
     grouprec_device::cpu_test_devices()
+}
+
+/// One tensor of a safetensors file: key, dtype, shape, raw bytes.
+pub type Entry = (String, safetensors::Dtype, Vec<usize>, Vec<u8>);
+
+/// Every tensor of safetensors bytes, sorted by key (for byte-level comparisons and for
+/// writing deliberately broken variants of a weights file).
+pub fn entries_of(bytes: &[u8]) -> Vec<Entry> {
+    let st = safetensors::SafeTensors::deserialize(bytes).expect("parse safetensors bytes");
+    let mut out: Vec<Entry> = st
+        .tensors()
+        .into_iter()
+        .map(|(k, v)| (k, v.dtype(), v.shape().to_vec(), v.data().to_vec()))
+        .collect();
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out
+}
+
+/// Tensors as safetensors bytes.
+pub fn serialize_entries(entries: &[Entry]) -> Vec<u8> {
+    let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = entries
+        .iter()
+        .map(|(k, d, s, b)| {
+            let view = safetensors::tensor::TensorView::new(*d, s.clone(), b).expect("tensor view");
+            (k.clone(), view)
+        })
+        .collect();
+    safetensors::serialize(views, None).expect("serialize safetensors")
+}
+
+/// [`entries_of`] a file.
+pub fn read_entries(path: &Path) -> Vec<Entry> {
+    entries_of(&std::fs::read(path).expect("read safetensors file"))
+}
+
+/// Writes [`serialize_entries`] to a file.
+pub fn write_entries(path: &Path, entries: &[Entry]) {
+    std::fs::write(path, serialize_entries(entries)).expect("write safetensors file");
 }
