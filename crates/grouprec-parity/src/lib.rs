@@ -3,6 +3,7 @@
 //! `grouprec parity` and the test suite, so the two can never disagree.
 #![warn(missing_docs)]
 
+mod check_crops;
 mod check_full_models;
 mod check_geometry;
 mod check_losses;
@@ -68,7 +69,7 @@ struct Check {
     run: fn(&Golden, &Path, &Device) -> Result<Vec<ParityRow>, ParityError>,
 }
 
-const CHECKS: [Check; 7] = [
+const CHECKS: [Check; 8] = [
     Check { stem: "smpl_golden", run: check_smpl::check },
     Check { stem: "geometry_golden", run: check_geometry::check },
     Check { stem: "losses_golden", run: check_losses::check },
@@ -76,6 +77,7 @@ const CHECKS: [Check; 7] = [
     Check { stem: "relation_hrnet_w48_golden", run: check_full_models::check_relation },
     Check { stem: "relation_joint_resnet50_golden", run: check_full_models::check_relation_joint },
     Check { stem: "metrics_golden", run: check_metrics::check },
+    Check { stem: "crops_golden", run: check_crops::check },
 ];
 
 /// Runs every known golden present in `dir` on `device`.
