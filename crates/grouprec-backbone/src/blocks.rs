@@ -98,14 +98,20 @@ impl Bottleneck {
     /// # Shapes
     /// - `x`: `[batch, inplanes, h, w]` → `[batch, 4·planes, h/stride, w/stride]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let residual = match &self.downsample {
-            Some(d) => conv_bn(d, x.clone()),
-            None => x.clone(),
-        };
+        let residual = shortcut(self.downsample.as_ref(), x.clone());
         let y = relu(self.bn1.forward(self.conv1.forward(x)));
         let y = relu(self.bn2.forward(self.conv2.forward(y)));
         let y = self.bn3.forward(self.conv3.forward(y));
         relu(y + residual)
+    }
+}
+
+/// The residual branch of both block types: the input itself, or its 1×1 conv + BN
+/// projection when the block changes stride or channels.
+fn shortcut(downsample: Option<&ConvBn>, x: Tensor<4>) -> Tensor<4> {
+    match downsample {
+        Some(d) => conv_bn(d, x),
+        None => x,
     }
 }
 
@@ -141,10 +147,7 @@ impl BasicBlock {
     /// # Shapes
     /// - `x`: `[batch, inplanes, h, w]` → `[batch, planes, h/stride, w/stride]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let residual = match &self.downsample {
-            Some(d) => conv_bn(d, x.clone()),
-            None => x.clone(),
-        };
+        let residual = shortcut(self.downsample.as_ref(), x.clone());
         let y = relu(self.bn1.forward(self.conv1.forward(x)));
         let y = self.bn2.forward(self.conv2.forward(y));
         relu(y + residual)
