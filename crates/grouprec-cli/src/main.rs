@@ -2,8 +2,11 @@
 //! backend.
 
 mod bench;
+mod data_cmd;
+mod eval_cmd;
 mod model_cmd;
 mod smpl_cmd;
+mod train_cmd;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -56,6 +59,17 @@ enum Command {
     /// Write safetensors with the official key names and PyTorch layouts (atomically) from a
     /// .bpk or an official file.
     ExportWeights(model_cmd::WeightsArgs),
+    /// Train a model from a config file (`configs/demo.toml` trains on synthetic crowds).
+    Train(train_cmd::TrainArgs),
+    /// Evaluate a model on a dataset split and write JSON + Markdown reports.
+    Eval(eval_cmd::EvalArgs),
+    /// Dataset tools: statistics of the configured datasets.
+    Data {
+        #[command(subcommand)]
+        command: data_cmd::DataCommand,
+    },
+    /// Run a backbone over every person crop of a dataset and write sharded feature files.
+    CacheFeatures(data_cmd::CacheFeaturesArgs),
 }
 
 fn main() -> ExitCode {
@@ -87,5 +101,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::ExportWeights(a) => {
             model_cmd::export_weights(&a.input, &a.out, &a.arch).map(|_| ExitCode::SUCCESS)
         }
+        Command::Train(a) => train_cmd::run(&a).map(|()| ExitCode::SUCCESS),
+        Command::Eval(a) => eval_cmd::run(&a).map(|()| ExitCode::SUCCESS),
+        Command::Data { command } => data_cmd::run(command).map(|()| ExitCode::SUCCESS),
+        Command::CacheFeatures(a) => data_cmd::cache_features(&a).map(|()| ExitCode::SUCCESS),
     }
 }

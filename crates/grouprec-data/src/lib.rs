@@ -11,10 +11,17 @@
 //!
 //! Both are pure functions of the image and a box `[x1, y1, x2, y2]` and return a normalized
 //! CHW [`crops::Crop`]; [`crops::crops_to_tensor`] stacks crops into a `[N, 3, H, W]` tensor on
-//! a device. Dataset readers and batching are not implemented yet.
+//! a device.
+//!
+//! - [`annotation`]: what every reader produces ([`annotation::FrameAnnotation`]) and the
+//!   [`annotation::Dataset`] trait.
+//! - [`sample`]: official per-person ground truth ([`sample::GroupSample`]) and the padded
+//!   `(B, N)` [`sample::Batch`] the trainer and `eval` consume.
 #![warn(missing_docs)]
 
+pub mod annotation;
 pub mod crops;
+pub mod sample;
 
 use std::path::PathBuf;
 

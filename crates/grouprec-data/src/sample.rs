@@ -1,0 +1,447 @@
+//! Group samples (one image chunk of ≤ N people with the official per-person ground truth)
+//! and their padded `(B, N)` batches — the one input format of the trainer and of `eval`,
+//! whatever the source (official annotation pkl, native readers, synthetic crowds).
+//!
+//! Conventions are those of `Relation_Feature_Data.create_data` (reference spec §8.6):
+//! 2D keypoints are Halpe-26 in normalised crop units `((px − centre) / 256, conf)`, 3D joints
+//! carry a confidence column, people without SMPL ground truth have zeros and `has_smpl = 0`,
+//! and padding slots are valid 0, features 0, focal 1, everything else 0.
+
+use burn::prelude::*;
+use grouprec_model::RelationHeadInput;
+use grouprec_smpl::{Pose, Smpl, SmplInput};
+use serde::{Deserialize, Serialize};
+
+use crate::DataError;
+use crate::annotation::JointLayout;
+
+/// SMPL axis-angle pose length.
+pub const POSE_DIM: usize = 72;
+/// Shape coefficients.
+pub const NUM_BETAS: usize = 10;
+/// Halpe-26 keypoints per person.
+pub const NUM_KEYPOINTS: usize = 26;
+/// The official normalisation of 2D keypoints: `(px − centre) / 256`.
+pub const KEYPOINT_NORM: f32 = 256.0;
+
+/// Where a sample came from (for reports, per-sequence tables and error messages).
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SampleSource {
+    /// Dataset name.
+    pub dataset: String,
+    /// Sequence name.
+    pub sequence: String,
+    /// Frame id.
+    pub frame: String,
+    /// Chunk index within the frame (frames with more than N people are split).
+    pub chunk: usize,
+}
+
+/// One person's model input and ground truth, as the official loader builds it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PersonSample {
+    /// Backbone feature (empty when the batch is built from crops, end to end).
+    pub feature: Vec<f32>,
+    /// Box `[x1, y1, x2, y2]` in pixels (for crops and detection matching).
+    pub bbox: [f32; 4],
+    /// Crop centre in full-image pixels.
+    pub center: [f32; 2],
+    /// Crop scale (box side / 200).
+    pub scale: f32,
+    /// Focal length in pixels.
+    pub focal: f32,
+    /// Halpe-26 keypoints `((px − centre)/256, (py − centre)/256, conf)`.
+    pub keypoints_2d: Vec<[f32; 3]>,
+    /// Axis-angle pose (72); zeros without SMPL ground truth.
+    pub pose: Vec<f32>,
+    /// Shape (10); zeros without SMPL ground truth.
+    pub betas: Vec<f32>,
+    /// 3D joints `(x, y, z, conf)`: Halpe-26 without translation for SMPL datasets, the
+    /// dataset's own joints (camera frame) for joint datasets.
+    pub joints_3d: Vec<[f32; 4]>,
+    /// Camera-frame translation (the official weighted least-squares fit, or exact).
+    pub cam_t: [f32; 3],
+    /// SMPL ground truth present.
+    pub has_smpl: bool,
+    /// 3D-joint ground truth present.
+    pub has_3d: bool,
+}
+
+/// One chunk of ≤ N people of one image.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GroupSample {
+    /// Provenance.
+    pub source: SampleSource,
+    /// Image file (end-to-end training and crops); `None` for feature-only sources.
+    pub image: Option<std::path::PathBuf>,
+    /// Image width in pixels.
+    pub img_w: f32,
+    /// Image height in pixels.
+    pub img_h: f32,
+    /// Layout of every person's `joints_3d`.
+    pub joints_layout: JointLayout,
+    /// The people (1 ≤ len ≤ N).
+    pub people: Vec<PersonSample>,
+}
+
+/// Normalised crops of a batch: `(B, N, 3, H, W)` row-major; padding slots are zero.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BatchCrops {
+    /// Crop height.
+    pub height: usize,
+    /// Crop width.
+    pub width: usize,
+    /// The pixels.
+    pub data: Vec<f32>,
+}
+
+/// A padded batch on the host: `B` samples × `N` slots, valid people first in each sample.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Batch {
+    /// Samples `B`.
+    pub batch: usize,
+    /// Slots per sample `N`.
+    pub slots: usize,
+    /// Feature length `F` (0 for crop batches).
+    pub feature_dim: usize,
+    /// 3D joints per person `J` (26 Halpe, 17 for Panoptic, …).
+    pub num_joints: usize,
+    /// Provenance of each sample.
+    pub sources: Vec<SampleSource>,
+    /// `(B, N, F)`.
+    pub features: Vec<f32>,
+    /// Crops, when the loader cut them (end-to-end mode).
+    pub crops: Option<BatchCrops>,
+    /// `(B, N)`.
+    pub valid: Vec<f32>,
+    /// `(B, N, 4)` boxes.
+    pub bbox: Vec<f32>,
+    /// `(B, N, 2)`.
+    pub center: Vec<f32>,
+    /// `(B, N)`.
+    pub scale: Vec<f32>,
+    /// `(B, N)`.
+    pub img_h: Vec<f32>,
+    /// `(B, N)`.
+    pub img_w: Vec<f32>,
+    /// `(B, N)`.
+    pub focal: Vec<f32>,
+    /// `(B, N, 72)`.
+    pub gt_pose: Vec<f32>,
+    /// `(B, N, 10)`.
+    pub gt_betas: Vec<f32>,
+    /// `(B, N, J, 4)`.
+    pub gt_joints: Vec<f32>,
+    /// `(B, N, 26, 3)`.
+    pub gt_keypoints_2d: Vec<f32>,
+    /// `(B, N, 3)`.
+    pub gt_cam_t: Vec<f32>,
+    /// `(B, N)`.
+    pub has_smpl: Vec<f32>,
+    /// `(B, N)`.
+    pub has_3d: Vec<f32>,
+}
+
+/// The ground truth of the valid people (row-major over `(B, N)`), on a device.
+#[derive(Debug, Clone)]
+pub struct GtTargets {
+    /// `[n, 72]`.
+    pub gt_pose: Tensor<2>,
+    /// `[n, 10]`.
+    pub gt_betas: Tensor<2>,
+    /// `[n, 26, 3]`.
+    pub gt_keypoints_2d: Tensor<3>,
+    /// `[n, V, 3]`: SMPL(pose, betas) without translation; zeros where `has_smpl = 0`.
+    pub gt_vertices: Tensor<3>,
+    /// `[n, J, 4]`.
+    pub gt_joints: Tensor<3>,
+    /// `[n, 3]`.
+    pub gt_cam_t: Tensor<2>,
+    /// `[n]`.
+    pub has_smpl: Tensor<1>,
+    /// `[n]`.
+    pub has_3d: Tensor<1>,
+    /// `[B, N]`.
+    pub valid: Tensor<2>,
+}
+
+fn check_len(
+    what: &str,
+    source: &SampleSource,
+    person: usize,
+    got: usize,
+    want: usize,
+) -> Result<(), DataError> {
+    if got == want {
+        Ok(())
+    } else {
+        Err(DataError::Batch(format!(
+            "{} {} frame {} chunk {} person {person}: {what} has {got} values, expected {want}",
+            source.dataset, source.sequence, source.frame, source.chunk
+        )))
+    }
+}
+
+/// Pads samples (each with 1..=`slots` people) into one batch.
+///
+/// All samples must agree on the feature length and on the 3D joint layout; every value must
+/// be finite (a NaN in the ground truth would silently poison a loss).
+pub fn collate(samples: &[GroupSample], slots: usize) -> Result<Batch, DataError> {
+    let b = samples.len();
+    let first = samples.iter().flat_map(|s| s.people.first()).next();
+    let feature_dim = first.map_or(0, |p| p.feature.len());
+    let num_joints = samples.first().map_or(NUM_KEYPOINTS, |s| s.joints_layout.len());
+    let bn = b * slots;
+    let mut out = Batch {
+        batch: b,
+        slots,
+        feature_dim,
+        num_joints,
+        sources: samples.iter().map(|s| s.source.clone()).collect(),
+        features: vec![0.0; bn * feature_dim],
+        crops: None,
+        valid: vec![0.0; bn],
+        bbox: vec![0.0; bn * 4],
+        center: vec![0.0; bn * 2],
+        scale: vec![0.0; bn],
+        img_h: vec![0.0; bn],
+        img_w: vec![0.0; bn],
+        focal: vec![1.0; bn],
+        gt_pose: vec![0.0; bn * POSE_DIM],
+        gt_betas: vec![0.0; bn * NUM_BETAS],
+        gt_joints: vec![0.0; bn * num_joints * 4],
+        gt_keypoints_2d: vec![0.0; bn * NUM_KEYPOINTS * 3],
+        gt_cam_t: vec![0.0; bn * 3],
+        has_smpl: vec![0.0; bn],
+        has_3d: vec![0.0; bn],
+    };
+    for (si, s) in samples.iter().enumerate() {
+        let src = &s.source;
+        if s.people.is_empty() || s.people.len() > slots {
+            return Err(DataError::Batch(format!(
+                "{} {} frame {} chunk {}: {} people, a sample needs 1 to {slots}",
+                src.dataset,
+                src.sequence,
+                src.frame,
+                src.chunk,
+                s.people.len()
+            )));
+        }
+        if s.joints_layout.len() != num_joints {
+            return Err(DataError::Batch(format!(
+                "{} {} frame {}: joints layout {} differs from the batch's ({num_joints} joints)",
+                src.dataset, src.sequence, src.frame, s.joints_layout
+            )));
+        }
+        for (k, p) in s.people.iter().enumerate() {
+            check_len("feature", src, k, p.feature.len(), feature_dim)?;
+            check_len("pose", src, k, p.pose.len(), POSE_DIM)?;
+            check_len("betas", src, k, p.betas.len(), NUM_BETAS)?;
+            check_len("keypoints_2d", src, k, p.keypoints_2d.len(), NUM_KEYPOINTS)?;
+            check_len("joints_3d", src, k, p.joints_3d.len(), num_joints)?;
+            let finite = p.feature.iter().chain(&p.pose).chain(&p.betas).all(|v| v.is_finite())
+                && p.keypoints_2d.iter().flatten().all(|v| v.is_finite())
+                && p.joints_3d.iter().flatten().all(|v| v.is_finite())
+                && p.bbox.iter().chain(&p.center).chain(&p.cam_t).all(|v| v.is_finite())
+                && p.scale.is_finite()
+                && p.focal.is_finite();
+            if !finite {
+                return Err(DataError::Batch(format!(
+                    "{} {} frame {} chunk {} person {k}: non-finite value in the sample",
+                    src.dataset, src.sequence, src.frame, src.chunk
+                )));
+            }
+            let r = si * slots + k;
+            out.features[r * feature_dim..(r + 1) * feature_dim].copy_from_slice(&p.feature);
+            out.valid[r] = 1.0;
+            out.bbox[r * 4..r * 4 + 4].copy_from_slice(&p.bbox);
+            out.center[r * 2..r * 2 + 2].copy_from_slice(&p.center);
+            out.scale[r] = p.scale;
+            out.img_h[r] = s.img_h;
+            out.img_w[r] = s.img_w;
+            out.focal[r] = p.focal;
+            out.gt_pose[r * POSE_DIM..(r + 1) * POSE_DIM].copy_from_slice(&p.pose);
+            out.gt_betas[r * NUM_BETAS..(r + 1) * NUM_BETAS].copy_from_slice(&p.betas);
+            for (j, q) in p.joints_3d.iter().enumerate() {
+                let o = (r * num_joints + j) * 4;
+                out.gt_joints[o..o + 4].copy_from_slice(q);
+            }
+            for (j, q) in p.keypoints_2d.iter().enumerate() {
+                let o = (r * NUM_KEYPOINTS + j) * 3;
+                out.gt_keypoints_2d[o..o + 3].copy_from_slice(q);
+            }
+            out.gt_cam_t[r * 3..r * 3 + 3].copy_from_slice(&p.cam_t);
+            out.has_smpl[r] = f32::from(u8::from(p.has_smpl));
+            out.has_3d[r] = f32::from(u8::from(p.has_3d));
+        }
+    }
+    Ok(out)
+}
+
+/// A host slice as a tensor of `shape` (empty slices included: burn cannot reshape those).
+pub fn host_tensor<const D: usize>(data: &[f32], shape: [usize; D], device: &Device) -> Tensor<D> {
+    if data.is_empty() {
+        return Tensor::zeros(shape, device);
+    }
+    Tensor::<1>::from_floats(data, device).reshape(shape)
+}
+
+impl Batch {
+    /// Row-major indices (into `B·N`) of the valid slots.
+    pub fn valid_rows(&self) -> Vec<usize> {
+        grouprec_model::input::valid_rows(&self.valid)
+    }
+
+    /// Number of valid people.
+    pub fn num_people(&self) -> usize {
+        self.valid.iter().filter(|v| **v > 0.5).count()
+    }
+
+    /// The relation head's input on `device` (feature batches).
+    ///
+    /// # Shapes
+    /// features `[B, N, F]`, valid / scale / img_h / img_w / focal `[B, N]`, center `[B, N, 2]`.
+    pub fn head_input(&self, device: &Device) -> RelationHeadInput {
+        let (b, n) = (self.batch, self.slots);
+        RelationHeadInput {
+            features: host_tensor(&self.features, [b, n, self.feature_dim], device),
+            valid: host_tensor(&self.valid, [b, n], device),
+            center: host_tensor(&self.center, [b, n, 2], device),
+            scale: host_tensor(&self.scale, [b, n], device),
+            img_h: host_tensor(&self.img_h, [b, n], device),
+            img_w: host_tensor(&self.img_w, [b, n], device),
+            focal: host_tensor(&self.focal, [b, n], device),
+        }
+    }
+
+    /// The full model's input: crops when the loader cut them, features otherwise.
+    pub fn model_input(&self, device: &Device) -> grouprec_model::full::GroupRecInput {
+        let head = self.head_input(device);
+        let appearance = match &self.crops {
+            Some(c) => grouprec_model::full::Appearance::Crops(host_tensor(
+                &c.data,
+                [self.batch, self.slots, 3, c.height, c.width],
+                device,
+            )),
+            None => grouprec_model::full::Appearance::Features(head.features),
+        };
+        grouprec_model::full::GroupRecInput {
+            appearance,
+            valid: head.valid,
+            center: head.center,
+            scale: head.scale,
+            img_h: head.img_h,
+            img_w: head.img_w,
+            focal: head.focal,
+        }
+    }
+
+    /// Host values of the valid rows of a `(B, N, width)` field (official `extract_valid`).
+    pub fn gather(&self, src: &[f32], width: usize) -> Vec<f32> {
+        self.valid_rows()
+            .iter()
+            .flat_map(|&r| src[r * width..(r + 1) * width].iter().copied())
+            .collect()
+    }
+
+    /// The ground truth of the valid people on `device`; GT vertices are SMPL(pose, betas)
+    /// without translation through `smpl` (as `create_data` does), zeros where
+    /// `has_smpl = 0`. `smpl` should live on a non-autodiff device or be detached: no
+    /// gradient flows into the targets.
+    pub fn targets(&self, device: &Device, smpl: &Smpl) -> GtTargets {
+        let n = self.num_people();
+        let j = self.num_joints;
+        let gt_pose = host_tensor(&self.gather(&self.gt_pose, POSE_DIM), [n, POSE_DIM], device);
+        let gt_betas = host_tensor(&self.gather(&self.gt_betas, NUM_BETAS), [n, NUM_BETAS], device);
+        let has_smpl = host_tensor(&self.gather(&self.has_smpl, 1), [n], device);
+        let gt_vertices = if n == 0 {
+            Tensor::zeros([0, smpl.num_vertices(), 3], device)
+        } else {
+            let out = smpl.forward(SmplInput {
+                betas: gt_betas.clone(),
+                pose: Pose::AxisAngle(gt_pose.clone()),
+                translation: None,
+            });
+            let mask = has_smpl.clone().reshape([n, 1, 1]);
+            (out.vertices * mask).detach()
+        };
+        GtTargets {
+            gt_keypoints_2d: host_tensor(
+                &self.gather(&self.gt_keypoints_2d, NUM_KEYPOINTS * 3),
+                [n, NUM_KEYPOINTS, 3],
+                device,
+            ),
+            gt_vertices,
+            gt_joints: host_tensor(&self.gather(&self.gt_joints, j * 4), [n, j, 4], device),
+            gt_cam_t: host_tensor(&self.gather(&self.gt_cam_t, 3), [n, 3], device),
+            has_3d: host_tensor(&self.gather(&self.has_3d, 1), [n], device),
+            valid: host_tensor(&self.valid, [self.batch, self.slots], device),
+            gt_pose,
+            gt_betas,
+            has_smpl,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn person(x: f32) -> PersonSample {
+        PersonSample {
+            feature: vec![x; 4],
+            bbox: [0.0, 0.0, 10.0, 20.0],
+            center: [5.0, 10.0],
+            scale: 0.12,
+            focal: 1000.0,
+            keypoints_2d: vec![[x, -x, 1.0]; NUM_KEYPOINTS],
+            pose: vec![0.0; POSE_DIM],
+            betas: vec![x; NUM_BETAS],
+            joints_3d: vec![[x, 0.0, 0.0, 1.0]; NUM_KEYPOINTS],
+            cam_t: [0.0, 0.0, 5.0],
+            has_smpl: true,
+            has_3d: true,
+        }
+    }
+
+    fn sample(people: Vec<PersonSample>) -> GroupSample {
+        GroupSample {
+            source: SampleSource { dataset: "t".into(), frame: "0".into(), ..Default::default() },
+            image: None,
+            img_w: 100.0,
+            img_h: 50.0,
+            joints_layout: JointLayout::Halpe26,
+            people,
+        }
+    }
+
+    #[test]
+    fn collate_pads_as_the_official_loader() {
+        let b = collate(&[sample(vec![person(1.0), person(2.0)]), sample(vec![person(3.0)])], 3)
+            .expect("collate");
+        assert_eq!(b.valid, [1.0, 1.0, 0.0, 1.0, 0.0, 0.0]);
+        assert_eq!(b.focal, [1000.0, 1000.0, 1.0, 1000.0, 1.0, 1.0]);
+        assert_eq!(b.valid_rows(), [0, 1, 3]);
+        assert_eq!(&b.features[12..16], &[3.0; 4]);
+        assert_eq!(&b.features[8..12], &[0.0; 4]);
+        assert_eq!(b.gather(&b.gt_betas, NUM_BETAS)[20], 3.0);
+        assert_eq!(b.img_h[3], 50.0);
+        assert_eq!(b.img_h[4], 0.0);
+    }
+
+    #[test]
+    fn collate_rejects_bad_samples_with_the_place() {
+        let err = collate(&[sample(vec![person(1.0); 4])], 3).expect_err("too many");
+        assert!(err.to_string().contains("4 people"), "{err}");
+        let err = collate(&[sample(vec![])], 3).expect_err("empty");
+        assert!(err.to_string().contains("0 people"), "{err}");
+        let mut p = person(1.0);
+        p.pose[3] = f32::NAN;
+        let err = collate(&[sample(vec![p])], 3).expect_err("nan");
+        assert!(err.to_string().contains("non-finite"), "{err}");
+        let mut p = person(1.0);
+        p.betas.pop();
+        let err = collate(&[sample(vec![p])], 3).expect_err("short");
+        assert!(err.to_string().contains("betas has 9 values"), "{err}");
+    }
+}
