@@ -32,6 +32,10 @@ pub enum JointLayout {
     Jta22,
     /// SMPL-24 kinematic joints.
     Smpl24,
+    /// BEV's 14 Panoptic evaluation joints: LSP-14 with the head top replaced by the pelvis
+    /// (`[R-ankle, R-knee, R-hip, L-hip, L-knee, L-ankle, R-wrist, R-elbow, R-shoulder,
+    /// L-shoulder, L-elbow, L-wrist, neck, pelvis]`, datasets doc §1.1 B).
+    Bev14,
 }
 
 impl JointLayout {
@@ -46,6 +50,7 @@ impl JointLayout {
             Self::Lsp14 => 14,
             Self::Jta22 => 22,
             Self::Smpl24 => 24,
+            Self::Bev14 => 14,
         }
     }
 
@@ -66,6 +71,7 @@ impl fmt::Display for JointLayout {
             Self::Lsp14 => "lsp14",
             Self::Jta22 => "jta22",
             Self::Smpl24 => "smpl24",
+            Self::Bev14 => "bev14",
         };
         f.write_str(s)
     }
@@ -149,6 +155,19 @@ pub struct PersonAnnotation {
     pub hvip: Option<[f64; 2]>,
     /// True when the format flags the person as (mostly) occluded.
     pub occluded: bool,
+    /// 3D joints of the dataset's own evaluation skeleton when the file stores them beside
+    /// [`joints_3d`](Self::joints_3d) (official JTA test pkl: `JTA_joints_3d`, JTA-22).
+    #[serde(default)]
+    pub eval_joints_3d: Option<Joints3d>,
+    /// 2D keypoints of the evaluation skeleton (official JTA test pkl: `JTA_joints_2d`).
+    #[serde(default)]
+    pub eval_keypoints_2d: Option<Keypoints2d>,
+    /// GigaCrowd's hvip in 3D (camera frame, metres, on the ground plane).
+    #[serde(default)]
+    pub hvip_3d: Option<[f64; 3]>,
+    /// GigaCrowd's 3D torso centre (camera frame, metres).
+    #[serde(default)]
+    pub torso_center: Option<[f64; 3]>,
 }
 
 /// One image and its people.
@@ -172,6 +191,9 @@ pub struct FrameAnnotation {
     pub ground_plane: Option<[f64; 4]>,
     /// The people (may be empty).
     pub people: Vec<PersonAnnotation>,
+    /// CrowdPose's per-image `crowdIndex` (its API splits easy / medium / hard on it).
+    #[serde(default)]
+    pub crowd_index: Option<f64>,
 }
 
 /// Which split of a dataset.

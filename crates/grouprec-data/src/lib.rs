@@ -1,27 +1,55 @@
 //! The only crate that decodes images and annotation files: crops, readers and batching for GroupRec.
 //!
-//! For now it holds only the [`crops`] module: decoding an image file into an RGB8 buffer
-//! ([`crops::read_rgb`]) and the two person crops of the official implementation, cut from that
-//! `u8` buffer directly (the whole image is never converted to `f32`):
+//! Every reader turns its format into [`annotation::FrameAnnotation`]s (pixels for 2D, metres
+//! in the camera frame for 3D) behind the [`annotation::Dataset`] trait; [`groups`] turns a
+//! frame into official ground-truth [`sample::GroupSample`]s exactly as
+//! `Relation_Feature_Data.create_data` does; [`loader`] shuffles, mixes, prefetches and
+//! collates them into padded [`sample::Batch`]es.
 //!
-//! | official code | model | here |
-//! |---|---|---|
-//! | `utils/cliff_module.py` crop (256×192, ×1.1 box rescale, `cv2.resize` INTER_LINEAR) | `relation` | [`crops::cliff_crop`] |
-//! | `utils/imutils.crop` (224×224 square, INTER_CUBIC, pixel noise, clip to [0, 255]) | `relation_joint` | [`crops::spin_crop`] |
+//! | official code / format | here |
+//! |---|---|
+//! | `data/datasets/<Name>/annot/{train,test}.pkl` (reference spec §8.7) | [`official::OfficialPkl`] |
+//! | `Relation_Feature_Data.create_data` (spec §8.6) | [`groups::build_samples`] |
+//! | `DataLoader(ConcatDataset, shuffle=True)` (spec §8.4) | [`loader::Loader`] |
+//! | `utils/cliff_module.py` crop / `utils/imutils.crop` | [`crops::cliff_crop`], [`crops::spin_crop`] |
+//! | CMU Panoptic `hdPose3d_stage1_coco19` + calibration | [`panoptic::Panoptic`] |
+//! | JTA `seq_*.json` / `.npy` | [`jta::Jta`] |
+//! | GigaCrowd / LargeCrowd scene JSON + params | [`gigacrowd::GigaCrowd`] |
+//! | COCO / CrowdPose keypoint JSON | [`coco::CocoKeypoints`] |
+//! | COCO results (detections) JSON | [`detections::Detections`] |
 //!
-//! Both are pure functions of the image and a box `[x1, y1, x2, y2]` and return a normalized
-//! CHW [`crops::Crop`]; [`crops::crops_to_tensor`] stacks crops into a `[N, 3, H, W]` tensor on
-//! a device.
-//!
-//! - [`annotation`]: what every reader produces ([`annotation::FrameAnnotation`]) and the
-//!   [`annotation::Dataset`] trait.
-//! - [`sample`]: official per-person ground truth ([`sample::GroupSample`]) and the padded
-//!   `(B, N)` [`sample::Batch`] the trainer and `eval` consume.
+//! Modules:
+//! - [`annotation`]: what every reader produces and the [`annotation::Dataset`] trait.
+//! - [`sample`]: official per-person ground truth and the padded `(B, N)` batch.
+//! - [`crops`]: image decoding and the CLIFF / SPIN person crops.
+//! - [`joints`]: index maps from each dataset's skeleton to Halpe-26, LSP-14 and BEV-14.
+//! - [`groups`]: frames → group samples (`create_data`).
+//! - [`loader`]: seeded epochs, dataset mixing, multi-threaded prefetch, crops.
+//! - [`memory`]: a dataset of frames held in memory.
+//! - [`config`]: the `[data]` section of config files and [`config::open_dataset`].
+//! - [`stats`]: per-dataset counts (`grouprec data stats`).
+//! - [`features`]: the sharded safetensors backbone-feature cache and its reader.
+//! - [`fixtures`]: tiny files in each native format, for tests and examples.
 #![warn(missing_docs)]
 
 pub mod annotation;
+pub mod coco;
+pub mod config;
 pub mod crops;
+pub mod detections;
+pub mod features;
+pub mod fixtures;
+pub mod gigacrowd;
+pub mod groups;
+pub mod joints;
+pub mod jta;
+pub mod loader;
+pub mod memory;
+pub mod official;
+pub mod panoptic;
 pub mod sample;
+pub mod stats;
+mod values;
 
 use std::path::PathBuf;
 
@@ -68,4 +96,79 @@ pub enum DataError {
     /// Crops that cannot be stacked into one batch tensor.
     #[error("cannot batch crops: {0}")]
     Batch(String),
+    /// A field of an annotation file that is missing or malformed.
+    #[error("{file}: {record}: field `{field}`: {reason}")]
+    Field {
+        /// The file.
+        file: PathBuf,
+        /// Which record (sequence / frame / person, image id, row …).
+        record: String,
+        /// The field as the file spells it.
+        field: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A JSON file that does not parse.
+    #[error("{path}: invalid JSON: {source}")]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// Underlying error.
+        source: serde_json::Error,
+    },
+    /// A pickle that does not decode (the pickle error names the file and the offset).
+    #[error(transparent)]
+    Pickle(#[from] grouprec_pickle::PickleError),
+    /// A frame that cannot become group samples (missing ground truth for the chosen
+    /// branch, wrong lengths).
+    #[error("{dataset} {sequence} frame {frame} person {person}: {reason}")]
+    Sample {
+        /// Dataset name.
+        dataset: String,
+        /// Sequence.
+        sequence: String,
+        /// Frame id.
+        frame: String,
+        /// Person id.
+        person: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A configuration that cannot be used (unknown combination, missing weights, …).
+    #[error("data config: {0}")]
+    Config(String),
+    /// Something the chosen format cannot provide (e.g. the hybrid H36M-17 Panoptic joints
+    /// from the native files).
+    #[error("{0}")]
+    Unsupported(String),
+    /// A feature-cache shard that cannot be written or read.
+    #[error("{path}: feature cache: {reason}")]
+    Cache {
+        /// The shard file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+impl DataError {
+    /// A [`DataError::Field`] error.
+    pub fn field(
+        file: &std::path::Path,
+        record: impl std::fmt::Display,
+        field: &str,
+        reason: impl std::fmt::Display,
+    ) -> Self {
+        Self::Field {
+            file: file.to_owned(),
+            record: record.to_string(),
+            field: field.to_owned(),
+            reason: reason.to_string(),
+        }
+    }
+
+    /// A [`DataError::Io`] error.
+    pub fn io(path: &std::path::Path, source: std::io::Error) -> Self {
+        Self::Io { path: path.to_owned(), source }
+    }
 }

@@ -1,0 +1,218 @@
+//! Person detections for inference, in the COCO results format: records `{"image_id",
+//! "category_id", "bbox": [x, y, w, h], "score"}`, either
+//! - as a plain list, where `image_id` is the image file name (a string) or the record carries
+//!   a `file_name`; or
+//! - as `{"images": [{id, file_name[, width, height]}], "annotations": [records]}`, where
+//!   `image_id` refers to `images[].id` (COCO's ground-truth layout).
+//!
+//! Records of other categories than 1 (person) are skipped; `category_id` may be absent.
+//! Frames are the images in order of first mention (or `images` order); people keep file
+//! order and get ids `0, 1, …` per image, with [`PersonAnnotation::score`] set. Image sizes not
+//! in the file are read from the image header. Image paths are relative to the image directory
+//! (default: the JSON's directory).
+
+use std::path::{Path, PathBuf};
+
+use crate::DataError;
+use crate::annotation::{Dataset, FrameAnnotation, PersonAnnotation, Split};
+use crate::values::{json_fixed, read_json};
+
+/// How to open a detections file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DetectionsOptions {
+    /// Dataset name.
+    pub name: String,
+    /// The JSON file.
+    pub file: PathBuf,
+    /// Image directory; `None` = the JSON's directory.
+    pub images: Option<PathBuf>,
+    /// Split (reported only).
+    pub split: Split,
+}
+
+/// Detections grouped by image.
+#[derive(Debug, Clone)]
+pub struct Detections {
+    name: String,
+    split: Split,
+    frames: Vec<FrameAnnotation>,
+}
+
+fn key(v: &serde_json::Value) -> Option<String> {
+    match v {
+        serde_json::Value::Number(n) => Some(n.to_string()),
+        serde_json::Value::String(s) => Some(s.clone()),
+        _ => None,
+    }
+}
+
+impl Detections {
+    /// Reads and groups the detections.
+    pub fn open(options: &DetectionsOptions) -> Result<Self, DataError> {
+        let file = &options.file;
+        let doc = read_json(file)?;
+        let image_dir = options
+            .images
+            .clone()
+            .unwrap_or_else(|| file.parent().map_or_else(PathBuf::new, Path::to_owned));
+        // (image key, file name, optional size) in frame order.
+        let mut images: Vec<(String, String, Option<[u32; 2]>)> = Vec::new();
+        let records: &[serde_json::Value] = match &doc {
+            serde_json::Value::Array(list) => list,
+            serde_json::Value::Object(_) => {
+                let list = doc.get("images").and_then(|v| v.as_array()).ok_or_else(|| {
+                    DataError::field(file, "document", "images", "missing or not a list")
+                })?;
+                for (i, img) in list.iter().enumerate() {
+                    let record = format!("image {i}");
+                    let id = img
+                        .get("id")
+                        .and_then(key)
+                        .ok_or_else(|| DataError::field(file, &record, "id", "missing"))?;
+                    let name = img.get("file_name").and_then(|v| v.as_str()).ok_or_else(|| {
+                        DataError::field(file, &record, "file_name", "missing or not a string")
+                    })?;
+                    let size = match (
+                        img.get("width").and_then(|v| v.as_u64()),
+                        img.get("height").and_then(|v| v.as_u64()),
+                    ) {
+                        (Some(w), Some(h))
+                            if w >= 1
+                                && h >= 1
+                                && w <= u64::from(u32::MAX)
+                                && h <= u64::from(u32::MAX) =>
+                        {
+                            Some([w as u32, h as u32])
+                        }
+                        _ => None,
+                    };
+                    images.push((id, name.to_owned(), size));
+                }
+                doc.get("annotations").and_then(|v| v.as_array()).map(Vec::as_slice).ok_or_else(
+                    || DataError::field(file, "document", "annotations", "missing or not a list"),
+                )?
+            }
+            other => {
+                return Err(DataError::field(
+                    file,
+                    "document",
+                    "(top level)",
+                    format!("expected a list or an object, found {other}"),
+                ));
+            }
+        };
+        let listed = !images.is_empty();
+        let mut people: Vec<Vec<PersonAnnotation>> = vec![Vec::new(); images.len()];
+        for (ri, r) in records.iter().enumerate() {
+            let record = format!("detection {ri}");
+            if r.get("category_id").and_then(|c| c.as_i64()).is_some_and(|c| c != 1) {
+                continue;
+            }
+            let id = r
+                .get("image_id")
+                .and_then(key)
+                .ok_or_else(|| DataError::field(file, &record, "image_id", "missing"))?;
+            let slot = match images.iter().position(|(k, _, _)| *k == id) {
+                Some(s) => s,
+                None if listed => {
+                    return Err(DataError::field(
+                        file,
+                        &record,
+                        "image_id",
+                        format!("{id} is not in `images`"),
+                    ));
+                }
+                None => {
+                    let name = match (
+                        r.get("file_name").and_then(|v| v.as_str()),
+                        r.get("image_id"),
+                    ) {
+                        (Some(n), _) => n.to_owned(),
+                        (None, Some(serde_json::Value::String(s))) => s.clone(),
+                        _ => {
+                            return Err(DataError::field(
+                                file,
+                                &record,
+                                "file_name",
+                                "an integer image_id needs a file_name (or the {images, annotations} layout)",
+                            ));
+                        }
+                    };
+                    images.push((id, name, None));
+                    people.push(Vec::new());
+                    images.len() - 1
+                }
+            };
+            let [x, y, w, h] = json_fixed::<4>(file, &record, r, "bbox")?;
+            if !(w > 0.0 && h > 0.0) {
+                return Err(DataError::field(
+                    file,
+                    &record,
+                    "bbox",
+                    format!("width {w} and height {h} must be positive"),
+                ));
+            }
+            let score = match r.get("score") {
+                Some(v) => Some(
+                    v.as_f64()
+                        .ok_or_else(|| DataError::field(file, &record, "score", "not a number"))?,
+                ),
+                None => None,
+            };
+            let list = &mut people[slot];
+            list.push(PersonAnnotation {
+                id: list.len().to_string(),
+                bbox: Some([x, y, x + w, y + h]),
+                score,
+                ..Default::default()
+            });
+        }
+        let mut frames = Vec::with_capacity(images.len());
+        for ((id, name, size), people) in images.into_iter().zip(people) {
+            let image = crate::values::join(&image_dir, &name);
+            let [width, height] = match size {
+                Some(s) => s,
+                None => {
+                    let (w, h) = image::image_dimensions(&image)
+                        .map_err(|source| DataError::Decode { path: image.clone(), source })?;
+                    [w, h]
+                }
+            };
+            frames.push(FrameAnnotation {
+                dataset: options.name.clone(),
+                sequence: String::new(),
+                frame: id,
+                image: Some(image),
+                width,
+                height,
+                people,
+                ..Default::default()
+            });
+        }
+        Ok(Self { name: options.name.clone(), split: options.split, frames })
+    }
+}
+
+impl Dataset for Detections {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn split(&self) -> Split {
+        self.split
+    }
+
+    fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    fn frame(&self, index: usize) -> Result<FrameAnnotation, DataError> {
+        self.frames.get(index).cloned().ok_or_else(|| {
+            DataError::Config(format!(
+                "{}: frame {index} out of range ({} frames)",
+                self.name,
+                self.frames.len()
+            ))
+        })
+    }
+}
