@@ -8,8 +8,13 @@ use clap::Subcommand;
 use grouprec_device::DeviceName;
 use grouprec_smpl::{Pose, Smpl, SmplInput};
 
+#[path = "bench_crops.rs"]
+mod bench_crops;
+
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
+    /// CLIFF crops per second: 32 boxes from a 1920×1080 image, one thread and several.
+    Crops(bench_crops::CropsArgs),
     /// SMPL forward (betas + axis-angle → vertices + Halpe joints), meshes per second.
     Smpl {
         /// Body model; default: the SMPL-sized synthetic model of the reference fixtures when
@@ -226,6 +231,7 @@ fn torch_row(batch: usize, iters: usize) -> Result<String, String> {
 
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
+        BenchCommand::Crops(args) => bench_crops::run(&args)?,
         BenchCommand::Model { smpl, iters, devices, torch } => {
             bench_model(smpl, iters, devices, torch)?;
         }
