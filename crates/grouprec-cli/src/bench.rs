@@ -53,6 +53,16 @@ pub enum BenchCommand {
         #[arg(long)]
         torch: bool,
     },
+    /// Head-only training steps (official head, 32 samples × 8 people, official losses, AdamW
+    /// + SGDR): samples per second.
+    Train {
+        /// Timed steps per device (after one warm-up step).
+        #[arg(long, default_value_t = 5)]
+        iters: usize,
+        /// Devices to compare, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "cpu")]
+        devices: Vec<DeviceName>,
+    },
 }
 
 /// A PyTorch ResNet-50 trunk, run by `bench model --torch`.
@@ -232,6 +242,7 @@ fn torch_row(batch: usize, iters: usize) -> Result<String, String> {
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
         BenchCommand::Crops(args) => bench_crops::run(&args)?,
+        BenchCommand::Train { iters, devices } => crate::bench_train::run(iters, &devices),
         BenchCommand::Model { smpl, iters, devices, torch } => {
             bench_model(smpl, iters, devices, torch)?;
         }

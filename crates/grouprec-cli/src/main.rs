@@ -2,6 +2,7 @@
 //! backend.
 
 mod bench;
+mod bench_train;
 mod data_cmd;
 mod eval_cmd;
 mod model_cmd;

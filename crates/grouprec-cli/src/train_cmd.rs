@@ -1,15 +1,119 @@
 //! `grouprec train`: the config-driven training loop.
 
-use clap::Args;
 use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use grouprec_device::DeviceName;
+use grouprec_smpl::load::write_atomic;
+use grouprec_train::trainer::{body_model, report_table};
+use grouprec_train::{Overrides, TrainConfig, TrainData, Trainer, checkpoint};
+
+/// Ablations of the paper's Table 5 that reuse a config's data and schedule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Ablation {
+    /// No relational module: projections and heads only ("Individual").
+    Individual,
+}
 
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// Training config (TOML).
+    /// Training config (TOML; see configs/).
     #[arg(long)]
     pub config: PathBuf,
+    /// Output directory (logs, plot, checkpoints, report); default `[run] output`.
+    #[arg(long)]
+    pub output: Option<PathBuf>,
+    /// Device (cpu, ndarray, flex, wgpu); default `[run] device`.
+    #[arg(long)]
+    pub device: Option<DeviceName>,
+    /// Epochs to train (a resumed run continues up to this many).
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// Seed of initialisation, shuffling and Gumbel noise.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Continue from a checkpoint directory, or from the newest checkpoint of an output
+    /// directory.
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
+    /// Train an ablation instead of the configured model.
+    #[arg(long, value_enum)]
+    pub ablation: Option<Ablation>,
+    /// Print the effective config (every default filled in) and exit.
+    #[arg(long)]
+    pub print_config: bool,
 }
 
 pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`train` ({}) is being implemented", args.config.display())
+    let started = Instant::now();
+    let mut config = TrainConfig::from_file(&args.config)?;
+    config.apply(&Overrides {
+        output: args.output.clone(),
+        device: args.device.map(|d| d.as_str().to_owned()),
+        epochs: args.epochs,
+        seed: args.seed,
+        individual: args.ablation == Some(Ablation::Individual),
+    })?;
+    if args.print_config {
+        print!("{}", config.to_toml());
+        return Ok(());
+    }
+    let device_name: DeviceName = config.run.device.parse().map_err(anyhow::Error::msg)?;
+    let device = grouprec_device::device(device_name)?;
+    let output = config.output_dir();
+    let body = body_model(&config)?;
+    let data = TrainData::synthetic(&config, &body, &device).context("building the synthetic crowds")?;
+    let people = |s: &[grouprec_data::sample::GroupSample]| -> usize {
+        s.iter().map(|x| x.people.len()).sum()
+    };
+    eprintln!(
+        "{}: {} model ({} head parameters) on {device_name}; {} train / {} val / {} test samples \
+         ({} / {} / {} people); output {}",
+        config.run.name,
+        if config.model.individual { "individual (no graph)".to_owned() } else { format!("scales {:?}", config.model.scales) },
+        grouprec_model::full::GroupRec::new(&config.model, &device)?.head_params(),
+        data.train.len(),
+        data.val.len(),
+        data.test.len(),
+        people(&data.train),
+        people(&data.val),
+        people(&data.test),
+        output.display()
+    );
+    let mut trainer = match &args.resume {
+        Some(p) => {
+            let dir = checkpoint::resolve(p)?;
+            eprintln!("resuming from {}", dir.display());
+            Trainer::resume(config.clone(), &dir, &device)?
+        }
+        None => Trainer::new(config.clone(), &device, data.train.len())?,
+    };
+    let report = trainer.fit(&data)?;
+    let table = report_table(&config.run.name, &report);
+    let wall = started.elapsed().as_secs_f64();
+    let md = format!(
+        "# {} — training report\n\n{table}\nBest validation epoch: {}. Wall time {wall:.1} s. \
+         Config: {}.\n",
+        config.run.name,
+        report.best.map_or("n/a".to_owned(), |b| format!("{} ({:.1})", b.epoch + 1, b.value)),
+        args.config.display()
+    );
+    write_atomic(&output.join("report.md"), md.as_bytes())?;
+    let json = serde_json::json!({
+        "name": config.run.name,
+        "history": report.history,
+        "best": report.best,
+        "test_last": report.test_last,
+        "test_best": report.test_best,
+        "wall_seconds": wall,
+    });
+    write_atomic(&output.join("report.json"), serde_json::to_string_pretty(&json)?.as_bytes())?;
+    println!("{table}");
+    println!(
+        "wrote {}/{{report.md, report.json, loss_curves.png, steps.jsonl, epochs.jsonl, checkpoints/}} in {wall:.1} s",
+        output.display()
+    );
+    Ok(())
 }

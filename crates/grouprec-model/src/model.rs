@@ -154,6 +154,19 @@ pub enum ModelConfigError {
         /// Slot count N.
         slots: usize,
     },
+    /// A zero layer width.
+    #[error("feature_dim, appearance_dim and hidden_dim must be ≥ 1")]
+    ZeroWidth,
+    /// A backbone's feature width differs from `feature_dim`.
+    #[error("the {backbone} backbone gives {expected}-d features, but feature_dim = {got}")]
+    FeatureDim {
+        /// Backbone name.
+        backbone: &'static str,
+        /// Its feature width.
+        expected: usize,
+        /// The configured width.
+        got: usize,
+    },
     /// `slots = 0`.
     #[error("slots must be ≥ 1")]
     NoSlots,
@@ -218,6 +231,13 @@ pub struct ModelConfig {
     /// ([`ModelKind::official_backbone`]). Naming the other one is allowed for the SMPL
     /// `relation` model (the paper's Table 5 and the 2023 code ran it on ResNet-50).
     pub backbone: Option<BackboneKind>,
+    /// Width of the appearance feature `q` the head reads (2048 = the backbones' pooled
+    /// feature; smaller only for feature sources without a backbone, e.g. synthetic crowds).
+    pub feature_dim: usize,
+    /// Width of the projected appearance (official 1024).
+    pub appearance_dim: usize,
+    /// Width of the relational embedding (official 256).
+    pub hidden_dim: usize,
 }
 
 impl Default for ModelConfig {
@@ -230,6 +250,9 @@ impl Default for ModelConfig {
             rot6d: Rot6dConvention::RowsPytorch3d,
             bbox_info: BboxInfoMode::Cliff,
             backbone: None,
+            feature_dim: 2048,
+            appearance_dim: 1024,
+            hidden_dim: 256,
         }
     }
 }
@@ -257,7 +280,19 @@ impl ModelConfig {
         if let Some(&k) = self.scales.iter().find(|&&k| k > self.slots) {
             return Err(ModelConfigError::ScaleTooLarge { k, slots: self.slots });
         }
-        self.backbone().map(|_| ())
+        if self.feature_dim == 0 || self.appearance_dim == 0 || self.hidden_dim == 0 {
+            return Err(ModelConfigError::ZeroWidth);
+        }
+        if let Some(b) = self.backbone()? {
+            if b.feature_dim() != self.feature_dim {
+                return Err(ModelConfigError::FeatureDim {
+                    backbone: b.name(),
+                    expected: b.feature_dim(),
+                    got: self.feature_dim,
+                });
+            }
+        }
+        Ok(())
     }
 
     /// The backbone actually used (`None` for `relation_head`).
@@ -275,8 +310,13 @@ impl ModelConfig {
     pub fn relation_head(&self) -> Result<RelationHeadConfig, ModelConfigError> {
         self.validate()?;
         let hyper: Vec<usize> = self.scales.iter().copied().filter(|&k| k != 1).collect();
-        Ok(RelationHeadConfig::default()
-            .with_head_kind(self.model.head_kind())
+        Ok(RelationHeadConfig {
+            feature_dim: self.feature_dim,
+            appearance_dim: self.appearance_dim,
+            hidden_dim: self.hidden_dim,
+            ..RelationHeadConfig::default()
+        }
+        .with_head_kind(self.model.head_kind())
             .with_individual(self.individual)
             .with_pairwise(!self.individual && self.scales.contains(&1))
             .with_hyper_scales(hyper)

@@ -257,6 +257,14 @@ fn model_config_rejects_inconsistent_settings() {
         ModelConfigError::IndividualWithScales(_)
     ));
     assert_eq!(bad(ModelConfig { slots: 0, ..base.clone() }), ModelConfigError::NoSlots);
+    assert_eq!(bad(ModelConfig { hidden_dim: 0, ..base.clone() }), ModelConfigError::ZeroWidth);
+    assert_eq!(
+        bad(ModelConfig { model: ModelKind::Relation, feature_dim: 64, ..base.clone() }),
+        ModelConfigError::FeatureDim { backbone: "hrnet_w48", expected: 2048, got: 64 }
+    );
+    let small = ModelConfig { feature_dim: 64, appearance_dim: 32, hidden_dim: 16, ..base.clone() };
+    let head = small.relation_head().expect("small head");
+    assert_eq!((head.feature_dim, head.appearance_dim, head.hidden_dim), (64, 32, 16));
     let head_with_backbone = ModelConfig { backbone: Some(BackboneKind::Resnet50), ..base.clone() };
     assert!(matches!(bad(head_with_backbone), ModelConfigError::Backbone { .. }));
     let joint_on_hrnet = ModelConfig {

@@ -1,114 +1,166 @@
-//! The pieces together: synthetic batch → relation head → official losses → AdamW step under
-//! the schedule, reproducible from a seed and resumable from serialised state.
+//! The whole loop on tiny synthetic crowds: the loss falls, a resumed run is the straight run
+//! bit for bit (logs, weights, optimizer), and a non-finite loss stops training with the last
+//! good checkpoint kept.
 
-use burn::optim::GradientsParams;
-use burn::prelude::*;
-use grouprec_losses::{LossWeights, compute};
-use grouprec_model::{GumbelNoise, RelationHead, RelationHeadConfig};
-use grouprec_smpl::{BodyModel, Smpl};
+use std::path::{Path, PathBuf};
 
-use crate::adamw::{AdamW, AdamWConfig, AdamWSnapshot};
-use crate::rng::{HostRng, HostRngState};
-use crate::schedule::{CyclicLrWithRestarts, ScheduleConfig};
-use crate::synthetic::{
-    CrowdGenerator, LossPredictions, SyntheticBatch, SyntheticConfig, SyntheticScene, collate,
-};
+use crate::checkpoint::{self, MODEL_FILE, OPTIMIZER_FILE};
+use crate::config::TrainConfig;
+use crate::log::RunLog;
+use crate::trainer::{TrainData, Trainer, body_model};
+use crate::{Overrides, TrainError};
 
-const FEATURES: usize = 64;
+const TINY: &str = r#"
+[run]
+name = "tiny"
+epochs = 4
+batch_size = 3
+seed = 5
+progress_lines = 1
 
-fn batch(seed: u64) -> SyntheticBatch {
-    let cfg = SyntheticConfig { feature_dim: FEATURES, group_size: (2, 4), ..Default::default() };
-    let g = CrowdGenerator::surrogate(cfg, &grouprec_device::flex()).expect("generator");
-    let mut rng = HostRng::seeded(seed);
-    let samples: Vec<SyntheticScene> =
-        (0..2).flat_map(|_| g.scene(&mut rng).chunks(8)).take(2).collect();
-    collate(&samples, 8).expect("collate")
+[model]
+scales = [1, 3]
+slots = 4
+feature_dim = 32
+appearance_dim = 32
+hidden_dim = 16
+
+[optimizer]
+lr = 3e-4
+
+[schedule]
+restart_period = 2
+
+[data.synthetic]
+train_scenes = 4
+val_scenes = 1
+test_scenes = 1
+
+[data.synthetic.generator]
+feature_dim = 32
+groups = [1, 2]
+group_size = [2, 3]
+"#;
+
+fn out_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("grouprec-e2e-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
 }
 
-struct Run {
-    head: RelationHead,
-    opt: AdamW,
-    sched: CyclicLrWithRestarts,
-    rng: HostRng,
+fn config(out: &Path, epochs: usize) -> TrainConfig {
+    let mut c = TrainConfig::from_toml(TINY, Path::new("tiny.toml")).expect("config");
+    c.apply(&Overrides { output: Some(out.to_owned()), epochs: Some(epochs), ..Default::default() })
+        .expect("overrides");
+    c
 }
 
-fn start(device: &Device) -> Run {
-    let config = RelationHeadConfig { feature_dim: FEATURES, ..RelationHeadConfig::official() };
-    // burn's initialisers draw from the device's seeded generator
-    device.seed(3);
-    let head = RelationHead::new(&config, device);
-    let mut sched = CyclicLrWithRestarts::new(ScheduleConfig {
-        base_lr: 3e-4,
-        epoch_size: 2,
-        batch_size: 1,
-        ..ScheduleConfig::official(2)
-    });
-    sched.start_epoch();
-    Run { head, opt: AdamW::new(AdamWConfig::default()), sched, rng: HostRng::seeded(11) }
+fn data(c: &TrainConfig) -> TrainData {
+    let device = grouprec_device::flex();
+    TrainData::synthetic(c, &body_model(c).expect("body"), &device).expect("data")
 }
 
-/// One optimizer step on `batch`; returns the loss before the step.
-fn step(run: &mut Run, batch: &SyntheticBatch, smpl: &Smpl, device: &Device) -> f32 {
-    let input = batch.head_input(device);
-    let mut gumbel = run.rng.gumbel_rng();
-    let pred = run.head.predict(&input, GumbelNoise::Sampled(&mut gumbel), smpl).expect("forward");
-    let loss_in = batch.targets(device).into_loss_input(LossPredictions::from_prediction(&pred));
-    let total = compute(&loss_in, &LossWeights::official()).total;
-    let value: f32 = total.clone().into_scalar();
-    let grads = GradientsParams::from_grads(total.backward(), &run.head);
-    let params = run.sched.current().expect("started");
-    let head = run.head.clone();
-    let (head, report) = run.opt.step(params, head, grads);
-    assert!(report.updated > 10 && report.grad_norm.is_finite());
-    run.head = head;
-    run.sched.batch_step().expect("within the epoch");
-    if run.sched.epoch_done() {
-        run.sched.start_epoch();
-    }
-    value
+fn fit(c: TrainConfig, d: &TrainData, resume: Option<&Path>) -> Result<crate::FitReport, TrainError> {
+    let device = grouprec_device::flex();
+    let mut t = match resume {
+        Some(dir) => Trainer::resume(c, dir, &device)?,
+        None => Trainer::new(c, &device, d.train.len())?,
+    };
+    t.quiet = true;
+    t.fit(d)
 }
 
-fn params_host(head: &RelationHead) -> Vec<f32> {
-    let w = head.cam_head.fc.weight.val();
-    w.into_data().iter::<f32>().collect()
+/// Epoch summaries without their wall times (the only field that may differ).
+fn untimed(h: &[crate::checkpoint::EpochSummary]) -> Vec<crate::checkpoint::EpochSummary> {
+    h.iter().map(|e| crate::checkpoint::EpochSummary { seconds: 0.0, ..e.clone() }).collect()
+}
+
+/// Every tensor of a safetensors file (name → dtype, shape, bytes); the header's key order is
+/// the writer's hash order and may differ between identical files.
+fn tensors(p: &Path) -> std::collections::BTreeMap<String, (String, Vec<usize>, Vec<u8>)> {
+    let b = bytes(p.to_owned());
+    let st = safetensors::SafeTensors::deserialize(&b).expect("safetensors");
+    st.tensors()
+        .into_iter()
+        .map(|(k, v)| (k, (format!("{:?}", v.dtype()), v.shape().to_vec(), v.data().to_vec())))
+        .collect()
+}
+
+fn bytes(p: PathBuf) -> Vec<u8> {
+    std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
 #[test]
-fn training_steps_reduce_the_loss_and_resume_bit_for_bit() {
-    let device = grouprec_device::flex().autodiff();
-    let smpl = Smpl::new(&BodyModel::surrogate(), &device);
-    let b = batch(1);
+fn training_lowers_the_loss_and_resume_is_bit_for_bit() {
+    let straight = out_dir("straight");
+    let c4 = config(&straight, 4);
+    let d = data(&c4);
+    assert!(d.train.len() >= 4 && !d.val.is_empty() && !d.test.is_empty());
+    let r = fit(c4.clone(), &d, None).expect("straight run");
+    let totals: Vec<f64> = r.history.iter().map(|e| e.total()).collect();
+    eprintln!("epoch losses {totals:?}");
+    assert_eq!(totals.len(), 4);
+    assert!(totals[3] < totals[0], "loss did not fall: {totals:?}");
+    assert!(r.test_last.and_then(|t| t.mpjpe).is_some_and(f64::is_finite));
+    assert!(straight.join("loss_curves.png").is_file());
+    assert!(checkpoint::checkpoints_dir(&straight).join("best").is_dir());
 
-    // Straight run: 4 steps.
-    let mut a = start(&device);
-    let losses: Vec<f32> = (0..8).map(|_| step(&mut a, &b, &smpl, &device)).collect();
-    assert!(losses.iter().all(|l| l.is_finite()));
-    eprintln!("losses {losses:?}");
-    assert!(losses[6] < losses[0] && losses[7] < losses[0], "loss did not drop: {losses:?}");
+    // 2 epochs, stop, resume for 2 more.
+    let split = out_dir("split");
+    fit(config(&split, 2), &d, None).expect("first half");
+    let dir = checkpoint::resolve(&split).expect("checkpoint");
+    assert!(dir.ends_with("epoch_0002"));
+    let r2 = fit(config(&split, 4), &d, Some(&dir)).expect("resumed half");
 
-    // Interrupted run: 2 steps, serialise optimizer / schedule / RNG, restore, 2 more steps.
-    let mut r = start(&device);
-    let first: Vec<f32> = (0..2).map(|_| step(&mut r, &b, &smpl, &device)).collect();
-    assert_eq!(first, losses[..2]);
-    let opt_bytes = r.opt.snapshot().to_safetensors().expect("ser");
-    let sched_json = serde_json::to_string(&r.sched).expect("ser");
-    let rng_json = serde_json::to_string(&r.rng.state()).expect("ser");
-    let snap = AdamWSnapshot::from_safetensors(&opt_bytes).expect("de");
-    let rng_state: HostRngState = serde_json::from_str(&rng_json).expect("de");
-    let mut resumed = Run {
-        // The model is carried over in memory here; a file checkpoint is the trainer's job.
-        head: r.head.clone(),
-        opt: AdamW::from_snapshot(&snap, &device).expect("restore"),
-        sched: serde_json::from_str(&sched_json).expect("de"),
-        rng: HostRng::from_state(rng_state),
-    };
-    drop(r);
-    let rest: Vec<f32> = (0..6).map(|_| step(&mut resumed, &b, &smpl, &device)).collect();
-    assert_eq!(rest, losses[2..], "resumed losses differ");
-    assert_eq!(params_host(&resumed.head), params_host(&a.head));
-    assert_eq!(resumed.opt.snapshot(), a.opt.snapshot());
-    assert_eq!(resumed.sched, a.sched);
-    // 8 steps of 2-batch epochs: epochs 0..=3 done, epoch 4 started.
-    assert_eq!(a.sched.last_epoch(), 4);
-    assert_eq!(a.opt.steps(), 8);
+    let a = RunLog::read_steps(&straight.join("steps.jsonl")).expect("steps");
+    let b = RunLog::read_steps(&split.join("steps.jsonl")).expect("steps");
+    assert_eq!(a, b, "resumed step logs differ");
+    assert_eq!(untimed(&r.history), untimed(&r2.history), "epoch summaries differ");
+    let last_a = checkpoint::epoch_dir(&straight, 4);
+    let last_b = checkpoint::epoch_dir(&split, 4);
+    for file in [MODEL_FILE, OPTIMIZER_FILE] {
+        let (ta, tb) = (tensors(&last_a.join(file)), tensors(&last_b.join(file)));
+        assert!(ta.len() > 10, "{file}: {} tensors", ta.len());
+        assert!(ta == tb, "{file}: resumed tensors differ");
+    }
+    assert_eq!(r.test_last, r2.test_last);
+    let _ = std::fs::remove_dir_all(&straight);
+    let _ = std::fs::remove_dir_all(&split);
+}
+
+#[test]
+fn a_non_finite_loss_stops_and_keeps_the_last_good_checkpoint() {
+    let out = out_dir("nan");
+    let mut d = data(&config(&out, 1));
+    fit(config(&out, 1), &d, None).expect("one good epoch");
+    let good = checkpoint::epoch_dir(&out, 1);
+    let before = bytes(good.join(MODEL_FILE));
+    // Absurd ground truth: the GT mesh and the losses overflow to infinity.
+    for s in &mut d.train {
+        for p in &mut s.people {
+            p.betas.iter_mut().for_each(|b| *b = 1e30);
+        }
+    }
+    let dir = checkpoint::resolve(&out).expect("checkpoint");
+    let err = fit(config(&out, 2), &d, Some(&dir)).expect_err("must stop");
+    let msg = err.to_string();
+    assert!(matches!(err, TrainError::NonFinite { .. }), "{msg}");
+    assert!(msg.contains("non-finite") && msg.contains("epoch_0001"), "{msg}");
+    assert!(!checkpoint::epoch_dir(&out, 2).exists());
+    assert_eq!(bytes(good.join(MODEL_FILE)), before, "the good checkpoint was touched");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn resume_refuses_a_different_model() {
+    let out = out_dir("mismatch");
+    let c = config(&out, 1);
+    let d = data(&c);
+    fit(c, &d, None).expect("run");
+    let mut other = config(&out, 2);
+    other.model.hidden_dim = 8;
+    let dir = checkpoint::resolve(&out).expect("checkpoint");
+    let err = fit(other, &d, Some(&dir)).expect_err("mismatch").to_string();
+    assert!(err.contains("[model] differs"), "{err}");
+    let _ = std::fs::remove_dir_all(&out);
 }

@@ -16,12 +16,50 @@ pub struct HostRng {
 }
 
 /// The complete state of a [`HostRng`].
+///
+/// Serialises its words as hexadecimal strings: exact in every format, including TOML, whose
+/// integers stop at `i64::MAX`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(into = "StateRepr", try_from = "StateRepr")]
 pub struct HostRngState {
     /// The four xoshiro words.
     pub s: [u64; 4],
     /// A cached second normal sample (its `f64` bits), if any.
     pub spare_normal: Option<u64>,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StateRepr {
+    s: [String; 4],
+    spare_normal: Option<String>,
+}
+
+impl From<HostRngState> for StateRepr {
+    fn from(v: HostRngState) -> Self {
+        Self {
+            s: v.s.map(|w| format!("{w:016x}")),
+            spare_normal: v.spare_normal.map(|w| format!("{w:016x}")),
+        }
+    }
+}
+
+impl TryFrom<StateRepr> for HostRngState {
+    type Error = String;
+    fn try_from(r: StateRepr) -> Result<Self, String> {
+        let word = |w: &str| {
+            u64::from_str_radix(w, 16).map_err(|e| format!("RNG word {w:?}: {e}"))
+        };
+        let mut s = [0u64; 4];
+        for (dst, w) in s.iter_mut().zip(&r.s) {
+            *dst = word(w)?;
+        }
+        if s == [0; 4] {
+            return Err("RNG state of all zeros (xoshiro would emit zeros forever)".into());
+        }
+        let spare_normal = r.spare_normal.as_deref().map(word).transpose()?;
+        Ok(Self { s, spare_normal })
+    }
 }
 
 fn splitmix64(x: &mut u64) -> u64 {

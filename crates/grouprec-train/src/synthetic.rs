@@ -23,41 +23,21 @@
 //! RNG state (and the generator's fixed encoder seed).
 
 use burn::prelude::*;
-use grouprec_losses::LossInput;
-use grouprec_model::RelationHeadInput;
+use grouprec_data::annotation::JointLayout;
+use grouprec_data::sample::{GroupSample, PersonSample, SampleSource};
 use grouprec_smpl::joints::halpe;
 use grouprec_smpl::{BodyModel, Pose, Smpl, SmplInput};
 use serde::{Deserialize, Serialize};
 
 use crate::rng::HostRng;
 
-/// Halpe-26 keypoints per person.
-pub const NUM_KEYPOINTS: usize = 26;
-/// SMPL axis-angle pose length.
-pub const POSE_DIM: usize = 72;
-/// Shape coefficients.
-pub const NUM_BETAS: usize = 10;
+pub use grouprec_data::sample::{KEYPOINT_NORM, NUM_BETAS, NUM_KEYPOINTS, POSE_DIM};
 /// Length of the encoded person description `e` fed to the feature encoder.
 pub const ENCODING_DIM: usize = 69 + 2 + NUM_BETAS + 3;
-/// The official normalisation of 2D keypoints: `(px − centre) / 256`.
-pub const KEYPOINT_NORM: f32 = 256.0;
 
-/// Errors of the generator and the batcher.
+/// Errors of the generator.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SyntheticError {
-    /// A sample has more people than the batch has slots.
-    #[error("sample {sample} has {people} people, the batch has {slots} slots")]
-    TooManyPeople {
-        /// Sample index.
-        sample: usize,
-        /// People in it.
-        people: usize,
-        /// Slots per sample.
-        slots: usize,
-    },
-    /// Samples disagree on mesh size or feature length.
-    #[error("inconsistent samples: {0}")]
-    Inconsistent(String),
     /// The body model has no Halpe-26 regressor.
     #[error("the body model has no Halpe-26 regressor")]
     NoHalpe,
@@ -123,8 +103,10 @@ impl CanonicalPose {
     }
 }
 
-/// Settings of the generator (defaults in [`SyntheticConfig::default`]).
+/// Settings of the generator (defaults in [`SyntheticConfig::default`]; in a config file
+/// every key is optional and unknown keys are errors).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct SyntheticConfig {
     /// Image width in pixels.
     pub image_w: u32,
@@ -653,259 +635,58 @@ impl CrowdGenerator {
     }
 }
 
-/// A padded batch on the host: `B` samples × `N` slots, valid people first in each sample.
-///
-/// Padding as the official loader: valid 0, features 0, centre 0, scale 0, image 0 × 0, focal
-/// 1, every GT field 0.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SyntheticBatch {
-    /// Samples `B`.
-    pub batch: usize,
-    /// Slots per sample `N`.
-    pub slots: usize,
-    /// Feature length `F`.
-    pub feature_dim: usize,
-    /// Mesh vertices `V`.
-    pub num_vertices: usize,
-    /// `(B, N, F)`.
-    pub features: Vec<f32>,
-    /// `(B, N)`.
-    pub valid: Vec<f32>,
-    /// `(B, N, 2)`.
-    pub center: Vec<f32>,
-    /// `(B, N)`.
-    pub scale: Vec<f32>,
-    /// `(B, N)`.
-    pub img_h: Vec<f32>,
-    /// `(B, N)`.
-    pub img_w: Vec<f32>,
-    /// `(B, N)`.
-    pub focal: Vec<f32>,
-    /// `(B, N, 72)`.
-    pub gt_pose: Vec<f32>,
-    /// `(B, N, 10)`.
-    pub gt_betas: Vec<f32>,
-    /// `(B, N, 26, 4)`: body-frame joints, conf 1.
-    pub gt_joints: Vec<f32>,
-    /// `(B, N, 26, 3)`: `((px − centre)/256, conf)`.
-    pub gt_keypoints_2d: Vec<f32>,
-    /// `(B, N, V, 3)`: body-frame vertices.
-    pub gt_verts: Vec<f32>,
-    /// `(B, N, 3)`: the exact camera-frame translation (the official code estimates it).
-    pub gt_cam_t: Vec<f32>,
-    /// `(B, N)`.
-    pub has_smpl: Vec<f32>,
-    /// `(B, N)`.
-    pub has_3d: Vec<f32>,
-}
-
-/// The ground-truth fields of [`LossInput`] for the valid people (row-major over `(B, N)`).
-#[derive(Debug, Clone)]
-pub struct GtTargets {
-    /// `[n, 72]`.
-    pub gt_pose: Tensor<2>,
-    /// `[n, 10]`.
-    pub gt_betas: Tensor<2>,
-    /// `[n, 26, 3]`.
-    pub gt_keypoints_2d: Tensor<3>,
-    /// `[n, V, 3]`.
-    pub gt_vertices: Tensor<3>,
-    /// `[n, 26, 4]`.
-    pub gt_joints: Tensor<3>,
-    /// `[n, 3]`.
-    pub gt_cam_t: Tensor<2>,
-    /// `[n]`.
-    pub has_smpl: Tensor<1>,
-    /// `[n]`.
-    pub has_3d: Tensor<1>,
-    /// `[B, N]`.
-    pub valid: Tensor<2>,
-}
-
-/// The predicted fields of [`LossInput`] (valid rows, same order as [`GtTargets`]).
-#[derive(Debug, Clone)]
-pub struct LossPredictions {
-    /// `[n, 24, 3, 3]`.
-    pub pred_rotmat: Tensor<4>,
-    /// `[n, 10]`.
-    pub pred_betas: Tensor<2>,
-    /// `[n, 26, 2]`.
-    pub pred_keypoints_2d: Tensor<3>,
-    /// `[n, V, 3]`.
-    pub pred_vertices: Tensor<3>,
-    /// `[n, 26, 3]`.
-    pub pred_joints: Tensor<3>,
-    /// `[n, 3]`.
-    pub pred_cam_t: Tensor<2>,
-}
-
-impl LossPredictions {
-    /// The loss-relevant fields of a decoded [`grouprec_model::Prediction`].
-    pub fn from_prediction(pred: &grouprec_model::Prediction) -> Self {
-        Self {
-            pred_rotmat: pred.pred_rotmat.clone(),
-            pred_betas: pred.pred_shape.clone(),
-            pred_keypoints_2d: pred.pred_keypoints_2d.clone(),
-            pred_vertices: pred.pred_verts.clone(),
-            pred_joints: pred.pred_joints.clone(),
-            pred_cam_t: pred.pred_cam_t.clone(),
-        }
+impl SyntheticScene {
+    /// The scene as official-format group samples: chunks of at most `slots` people, in
+    /// generation order, with SMPL ground truth (pose, betas, body-frame Halpe joints with
+    /// conf 1), keypoints normalised as `create_data` does, and the **exact** translation as
+    /// `cam_t` (the official loader estimates it; here it is known).
+    pub fn to_samples(&self, slots: usize, dataset: &str, frame: &str) -> Vec<GroupSample> {
+        self.people
+            .chunks(slots.max(1))
+            .enumerate()
+            .map(|(chunk, people)| GroupSample {
+                source: SampleSource {
+                    dataset: dataset.to_owned(),
+                    sequence: String::new(),
+                    frame: frame.to_owned(),
+                    chunk,
+                },
+                image: None,
+                img_w: self.image_w as f32,
+                img_h: self.image_h as f32,
+                joints_layout: JointLayout::Halpe26,
+                people: people.iter().map(|p| p.to_sample(self.focal)).collect(),
+            })
+            .collect()
     }
 }
 
-impl GtTargets {
-    /// Joins predictions and targets into the losses' input (`gt_cam_t` included).
-    pub fn into_loss_input(self, pred: LossPredictions) -> LossInput {
-        LossInput {
-            pred_rotmat: pred.pred_rotmat,
-            pred_betas: pred.pred_betas,
-            pred_keypoints_2d: pred.pred_keypoints_2d,
-            pred_vertices: pred.pred_vertices,
-            pred_joints: pred.pred_joints,
-            pred_cam_t: pred.pred_cam_t,
-            gt_pose: self.gt_pose,
-            gt_betas: self.gt_betas,
-            gt_keypoints_2d: self.gt_keypoints_2d,
-            gt_vertices: self.gt_vertices,
-            gt_joints: self.gt_joints,
-            gt_cam_t: Some(self.gt_cam_t),
-            has_smpl: self.has_smpl,
-            has_3d: self.has_3d,
-            valid: self.valid,
-        }
-    }
-}
-
-/// Collates samples (each ≤ `slots` people) into a padded batch.
-pub fn collate(samples: &[SyntheticScene], slots: usize) -> Result<SyntheticBatch, SyntheticError> {
-    let b = samples.len();
-    let first = samples.iter().flat_map(|s| s.people.first()).next();
-    let feature_dim = first.map_or(0, |p| p.feature.len());
-    let nv = first.map_or(0, |p| p.vertices_body.len());
-    let bn = b * slots;
-    let mut out = SyntheticBatch {
-        batch: b,
-        slots,
-        feature_dim,
-        num_vertices: nv,
-        features: vec![0.0; bn * feature_dim],
-        valid: vec![0.0; bn],
-        center: vec![0.0; bn * 2],
-        scale: vec![0.0; bn],
-        img_h: vec![0.0; bn],
-        img_w: vec![0.0; bn],
-        focal: vec![1.0; bn],
-        gt_pose: vec![0.0; bn * POSE_DIM],
-        gt_betas: vec![0.0; bn * NUM_BETAS],
-        gt_joints: vec![0.0; bn * NUM_KEYPOINTS * 4],
-        gt_keypoints_2d: vec![0.0; bn * NUM_KEYPOINTS * 3],
-        gt_verts: vec![0.0; bn * nv * 3],
-        gt_cam_t: vec![0.0; bn * 3],
-        has_smpl: vec![0.0; bn],
-        has_3d: vec![0.0; bn],
-    };
-    for (si, s) in samples.iter().enumerate() {
-        if s.people.len() > slots {
-            return Err(SyntheticError::TooManyPeople {
-                sample: si,
-                people: s.people.len(),
-                slots,
-            });
-        }
-        for (k, p) in s.people.iter().enumerate() {
-            if p.feature.len() != feature_dim || p.vertices_body.len() != nv {
-                return Err(SyntheticError::Inconsistent(format!(
-                    "sample {si} person {k}: feature {} / vertices {}, expected {feature_dim} / {nv}",
-                    p.feature.len(),
-                    p.vertices_body.len()
-                )));
-            }
-            let r = si * slots + k;
-            out.features[r * feature_dim..(r + 1) * feature_dim].copy_from_slice(&p.feature);
-            out.valid[r] = 1.0;
-            out.center[r * 2..r * 2 + 2].copy_from_slice(&p.center);
-            out.scale[r] = p.scale;
-            out.img_h[r] = s.image_h as f32;
-            out.img_w[r] = s.image_w as f32;
-            out.focal[r] = s.focal;
-            out.gt_pose[r * POSE_DIM..(r + 1) * POSE_DIM].copy_from_slice(&p.pose);
-            out.gt_betas[r * NUM_BETAS..(r + 1) * NUM_BETAS].copy_from_slice(&p.betas);
-            for (j, q) in p.joints_body.iter().enumerate() {
-                let o = (r * NUM_KEYPOINTS + j) * 4;
-                out.gt_joints[o..o + 4].copy_from_slice(&[q[0], q[1], q[2], 1.0]);
-            }
-            for (j, q) in p.keypoints_2d.iter().enumerate() {
-                let o = (r * NUM_KEYPOINTS + j) * 3;
-                out.gt_keypoints_2d[o] = (q[0] - p.center[0]) / KEYPOINT_NORM;
-                out.gt_keypoints_2d[o + 1] = (q[1] - p.center[1]) / KEYPOINT_NORM;
-                out.gt_keypoints_2d[o + 2] = q[2];
-            }
-            for (v, q) in p.vertices_body.iter().enumerate() {
-                let o = (r * nv + v) * 3;
-                out.gt_verts[o..o + 3].copy_from_slice(q);
-            }
-            out.gt_cam_t[r * 3..r * 3 + 3].copy_from_slice(&p.translation);
-            out.has_smpl[r] = 1.0;
-            out.has_3d[r] = 1.0;
-        }
-    }
-    Ok(out)
-}
-
-fn tensor<const D: usize>(data: &[f32], shape: [usize; D], device: &Device) -> Tensor<D> {
-    if data.is_empty() {
-        // burn cannot reshape an empty tensor; build it with its final shape.
-        return Tensor::zeros(shape, device);
-    }
-    Tensor::<1>::from_floats(data, device).reshape(shape)
-}
-
-impl SyntheticBatch {
-    /// Row-major indices (into `B·N`) of the valid slots.
-    pub fn valid_rows(&self) -> Vec<usize> {
-        grouprec_model::input::valid_rows(&self.valid)
-    }
-
-    /// The relation head's input on `device`.
-    pub fn head_input(&self, device: &Device) -> RelationHeadInput {
-        let (b, n) = (self.batch, self.slots);
-        RelationHeadInput {
-            features: tensor(&self.features, [b, n, self.feature_dim], device),
-            valid: tensor(&self.valid, [b, n], device),
-            center: tensor(&self.center, [b, n, 2], device),
-            scale: tensor(&self.scale, [b, n], device),
-            img_h: tensor(&self.img_h, [b, n], device),
-            img_w: tensor(&self.img_w, [b, n], device),
-            focal: tensor(&self.focal, [b, n], device),
-        }
-    }
-
-    /// The GT fields for the valid people, gathered on the host (official `extract_valid`).
-    pub fn targets(&self, device: &Device) -> GtTargets {
-        let rows = self.valid_rows();
-        let n = rows.len();
-        let gather = |src: &[f32], width: usize| -> Vec<f32> {
-            rows.iter().flat_map(|&r| src[r * width..(r + 1) * width].iter().copied()).collect()
-        };
-        let nv = self.num_vertices;
-        GtTargets {
-            gt_pose: tensor(&gather(&self.gt_pose, POSE_DIM), [n, POSE_DIM], device),
-            gt_betas: tensor(&gather(&self.gt_betas, NUM_BETAS), [n, NUM_BETAS], device),
-            gt_keypoints_2d: tensor(
-                &gather(&self.gt_keypoints_2d, NUM_KEYPOINTS * 3),
-                [n, NUM_KEYPOINTS, 3],
-                device,
-            ),
-            gt_vertices: tensor(&gather(&self.gt_verts, nv * 3), [n, nv, 3], device),
-            gt_joints: tensor(
-                &gather(&self.gt_joints, NUM_KEYPOINTS * 4),
-                [n, NUM_KEYPOINTS, 4],
-                device,
-            ),
-            gt_cam_t: tensor(&gather(&self.gt_cam_t, 3), [n, 3], device),
-            has_smpl: tensor(&gather(&self.has_smpl, 1), [n], device),
-            has_3d: tensor(&gather(&self.has_3d, 1), [n], device),
-            valid: tensor(&self.valid, [self.batch, self.slots], device),
+impl SyntheticPerson {
+    /// This person as an official-format [`PersonSample`].
+    pub fn to_sample(&self, focal: f32) -> PersonSample {
+        PersonSample {
+            feature: self.feature.clone(),
+            bbox: self.bbox,
+            center: self.center,
+            scale: self.scale,
+            focal,
+            keypoints_2d: self
+                .keypoints_2d
+                .iter()
+                .map(|q| {
+                    [
+                        (q[0] - self.center[0]) / KEYPOINT_NORM,
+                        (q[1] - self.center[1]) / KEYPOINT_NORM,
+                        q[2],
+                    ]
+                })
+                .collect(),
+            pose: self.pose.clone(),
+            betas: self.betas.clone(),
+            joints_3d: self.joints_body.iter().map(|q| [q[0], q[1], q[2], 1.0]).collect(),
+            cam_t: self.translation,
+            has_smpl: true,
+            has_3d: true,
         }
     }
 }

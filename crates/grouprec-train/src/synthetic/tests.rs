@@ -1,4 +1,5 @@
 use super::*;
+use grouprec_data::sample::collate;
 
 fn device() -> Device {
     grouprec_device::flex()
@@ -170,73 +171,50 @@ fn occluded_people_get_lower_confidence_and_noisier_features() {
 }
 
 #[test]
-fn collate_pads_like_the_official_loader() {
+fn samples_carry_the_official_ground_truth() {
     let g = generator();
     let s = scenes(&g, 9, 3);
-    let samples: Vec<SyntheticScene> = s.iter().flat_map(|s| s.chunks(3)).take(3).collect();
-    let slots = 4;
-    let batch = collate(&samples, slots).expect("collate");
-    let f = batch.feature_dim;
-    let nv = batch.num_vertices;
-    for (si, smp) in samples.iter().enumerate() {
-        let n = smp.people.len();
-        for k in 0..slots {
-            let r = si * slots + k;
-            if k < n {
-                let p = &smp.people[k];
-                assert_eq!(batch.valid[r], 1.0);
-                assert_eq!(&batch.features[r * f..(r + 1) * f], p.feature.as_slice());
-                assert_eq!(batch.focal[r], smp.focal);
-                assert_eq!(batch.img_w[r], 1920.0);
-                let o = r * 26 * 3;
-                assert!(
-                    (batch.gt_keypoints_2d[o] - (p.keypoints_2d[0][0] - p.center[0]) / 256.0).abs()
-                        < 1e-6
-                );
-                assert_eq!(batch.gt_joints[r * 26 * 4 + 3], 1.0);
-            } else {
-                assert_eq!(batch.valid[r], 0.0);
-                assert!(batch.features[r * f..(r + 1) * f].iter().all(|&x| x == 0.0));
-                assert_eq!(&batch.center[r * 2..r * 2 + 2], &[0.0, 0.0]);
-                assert_eq!((batch.scale[r], batch.img_h[r], batch.img_w[r]), (0.0, 0.0, 0.0));
-                assert_eq!(batch.focal[r], 1.0);
-                assert!(batch.gt_verts[r * nv * 3..(r + 1) * nv * 3].iter().all(|&x| x == 0.0));
-                assert_eq!((batch.has_smpl[r], batch.has_3d[r]), (0.0, 0.0));
-            }
-        }
-    }
-    let too_few = collate(&samples, 1);
-    assert!(samples.iter().any(|s| s.people.len() > 1) == too_few.is_err());
-
-    let device = device();
-    let input = batch.head_input(&device);
-    input.check().expect("consistent head input");
-    assert_eq!(input.valid_rows(), batch.valid_rows());
-    let t = batch.targets(&device);
-    let n = batch.valid_rows().len();
-    assert_eq!(t.gt_pose.dims(), [n, 72]);
-    assert_eq!(t.gt_vertices.dims(), [n, nv, 3]);
-    assert_eq!(t.gt_joints.dims(), [n, 26, 4]);
-    assert_eq!(t.gt_keypoints_2d.dims(), [n, 26, 3]);
-    assert_eq!(t.has_3d.dims(), [n]);
+    let slots = 3;
+    let samples: Vec<GroupSample> =
+        s.iter().enumerate().flat_map(|(i, sc)| sc.to_samples(slots, "synthetic", &i.to_string())).collect();
+    let total: usize = s.iter().map(|sc| sc.people.len()).sum();
+    assert_eq!(samples.iter().map(|x| x.people.len()).sum::<usize>(), total);
+    assert!(samples.iter().all(|x| (1..=slots).contains(&x.people.len())));
+    let first = &s[0].people[0];
+    let p = &samples[0].people[0];
+    assert_eq!(p.feature, first.feature);
+    assert_eq!(p.focal, s[0].focal);
+    assert!((p.keypoints_2d[0][0] - (first.keypoints_2d[0][0] - first.center[0]) / 256.0).abs() < 1e-6);
+    assert_eq!(p.keypoints_2d[0][2], first.keypoints_2d[0][2]);
+    assert_eq!(p.joints_3d[3][3], 1.0);
+    assert_eq!(p.cam_t, first.translation);
+    assert!(p.has_smpl && p.has_3d);
+    assert_eq!(samples[0].source.chunk, 0);
+    let batch = collate(&samples[..3], slots).expect("collate");
+    assert_eq!(batch.num_people(), samples[..3].iter().map(|x| x.people.len()).sum::<usize>());
 }
 
 #[test]
 fn gt_vertices_reproduce_the_body_model_at_gt_params() {
-    // Re-running the body model on the batch's GT pose/betas gives the GT vertices and joints.
+    // The batch's GT vertices (SMPL at GT pose/betas) are the generator's body-frame mesh, and
+    // the generator's GT joints are the Halpe regressor on it.
     let g = generator();
     let s = scenes(&g, 13, 1);
-    let batch = collate(&s[..1], s[0].people.len()).expect("collate");
+    let samples = s[0].to_samples(s[0].people.len(), "synthetic", "0");
+    let batch = collate(&samples, s[0].people.len()).expect("collate");
     let device = device();
-    let t = batch.targets(&device);
     let smpl = Smpl::new(&BodyModel::surrogate(), &device);
+    let t = batch.targets(&device, &smpl);
+    let nv = smpl.num_vertices();
+    let verts: Vec<f32> = s[0].people.iter().flat_map(|p| p.vertices_body.iter().flatten().copied()).collect();
+    let want = Tensor::<1>::from_floats(verts.as_slice(), &device).reshape([s[0].people.len(), nv, 3]);
+    let d: f32 = (want - t.gt_vertices.clone()).abs().max().into_scalar();
+    assert!(d < 1e-5, "{d}");
     let out = smpl.forward(SmplInput {
         betas: t.gt_betas.clone(),
         pose: Pose::AxisAngle(t.gt_pose.clone()),
         translation: None,
     });
-    let d: f32 = (out.vertices - t.gt_vertices).abs().max().into_scalar();
-    assert!(d < 1e-5, "{d}");
     let j = out.halpe.expect("halpe");
     let gt_j = t.gt_joints.slice(s![.., .., 0..3]);
     let dj: f32 = (j - gt_j).abs().max().into_scalar();
@@ -267,16 +245,4 @@ fn scene_statistics_are_plausible() {
     assert!(occluded > 0 && occluded < people.len());
     // a 1.7 m person at 4–15 m with f ≈ 2203 px is ≈ 250–950 px tall
     assert!(heights.iter().all(|&h| (100.0..1300.0).contains(&h)));
-}
-
-#[test]
-fn an_all_padding_batch_has_empty_targets() {
-    let empty = SyntheticScene { people: vec![], image_w: 640, image_h: 480, focal: 800.0 };
-    let batch = collate(&[empty], 4).expect("collate");
-    assert!(batch.valid.iter().all(|&v| v == 0.0));
-    assert!(batch.focal.iter().all(|&f| f == 1.0));
-    let t = batch.targets(&device());
-    assert_eq!(t.gt_pose.dims(), [0, 72]);
-    assert_eq!(t.gt_joints.dims(), [0, 26, 4]);
-    assert_eq!(t.valid.dims(), [1, 4]);
 }

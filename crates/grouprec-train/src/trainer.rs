@@ -1,0 +1,431 @@
+//! The explicit training loop: epochs of shuffled batches → model → losses → AdamW under the
+//! schedule, validation, atomic checkpoints (every epoch and best), logs and plot — resumable
+//! bit for bit because every piece of state is in the checkpoint.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::optim::GradientsParams;
+use burn::prelude::*;
+use grouprec_data::sample::{Batch, GroupSample, collate};
+use grouprec_losses::{LossWeights, compute};
+use grouprec_model::GumbelNoise;
+use grouprec_model::full::GroupRec;
+use grouprec_smpl::{BodyModel, Smpl};
+
+use crate::TrainError;
+use crate::adamw::{AdamW, AdamWConfig, AdamWSnapshot};
+use crate::checkpoint::{
+    self, BestRecord, CheckpointFiles, EpochSummary, STATE_FORMAT, Schedule, TrainState,
+};
+use crate::config::{BestMetric, NoiseMode, ScheduleKind, TrainConfig};
+use crate::log::{Progress, RunLog, StepRecord};
+use crate::rng::HostRng;
+use crate::schedule::{CyclicLrWithRestarts, ScheduleConfig, StepParams};
+use crate::step::{EvalSummary, evaluate, loss_input};
+use crate::synthetic::CrowdGenerator;
+
+/// The samples of a run, in memory.
+#[derive(Debug, Clone, Default)]
+pub struct TrainData {
+    /// Training samples.
+    pub train: Vec<GroupSample>,
+    /// Validation samples (best checkpoint); may be empty.
+    pub val: Vec<GroupSample>,
+    /// Held-out test samples (final table); may be empty.
+    pub test: Vec<GroupSample>,
+}
+
+impl TrainData {
+    /// The synthetic splits of `config` (generated from `data.synthetic.seed` on `device`).
+    pub fn synthetic(config: &TrainConfig, body: &BodyModel, device: &Device) -> Result<Self, TrainError> {
+        let d = &config.data.synthetic;
+        let generator = CrowdGenerator::new(d.generator.clone(), body, device)?;
+        let mut rng = HostRng::seeded(d.seed);
+        let slots = config.model.slots;
+        let mut split = |name: &str, scenes: usize| -> Vec<GroupSample> {
+            // A child stream per split: the test scenes do not depend on the train count.
+            let mut r = rng.fork();
+            (0..scenes)
+                .flat_map(|i| generator.scene(&mut r).to_samples(slots, name, &i.to_string()))
+                .collect()
+        };
+        Ok(Self {
+            train: split("synthetic-train", d.train_scenes),
+            val: split("synthetic-val", d.val_scenes),
+            test: split("synthetic-test", d.test_scenes),
+        })
+    }
+}
+
+/// The body model of a config: the file it names, or the bundled surrogate.
+pub fn body_model(config: &TrainConfig) -> Result<BodyModel, TrainError> {
+    match &config.run.body_model {
+        Some(p) => Ok(grouprec_smpl::load::load_body_model(p)?),
+        None => Ok(BodyModel::surrogate()),
+    }
+}
+
+/// What [`Trainer::fit`] ends with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitReport {
+    /// Every epoch's summary (resumed runs include the epochs before the resume).
+    pub history: Vec<EpochSummary>,
+    /// The best validation epoch.
+    pub best: Option<BestRecord>,
+    /// Test-split numbers of the final model.
+    pub test_last: Option<EvalSummary>,
+    /// Test-split numbers of the best checkpoint's weights.
+    pub test_best: Option<EvalSummary>,
+    /// The output directory.
+    pub output: PathBuf,
+}
+
+/// A training run.
+#[derive(Debug)]
+pub struct Trainer {
+    config: TrainConfig,
+    /// Autodiff device of the training step.
+    device: Device,
+    /// Plain device of validation.
+    eval_device: Device,
+    model: GroupRec,
+    smpl: Smpl,
+    eval_smpl: Smpl,
+    opt: AdamW,
+    schedule: Schedule,
+    rng: HostRng,
+    weights: LossWeights,
+    epoch: usize,
+    global_step: u64,
+    best: Option<BestRecord>,
+    history: Vec<EpochSummary>,
+    /// Silence the progress display (tests).
+    pub quiet: bool,
+}
+
+fn schedule_for(config: &TrainConfig, epoch_size: usize) -> Schedule {
+    let o = &config.optimizer;
+    match config.schedule.kind {
+        ScheduleKind::Sgdr => Schedule::Sgdr(CyclicLrWithRestarts::new(ScheduleConfig {
+            base_lr: o.lr,
+            base_weight_decay: o.weight_decay,
+            min_lr: config.schedule.min_lr,
+            batch_size: config.run.batch_size,
+            epoch_size: epoch_size.max(1),
+            restart_period: config.schedule.restart_period,
+            t_mult: config.schedule.t_mult,
+        })),
+        ScheduleKind::Constant => {
+            Schedule::Constant(StepParams { lr: o.lr, weight_decay: o.weight_decay })
+        }
+    }
+}
+
+impl Trainer {
+    /// A fresh run of `config` on the plain device `device` with `epoch_size` training
+    /// samples. Parameters are initialised from `run.seed`.
+    pub fn new(config: TrainConfig, device: &Device, epoch_size: usize) -> Result<Self, TrainError> {
+        let body = body_model(&config)?;
+        let ad = device.clone().autodiff();
+        // burn's initialisers draw from the device generator: seed it from the run's seed.
+        ad.seed(config.run.seed);
+        let model = GroupRec::new(&config.model, &ad)?;
+        let o = &config.optimizer;
+        let opt = AdamW::new(AdamWConfig {
+            beta_1: o.beta_1,
+            beta_2: o.beta_2,
+            epsilon: o.epsilon,
+            clip_grad_norm: o.clip_grad_norm,
+        });
+        Ok(Self {
+            schedule: schedule_for(&config, epoch_size),
+            // A stream distinct from the parameter initialisation's.
+            rng: HostRng::seeded(config.run.seed ^ 0x5EED_0F_7AC0_u64),
+            weights: config.losses.weights(),
+            smpl: Smpl::new(&body, &ad),
+            eval_smpl: Smpl::new(&body, device),
+            model,
+            opt,
+            device: ad,
+            eval_device: device.clone(),
+            epoch: 0,
+            global_step: 0,
+            best: None,
+            history: Vec::new(),
+            quiet: false,
+            config,
+        })
+    }
+
+    /// Continues the run saved in `dir` (a checkpoint directory) under `config`, which must
+    /// describe the same model; `run.epochs` may be larger than the original run's.
+    pub fn resume(config: TrainConfig, dir: &Path, device: &Device) -> Result<Self, TrainError> {
+        let files = checkpoint::read(dir)?;
+        let saved = TrainConfig::from_toml(&files.config_toml, &dir.join(checkpoint::CONFIG_FILE))?;
+        if saved.model != config.model {
+            return Err(TrainError::Checkpoint {
+                path: dir.to_owned(),
+                message: format!(
+                    "the checkpoint's [model] differs from the config's: {:?} vs {:?}",
+                    saved.model, config.model
+                ),
+            });
+        }
+        let mut t = Self::new(config, device, 1)?;
+        let model_path = dir.join(checkpoint::MODEL_FILE);
+        let (model, _) = t.model.import(&model_path)?;
+        t.model = model;
+        let snap = AdamWSnapshot::from_safetensors(&files.optimizer).map_err(|e| {
+            TrainError::Checkpoint { path: dir.join(checkpoint::OPTIMIZER_FILE), message: e.to_string() }
+        })?;
+        t.opt = AdamW::from_snapshot(&snap, &t.device)?;
+        let s = files.state;
+        t.schedule = s.schedule;
+        t.rng = HostRng::from_state(s.rng);
+        t.epoch = s.epoch;
+        t.global_step = s.global_step;
+        t.best = s.best;
+        t.history = s.history;
+        Ok(t)
+    }
+
+    /// The config.
+    pub fn config(&self) -> &TrainConfig {
+        &self.config
+    }
+
+    /// The model being trained.
+    pub fn model(&self) -> &GroupRec {
+        &self.model
+    }
+
+    /// Epochs completed.
+    pub fn epochs_done(&self) -> usize {
+        self.epoch
+    }
+
+    /// Starts an epoch of the schedule ([`Self::fit`] does; call it before stepping by hand).
+    pub fn start_epoch(&mut self) -> StepParams {
+        self.schedule.start_epoch()
+    }
+
+    /// One optimizer step on `batch`; the model and optimizer change only when the loss and
+    /// the gradients are finite.
+    pub fn step(&mut self, batch: &Batch) -> Result<StepRecord, TrainError> {
+        let params = self.schedule.current().ok_or(TrainError::Schedule(
+            crate::schedule::ScheduleError::NotStarted,
+        ))?;
+        let input = batch.model_input(&self.device);
+        let mut gumbel = self.rng.gumbel_rng();
+        let noise = match self.config.run.noise {
+            NoiseMode::Sampled => GumbelNoise::Sampled(&mut gumbel),
+            NoiseMode::Off => GumbelNoise::Off,
+        };
+        let pred = self.model.predict(&input, noise, &self.smpl)?;
+        let targets = batch.targets(&self.device, &self.smpl);
+        let terms = compute(&loss_input(targets, &pred), &self.weights);
+        let losses: Vec<(String, f64)> =
+            terms.scalars().into_iter().map(|(k, v)| (k.to_owned(), v)).collect();
+        let mut record = StepRecord {
+            epoch: self.epoch,
+            step: 0,
+            global_step: self.global_step,
+            lr: params.lr,
+            weight_decay: params.weight_decay,
+            grad_norm: f64::NAN,
+            people: batch.num_people(),
+            losses,
+        };
+        if let Some((k, v)) = record.losses.iter().find(|(_, v)| !v.is_finite()) {
+            return Err(self.non_finite(format!("loss term {k} = {v}")));
+        }
+        let grads = GradientsParams::from_grads(terms.total.backward(), &self.model);
+        let (next, report) = self.opt.step(params, self.model.clone(), grads);
+        record.grad_norm = report.grad_norm;
+        if !report.grad_norm.is_finite() {
+            return Err(self.non_finite(format!("gradient norm = {}", report.grad_norm)));
+        }
+        self.model = next;
+        self.schedule.batch_step()?;
+        self.global_step += 1;
+        Ok(record)
+    }
+
+    fn non_finite(&self, what: String) -> TrainError {
+        let output = self.config.output_dir();
+        TrainError::NonFinite {
+            epoch: self.epoch,
+            step: self.global_step,
+            what,
+            last_good: checkpoint::list_epochs(&output).pop().map(|(_, p)| p),
+        }
+    }
+
+    /// Validation / test numbers of the current weights on `samples`.
+    pub fn evaluate(&self, samples: &[GroupSample]) -> Result<EvalSummary, TrainError> {
+        let model = self.model.valid();
+        evaluate(
+            &model,
+            &self.eval_smpl,
+            samples,
+            self.config.run.batch_size,
+            self.config.model.slots,
+            &self.eval_device,
+        )
+    }
+
+    /// The checkpoint of the current state.
+    pub fn checkpoint_files(&self) -> Result<CheckpointFiles, TrainError> {
+        Ok(CheckpointFiles {
+            model: self.model.to_safetensors_bytes()?,
+            optimizer: self.opt.snapshot().to_safetensors()?,
+            state: TrainState {
+                format: STATE_FORMAT,
+                epoch: self.epoch,
+                global_step: self.global_step,
+                schedule: self.schedule.clone(),
+                rng: self.rng.state(),
+                best: self.best,
+                history: self.history.clone(),
+            },
+            config_toml: self.config.to_toml(),
+        })
+    }
+
+    /// Trains from the current epoch to `run.epochs`, logging, plotting and checkpointing in
+    /// the output directory; ends with the test split on the last and the best weights.
+    pub fn fit(&mut self, data: &TrainData) -> Result<FitReport, TrainError> {
+        let output = self.config.output_dir();
+        let resumed = (self.epoch > 0).then_some(self.epoch);
+        let mut log = RunLog::open(&output, resumed)?;
+        let epochs = self.config.run.epochs;
+        let bs = self.config.run.batch_size;
+        let slots = self.config.model.slots;
+        while self.epoch < epochs {
+            let started = Instant::now();
+            let first = self.start_epoch();
+            let order = self.rng.epoch_batches(data.train.len(), bs);
+            let progress = Progress::new(
+                format!("epoch {}/{epochs}", self.epoch + 1),
+                order.len(),
+                self.config.run.progress_lines,
+                self.quiet,
+            );
+            let mut sums: Vec<(String, f64)> = Vec::new();
+            let mut lr = first.lr;
+            for (i, idx) in order.iter().enumerate() {
+                let samples: Vec<GroupSample> = idx.iter().map(|&k| data.train[k].clone()).collect();
+                let batch = collate(&samples, slots)?;
+                let mut rec = self.step(&batch)?;
+                rec.step = i;
+                lr = rec.lr;
+                log.step(&rec)?;
+                if sums.is_empty() {
+                    sums = rec.losses.iter().map(|(k, _)| (k.clone(), 0.0)).collect();
+                }
+                for ((_, s), (_, v)) in sums.iter_mut().zip(&rec.losses) {
+                    *s += v;
+                }
+                progress.update(i + 1, &format!("loss {:.3} lr {:.2e}", rec.total(), rec.lr));
+            }
+            progress.finish();
+            let steps = order.len();
+            let losses = sums.into_iter().map(|(k, s)| (k, s / steps.max(1) as f64)).collect();
+            let val = if data.val.is_empty() { None } else { Some(self.evaluate(&data.val)?) };
+            let summary = EpochSummary {
+                epoch: self.epoch,
+                steps,
+                losses,
+                lr,
+                val,
+                seconds: started.elapsed().as_secs_f64(),
+            };
+            self.epoch += 1;
+            let metric = match self.config.checkpoint.best_metric {
+                BestMetric::Mpjpe => val.and_then(|v| v.mpjpe),
+                BestMetric::PaMpjpe => val.and_then(|v| v.pa_mpjpe),
+                BestMetric::TrainLoss => Some(summary.total()),
+            };
+            let improved = metric.is_some_and(|m| self.best.is_none_or(|b| m < b.value));
+            if improved {
+                self.best = metric.map(|value| BestRecord { epoch: summary.epoch, value });
+            }
+            if !self.quiet {
+                eprintln!("{}", epoch_line(&summary, improved));
+            }
+            log.epoch(&summary)?;
+            self.history.push(summary);
+            let files = self.checkpoint_files()?;
+            if self.epoch % self.config.checkpoint.every == 0 || self.epoch == epochs {
+                checkpoint::write(&checkpoint::epoch_dir(&output, self.epoch), &files)?;
+                checkpoint::prune(&output, self.config.checkpoint.keep)?;
+            }
+            if improved {
+                checkpoint::write(&checkpoint::checkpoints_dir(&output).join("best"), &files)?;
+            }
+            crate::plot::write_png(&output.join("loss_curves.png"), &self.history)?;
+        }
+        let test_last =
+            if data.test.is_empty() { None } else { Some(self.evaluate(&data.test)?) };
+        let best_dir = checkpoint::checkpoints_dir(&output).join("best");
+        let test_best = match (&self.best, data.test.is_empty()) {
+            (Some(_), false) if best_dir.is_dir() => {
+                let (m, _) = self.model.import(&best_dir.join(checkpoint::MODEL_FILE))?;
+                let model = m.valid();
+                Some(evaluate(
+                    &model,
+                    &self.eval_smpl,
+                    &data.test,
+                    bs,
+                    slots,
+                    &self.eval_device,
+                )?)
+            }
+            _ => None,
+        };
+        Ok(FitReport { history: self.history.clone(), best: self.best, test_last, test_best, output })
+    }
+}
+
+fn mm(v: Option<f64>) -> String {
+    v.map_or_else(|| "n/a".to_owned(), |v| format!("{v:.1}"))
+}
+
+/// The one-line epoch report.
+pub fn epoch_line(s: &EpochSummary, best: bool) -> String {
+    let val = s.val.map_or(String::new(), |v| {
+        format!(" | val MPJPE {} PA-MPJPE {} mm", mm(v.mpjpe), mm(v.pa_mpjpe))
+    });
+    format!(
+        "epoch {:>3}: loss {:.4} lr {:.2e}{val} ({:.1}s){}",
+        s.epoch + 1,
+        s.total(),
+        s.lr,
+        s.seconds,
+        if best { " *best*" } else { "" }
+    )
+}
+
+/// The final Markdown table of a report.
+pub fn report_table(name: &str, r: &FitReport) -> String {
+    let mut out = String::from(
+        "| model | split | people | MPJPE (mm) | PA-MPJPE (mm) | PVE (mm) |\n|---|---|---:|---:|---:|---:|\n",
+    );
+    let row = |label: &str, e: &EvalSummary| {
+        format!(
+            "| {name} | {label} | {} | {} | {} | {} |\n",
+            e.people,
+            mm(e.mpjpe),
+            mm(e.pa_mpjpe),
+            mm(e.pve)
+        )
+    };
+    if let Some(e) = &r.test_last {
+        out.push_str(&row("test (last epoch)", e));
+    }
+    if let (Some(e), Some(b)) = (&r.test_best, &r.best) {
+        out.push_str(&row(&format!("test (best: epoch {})", b.epoch + 1), e));
+    }
+    out
+}
