@@ -1,5 +1,13 @@
-//! Evaluation metrics as pure functions with named inputs (metres and confidence masks in,
-//! millimetres or percent out) — no model or dataset types.
+//! Metrics, protocols and reports; runs a model over batches, never trains.
+//!
+//! - [`metrics`]: every metric as a pure function with named inputs (metres and confidence
+//!   masks in, millimetres or percent out).
+//! - [`protocol`]: per benchmark, which joints, root, association and aggregation
+//!   ([`ProtocolConfig`], presets [`Preset`]).
+//! - [`evaluate`]: frames of predictions and ground truth ([`EvalFrame`]) → [`Report`] (serde
+//!   JSON + Markdown in the paper's table layouts, [`report`]).
+//! - [`Evaluator`] / [`evaluate_batches`]: a model's outputs on `grouprec_data` batches →
+//!   frames → report (the trainer's validation table and `grouprec eval`).
 //!
 //! Every metric works on host arrays in `f64` ([`Poses`], [`AnnotatedPoses`], plain slices):
 //! evaluation is never differentiated, and the official code runs its Procrustes step on the CPU
@@ -43,8 +51,26 @@
 //! datasets doc §1.3, and numbers from them must be labelled unofficial.
 #![warn(missing_docs)]
 
+mod error;
+mod evaluator;
+mod frame;
 pub mod metrics;
 mod poses;
+pub mod protocol;
+pub mod report;
+mod runner;
 
+pub use error::EvalError;
+pub use evaluator::{EvalModel, Evaluator, ModelOutput, evaluate_batches};
+pub use frame::{EvalFrame, FrameKey, GtPerson, PredPerson};
 pub use metrics::PerPerson;
 pub use poses::{AnnotatedPoses, Poses};
+pub use protocol::{
+    Aggregation, Association, GtFrame, MetricKind, Preset, ProtocolConfig, SequenceGroup,
+    TableLayout,
+};
+pub use report::{Column, Counts, MetricValue, NoiseSetting, NonFiniteEntry, Report, RunInfo};
+pub use runner::evaluate;
+
+#[cfg(test)]
+mod runner_tests;

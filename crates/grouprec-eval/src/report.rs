@@ -1,0 +1,292 @@
+//! The evaluation report: serde JSON (`report.json`) and a Markdown rendering (`report.md`)
+//! in the layouts of the paper's tables.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::protocol::{ProtocolConfig, TableLayout};
+use crate::{EvalError, FrameKey};
+
+/// The Gumbel noise of the relation head during evaluation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(tag = "mode", rename_all = "snake_case")]
+pub enum NoiseSetting {
+    /// `g = 0`: deterministic (the default here).
+    #[default]
+    Off,
+    /// The official stochastic test-time noise, from a seeded generator.
+    Sampled {
+        /// Seed of the generator.
+        seed: u64,
+    },
+}
+
+impl std::fmt::Display for NoiseSetting {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Off => f.write_str("off (deterministic)"),
+            Self::Sampled { seed } => write!(f, "sampled (official test-time noise, seed {seed})"),
+        }
+    }
+}
+
+/// What was evaluated.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunInfo {
+    /// Model description (kind, scales).
+    pub model: String,
+    /// Weight file; `None` = random initialisation (the report says so).
+    pub weights: Option<String>,
+    /// Body model (`surrogate` or a file).
+    pub body_model: String,
+    /// Gumbel noise.
+    pub noise: NoiseSetting,
+    /// Dataset and split.
+    pub dataset: String,
+    /// Device name.
+    pub device: String,
+}
+
+/// How many of everything went in.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Counts {
+    /// Frames (images).
+    pub frames: usize,
+    /// Frames without a ground-truth person.
+    pub frames_without_people: usize,
+    /// Group samples (≤ N-person chunks).
+    pub samples: usize,
+    /// Ground-truth people.
+    pub gt_people: usize,
+    /// Predictions.
+    pub predictions: usize,
+    /// Ground-truth people with a (finite) prediction.
+    pub matched: usize,
+    /// Ground-truth people without a prediction (each costs the miss penalty).
+    pub unmatched_gt: usize,
+    /// Predictions without a ground-truth person.
+    pub false_positives: usize,
+    /// Ground-truth people evaluated against a prediction another person also uses
+    /// (`argmin_3d`).
+    pub shared_predictions: usize,
+    /// Predictions holding a NaN or an infinity (listed in [`Report::non_finite`], left out of
+    /// every value).
+    pub non_finite_predictions: usize,
+    /// Matched people without SMPL ground truth, left out of PVE.
+    pub without_gt_mesh: usize,
+}
+
+/// One metric value of one column.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MetricValue {
+    /// Stable key (`mpjpe_h36m`, `f1@0.4`, …).
+    pub key: String,
+    /// Table header (`MPJPE (mm)`, `F1@0.4`, …).
+    pub label: String,
+    /// `mm`, `%` or `` (fraction).
+    pub unit: String,
+    /// The value; `None` = not defined (e.g. PCOD with fewer than two people): "n/a".
+    pub value: Option<f64>,
+    /// People (per-person metrics) or frames (per-frame metrics) that went into it.
+    pub count: usize,
+    /// Whether lower is better.
+    pub lower_is_better: bool,
+}
+
+/// One column of the report: a sequence group, or every frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Column {
+    /// Label (`Haggling`, …, `Mean`).
+    pub label: String,
+    /// Frames in it.
+    pub frames: usize,
+    /// Ground-truth people in it.
+    pub people: usize,
+    /// The metrics, in protocol order.
+    pub values: Vec<MetricValue>,
+}
+
+/// A prediction with a NaN or an infinity.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct NonFiniteEntry {
+    /// The frame.
+    pub frame: FrameKey,
+    /// Index of the prediction in the frame.
+    pub prediction: usize,
+    /// The ground-truth person it was predicted for, if known.
+    pub gt_index: Option<usize>,
+    /// The group sample of that person, if known.
+    pub sample: Option<usize>,
+}
+
+/// The evaluation report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    /// The protocol, fully resolved.
+    pub protocol: ProtocolConfig,
+    /// What was evaluated.
+    pub run: RunInfo,
+    /// Counts.
+    pub counts: Counts,
+    /// Per-sequence columns, then the overall one (last).
+    pub columns: Vec<Column>,
+    /// Every non-finite prediction.
+    pub non_finite: Vec<NonFiniteEntry>,
+    /// Remarks (protocol notes and what the runner had to leave out).
+    pub notes: Vec<String>,
+}
+
+fn fmt_value(v: &MetricValue) -> String {
+    match v.value {
+        None => "n/a".to_owned(),
+        Some(x) if v.unit.is_empty() => format!("{x:.3}"),
+        Some(x) => format!("{x:.2}"),
+    }
+}
+
+fn header_label(v: &MetricValue) -> String {
+    let arrow = if v.lower_is_better { "↓" } else { "↑" };
+    if v.unit.is_empty() {
+        format!("{}{arrow}", v.label)
+    } else {
+        format!("{} ({}){arrow}", v.label, v.unit)
+    }
+}
+
+impl Report {
+    /// The overall column (all frames).
+    pub fn overall(&self) -> Option<&Column> {
+        self.columns.last()
+    }
+
+    /// The overall value of metric `key`.
+    pub fn value(&self, key: &str) -> Option<f64> {
+        self.overall()?.values.iter().find(|v| v.key == key)?.value
+    }
+
+    /// The metric table alone, in the protocol's layout.
+    pub fn table_markdown(&self) -> String {
+        let mut out = String::new();
+        let Some(overall) = self.overall() else { return out };
+        match self.protocol.table {
+            TableLayout::Panoptic => {
+                // Paper Table 3: metrics as rows, sequences + Mean as columns.
+                let labels: Vec<&str> = self.columns.iter().map(|c| c.label.as_str()).collect();
+                let _ = writeln!(out, "| metric | {} |", labels.join(" | "));
+                let _ = writeln!(out, "|---|{}", "---:|".repeat(labels.len()));
+                for (k, v) in overall.values.iter().enumerate() {
+                    let cells: Vec<String> = self
+                        .columns
+                        .iter()
+                        .map(|c| c.values.get(k).map_or("n/a".to_owned(), fmt_value))
+                        .collect();
+                    let _ = writeln!(out, "| {} | {} |", header_label(v), cells.join(" | "));
+                }
+            }
+            TableLayout::Jta | TableLayout::Gigacrowd | TableLayout::Synthetic => {
+                // Paper Tables 1 and 2: one row per set, metrics as columns.
+                let heads: Vec<String> = overall.values.iter().map(header_label).collect();
+                let _ = writeln!(out, "| set | {} |", heads.join(" | "));
+                let _ = writeln!(out, "|---|{}", "---:|".repeat(heads.len()));
+                for c in &self.columns {
+                    let cells: Vec<String> = c.values.iter().map(fmt_value).collect();
+                    let _ = writeln!(out, "| {} | {} |", c.label, cells.join(" | "));
+                }
+            }
+        }
+        out
+    }
+
+    /// The whole report as Markdown: what was run, the table, the counts, the non-finite
+    /// predictions and the notes.
+    pub fn to_markdown(&self) -> String {
+        let p = &self.protocol;
+        let r = &self.run;
+        let c = &self.counts;
+        let mut out = String::new();
+        let _ = writeln!(out, "# Evaluation: {} — protocol `{}`\n", r.dataset, p.name);
+        let status = if p.official {
+            "official definition"
+        } else {
+            "local reproduction (not the benchmark's own evaluator)"
+        };
+        let _ = writeln!(out, "- protocol: `{}` — {} ({status})", p.name, p.description);
+        let _ = writeln!(
+            out,
+            "- association: {:?}, aggregation: {:?} (batch {}), GT joints: {} ({:?} frame)",
+            p.association, p.aggregation, p.batch_size, p.gt_joints, p.gt_frame
+        );
+        let _ = writeln!(out, "- model: {}", r.model);
+        let _ = writeln!(
+            out,
+            "- weights: {}",
+            r.weights.as_deref().unwrap_or("none — RANDOM INITIALISATION, numbers meaningless")
+        );
+        let _ = writeln!(
+            out,
+            "- body model: {}; device: {}; noise: {}\n",
+            r.body_model, r.device, r.noise
+        );
+        out.push_str(&self.table_markdown());
+        let _ = writeln!(
+            out,
+            "\nframes {} ({} without people), samples {}, GT people {}, predictions {}, matched {}, \
+             unmatched GT {} (miss penalty {} mm), false positives {}, shared {}, non-finite \
+             predictions {}, without GT mesh {}",
+            c.frames,
+            c.frames_without_people,
+            c.samples,
+            c.gt_people,
+            c.predictions,
+            c.matched,
+            c.unmatched_gt,
+            p.miss_penalty_mm,
+            c.false_positives,
+            c.shared_predictions,
+            c.non_finite_predictions,
+            c.without_gt_mesh
+        );
+        if !self.non_finite.is_empty() {
+            let _ = writeln!(out, "\nNon-finite predictions (left out of every value):\n");
+            for e in self.non_finite.iter().take(50) {
+                let _ = writeln!(
+                    out,
+                    "- {} prediction {}{}{}",
+                    e.frame,
+                    e.prediction,
+                    e.gt_index.map_or(String::new(), |g| format!(" (GT person {g})")),
+                    e.sample.map_or(String::new(), |s| format!(", sample {s}"))
+                );
+            }
+            if self.non_finite.len() > 50 {
+                let _ = writeln!(out, "- … {} more in report.json", self.non_finite.len() - 50);
+            }
+        }
+        if !self.notes.is_empty() {
+            out.push('\n');
+            for n in &self.notes {
+                let _ = writeln!(out, "Note: {n}");
+            }
+        }
+        out
+    }
+
+    /// Writes `report.json` and `report.md` into `dir` (created if missing), each atomically
+    /// (temporary file + rename), so a crash never leaves a half-written report.
+    pub fn write(&self, dir: &Path) -> Result<(), EvalError> {
+        std::fs::create_dir_all(dir)
+            .map_err(|source| EvalError::Io { path: dir.into(), source })?;
+        let json = serde_json::to_string_pretty(self)?;
+        write_atomic(&dir.join("report.json"), json.as_bytes())?;
+        write_atomic(&dir.join("report.md"), self.to_markdown().as_bytes())
+    }
+}
+
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), EvalError> {
+    let tmp = path.with_extension("tmp");
+    let io = |source| EvalError::Io { path: path.to_owned(), source };
+    std::fs::write(&tmp, bytes).map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(io)
+}
