@@ -229,6 +229,7 @@ impl Evaluator {
                     })
                     .collect(),
                 bbox,
+                torso: None,
             };
             let pred = PredPerson {
                 gt_index: None, // set below, once the frame offset is known

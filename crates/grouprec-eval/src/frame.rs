@@ -39,6 +39,9 @@ pub struct GtPerson {
     pub keypoints_2d: Vec<[f64; 3]>,
     /// Box `[x1, y1, x2, y2]`, pixels (OKS area).
     pub bbox: [f64; 4],
+    /// Camera-frame torso centre when the annotation has one (GigaCrowd `torso_center`);
+    /// `None` = the mean of the layout's shoulders and hips (absolute).
+    pub torso: Option<[f64; 3]>,
 }
 
 /// One predicted person.

@@ -73,4 +73,6 @@ pub use report::{Column, Counts, MetricValue, NoiseSetting, NonFiniteEntry, Repo
 pub use runner::evaluate;
 
 #[cfg(test)]
+mod native_tests;
+#[cfg(test)]
 mod runner_tests;

@@ -429,7 +429,10 @@ fn frame_values(
         let torso = torso_map(protocol.gt_joints).unwrap_or([0; 4]);
         let gt_torso: Vec<[f64; 3]> = pairs
             .iter()
-            .map(|&(_, g)| mean_of(&gt_absolute(&frame.gt[g], protocol.gt_frame), &torso))
+            .map(|&(_, g)| {
+                let p = &frame.gt[g];
+                p.torso.unwrap_or_else(|| mean_of(&gt_absolute(p, protocol.gt_frame), &torso))
+            })
             .collect();
         let pred_torso: Vec<[f64; 3]> = pairs
             .iter()

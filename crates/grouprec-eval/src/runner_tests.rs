@@ -46,6 +46,7 @@ fn gt_person(sample: usize, joints: &[[f64; 3]], cam_t: [f64; 3]) -> GtPerson {
         vertices: Some(joints.to_vec()),
         keypoints_2d: kp.iter().map(|k| [k[0], k[1], 1.0]).collect(),
         bbox: [x0, y0, x1, y1],
+        torso: None,
     }
 }
 

@@ -1,0 +1,229 @@
+//! End to end on the native formats: the data crate's fixture writers put tiny Panoptic, JTA
+//! and GigaCrowd datasets on disk, its readers decode them, and the runner produces the three
+//! paper layouts from oracle predictions (the ground truth re-expressed as Halpe-26
+//! predictions), so every number is analytic.
+
+use grouprec_data::annotation::{Dataset, FrameAnnotation, JointLayout, Split};
+use grouprec_data::fixtures;
+use grouprec_data::gigacrowd::{GigaCrowd, GigaCrowdOptions};
+use grouprec_data::jta::{Jta, JtaOptions};
+use grouprec_data::panoptic::{Panoptic, PanopticOptions};
+use grouprec_smpl::joints::{HALPE_TO_JTA_14, HALPE_TO_LSP, JTA_22_TO_JTA_14};
+
+use crate::protocol::{Preset, ProtocolConfig, lsp_map};
+use crate::{EvalFrame, FrameKey, GtPerson, PredPerson, Report, RunInfo, evaluate};
+
+fn temp(name: &str) -> std::path::PathBuf {
+    let d =
+        std::env::temp_dir().join(format!("grouprec-eval-native-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn frames(ds: &dyn Dataset) -> Vec<FrameAnnotation> {
+    (0..ds.len()).map(|i| ds.frame(i).expect("frame")).collect()
+}
+
+/// GT people of a frame in the layout the reader gave (camera frame), one sample per frame.
+fn gt_people(f: &FrameAnnotation, sample: usize) -> Vec<GtPerson> {
+    f.people
+        .iter()
+        .map(|p| {
+            let joints = p.joints_3d.as_ref().map_or_else(Vec::new, |j| j.points.clone());
+            let mut kp = vec![[0.0; 3]; 26];
+            if let Some(k) = &p.keypoints_2d
+                && k.layout == JointLayout::Coco17
+            {
+                kp[..17].copy_from_slice(&k.points);
+            }
+            GtPerson {
+                sample,
+                joints,
+                cam_t: [0.0; 3],
+                vertices: None,
+                keypoints_2d: kp,
+                bbox: p.bbox.unwrap_or([0.0; 4]),
+                torso: p.torso_center,
+            }
+        })
+        .collect()
+}
+
+/// A Halpe-26 prediction whose `map_halpe[k]` joint is the GT's `map_gt[k]` joint.
+fn oracle(gt: &GtPerson, map_halpe: &[usize], map_gt: &[usize], index: usize) -> PredPerson {
+    let mut joints = vec![[0.0; 3]; 26];
+    for (&h, &g) in map_halpe.iter().zip(map_gt) {
+        let q = gt.joints[g];
+        joints[h] = [q[0], q[1], q[2]];
+    }
+    PredPerson {
+        gt_index: Some(index),
+        joints,
+        cam_t: [0.0; 3],
+        h36m: None,
+        vertices: None,
+        keypoints_2d: Some(gt.keypoints_2d.iter().map(|k| [k[0], k[1]]).collect()),
+    }
+}
+
+fn key(f: &FrameAnnotation) -> FrameKey {
+    FrameKey { dataset: f.dataset.clone(), sequence: f.sequence.clone(), frame: f.frame.clone() }
+}
+
+fn run(frames: &[EvalFrame], protocol: &ProtocolConfig) -> Report {
+    evaluate(frames, protocol, RunInfo { dataset: "fixture".into(), ..Default::default() })
+        .expect("evaluate")
+}
+
+#[test]
+fn native_panoptic_fixture_gives_the_panoptic_table() {
+    let root = fixtures::example_panoptic(&temp("panoptic")).expect("fixture");
+    let ds = Panoptic::open(&PanopticOptions {
+        name: "Panoptic".into(),
+        root: root.clone(),
+        split: Split::Test,
+        sequences: Some(vec!["160422_haggling1".into()]),
+        cameras: None,
+        joints: JointLayout::PanopticCoco19,
+    })
+    .expect("open");
+    let protocol = ProtocolConfig::preset(Preset::PanopticLsp14);
+    let lsp = lsp_map(JointLayout::PanopticCoco19).expect("lsp");
+    let mut eval_frames = Vec::new();
+    for (s, f) in frames(&ds).iter().enumerate() {
+        let gt = gt_people(f, s);
+        let mut pred: Vec<PredPerson> =
+            gt.iter().enumerate().map(|(i, g)| oracle(g, &HALPE_TO_LSP, &lsp, i)).collect();
+        // One LSP joint (a wrist, not a hip) of every first person 14 cm off ⇒ 10 mm each.
+        if let Some(p) = pred.first_mut() {
+            p.joints[HALPE_TO_LSP[6]][0] += 0.14;
+        }
+        eval_frames.push(EvalFrame { key: key(f), gt, pred });
+    }
+    let r = run(&eval_frames, &protocol);
+    assert!(r.counts.frames >= 3 && r.counts.frames_without_people >= 1, "{:?}", r.counts);
+    let haggling = r.columns.iter().find(|c| c.label == "Haggling").expect("column");
+    let people = haggling.people as f64;
+    let firsts = eval_frames.iter().filter(|f| !f.gt.is_empty()).count() as f64;
+    // Masked joints of the first person (conf 0) hide its offset only if the wrist is masked:
+    // the fixture's low-confidence wrist is the LEFT one, the offset is on the right wrist.
+    let expected = 10.0 * firsts / people;
+    assert!(haggling.values[0].value.is_some_and(|v| (v - expected).abs() < 1e-6), "{r:?}");
+    assert_eq!(r.columns.iter().find(|c| c.label == "Pizza").and_then(|c| c.values[0].value), None);
+    let md = r.to_markdown();
+    assert!(md.contains("| metric | Haggling | Mafia | Ultimatum | Pizza | Mean |"), "{md}");
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn native_jta_fixture_gives_the_jta_table() {
+    let root = fixtures::example_jta(&temp("jta")).expect("fixture");
+    let ds = Jta::open(&JtaOptions {
+        name: "JTA".into(),
+        root: root.clone(),
+        split: Split::Test,
+        sequences: None,
+        frame_step: None,
+    })
+    .expect("open");
+    let protocol = ProtocolConfig::preset(Preset::Jta);
+    let all = frames(&ds);
+    assert!(!all.is_empty());
+    let visible = |g: &GtPerson| JTA_22_TO_JTA_14.iter().filter(|&&k| g.joints[k][3] > 0.0).count();
+    let mut eval_frames = Vec::new();
+    let mut expected_f1 = Vec::new();
+    for (s, f) in all.iter().enumerate() {
+        let gt = gt_people(f, s);
+        // Every person predicted exactly, except the last one of each frame (missed).
+        let kept = gt.len().saturating_sub(1);
+        let pred: Vec<PredPerson> = gt[..kept]
+            .iter()
+            .enumerate()
+            .map(|(i, g)| oracle(g, &HALPE_TO_JTA_14, &JTA_22_TO_JTA_14, i))
+            .collect();
+        // TP: the kept people's on-screen joints; FP: their off-screen ones (predicted, but
+        // dropped from the GT); FN: the missed person's on-screen joints.
+        let tp: usize = gt[..kept].iter().map(visible).sum();
+        let fp = 14 * kept - tp;
+        let fn_: usize = gt[kept..].iter().map(visible).sum();
+        expected_f1.push(match (tp + fn_, kept) {
+            (0, 0) => 100.0,
+            (0, _) | (_, 0) => 0.0,
+            _ => 100.0 * 2.0 * tp as f64 / (2 * tp + fn_ + fp) as f64,
+        });
+        eval_frames.push(EvalFrame { key: key(f), gt, pred });
+    }
+    let r = run(&eval_frames, &protocol);
+    let f1 = expected_f1.iter().sum::<f64>() / expected_f1.len() as f64;
+    // The fixture's people stand 1 m apart: below that no joint can match another person's.
+    for t in ["f1@0.4", "f1@0.8"] {
+        assert!(r.value(t).is_some_and(|v| (v - f1).abs() < 1e-9), "{t}: {:?} vs {f1}", r.value(t));
+    }
+    // At 1.2 m a kept person's extra (off-screen) joint may pair with a missed one's.
+    assert!(r.value("f1@1.2") >= r.value("f1@0.8"));
+    assert!(r.value("pck").is_some_and(|v| v > 0.0 && v < 100.0), "{:?}", r.value("pck"));
+    let md = r.to_markdown();
+    assert!(md.contains("| set | 3DPCK (%)↑ | F1@0.4 (%)↑ | F1@0.8 (%)↑ | F1@1.2 (%)↑ |"), "{md}");
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn native_gigacrowd_fixture_gives_the_gigacrowd_table() {
+    let root = fixtures::example_gigacrowd(&temp("gigacrowd")).expect("fixture");
+    let ds = GigaCrowd::open(&GigaCrowdOptions {
+        name: "GigaCrowd".into(),
+        root: root.clone(),
+        split: Split::Test,
+        scenes: None,
+    })
+    .expect("open");
+    let protocol = ProtocolConfig::preset(Preset::Gigacrowd);
+    let mut eval_frames = Vec::new();
+    for (s, f) in frames(&ds).iter().enumerate() {
+        // People without keypoints or torso centre carry no GigaCrowd ground truth here.
+        let gt: Vec<GtPerson> = gt_people(f, s)
+            .into_iter()
+            .zip(&f.people)
+            .filter(|(_, p)| p.keypoints_2d.is_some() && p.torso_center.is_some())
+            .map(|(mut g, _)| {
+                g.joints = vec![[0.0; 4]; 26];
+                g
+            })
+            .collect();
+        // Oracle: the torso as the translation of an all-zero skeleton, the GT keypoints.
+        let pred: Vec<PredPerson> = gt
+            .iter()
+            .enumerate()
+            .map(|(i, g)| PredPerson {
+                gt_index: Some(i),
+                joints: vec![[0.0; 3]; 26],
+                cam_t: g.torso.unwrap_or([0.0; 3]),
+                h36m: None,
+                vertices: None,
+                keypoints_2d: Some(g.keypoints_2d.iter().map(|k| [k[0], k[1]]).collect()),
+            })
+            .collect();
+        eval_frames.push(EvalFrame { key: key(f), gt, pred });
+    }
+    // The fixture's two people of image 0 have identical keypoints: OKS-greedy gives both
+    // the same prediction and drops the second GT (no second-best retry) ⇒ image 0: OKS
+    // 1 × 1/2, one match (PA-PPDS 0, PCOD n/a); image 1: one person, OKS 1 ⇒ mean 75 %.
+    let r = run(&eval_frames, &protocol);
+    assert_eq!((r.counts.matched, r.counts.unmatched_gt, r.counts.false_positives), (2, 1, 1));
+    assert!(r.value("oks").is_some_and(|v| (v - 75.0).abs() < 1e-9), "{r:?}");
+    assert_eq!(
+        (r.value("pa_ppds"), r.value("pcod_gigacrowd"), r.value("rp")),
+        (Some(0.0), None, Some(0.0))
+    );
+    // With GT boxes: OKS 100; PA-PPDS 100 on image 0 (two exact torsos), 0 on image 1 (one
+    // person) ⇒ 50; PCOD 100 on image 0, n/a on image 1 ⇒ 100.
+    let gt_boxes = ProtocolConfig { association: crate::Association::GtBoxes, ..protocol.clone() };
+    let b = run(&eval_frames, &gt_boxes);
+    assert!(b.value("oks").is_some_and(|v| (v - 100.0).abs() < 1e-9), "{b:?}");
+    assert!(b.value("pa_ppds").is_some_and(|v| (v - 50.0).abs() < 1e-9), "{b:?}");
+    assert!(b.value("pcod_gigacrowd").is_some_and(|v| (v - 100.0).abs() < 1e-9), "{b:?}");
+    let md = r.to_markdown();
+    assert!(md.contains("| set | PA-PPDS (%)↑ | OKS (%)↑ | PCOD (%)↑ | RP↓ |"), "{md}");
+    assert!(md.contains("official evaluator not public"), "{md}");
+    let _ = std::fs::remove_dir_all(&root);
+}
