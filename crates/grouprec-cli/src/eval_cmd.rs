@@ -1,18 +1,462 @@
 //! `grouprec eval`: run a model over a dataset split and write the paper-layout report.
+//!
+//! The config (`configs/eval/<dataset>.toml`, strict: unknown keys are errors naming the key):
+//!
+//! ```toml
+//! device = "cpu"            # default; cpu | ndarray | flex | wgpu (--device overrides)
+//! noise = "off"             # default; "sampled" = the official stochastic Gumbel noise
+//! seed = 0                  # default; Gumbel seed when noise = "sampled"
+//! batch_size = 32           # default: the protocol's; samples per model batch
+//! output = "out/eval/x"     # default out/eval/<protocol>; --output overrides
+//!
+//! [body_model]              # optional; default: the bundled surrogate
+//! path = "SMPL_NEUTRAL.pkl" # .pkl / .npz / .safetensors
+//! halpe = "J_regressor_halpe.npy"   # optional extra regressors (.pkl / .npz have none)
+//! h36m = "J_regressor_h36m.npy"
+//!
+//! [model]                   # grouprec_model::ModelConfig (defaults: relation_head, (1,3,5), N = 8)
+//! model = "relation_head"
+//!
+//! [data]                    # where the split comes from
+//! source = "synthetic"      # synthetic | dataset
+//! name = "synthetic"        # synthetic: default "synthetic"
+//! scenes = 64               # synthetic: scenes (images)
+//! seed = 7                  # synthetic: generator seed
+//! [data.generator]          # synthetic: optional grouprec_train::SyntheticConfig overrides
+//! groups = [1, 3]
+//! # source = "dataset": one [data.dataset] table = grouprec_data::config::DatasetConfig
+//! # (name, format = official_pkl | panoptic | jta | gigacrowd | ..., root, split, ...)
+//!
+//! [protocol]                # grouprec_eval::ProtocolConfig: a preset and overrides
+//! preset = "synthetic"
+//! ```
 
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use burn::prelude::*;
 use clap::Args;
-use std::path::PathBuf;
+use grouprec_data::sample::{GroupSample, collate};
+use grouprec_device::DeviceName;
+use grouprec_eval::{
+    EvalError, Evaluator, ModelOutput, NoiseSetting, ProtocolConfig, Report, RunInfo,
+};
+use grouprec_model::{GroupRec, GumbelNoise, GumbelRng, HeadKind, ModelConfig};
+use grouprec_smpl::{BodyModel, Smpl};
+use grouprec_train::{CrowdGenerator, HostRng, SyntheticConfig};
+use serde::Deserialize;
 
 #[derive(Debug, Args)]
 pub struct EvalArgs {
     /// Evaluation config (`configs/eval/<dataset>.toml`).
     #[arg(long)]
     pub config: PathBuf,
-    /// Weights: an official checkpoint, a safetensors export or a training checkpoint.
+    /// Weights: an official checkpoint (.pkl/.pth/.pt/.tar), a safetensors export, a burnpack
+    /// (.bpk), or a training checkpoint directory (its `model.safetensors`). Without it the
+    /// model is randomly initialised and the report says so.
     #[arg(long)]
     pub weights: Option<PathBuf>,
+    /// Output directory for report.json and report.md (overrides the config's `output`).
+    #[arg(long)]
+    pub output: Option<PathBuf>,
+    /// Device (cpu, ndarray, flex, wgpu); overrides the config's `device`.
+    #[arg(long)]
+    pub device: Option<DeviceName>,
+}
+
+/// Gumbel noise as the config writes it.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum NoiseMode {
+    #[default]
+    Off,
+    Sampled,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BodyModelSection {
+    path: PathBuf,
+    #[serde(default)]
+    halpe: Option<PathBuf>,
+    #[serde(default)]
+    h36m: Option<PathBuf>,
+}
+
+fn default_data_name() -> String {
+    "synthetic".to_owned()
+}
+
+/// Where the evaluated split comes from.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "source", rename_all = "snake_case", deny_unknown_fields)]
+enum DataSection {
+    /// The embedded synthetic crowds of `grouprec_train::CrowdGenerator`.
+    Synthetic {
+        #[serde(default = "default_data_name")]
+        name: String,
+        scenes: usize,
+        seed: u64,
+        /// `SyntheticConfig` overrides (strict).
+        #[serde(default)]
+        generator: Option<serde_json::Value>,
+    },
+    /// One dataset read by `grouprec_data` (official annotation pkl or a native reader),
+    /// configured as a `[data.dataset]` table (`grouprec_data::config::DatasetConfig`).
+    Dataset { dataset: grouprec_data::config::DatasetConfig },
+}
+
+/// The whole eval config file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EvalConfig {
+    #[serde(default)]
+    device: Option<DeviceName>,
+    #[serde(default)]
+    noise: NoiseMode,
+    #[serde(default)]
+    seed: u64,
+    #[serde(default)]
+    batch_size: Option<usize>,
+    #[serde(default)]
+    output: Option<PathBuf>,
+    #[serde(default)]
+    body_model: Option<BodyModelSection>,
+    #[serde(default)]
+    model: ModelConfig,
+    data: DataSection,
+    protocol: serde_json::Value,
+}
+
+/// A parsed, checked eval config.
+#[derive(Debug, Clone)]
+struct Resolved {
+    config: EvalConfig,
+    protocol: ProtocolConfig,
+}
+
+fn read_config(path: &Path) -> anyhow::Result<Resolved> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    parse_config(&text).with_context(|| format!("parsing {}", path.display()))
+}
+
+fn parse_config(text: &str) -> anyhow::Result<Resolved> {
+    let config: EvalConfig = toml::from_str(text)?;
+    config.model.validate().context("[model]")?;
+    let protocol = ProtocolConfig::from_value(config.protocol.clone()).context("[protocol]")?;
+    if config.batch_size == Some(0) {
+        bail!("batch_size must be ≥ 1");
+    }
+    Ok(Resolved { config, protocol })
+}
+
+/// `SyntheticConfig::default()` with the given keys replaced; unknown keys are errors.
+fn synthetic_config(overrides: Option<&serde_json::Value>) -> anyhow::Result<SyntheticConfig> {
+    let base = serde_json::to_value(SyntheticConfig::default())?;
+    let (serde_json::Value::Object(mut map), Some(over)) = (base.clone(), overrides) else {
+        return Ok(serde_json::from_value(base)?);
+    };
+    let serde_json::Value::Object(over) = over else {
+        bail!("[data.generator] must be a table");
+    };
+    for (k, v) in over {
+        if !map.contains_key(k) {
+            let known: Vec<&String> = map.keys().collect();
+            bail!("[data.generator]: unknown key `{k}` (known: {known:?})");
+        }
+        map.insert(k.clone(), v.clone());
+    }
+    serde_json::from_value(serde_json::Value::Object(map)).context("[data.generator]")
+}
+
+/// The synthetic split as group samples: one frame per scene, chunks of ≤ `slots` people
+/// (`SyntheticScene::to_samples`), scenes without people skipped (a sample needs one).
+fn synthetic_samples(
+    name: &str,
+    scenes: usize,
+    seed: u64,
+    generator: Option<&serde_json::Value>,
+    slots: usize,
+    device: &Device,
+    body: &BodyModel,
+) -> anyhow::Result<Vec<GroupSample>> {
+    let config = synthetic_config(generator)?;
+    let generator = CrowdGenerator::new(config, body, device)?;
+    let mut rng = HostRng::seeded(seed);
+    let mut out = Vec::new();
+    for s in 0..scenes {
+        let scene = generator.scene(&mut rng);
+        out.extend(scene.to_samples(slots, name, &format!("{s:06}")));
+    }
+    Ok(out)
+}
+
+/// Every group sample of a configured dataset, frames in the reader's order. Samples carry
+/// backbone features (from the file or its `cache_dir`): evaluation from crops through the
+/// loader is not wired here yet.
+fn dataset_samples(
+    config: &grouprec_data::config::DatasetConfig,
+    slots: usize,
+    body: &BodyModel,
+    device: &Device,
+) -> anyhow::Result<Vec<GroupSample>> {
+    let source = grouprec_data::config::open_source(config, slots, true)?;
+    // The SMPL branch needs Halpe joints of the GT bodies; joint datasets do not.
+    let smpl = body
+        .halpe
+        .is_some()
+        .then(|| grouprec_data::groups::SmplHalpe::new(body, device))
+        .transpose()?;
+    let joints = smpl.as_ref().map(|s| s as &dyn grouprec_data::groups::SmplJoints);
+    let mut out = Vec::new();
+    for i in 0..source.dataset.len() {
+        let frame = source.dataset.frame(i)?;
+        out.extend(grouprec_data::groups::build_samples(&frame, &source.sample, joints)?);
+    }
+    Ok(out)
+}
+
+fn load_body(section: Option<&BodyModelSection>) -> anyhow::Result<(BodyModel, String)> {
+    let Some(s) = section else {
+        return Ok((BodyModel::surrogate(), "surrogate (licence-free; not SMPL)".to_owned()));
+    };
+    let mut body = grouprec_smpl::load::load_body_model(&s.path)
+        .with_context(|| format!("body model {}", s.path.display()))?;
+    let nv = body.data.num_vertices;
+    if let Some(p) = &s.halpe {
+        body.halpe = Some(grouprec_smpl::load::load_regressor_npy(p, nv)?);
+    }
+    if let Some(p) = &s.h36m {
+        body.h36m = Some(grouprec_smpl::load::load_regressor_npy(p, nv)?);
+    }
+    Ok((body, s.path.display().to_string()))
+}
+
+/// The weight file inside a training checkpoint directory.
+pub const CHECKPOINT_WEIGHTS: &str = "model.safetensors";
+
+/// Builds the model and reads `weights` strictly: the full model's keys, or — for a model
+/// with a backbone evaluated on features — the head's alone.
+fn load_model(
+    config: &ModelConfig,
+    weights: Option<&Path>,
+    device: &Device,
+) -> anyhow::Result<(GroupRec, Option<String>)> {
+    let model = GroupRec::new(config, device)?;
+    let Some(path) = weights else { return Ok((model, None)) };
+    let file = if path.is_dir() { path.join(CHECKPOINT_WEIGHTS) } else { path.to_owned() };
+    if !file.is_file() {
+        bail!("weights {}: no such file", file.display());
+    }
+    let name = Some(file.display().to_string());
+    match model.import(&file) {
+        Ok((m, report)) => {
+            eprintln!("read {}: {report}", file.display());
+            Ok((m, name))
+        }
+        Err(full) if model.backbone.is_some() => {
+            let (head, report) = model.head.import(&file).with_context(|| {
+                format!(
+                    "{}: neither the full {} model ({full}) nor its head",
+                    file.display(),
+                    config.model
+                )
+            })?;
+            eprintln!("read {} (head only; evaluated on features): {report}", file.display());
+            Ok((GroupRec { head, ..model }, name))
+        }
+        Err(e) => Err(e).with_context(|| format!("importing {}", file.display())),
+    }
+}
+
+/// One batch through the model: crops through the full model, features through the head.
+fn predict(
+    model: &GroupRec,
+    batch: &grouprec_data::sample::Batch,
+    smpl: &Smpl,
+    device: &Device,
+    rng: Option<&mut GumbelRng>,
+) -> Result<ModelOutput, EvalError> {
+    let noise = match rng {
+        Some(r) => GumbelNoise::Sampled(r),
+        None => GumbelNoise::Off,
+    };
+    let joints = model.head.config.head_kind == HeadKind::Joints;
+    if batch.crops.is_some() {
+        let input = batch.model_input(device);
+        if joints {
+            model.predict_joints(&input, noise).map(Into::into).map_err(EvalError::model)
+        } else {
+            model.predict(&input, noise, smpl).map(Into::into).map_err(EvalError::model)
+        }
+    } else {
+        let input = batch.head_input(device);
+        if joints {
+            model.head.predict_joints(&input, noise).map(Into::into).map_err(EvalError::model)
+        } else {
+            model.head.predict(&input, noise, smpl).map(Into::into).map_err(EvalError::model)
+        }
+    }
+}
+
+fn describe(config: &ModelConfig) -> String {
+    let scales = if config.individual || config.scales.is_empty() {
+        "individual".to_owned()
+    } else {
+        config.scales.iter().map(ToString::to_string).collect::<Vec<_>>().join(",")
+    };
+    format!("{} (scales {scales}, N = {})", config.model, config.slots)
+}
+
+/// Runs the whole evaluation and returns the report (without writing it).
+fn evaluate(
+    resolved: &Resolved,
+    weights: Option<&Path>,
+    device_name: DeviceName,
+) -> anyhow::Result<Report> {
+    let Resolved { config, protocol } = resolved;
+    let device = grouprec_device::device(device_name)?;
+    let (body, body_name) = load_body(config.body_model.as_ref())?;
+    let smpl = Smpl::new(&body, &device);
+    let slots = config.model.slots;
+    let (samples, dataset) = match &config.data {
+        DataSection::Synthetic { name, scenes, seed, generator } => (
+            synthetic_samples(name, *scenes, *seed, generator.as_ref(), slots, &device, &body)?,
+            format!("{name} (synthetic, {scenes} scenes, seed {seed})"),
+        ),
+        DataSection::Dataset { dataset } => (
+            dataset_samples(dataset, slots, &body, &device)?,
+            format!(
+                "{} ({:?}, {}, {})",
+                dataset.name,
+                dataset.format,
+                dataset.split,
+                dataset.root.display()
+            ),
+        ),
+    };
+    let (model, weights_name) = load_model(&config.model, weights, &device)?;
+    if weights_name.is_none() {
+        eprintln!("warning: no --weights: the model is randomly initialised");
+    }
+    let mut rng = (config.noise == NoiseMode::Sampled).then(|| GumbelRng::seeded(config.seed));
+    let noise = match config.noise {
+        NoiseMode::Off => NoiseSetting::Off,
+        NoiseMode::Sampled => NoiseSetting::Sampled { seed: config.seed },
+    };
+    let batch_size = config.batch_size.unwrap_or(protocol.batch_size);
+    let chunks: Vec<&[GroupSample]> = samples.chunks(batch_size).collect();
+    let bar = progress(chunks.len() as u64);
+    let mut evaluator = Evaluator::new(protocol.clone(), &body, &device)?;
+    let tty = std::io::stderr().is_terminal();
+    for (i, chunk) in chunks.iter().enumerate() {
+        let batch = collate(chunk, slots)?;
+        let out = predict(&model, &batch, &smpl, &device, rng.as_mut())?;
+        evaluator.add_batch(&batch, &out, &smpl)?;
+        bar.inc(1);
+        if !tty && (i + 1) % (chunks.len() / 10).max(1) == 0 {
+            eprintln!("eval: batch {}/{}", i + 1, chunks.len());
+        }
+    }
+    bar.finish_and_clear();
+    let run = RunInfo {
+        model: describe(&config.model),
+        weights: weights_name,
+        body_model: body_name,
+        noise,
+        dataset,
+        device: device_name.to_string(),
+    };
+    Ok(evaluator.finish(run)?)
+}
+
+fn progress(len: u64) -> indicatif::ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(len);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "eval {bar:40} {pos}/{len} batches [{elapsed}<{eta}]",
+    ) {
+        bar.set_style(style);
+    }
+    bar
 }
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`eval` ({}) is being implemented", args.config.display())
+    let resolved = read_config(&args.config)?;
+    let device = args.device.or(resolved.config.device).unwrap_or(DeviceName::Cpu);
+    let report = evaluate(&resolved, args.weights.as_deref(), device)?;
+    let dir = args
+        .output
+        .clone()
+        .or_else(|| resolved.config.output.clone())
+        .unwrap_or_else(|| PathBuf::from("out/eval").join(&resolved.protocol.name));
+    report.write(&dir).with_context(|| format!("writing the report to {}", dir.display()))?;
+    println!("{}", report.to_markdown());
+    println!("wrote {} and {}", dir.join("report.json").display(), dir.join("report.md").display());
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SYNTHETIC: &str = include_str!("../../../configs/eval/synthetic.toml");
+
+    #[test]
+    fn eval_cmd_configs_parse_strictly() {
+        for text in [
+            SYNTHETIC,
+            include_str!("../../../configs/eval/panoptic.toml"),
+            include_str!("../../../configs/eval/jta.toml"),
+            include_str!("../../../configs/eval/gigacrowd.toml"),
+        ] {
+            parse_config(text).expect("config parses");
+        }
+        let err = parse_config(&format!("{SYNTHETIC}\nbogus = 1\n")).expect_err("unknown key");
+        assert!(format!("{err:#}").contains("bogus"), "{err:#}");
+        let err = parse_config(
+            &SYNTHETIC.replace("preset = \"synthetic\"", "preset = \"synthetic\"\nbatch_sise = 3"),
+        )
+        .expect_err("protocol key");
+        assert!(format!("{err:#}").contains("batch_sise"), "{err:#}");
+        let err =
+            synthetic_config(Some(&serde_json::json!({"grops": [1, 2]}))).expect_err("gen key");
+        assert!(err.to_string().contains("grops"), "{err}");
+        let c = synthetic_config(Some(&serde_json::json!({"groups": [1, 2]}))).expect("override");
+        assert_eq!(c.groups, (1, 2));
+    }
+
+    #[test]
+    fn eval_cmd_runs_on_the_synthetic_split() {
+        // Tiny split, random weights: the run completes, counts add up, numbers are finite.
+        let text = SYNTHETIC
+            .replace("scenes = 16", "scenes = 2")
+            .replace("batch_size = 8", "batch_size = 2");
+        let resolved = parse_config(&text).expect("config");
+        let report = evaluate(&resolved, None, DeviceName::Flex).expect("evaluate");
+        assert_eq!(
+            report.counts.frames,
+            report.counts.frames - report.counts.frames_without_people
+        );
+        assert!(report.counts.gt_people > 0);
+        assert_eq!(report.counts.matched, report.counts.gt_people);
+        for k in ["mpjpe_lsp", "pa_mpjpe_lsp", "pve"] {
+            assert!(report.value(k).is_some_and(f64::is_finite), "{k}");
+        }
+        assert!(report.to_markdown().contains("RANDOM INITIALISATION"));
+        // A training checkpoint directory: its model.safetensors is read strictly.
+        let dir = std::env::temp_dir().join(format!("grouprec-eval-ckpt-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let device = grouprec_device::flex();
+        let model = GroupRec::new(&resolved.config.model, &device).expect("model");
+        model.save_safetensors(&dir.join(CHECKPOINT_WEIGHTS)).expect("save");
+        let (_, name) = load_model(&resolved.config.model, Some(&dir), &device).expect("load");
+        assert!(name.is_some_and(|n| n.ends_with(CHECKPOINT_WEIGHTS)));
+        assert!(load_model(&resolved.config.model, Some(&dir.join("nope")), &device).is_err());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
