@@ -16,6 +16,8 @@ use crate::report::{Report, RunInfo};
 use crate::{EvalError, runner};
 
 /// What a model produced for one batch (valid people only, row-major over `(B, N)`).
+// One value per batch, moved straight into `add_batch`: boxing would buy nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum ModelOutput {
     /// An SMPL-kind model (`relation_head`, `relation`).

@@ -384,9 +384,10 @@ fn frame_values(
             .flat_map(|p| {
                 let abs = gt_absolute(p, protocol.gt_frame);
                 let map = map.clone();
-                map.into_iter().enumerate().filter_map(move |(t, k)| {
-                    (p.joints[k][3] > 0.0).then(|| TypedJoint { joint_type: t, xyz: abs[k] })
-                })
+                map.into_iter()
+                    .enumerate()
+                    .filter(|&(_, k)| p.joints[k][3] > 0.0)
+                    .map(move |(t, k)| TypedJoint { joint_type: t, xyz: abs[k] })
             })
             .collect();
         let pred: Vec<TypedJoint> = live
