@@ -242,7 +242,7 @@ fn torch_row(batch: usize, iters: usize) -> Result<String, String> {
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
         BenchCommand::Crops(args) => bench_crops::run(&args)?,
-        BenchCommand::Train { iters, devices } => crate::bench_train::run(iters, &devices),
+        BenchCommand::Train { iters, devices } => crate::bench_train::run(iters, &devices)?,
         BenchCommand::Model { smpl, iters, devices, torch } => {
             bench_model(smpl, iters, devices, torch)?;
         }
