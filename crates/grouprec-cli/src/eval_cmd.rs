@@ -152,9 +152,13 @@ fn parse_config(text: &str) -> anyhow::Result<Resolved> {
     Ok(Resolved { config, protocol })
 }
 
-/// `SyntheticConfig::default()` with the given keys replaced; unknown keys are errors.
-fn synthetic_config(overrides: Option<&serde_json::Value>) -> anyhow::Result<SyntheticConfig> {
-    let base = serde_json::to_value(SyntheticConfig::default())?;
+/// `SyntheticConfig::default()` (its feature width = the model's) with the given keys
+/// replaced; unknown keys are errors.
+fn synthetic_config(
+    overrides: Option<&serde_json::Value>,
+    feature_dim: usize,
+) -> anyhow::Result<SyntheticConfig> {
+    let base = serde_json::to_value(SyntheticConfig { feature_dim, ..SyntheticConfig::default() })?;
     let (serde_json::Value::Object(mut map), Some(over)) = (base.clone(), overrides) else {
         return Ok(serde_json::from_value(base)?);
     };
@@ -178,11 +182,12 @@ fn synthetic_samples(
     scenes: usize,
     seed: u64,
     generator: Option<&serde_json::Value>,
-    slots: usize,
+    model: &ModelConfig,
     device: &Device,
     body: &BodyModel,
 ) -> anyhow::Result<Vec<GroupSample>> {
-    let config = synthetic_config(generator)?;
+    let config = synthetic_config(generator, model.feature_dim)?;
+    let slots = model.slots;
     let generator = CrowdGenerator::new(config, body, device)?;
     let mut rng = HostRng::seeded(seed);
     let mut out = Vec::new();
@@ -323,7 +328,15 @@ fn evaluate(
     let slots = config.model.slots;
     let (samples, dataset) = match &config.data {
         DataSection::Synthetic { name, scenes, seed, generator } => (
-            synthetic_samples(name, *scenes, *seed, generator.as_ref(), slots, &device, &body)?,
+            synthetic_samples(
+                name,
+                *scenes,
+                *seed,
+                generator.as_ref(),
+                &config.model,
+                &device,
+                &body,
+            )?,
             format!("{name} (synthetic, {scenes} scenes, seed {seed})"),
         ),
         DataSection::Dataset { dataset } => (
@@ -413,6 +426,7 @@ mod tests {
             include_str!("../../../configs/eval/panoptic.toml"),
             include_str!("../../../configs/eval/jta.toml"),
             include_str!("../../../configs/eval/gigacrowd.toml"),
+            include_str!("../../../configs/eval/demo.toml"),
         ] {
             parse_config(text).expect("config parses");
         }
@@ -424,10 +438,10 @@ mod tests {
         .expect_err("protocol key");
         assert!(format!("{err:#}").contains("batch_sise"), "{err:#}");
         let err =
-            synthetic_config(Some(&serde_json::json!({"grops": [1, 2]}))).expect_err("gen key");
+            synthetic_config(Some(&serde_json::json!({"grops": [1, 2]})), 2048).expect_err("key");
         assert!(err.to_string().contains("grops"), "{err}");
-        let c = synthetic_config(Some(&serde_json::json!({"groups": [1, 2]}))).expect("override");
-        assert_eq!(c.groups, (1, 2));
+        let c = synthetic_config(Some(&serde_json::json!({"groups": [1, 2]})), 64).expect("ok");
+        assert_eq!((c.groups, c.feature_dim), ((1, 2), 64));
     }
 
     #[test]

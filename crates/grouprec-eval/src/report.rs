@@ -210,7 +210,7 @@ impl Report {
         let status = if p.official {
             "official definition"
         } else {
-            "local reproduction (not the benchmark's own evaluator)"
+            "not the benchmark's official protocol"
         };
         let _ = writeln!(out, "- protocol: `{}` — {} ({status})", p.name, p.description);
         let _ = writeln!(
