@@ -58,10 +58,10 @@ impl GigaCrowd {
                 let mut names = Vec::new();
                 for entry in std::fs::read_dir(&dir).map_err(|e| DataError::io(&dir, e))? {
                     let path = entry.map_err(|e| DataError::io(&dir, e))?.path();
-                    if path.extension().and_then(|e| e.to_str()) == Some("json") {
-                        if let Some(stem) = path.file_stem().and_then(|s| s.to_str()) {
-                            names.push(stem.to_owned());
-                        }
+                    if path.extension().and_then(|e| e.to_str()) == Some("json")
+                        && let Some(stem) = path.file_stem().and_then(|s| s.to_str())
+                    {
+                        names.push(stem.to_owned());
                     }
                 }
                 names.sort();

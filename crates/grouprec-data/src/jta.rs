@@ -121,10 +121,11 @@ fn list_sequences(dir: &Path) -> Result<Vec<String>, DataError> {
         if !matches!(ext, Some("json" | "npy")) {
             continue;
         }
-        if let Some(stem) = path.file_stem().and_then(|s| s.to_str()) {
-            if seq_number(stem).is_some() && !names.iter().any(|n| n == stem) {
-                names.push(stem.to_owned());
-            }
+        if let Some(stem) = path.file_stem().and_then(|s| s.to_str())
+            && seq_number(stem).is_some()
+            && !names.iter().any(|n| n == stem)
+        {
+            names.push(stem.to_owned());
         }
     }
     names.sort_by_key(|n| seq_number(n));

@@ -205,10 +205,10 @@ fn frame_list(root: &Path, seq: &str) -> Result<Vec<u32>, DataError> {
     for entry in entries {
         let name = entry.map_err(|e| DataError::io(&dir, e))?.file_name();
         let name = name.to_string_lossy();
-        if let Some(n) = name.strip_prefix("body3DScene_").and_then(|s| s.strip_suffix(".json")) {
-            if let Ok(n) = n.parse() {
-                frames.push(n);
-            }
+        if let Some(n) = name.strip_prefix("body3DScene_").and_then(|s| s.strip_suffix(".json"))
+            && let Ok(n) = n.parse()
+        {
+            frames.push(n);
         }
     }
     frames.sort_unstable();

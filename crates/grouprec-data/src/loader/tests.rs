@@ -157,10 +157,10 @@ fn crop_batches_hold_cliff_crops_of_each_box_and_zero_padding() {
     let loader =
         Loader::new(sources, LoaderOptions { crops: CropMode::Spin, ..options(1, 2, 0) }, None)
             .expect("loader");
-    let batch = loader.batch(&loader.samples(0).to_vec()).expect("batch");
+    let batch = loader.batch(loader.samples(0)).expect("batch");
     assert_eq!(batch.crops.map(|c| (c.height, c.width)), Some((224, 224)));
     // An image-less dataset cannot give crops.
     let loader =
         Loader::new(vec![source(dataset("a", &[1], None), None)], opts, None).expect("loader");
-    assert!(loader.batch(&loader.samples(0).to_vec()).is_err());
+    assert!(loader.batch(loader.samples(0)).is_err());
 }
