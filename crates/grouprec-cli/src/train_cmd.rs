@@ -64,22 +64,20 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let device = grouprec_device::device(device_name)?;
     let output = config.output_dir();
     let body = body_model(&config)?;
-    let data = TrainData::synthetic(&config, &body, &device).context("building the synthetic crowds")?;
-    let people = |s: &[grouprec_data::sample::GroupSample]| -> usize {
-        s.iter().map(|x| x.people.len()).sum()
-    };
+    let data = TrainData::from_config(&config, &body, &device).context("opening the data")?;
     eprintln!(
-        "{}: {} model ({} head parameters) on {device_name}; {} train / {} val / {} test samples \
-         ({} / {} / {} people); output {}",
+        "{}: {} model ({} head parameters) on {device_name}; {} train / {} val / {} test samples; \
+         output {}",
         config.run.name,
-        if config.model.individual { "individual (no graph)".to_owned() } else { format!("scales {:?}", config.model.scales) },
+        if config.model.individual {
+            "individual (no graph)".to_owned()
+        } else {
+            format!("scales {:?}", config.model.scales)
+        },
         grouprec_model::full::GroupRec::new(&config.model, &device)?.head_params(),
         data.train.len(),
         data.val.len(),
         data.test.len(),
-        people(&data.train),
-        people(&data.val),
-        people(&data.test),
         output.display()
     );
     let mut trainer = match &args.resume {

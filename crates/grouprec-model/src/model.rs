@@ -283,14 +283,14 @@ impl ModelConfig {
         if self.feature_dim == 0 || self.appearance_dim == 0 || self.hidden_dim == 0 {
             return Err(ModelConfigError::ZeroWidth);
         }
-        if let Some(b) = self.backbone()? {
-            if b.feature_dim() != self.feature_dim {
-                return Err(ModelConfigError::FeatureDim {
-                    backbone: b.name(),
-                    expected: b.feature_dim(),
-                    got: self.feature_dim,
-                });
-            }
+        if let Some(b) = self.backbone()?
+            && b.feature_dim() != self.feature_dim
+        {
+            return Err(ModelConfigError::FeatureDim {
+                backbone: b.name(),
+                expected: b.feature_dim(),
+                got: self.feature_dim,
+            });
         }
         Ok(())
     }
@@ -317,11 +317,11 @@ impl ModelConfig {
             ..RelationHeadConfig::default()
         }
         .with_head_kind(self.model.head_kind())
-            .with_individual(self.individual)
-            .with_pairwise(!self.individual && self.scales.contains(&1))
-            .with_hyper_scales(hyper)
-            .with_rot6d(self.rot6d)
-            .with_bbox_info(self.bbox_info))
+        .with_individual(self.individual)
+        .with_pairwise(!self.individual && self.scales.contains(&1))
+        .with_hyper_scales(hyper)
+        .with_rot6d(self.rot6d)
+        .with_bbox_info(self.bbox_info))
     }
 
     /// The named preset's configuration (see [`presets`]).

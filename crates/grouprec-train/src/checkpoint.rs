@@ -189,18 +189,23 @@ pub fn read(dir: &Path) -> Result<CheckpointFiles, TrainError> {
         let p = dir.join(name);
         fs::read(&p).map_err(|source| TrainError::Io { path: p, source })
     };
-    let text = String::from_utf8(read(STATE_FILE)?).map_err(|e| bad(format!("{STATE_FILE}: {e}")))?;
-    let state: TrainState =
-        toml::from_str(&text).map_err(|e| bad(format!("{STATE_FILE}: {e}")))?;
+    let text =
+        String::from_utf8(read(STATE_FILE)?).map_err(|e| bad(format!("{STATE_FILE}: {e}")))?;
+    let state: TrainState = toml::from_str(&text).map_err(|e| bad(format!("{STATE_FILE}: {e}")))?;
     if state.format != STATE_FORMAT {
         return Err(bad(format!(
             "{STATE_FILE}: format {} (this build reads {STATE_FORMAT})",
             state.format
         )));
     }
-    let config_toml = String::from_utf8(read(CONFIG_FILE)?)
-        .map_err(|e| bad(format!("{CONFIG_FILE}: {e}")))?;
-    Ok(CheckpointFiles { model: read(MODEL_FILE)?, optimizer: read(OPTIMIZER_FILE)?, state, config_toml })
+    let config_toml =
+        String::from_utf8(read(CONFIG_FILE)?).map_err(|e| bad(format!("{CONFIG_FILE}: {e}")))?;
+    Ok(CheckpointFiles {
+        model: read(MODEL_FILE)?,
+        optimizer: read(OPTIMIZER_FILE)?,
+        state,
+        config_toml,
+    })
 }
 
 /// `<output>/checkpoints`.

@@ -13,6 +13,7 @@
 
 use std::path::{Path, PathBuf};
 
+use grouprec_data::config::DataConfig;
 use grouprec_losses::LossWeights;
 use grouprec_model::ModelConfig;
 use serde::{Deserialize, Serialize};
@@ -332,11 +333,24 @@ pub struct DataSection {
     pub source: DataSourceKind,
     /// The synthetic crowds.
     pub synthetic: SyntheticData,
+    /// Training datasets (`[data.train]` + `[[data.train.datasets]]`, the data crate's
+    /// schema: format, root, split, weight, cache_dir, …), shuffled (mixed by weight).
+    pub train: DataConfig,
+    /// Validation datasets (best checkpoint), in order.
+    pub val: DataConfig,
+    /// Test datasets (final table), in order.
+    pub test: DataConfig,
 }
 
 impl Default for DataSection {
     fn default() -> Self {
-        Self { source: DataSourceKind::Synthetic, synthetic: SyntheticData::default() }
+        Self {
+            source: DataSourceKind::Synthetic,
+            synthetic: SyntheticData::default(),
+            train: DataConfig::default(),
+            val: DataConfig::default(),
+            test: DataConfig::default(),
+        }
     }
 }
 
@@ -423,12 +437,12 @@ impl TrainConfig {
             self.model.individual = true;
             self.model.scales.clear();
             self.run.name = format!("{}-individual", self.run.name);
-            if let Some(out) = &self.run.output {
-                if o.output.is_none() {
-                    let mut s = out.clone().into_os_string();
-                    s.push("-individual");
-                    self.run.output = Some(s.into());
-                }
+            if let Some(out) = &self.run.output
+                && o.output.is_none()
+            {
+                let mut s = out.clone().into_os_string();
+                s.push("-individual");
+                self.run.output = Some(s.into());
             }
         }
     }
@@ -454,7 +468,7 @@ impl TrainConfig {
             ));
         }
         let o = &self.optimizer;
-        if !(o.lr > 0.0 && o.lr.is_finite()) || !(0.0..1.0).contains(&o.beta_1) {
+        if !(o.lr > 0.0 && o.lr.is_finite() && (0.0..1.0).contains(&o.beta_1)) {
             return bad(format!("[optimizer] lr = {} / beta_1 = {} out of range", o.lr, o.beta_1));
         }
         if !(0.0..1.0).contains(&o.beta_2) || o.epsilon <= 0.0 || o.weight_decay < 0.0 {
@@ -494,12 +508,33 @@ impl TrainConfig {
                 }
             }
             DataSourceKind::Datasets => {
-                return bad(
-                    "[data] source = \"datasets\" is not wired into the trainer yet; use the \
-                     synthetic source"
-                        .into(),
-                );
+                if self.data.train.datasets.is_empty() {
+                    return bad("[data] source = \"datasets\" needs [[data.train.datasets]]".into());
+                }
+                for (name, d) in [
+                    ("train", &self.data.train),
+                    ("val", &self.data.val),
+                    ("test", &self.data.test),
+                ] {
+                    if !d.datasets.is_empty() && d.slots != self.model.slots {
+                        return bad(format!(
+                            "[data.{name}] slots = {} but [model] slots = {}",
+                            d.slots, self.model.slots
+                        ));
+                    }
+                }
+                if self.run.mode == TrainMode::HeadOnly && self.model.feature_dim != 2048 {
+                    return bad(format!(
+                        "[model] feature_dim = {}: dataset features are the backbones' 2048-d",
+                        self.model.feature_dim
+                    ));
+                }
             }
+        }
+        if self.run.mode == TrainMode::EndToEnd && self.model.backbone().ok().flatten().is_none() {
+            return bad("[run] mode = \"end_to_end\" trains a backbone: use model = \"relation\" \
+                 (HRNet-W48 or backbone = \"resnet50\") or \"relation_joint\""
+                .into());
         }
         if self.run.mode == TrainMode::HeadOnly && self.model.backbone().ok().flatten().is_some() {
             return bad(format!(
@@ -529,7 +564,10 @@ mod tests {
         assert_eq!(c.run.batch_size, 32);
         assert_eq!(c.optimizer, OptimizerConfig::default());
         assert_eq!((c.optimizer.lr, c.optimizer.weight_decay), (1e-4, 0.01));
-        assert_eq!((c.schedule.restart_period, c.schedule.t_mult, c.schedule.min_lr), (10.0, 2.0, 1e-7));
+        assert_eq!(
+            (c.schedule.restart_period, c.schedule.t_mult, c.schedule.min_lr),
+            (10.0, 2.0, 1e-7)
+        );
         assert_eq!(c.losses.weights(), LossWeights::official());
         assert_eq!(c.output_dir(), Path::new("output/run"));
     }
@@ -562,8 +600,13 @@ mod tests {
         let w = c.losses.weights();
         assert_eq!(w.vertices, 2.5);
         assert_eq!(w.keypoints_2d, LossWeights::paper().keypoints_2d);
-        c.apply(&Overrides { epochs: Some(3), seed: Some(9), individual: true, ..Default::default() })
-            .expect("apply");
+        c.apply(&Overrides {
+            epochs: Some(3),
+            seed: Some(9),
+            individual: true,
+            ..Default::default()
+        })
+        .expect("apply");
         assert_eq!((c.run.epochs, c.run.seed), (3, 9));
         assert!(c.model.individual && c.model.scales.is_empty());
         assert_eq!(c.output_dir(), Path::new("out/demo-individual"));
@@ -576,5 +619,21 @@ mod tests {
             .expect_err("bad device");
         assert!(e.to_string().contains("gpu0"));
         assert_eq!(c, before, "a failed override leaves the config unchanged");
+    }
+
+    #[test]
+    fn the_shipped_configs_parse() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        let demo = TrainConfig::from_file(&dir.join("demo.toml")).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(demo.data.source, DataSourceKind::Synthetic);
+        let official = TrainConfig::from_file(&dir.join("official_relation_head.toml"))
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(official.data.train.datasets.len(), 5);
+        assert_eq!(official.model, ModelConfig { ..official.model.clone() });
+        assert_eq!(official.losses.weights(), LossWeights::official());
+        let paper = TrainConfig::from_file(&dir.join("paper_resnet50_e2e.toml"))
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(paper.run.mode, TrainMode::EndToEnd);
+        assert_eq!(paper.losses.weights(), LossWeights::paper());
     }
 }

@@ -96,8 +96,10 @@ impl RunLog {
     }
 
     fn line(file: &mut File, path: &Path, value: &impl Serialize) -> Result<(), TrainError> {
-        let mut s = serde_json::to_string(value)
-            .map_err(|e| TrainError::Checkpoint { path: path.to_owned(), message: e.to_string() })?;
+        let mut s = serde_json::to_string(value).map_err(|e| TrainError::Checkpoint {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })?;
         s.push('\n');
         file.write_all(s.as_bytes()).map_err(io(path))
     }
@@ -170,7 +172,7 @@ impl Progress {
             return;
         }
         let every = self.total.div_ceil(self.lines);
-        if done % every == 0 || done == self.total {
+        if done.is_multiple_of(every) || done == self.total {
             let elapsed = self.started.elapsed().as_secs_f64();
             let eta = elapsed / done as f64 * (self.total - done) as f64;
             eprintln!(

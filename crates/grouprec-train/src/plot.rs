@@ -60,7 +60,8 @@ fn draw<'a>(
         .first()
         .map(|e| e.losses.iter().map(|(k, _)| k.clone()).collect())
         .unwrap_or_default();
-    let positive = history.iter().flat_map(|e| e.losses.iter().map(|(_, v)| *v)).filter(|v| *v > 0.0);
+    let positive =
+        history.iter().flat_map(|e| e.losses.iter().map(|(_, v)| *v)).filter(|v| *v > 0.0);
     let (lo, hi) = positive.fold((f64::INFINITY, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
     let (lo, hi) = if lo.is_finite() && hi > 0.0 { (lo / 2.0, hi * 2.0) } else { (1e-3, 1.0) };
     let mut chart = ChartBuilder::on(&left)
@@ -88,7 +89,9 @@ fn draw<'a>(
         chart
             .draw_series(LineSeries::new(pts, color.stroke_width(width)))?
             .label(name.as_str())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+            });
     }
     chart
         .configure_series_labels()
@@ -100,8 +103,17 @@ fn draw<'a>(
 
     // Validation metrics.
     let series = [
-        ("val MPJPE", history.iter().filter_map(|e| Some((e.epoch as f64 + 1.0, e.val?.mpjpe?))).collect::<Vec<_>>()),
-        ("val PA-MPJPE", history.iter().filter_map(|e| Some((e.epoch as f64 + 1.0, e.val?.pa_mpjpe?))).collect()),
+        (
+            "val MPJPE",
+            history
+                .iter()
+                .filter_map(|e| Some((e.epoch as f64 + 1.0, e.val?.mpjpe?)))
+                .collect::<Vec<_>>(),
+        ),
+        (
+            "val PA-MPJPE",
+            history.iter().filter_map(|e| Some((e.epoch as f64 + 1.0, e.val?.pa_mpjpe?))).collect(),
+        ),
     ];
     let top = series.iter().flat_map(|(_, s)| s.iter().map(|p| p.1)).fold(0.0f64, f64::max);
     let mut chart = ChartBuilder::on(&right)
@@ -118,10 +130,9 @@ fn draw<'a>(
         .draw()?;
     for (i, (name, pts)) in series.into_iter().enumerate() {
         let color = PALETTE[i];
-        chart
-            .draw_series(LineSeries::new(pts, color.stroke_width(2)))?
-            .label(name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+        chart.draw_series(LineSeries::new(pts, color.stroke_width(2)))?.label(name).legend(
+            move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)),
+        );
     }
     chart
         .configure_series_labels()

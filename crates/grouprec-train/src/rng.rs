@@ -47,9 +47,7 @@ impl From<HostRngState> for StateRepr {
 impl TryFrom<StateRepr> for HostRngState {
     type Error = String;
     fn try_from(r: StateRepr) -> Result<Self, String> {
-        let word = |w: &str| {
-            u64::from_str_radix(w, 16).map_err(|e| format!("RNG word {w:?}: {e}"))
-        };
+        let word = |w: &str| u64::from_str_radix(w, 16).map_err(|e| format!("RNG word {w:?}: {e}"));
         let mut s = [0u64; 4];
         for (dst, w) in s.iter_mut().zip(&r.s) {
             *dst = word(w)?;
@@ -193,6 +191,13 @@ impl HostRng {
     /// order, e.g. a scene generator); advances this stream by one draw.
     pub fn fork(&mut self) -> Self {
         Self::seeded(self.next_u64())
+    }
+}
+
+/// Dataset loaders shuffle with the run's RNG, so their order is saved in checkpoints too.
+impl grouprec_data::loader::RandomSource for HostRng {
+    fn next_u64(&mut self) -> u64 {
+        HostRng::next_u64(self)
     }
 }
 

@@ -1,11 +1,13 @@
 //! One batch through the model and the losses, and the validation metrics of a sample set.
 
 use burn::prelude::*;
-use grouprec_data::sample::{Batch, GroupSample, GtTargets, collate};
+use grouprec_data::DataError;
+use grouprec_data::sample::{Batch, GtTargets};
 use grouprec_eval::metrics::{
-    LspInput, PveAlignment, PveInput, mean_of_batch_means, mpjpe_lsp, pa_mpjpe_lsp, pve,
+    LspInput, PanopticInput, PveAlignment, PveInput, hybrid_h36m_joints, mean_of_batch_means,
+    mpjpe_h36m, mpjpe_lsp, pa_mpjpe_lsp, pve,
 };
-use grouprec_eval::{AnnotatedPoses, PerPerson, Poses};
+use grouprec_eval::{AnnotatedPoses, Poses};
 use grouprec_losses::LossInput;
 use grouprec_model::full::GroupRec;
 use grouprec_model::{GumbelNoise, Prediction};
@@ -36,9 +38,15 @@ pub fn loss_input(targets: GtTargets, pred: &Prediction) -> LossInput {
 }
 
 /// Validation / test numbers of a sample set (official aggregation: mean of batch means).
+///
+/// Samples with Halpe-26 ground truth are scored with the official `MPJPE` / `PA_MPJPE`
+/// (LSP-14, hip-aligned) and PVE; samples with H36M-17 ground truth (the official Panoptic
+/// annotations) with the official `MPJPE_H36M_instance` on hybrid joints regressed from the
+/// predicted mesh, reported as `mpjpe`. Other layouts are not scored here (`grouprec eval`
+/// has every protocol).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct EvalSummary {
-    /// MPJPE, LSP-14 hip-aligned, mm.
+    /// MPJPE, mm: LSP-14 hip-aligned, or the hybrid H36M-17 of Panoptic.
     pub mpjpe: Option<f64>,
     /// PA-MPJPE, mm.
     pub pa_mpjpe: Option<f64>,
@@ -50,25 +58,43 @@ pub struct EvalSummary {
     pub non_finite: usize,
 }
 
-/// Runs `model` (no Gumbel noise, no gradients) over `samples` in order, `batch_size` samples
-/// per batch, and scores SMPL predictions against the GT joints and meshes.
+/// Runs `model` (no Gumbel noise, no gradients) over `batches` and scores SMPL predictions
+/// against the GT joints and meshes (people with SMPL ground truth; LSP-14 joints of Halpe-26
+/// ground truth).
 ///
 /// `device` and `smpl` must be the model's (a `valid()` copy on the plain device is fastest).
 pub fn evaluate(
     model: &GroupRec,
-    smpl: &Smpl,
-    samples: &[GroupSample],
-    batch_size: usize,
-    slots: usize,
+    smpl: &EvalBody,
+    batches: impl Iterator<Item = Result<Batch, DataError>>,
     device: &Device,
 ) -> Result<EvalSummary, TrainError> {
     let (mut mj, mut pa, mut pv) = (Vec::new(), Vec::new(), Vec::new());
-    for chunk in samples.chunks(batch_size.max(1)) {
-        let batch = collate(chunk, slots)?;
-        let (m, p, v) = score_batch(model, smpl, &batch, device)?;
-        mj.push(m);
-        pa.push(p);
-        pv.push(v);
+    for batch in batches {
+        let batch = batch?;
+        let pred = model.predict(&batch.model_input(device), GumbelNoise::Off, &smpl.smpl)?;
+        let t = batch.targets(device, &smpl.smpl);
+        match batch.num_joints {
+            26 => {
+                let pred_j = Poses::from_tensor(pred.pred_joints);
+                let gt_j = AnnotatedPoses::from_tensor(t.gt_joints);
+                let lsp = LspInput { pred_halpe: &pred_j, gt_halpe: &gt_j };
+                let pred_v = Poses::from_tensor(pred.pred_verts);
+                let gt_v = Poses::from_tensor(t.gt_vertices);
+                let mesh = PveInput { pred: &pred_v, gt: &gt_v, alignment: PveAlignment::None };
+                mj.push(mpjpe_lsp(&lsp));
+                pa.push(pa_mpjpe_lsp(&lsp));
+                pv.push(pve(&mesh));
+            }
+            17 => {
+                let Some((halpe, h36m)) = &smpl.regressors else { continue };
+                let hybrid = hybrid_h36m_joints(pred.pred_verts, halpe, h36m);
+                let pred_j = Poses::from_tensor(hybrid);
+                let gt_j = AnnotatedPoses::from_tensor(t.gt_joints);
+                mj.push(mpjpe_h36m(&PanopticInput { pred_h36m: &pred_j, gt_h36m: &gt_j }));
+            }
+            _ => {}
+        }
     }
     let a = mean_of_batch_means(&mj);
     Ok(EvalSummary {
@@ -80,19 +106,27 @@ pub fn evaluate(
     })
 }
 
-fn score_batch(
-    model: &GroupRec,
-    smpl: &Smpl,
-    batch: &Batch,
-    device: &Device,
-) -> Result<(PerPerson, PerPerson, PerPerson), TrainError> {
-    let pred = model.predict(&batch.model_input(device), GumbelNoise::Off, smpl)?;
-    let t = batch.targets(device, smpl);
-    let pred_j = Poses::from_tensor(pred.pred_joints);
-    let gt_j = AnnotatedPoses::from_tensor(t.gt_joints);
-    let lsp = LspInput { pred_halpe: &pred_j, gt_halpe: &gt_j };
-    let pred_v = Poses::from_tensor(pred.pred_verts);
-    let gt_v = Poses::from_tensor(t.gt_vertices);
-    let mesh = PveInput { pred: &pred_v, gt: &gt_v, alignment: PveAlignment::None };
-    Ok((mpjpe_lsp(&lsp), pa_mpjpe_lsp(&lsp), pve(&mesh)))
+/// The body model validation runs with: SMPL on the evaluation device, and the Halpe / H36M
+/// regressors as tensors for the hybrid Panoptic joints (when the model has both).
+#[derive(Debug, Clone)]
+pub struct EvalBody {
+    /// SMPL on the evaluation device.
+    pub smpl: Smpl,
+    /// `[26, V]` and `[17, V]`.
+    pub regressors: Option<(Tensor<2>, Tensor<2>)>,
+}
+
+impl EvalBody {
+    /// `body` on `device`.
+    pub fn new(body: &grouprec_smpl::BodyModel, device: &Device) -> Self {
+        let tensor = |r: &grouprec_smpl::JointRegressor| {
+            let w: Vec<f32> = r.weights.iter().map(|&x| x as f32).collect();
+            Tensor::<1>::from_floats(w.as_slice(), device).reshape([r.num_joints, r.num_vertices])
+        };
+        let regressors = match (&body.halpe, &body.h36m) {
+            (Some(h), Some(m)) => Some((tensor(h), tensor(m))),
+            _ => None,
+        };
+        Self { smpl: Smpl::new(body, device), regressors }
+    }
 }

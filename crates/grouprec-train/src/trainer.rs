@@ -5,10 +5,17 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use std::sync::Arc;
+
 use burn::optim::GradientsParams;
 use burn::prelude::*;
+use grouprec_data::DataError;
+use grouprec_data::config::{DataConfig, open_source};
+use grouprec_data::groups::{SmplHalpe, SmplJoints};
+use grouprec_data::loader::{CropMode, Loader, LoaderOptions};
 use grouprec_data::sample::{Batch, GroupSample, collate};
 use grouprec_losses::{LossWeights, compute};
+use grouprec_model::BackboneKind;
 use grouprec_model::GumbelNoise;
 use grouprec_model::full::GroupRec;
 use grouprec_smpl::{BodyModel, Smpl};
@@ -18,37 +25,165 @@ use crate::adamw::{AdamW, AdamWConfig, AdamWSnapshot};
 use crate::checkpoint::{
     self, BestRecord, CheckpointFiles, EpochSummary, STATE_FORMAT, Schedule, TrainState,
 };
-use crate::config::{BestMetric, NoiseMode, ScheduleKind, TrainConfig};
+use crate::config::{BestMetric, DataSourceKind, NoiseMode, ScheduleKind, TrainConfig, TrainMode};
 use crate::log::{Progress, RunLog, StepRecord};
 use crate::rng::HostRng;
 use crate::schedule::{CyclicLrWithRestarts, ScheduleConfig, StepParams};
-use crate::step::{EvalSummary, evaluate, loss_input};
+use crate::step::{EvalBody, EvalSummary, evaluate, loss_input};
 use crate::synthetic::CrowdGenerator;
 
-/// The samples of a run, in memory.
+/// One split's samples: in memory (synthetic crowds) or behind a dataset loader.
+#[derive(Debug, Clone)]
+pub enum SampleSet {
+    /// Samples held in memory.
+    Memory(Vec<GroupSample>),
+    /// A loader over configured datasets (prefetching, mixing by weight).
+    Loader(Loader),
+}
+
+impl Default for SampleSet {
+    fn default() -> Self {
+        Self::Memory(Vec::new())
+    }
+}
+
+/// Batches of an epoch and how many there are.
+pub type BatchIter<'a> = (usize, Box<dyn Iterator<Item = Result<Batch, DataError>> + 'a>);
+
+impl SampleSet {
+    /// Samples per epoch.
+    pub fn len(&self) -> usize {
+        match self {
+            Self::Memory(v) => v.len(),
+            Self::Loader(l) => l.num_samples(),
+        }
+    }
+
+    /// True without samples.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The in-memory samples (for tests that edit them).
+    pub fn memory_mut(&mut self) -> Option<&mut Vec<GroupSample>> {
+        match self {
+            Self::Memory(v) => Some(v),
+            Self::Loader(_) => None,
+        }
+    }
+
+    /// One epoch's batches, shuffled by `rng` when given, in order otherwise.
+    pub fn batches(
+        &self,
+        rng: Option<&mut HostRng>,
+        batch_size: usize,
+        slots: usize,
+    ) -> BatchIter<'_> {
+        match self {
+            Self::Memory(v) => {
+                let order: Vec<Vec<usize>> = match rng {
+                    Some(r) => r.epoch_batches(v.len(), batch_size),
+                    None => (0..v.len())
+                        .collect::<Vec<_>>()
+                        .chunks(batch_size.max(1))
+                        .map(<[usize]>::to_vec)
+                        .collect(),
+                };
+                let n = order.len();
+                let it = order.into_iter().map(move |idx| {
+                    let samples: Vec<GroupSample> = idx.iter().map(|&k| v[k].clone()).collect();
+                    collate(&samples, slots)
+                });
+                (n, Box::new(it))
+            }
+            Self::Loader(l) => {
+                let plan = match rng {
+                    Some(r) => l.plan_epoch(r),
+                    None => l.plan_epoch(&mut grouprec_data::loader::SplitMix64(0)),
+                };
+                let n = l.num_batches(plan.len());
+                (n, Box::new(l.batches(plan)))
+            }
+        }
+    }
+}
+
+/// The samples of a run.
 #[derive(Debug, Clone, Default)]
 pub struct TrainData {
     /// Training samples.
-    pub train: Vec<GroupSample>,
+    pub train: SampleSet,
     /// Validation samples (best checkpoint); may be empty.
-    pub val: Vec<GroupSample>,
+    pub val: SampleSet,
     /// Held-out test samples (final table); may be empty.
-    pub test: Vec<GroupSample>,
+    pub test: SampleSet,
 }
 
 impl TrainData {
+    /// The splits `config` names: synthetic crowds or dataset loaders.
+    pub fn from_config(
+        config: &TrainConfig,
+        body: &BodyModel,
+        device: &Device,
+    ) -> Result<Self, TrainError> {
+        match config.data.source {
+            DataSourceKind::Synthetic => Self::synthetic(config, body, device),
+            DataSourceKind::Datasets => {
+                let smpl: Arc<dyn SmplJoints> = Arc::new(SmplHalpe::new(body, device)?);
+                let open = |d: &DataConfig, shuffle: bool| -> Result<SampleSet, TrainError> {
+                    if d.datasets.is_empty() {
+                        return Ok(SampleSet::default());
+                    }
+                    let features = config.run.mode == TrainMode::HeadOnly;
+                    let sources = d
+                        .datasets
+                        .iter()
+                        .map(|ds| open_source(ds, d.slots, features))
+                        .collect::<Result<Vec<_>, _>>()?;
+                    let crops = match (config.run.mode, config.model.backbone()?) {
+                        (TrainMode::EndToEnd, Some(BackboneKind::HrnetW48)) => CropMode::Cliff,
+                        (TrainMode::EndToEnd, Some(BackboneKind::Resnet50)) => CropMode::Spin,
+                        _ => CropMode::None,
+                    };
+                    let options = LoaderOptions {
+                        batch_size: config.run.batch_size,
+                        slots: d.slots,
+                        shuffle,
+                        drop_last: false,
+                        epoch_size: None,
+                        workers: d.workers,
+                        prefetch: d.prefetch,
+                        crops,
+                    };
+                    Ok(SampleSet::Loader(Loader::new(sources, options, Some(Arc::clone(&smpl)))?))
+                };
+                Ok(Self {
+                    train: open(&config.data.train, true)?,
+                    val: open(&config.data.val, false)?,
+                    test: open(&config.data.test, false)?,
+                })
+            }
+        }
+    }
+
     /// The synthetic splits of `config` (generated from `data.synthetic.seed` on `device`).
-    pub fn synthetic(config: &TrainConfig, body: &BodyModel, device: &Device) -> Result<Self, TrainError> {
+    pub fn synthetic(
+        config: &TrainConfig,
+        body: &BodyModel,
+        device: &Device,
+    ) -> Result<Self, TrainError> {
         let d = &config.data.synthetic;
         let generator = CrowdGenerator::new(d.generator.clone(), body, device)?;
         let mut rng = HostRng::seeded(d.seed);
         let slots = config.model.slots;
-        let mut split = |name: &str, scenes: usize| -> Vec<GroupSample> {
+        let mut split = |name: &str, scenes: usize| -> SampleSet {
             // A child stream per split: the test scenes do not depend on the train count.
             let mut r = rng.fork();
-            (0..scenes)
-                .flat_map(|i| generator.scene(&mut r).to_samples(slots, name, &i.to_string()))
-                .collect()
+            SampleSet::Memory(
+                (0..scenes)
+                    .flat_map(|i| generator.scene(&mut r).to_samples(slots, name, &i.to_string()))
+                    .collect(),
+            )
         };
         Ok(Self {
             train: split("synthetic-train", d.train_scenes),
@@ -91,7 +226,7 @@ pub struct Trainer {
     eval_device: Device,
     model: GroupRec,
     smpl: Smpl,
-    eval_smpl: Smpl,
+    eval_body: EvalBody,
     opt: AdamW,
     schedule: Schedule,
     rng: HostRng,
@@ -125,7 +260,11 @@ fn schedule_for(config: &TrainConfig, epoch_size: usize) -> Schedule {
 impl Trainer {
     /// A fresh run of `config` on the plain device `device` with `epoch_size` training
     /// samples. Parameters are initialised from `run.seed`.
-    pub fn new(config: TrainConfig, device: &Device, epoch_size: usize) -> Result<Self, TrainError> {
+    pub fn new(
+        config: TrainConfig,
+        device: &Device,
+        epoch_size: usize,
+    ) -> Result<Self, TrainError> {
         let body = body_model(&config)?;
         let ad = device.clone().autodiff();
         // burn's initialisers draw from the device generator: seed it from the run's seed.
@@ -141,10 +280,10 @@ impl Trainer {
         Ok(Self {
             schedule: schedule_for(&config, epoch_size),
             // A stream distinct from the parameter initialisation's.
-            rng: HostRng::seeded(config.run.seed ^ 0x5EED_0F_7AC0_u64),
+            rng: HostRng::seeded(config.run.seed ^ 0x005E_ED0F_7AC0_u64),
             weights: config.losses.weights(),
             smpl: Smpl::new(&body, &ad),
-            eval_smpl: Smpl::new(&body, device),
+            eval_body: EvalBody::new(&body, device),
             model,
             opt,
             device: ad,
@@ -177,7 +316,10 @@ impl Trainer {
         let (model, _) = t.model.import(&model_path)?;
         t.model = model;
         let snap = AdamWSnapshot::from_safetensors(&files.optimizer).map_err(|e| {
-            TrainError::Checkpoint { path: dir.join(checkpoint::OPTIMIZER_FILE), message: e.to_string() }
+            TrainError::Checkpoint {
+                path: dir.join(checkpoint::OPTIMIZER_FILE),
+                message: e.to_string(),
+            }
         })?;
         t.opt = AdamW::from_snapshot(&snap, &t.device)?;
         let s = files.state;
@@ -213,9 +355,10 @@ impl Trainer {
     /// One optimizer step on `batch`; the model and optimizer change only when the loss and
     /// the gradients are finite.
     pub fn step(&mut self, batch: &Batch) -> Result<StepRecord, TrainError> {
-        let params = self.schedule.current().ok_or(TrainError::Schedule(
-            crate::schedule::ScheduleError::NotStarted,
-        ))?;
+        let params = self
+            .schedule
+            .current()
+            .ok_or(TrainError::Schedule(crate::schedule::ScheduleError::NotStarted))?;
         let input = batch.model_input(&self.device);
         let mut gumbel = self.rng.gumbel_rng();
         let noise = match self.config.run.noise {
@@ -262,17 +405,12 @@ impl Trainer {
         }
     }
 
-    /// Validation / test numbers of the current weights on `samples`.
-    pub fn evaluate(&self, samples: &[GroupSample]) -> Result<EvalSummary, TrainError> {
+    /// Validation / test numbers of the current weights on `samples` (in order).
+    pub fn evaluate(&self, samples: &SampleSet) -> Result<EvalSummary, TrainError> {
         let model = self.model.valid();
-        evaluate(
-            &model,
-            &self.eval_smpl,
-            samples,
-            self.config.run.batch_size,
-            self.config.model.slots,
-            &self.eval_device,
-        )
+        let (_, batches) =
+            samples.batches(None, self.config.run.batch_size, self.config.model.slots);
+        evaluate(&model, &self.eval_body, batches, &self.eval_device)
     }
 
     /// The checkpoint of the current state.
@@ -305,19 +443,17 @@ impl Trainer {
         while self.epoch < epochs {
             let started = Instant::now();
             let first = self.start_epoch();
-            let order = self.rng.epoch_batches(data.train.len(), bs);
+            let (steps, batches) = data.train.batches(Some(&mut self.rng), bs, slots);
             let progress = Progress::new(
                 format!("epoch {}/{epochs}", self.epoch + 1),
-                order.len(),
+                steps,
                 self.config.run.progress_lines,
                 self.quiet,
             );
             let mut sums: Vec<(String, f64)> = Vec::new();
             let mut lr = first.lr;
-            for (i, idx) in order.iter().enumerate() {
-                let samples: Vec<GroupSample> = idx.iter().map(|&k| data.train[k].clone()).collect();
-                let batch = collate(&samples, slots)?;
-                let mut rec = self.step(&batch)?;
+            for (i, batch) in batches.enumerate() {
+                let mut rec = self.step(&batch?)?;
                 rec.step = i;
                 lr = rec.lr;
                 log.step(&rec)?;
@@ -330,7 +466,6 @@ impl Trainer {
                 progress.update(i + 1, &format!("loss {:.3} lr {:.2e}", rec.total(), rec.lr));
             }
             progress.finish();
-            let steps = order.len();
             let losses = sums.into_iter().map(|(k, s)| (k, s / steps.max(1) as f64)).collect();
             let val = if data.val.is_empty() { None } else { Some(self.evaluate(&data.val)?) };
             let summary = EpochSummary {
@@ -357,7 +492,7 @@ impl Trainer {
             log.epoch(&summary)?;
             self.history.push(summary);
             let files = self.checkpoint_files()?;
-            if self.epoch % self.config.checkpoint.every == 0 || self.epoch == epochs {
+            if self.epoch.is_multiple_of(self.config.checkpoint.every) || self.epoch == epochs {
                 checkpoint::write(&checkpoint::epoch_dir(&output, self.epoch), &files)?;
                 checkpoint::prune(&output, self.config.checkpoint.keep)?;
             }
@@ -366,25 +501,24 @@ impl Trainer {
             }
             crate::plot::write_png(&output.join("loss_curves.png"), &self.history)?;
         }
-        let test_last =
-            if data.test.is_empty() { None } else { Some(self.evaluate(&data.test)?) };
+        let test_last = if data.test.is_empty() { None } else { Some(self.evaluate(&data.test)?) };
         let best_dir = checkpoint::checkpoints_dir(&output).join("best");
         let test_best = match (&self.best, data.test.is_empty()) {
             (Some(_), false) if best_dir.is_dir() => {
                 let (m, _) = self.model.import(&best_dir.join(checkpoint::MODEL_FILE))?;
                 let model = m.valid();
-                Some(evaluate(
-                    &model,
-                    &self.eval_smpl,
-                    &data.test,
-                    bs,
-                    slots,
-                    &self.eval_device,
-                )?)
+                let (_, batches) = data.test.batches(None, bs, slots);
+                Some(evaluate(&model, &self.eval_body, batches, &self.eval_device)?)
             }
             _ => None,
         };
-        Ok(FitReport { history: self.history.clone(), best: self.best, test_last, test_best, output })
+        Ok(FitReport {
+            history: self.history.clone(),
+            best: self.best,
+            test_last,
+            test_best,
+            output,
+        })
     }
 }
 

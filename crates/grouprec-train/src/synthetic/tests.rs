@@ -175,8 +175,11 @@ fn samples_carry_the_official_ground_truth() {
     let g = generator();
     let s = scenes(&g, 9, 3);
     let slots = 3;
-    let samples: Vec<GroupSample> =
-        s.iter().enumerate().flat_map(|(i, sc)| sc.to_samples(slots, "synthetic", &i.to_string())).collect();
+    let samples: Vec<GroupSample> = s
+        .iter()
+        .enumerate()
+        .flat_map(|(i, sc)| sc.to_samples(slots, "synthetic", &i.to_string()))
+        .collect();
     let total: usize = s.iter().map(|sc| sc.people.len()).sum();
     assert_eq!(samples.iter().map(|x| x.people.len()).sum::<usize>(), total);
     assert!(samples.iter().all(|x| (1..=slots).contains(&x.people.len())));
@@ -184,7 +187,9 @@ fn samples_carry_the_official_ground_truth() {
     let p = &samples[0].people[0];
     assert_eq!(p.feature, first.feature);
     assert_eq!(p.focal, s[0].focal);
-    assert!((p.keypoints_2d[0][0] - (first.keypoints_2d[0][0] - first.center[0]) / 256.0).abs() < 1e-6);
+    assert!(
+        (p.keypoints_2d[0][0] - (first.keypoints_2d[0][0] - first.center[0]) / 256.0).abs() < 1e-6
+    );
     assert_eq!(p.keypoints_2d[0][2], first.keypoints_2d[0][2]);
     assert_eq!(p.joints_3d[3][3], 1.0);
     assert_eq!(p.cam_t, first.translation);
@@ -206,8 +211,10 @@ fn gt_vertices_reproduce_the_body_model_at_gt_params() {
     let smpl = Smpl::new(&BodyModel::surrogate(), &device);
     let t = batch.targets(&device, &smpl);
     let nv = smpl.num_vertices();
-    let verts: Vec<f32> = s[0].people.iter().flat_map(|p| p.vertices_body.iter().flatten().copied()).collect();
-    let want = Tensor::<1>::from_floats(verts.as_slice(), &device).reshape([s[0].people.len(), nv, 3]);
+    let verts: Vec<f32> =
+        s[0].people.iter().flat_map(|p| p.vertices_body.iter().flatten().copied()).collect();
+    let want =
+        Tensor::<1>::from_floats(verts.as_slice(), &device).reshape([s[0].people.len(), nv, 3]);
     let d: f32 = (want - t.gt_vertices.clone()).abs().max().into_scalar();
     assert!(d < 1e-5, "{d}");
     let out = smpl.forward(SmplInput {
