@@ -37,11 +37,16 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use burn::prelude::*;
 use clap::Args;
-use grouprec_data::sample::{GroupSample, collate};
+use std::sync::Arc;
+
+use grouprec_data::DataError;
+use grouprec_data::loader::{CropMode, Loader, LoaderOptions};
+use grouprec_data::sample::{Batch, GroupSample, collate};
 use grouprec_device::DeviceName;
 use grouprec_eval::{
     EvalError, Evaluator, ModelOutput, NoiseSetting, ProtocolConfig, Report, RunInfo,
 };
+use grouprec_model::BackboneKind;
 use grouprec_model::{GroupRec, GumbelNoise, GumbelRng, HeadKind, ModelConfig};
 use grouprec_smpl::{BodyModel, Smpl};
 use grouprec_train::{CrowdGenerator, HostRng, SyntheticConfig};
@@ -198,9 +203,8 @@ fn synthetic_samples(
     Ok(out)
 }
 
-/// Every group sample of a configured dataset, frames in the reader's order. Samples carry
-/// backbone features (from the file or its `cache_dir`): evaluation from crops through the
-/// loader is not wired here yet.
+/// Every group sample of a configured dataset, frames in the reader's order, with backbone
+/// features (from the file or its `cache_dir`) — the input of `relation_head`.
 fn dataset_samples(
     config: &grouprec_data::config::DatasetConfig,
     slots: usize,
@@ -221,6 +225,34 @@ fn dataset_samples(
         out.extend(grouprec_data::groups::build_samples(&frame, &source.sample, joints)?);
     }
     Ok(out)
+}
+
+/// A loader over a configured dataset that cuts each person's crop (CLIFF for HRNet-W48, SPIN
+/// for ResNet-50) for a model with a backbone, in the reader's order.
+fn dataset_crop_loader(
+    config: &grouprec_data::config::DatasetConfig,
+    slots: usize,
+    batch_size: usize,
+    backbone: BackboneKind,
+    body: &BodyModel,
+    device: &Device,
+) -> anyhow::Result<Loader> {
+    let source = grouprec_data::config::open_source(config, slots, false)?;
+    let smpl: Option<Arc<dyn grouprec_data::groups::SmplJoints>> = match body.halpe {
+        Some(_) => Some(Arc::new(grouprec_data::groups::SmplHalpe::new(body, device)?)),
+        None => None,
+    };
+    let options = LoaderOptions {
+        batch_size,
+        slots,
+        shuffle: false,
+        crops: match backbone {
+            BackboneKind::HrnetW48 => CropMode::Cliff,
+            BackboneKind::Resnet50 => CropMode::Spin,
+        },
+        ..LoaderOptions::default()
+    };
+    Ok(Loader::new(vec![source], options, smpl)?)
 }
 
 fn load_body(section: Option<&BodyModelSection>) -> anyhow::Result<(BodyModel, String)> {
@@ -326,6 +358,8 @@ fn evaluate(
     let (body, body_name) = load_body(config.body_model.as_ref())?;
     let smpl = Smpl::new(&body, &device);
     let slots = config.model.slots;
+    let batch_size = config.batch_size.unwrap_or(protocol.batch_size);
+    let mut crop_loader = None;
     let (samples, dataset) = match &config.data {
         DataSection::Synthetic { name, scenes, seed, generator } => (
             synthetic_samples(
@@ -340,7 +374,17 @@ fn evaluate(
             format!("{name} (synthetic, {scenes} scenes, seed {seed})"),
         ),
         DataSection::Dataset { dataset } => (
-            dataset_samples(dataset, slots, &body, &device)?,
+            // A model with a backbone sees crops cut from the images; `relation_head` reads
+            // the features of the file (or of its cache_dir).
+            match config.model.backbone()? {
+                Some(backbone) => {
+                    crop_loader = Some(dataset_crop_loader(
+                        dataset, slots, batch_size, backbone, &body, &device,
+                    )?);
+                    Vec::new()
+                }
+                None => dataset_samples(dataset, slots, &body, &device)?,
+            },
             format!(
                 "{} ({:?}, {}, {})",
                 dataset.name,
@@ -359,18 +403,27 @@ fn evaluate(
         NoiseMode::Off => NoiseSetting::Off,
         NoiseMode::Sampled => NoiseSetting::Sampled { seed: config.seed },
     };
-    let batch_size = config.batch_size.unwrap_or(protocol.batch_size);
-    let chunks: Vec<&[GroupSample]> = samples.chunks(batch_size).collect();
-    let bar = progress(chunks.len() as u64);
+    let (count, batches): (usize, Box<dyn Iterator<Item = Result<Batch, DataError>>>) =
+        match &crop_loader {
+            Some(loader) => {
+                let plan = loader.plan_seeded(0, 0); // unshuffled: the reader's order
+                (loader.num_batches(plan.len()), Box::new(loader.batches(plan)))
+            }
+            None => {
+                let chunks: Vec<&[GroupSample]> = samples.chunks(batch_size).collect();
+                (chunks.len(), Box::new(chunks.into_iter().map(|c| collate(c, slots))))
+            }
+        };
+    let bar = progress(count as u64);
     let mut evaluator = Evaluator::new(protocol.clone(), &body, &device)?;
     let tty = std::io::stderr().is_terminal();
-    for (i, chunk) in chunks.iter().enumerate() {
-        let batch = collate(chunk, slots)?;
+    for (i, batch) in batches.enumerate() {
+        let batch = batch?;
         let out = predict(&model, &batch, &smpl, &device, rng.as_mut())?;
         evaluator.add_batch(&batch, &out, &smpl)?;
         bar.inc(1);
-        if !tty && (i + 1) % (chunks.len() / 10).max(1) == 0 {
-            eprintln!("eval: batch {}/{}", i + 1, chunks.len());
+        if !tty && (i + 1) % (count / 10).max(1) == 0 {
+            eprintln!("eval: batch {}/{count}", i + 1);
         }
     }
     bar.finish_and_clear();
@@ -471,6 +524,28 @@ mod tests {
         let (_, name) = load_model(&resolved.config.model, Some(&dir), &device).expect("load");
         assert!(name.is_some_and(|n| n.ends_with(CHECKPOINT_WEIGHTS)));
         assert!(load_model(&resolved.config.model, Some(&dir.join("nope")), &device).is_err());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn eval_cmd_runs_a_backbone_model_on_crops_cut_from_the_images() {
+        // An official-format dataset with images: the full model (ResNet-50 + head, random
+        // weights) sees SPIN crops through the loader, every person is scored.
+        let dir = std::env::temp_dir().join(format!("grouprec-eval-crops-{}", std::process::id()));
+        let root = grouprec_data::fixtures::example_official(&dir, "COCO").expect("fixture");
+        let text = format!(
+            "batch_size = 4\n[model]\nmodel = \"relation\"\nbackbone = \"resnet50\"\n\
+             scales = [1, 3]\nslots = 4\nappearance_dim = 32\nhidden_dim = 16\n\
+             [data]\nsource = \"dataset\"\n[data.dataset]\nname = \"COCO\"\n\
+             format = \"official_pkl\"\nroot = \"{}\"\nsplit = \"test\"\n\
+             [protocol]\npreset = \"synthetic\"\n",
+            root.display()
+        );
+        let resolved = parse_config(&text).expect("config");
+        let report = evaluate(&resolved, None, DeviceName::Flex).expect("evaluate");
+        // 3 + 0 + 10 + 1 people in the fixture's four frames
+        assert_eq!((report.counts.gt_people, report.counts.matched), (14, 14));
+        assert!(report.value("mpjpe_lsp").is_some_and(f64::is_finite));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

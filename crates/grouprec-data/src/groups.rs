@@ -422,6 +422,7 @@ fn person_sample(
         cam_t,
         has_smpl,
         has_3d,
+        torso: p.torso_center.map(|t| t.map(|v| v as f32)),
     })
 }
 

@@ -65,6 +65,10 @@ pub struct PersonSample {
     pub has_smpl: bool,
     /// 3D-joint ground truth present.
     pub has_3d: bool,
+    /// Camera-frame torso centre in metres, when annotated (GigaCrowd `torso_center`): the
+    /// position PA-PPDS and the GigaCrowd PCOD compare.
+    #[serde(default)]
+    pub torso: Option<[f32; 3]>,
 }
 
 /// One chunk of ≤ N people of one image.
@@ -140,6 +144,8 @@ pub struct Batch {
     pub has_smpl: Vec<f32>,
     /// `(B, N)`.
     pub has_3d: Vec<f32>,
+    /// `(B, N, 4)`: annotated torso centre `(x, y, z, 1)`, or zeros without one.
+    pub gt_torso: Vec<f32>,
 }
 
 /// The ground truth of the valid people (row-major over `(B, N)`), on a device.
@@ -214,6 +220,7 @@ pub fn collate(samples: &[GroupSample], slots: usize) -> Result<Batch, DataError
         gt_cam_t: vec![0.0; bn * 3],
         has_smpl: vec![0.0; bn],
         has_3d: vec![0.0; bn],
+        gt_torso: vec![0.0; bn * 4],
     };
     for (si, s) in samples.iter().enumerate() {
         let src = &s.source;
@@ -273,6 +280,15 @@ pub fn collate(samples: &[GroupSample], slots: usize) -> Result<Batch, DataError
             out.gt_cam_t[r * 3..r * 3 + 3].copy_from_slice(&p.cam_t);
             out.has_smpl[r] = f32::from(u8::from(p.has_smpl));
             out.has_3d[r] = f32::from(u8::from(p.has_3d));
+            if let Some(t) = p.torso {
+                if !t.iter().all(|v| v.is_finite()) {
+                    return Err(DataError::Batch(format!(
+                        "{} {} frame {} chunk {} person {k}: non-finite torso centre",
+                        src.dataset, src.sequence, src.frame, src.chunk
+                    )));
+                }
+                out.gt_torso[r * 4..r * 4 + 4].copy_from_slice(&[t[0], t[1], t[2], 1.0]);
+            }
         }
     }
     Ok(out)
@@ -401,6 +417,7 @@ mod tests {
             cam_t: [0.0, 0.0, 5.0],
             has_smpl: true,
             has_3d: true,
+            torso: (x > 1.5).then_some([x, 0.0, 7.0]),
         }
     }
 
@@ -427,6 +444,8 @@ mod tests {
         assert_eq!(b.gather(&b.gt_betas, NUM_BETAS)[20], 3.0);
         assert_eq!(b.img_h[3], 50.0);
         assert_eq!(b.img_h[4], 0.0);
+        assert_eq!(&b.gt_torso[4..8], &[2.0, 0.0, 7.0, 1.0]);
+        assert_eq!(&b.gt_torso[0..4], &[0.0; 4]);
     }
 
     #[test]

@@ -231,7 +231,8 @@ impl Evaluator {
                     })
                     .collect(),
                 bbox,
-                torso: None,
+                torso: (batch.gt_torso[r * 4 + 3] > 0.5)
+                    .then(|| std::array::from_fn(|c| f64::from(batch.gt_torso[r * 4 + c]))),
             };
             let pred = PredPerson {
                 gt_index: None, // set below, once the frame offset is known

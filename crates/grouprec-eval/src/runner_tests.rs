@@ -394,6 +394,7 @@ mod model_side {
                     cam_t: [0.0, 0.0, 6.0],
                     has_smpl: true,
                     has_3d: true,
+                    torso: None,
                 })
                 .collect(),
         }

@@ -687,6 +687,7 @@ impl SyntheticPerson {
             cam_t: self.translation,
             has_smpl: true,
             has_3d: true,
+            torso: None,
         }
     }
 }

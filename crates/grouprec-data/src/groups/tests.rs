@@ -210,3 +210,38 @@ fn the_surrogate_smpl_layer_gives_halpe_joints_consistent_with_the_fit() {
     let no_halpe = BodyModel { halpe: None, ..BodyModel::surrogate() };
     assert!(SmplHalpe::new(&no_halpe, &device).is_err());
 }
+
+#[test]
+fn annotated_torso_centres_reach_the_samples_and_the_batch() {
+    // GigaCrowd's torso_center is what PA-PPDS and its PCOD compare; it must survive
+    // create_data and collate (people without one keep None / a zero flag).
+    let dir = std::env::temp_dir().join(format!("grouprec-torso-{}", std::process::id()));
+    let root = crate::fixtures::example_gigacrowd(&dir).expect("fixture");
+    let ds = crate::gigacrowd::GigaCrowd::open(&crate::gigacrowd::GigaCrowdOptions {
+        name: "GigaCrowd".into(),
+        root,
+        split: crate::annotation::Split::Test,
+        scenes: None,
+    })
+    .expect("open");
+    let frame = crate::annotation::Dataset::frame(&ds, 0).expect("frame");
+    let annotated: Vec<Option<[f64; 3]>> = frame.people.iter().map(|p| p.torso_center).collect();
+    assert!(annotated.iter().any(Option::is_some), "fixture without torso centres");
+    let opts =
+        SampleOptions { slots: 8, branch: GtBranch::Auto, crop: CropStyle::Cliff, features: false };
+    let samples = build_samples(&frame, &opts, None).expect("samples");
+    let got: Vec<Option<[f32; 3]>> =
+        samples.iter().flat_map(|s| s.people.iter().map(|p| p.torso)).collect();
+    let want: Vec<Option<[f32; 3]>> =
+        annotated.iter().map(|t| t.map(|t| t.map(|v| v as f32))).collect();
+    assert_eq!(got, want);
+    let batch = crate::sample::collate(&samples, 8).expect("collate");
+    for (k, t) in want.iter().enumerate() {
+        let row = &batch.gt_torso[k * 4..k * 4 + 4];
+        match t {
+            Some(t) => assert_eq!(row, &[t[0], t[1], t[2], 1.0]),
+            None => assert_eq!(row, &[0.0; 4]),
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
