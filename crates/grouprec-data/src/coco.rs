@@ -17,9 +17,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use crate::DataError;
-use crate::annotation::{
-    Dataset, FrameAnnotation, JointLayout, Keypoints2d, PersonAnnotation, Split,
-};
+use crate::annotation::{FrameAnnotation, JointLayout, Keypoints2d, PersonAnnotation, Split};
 use crate::values::{json_fixed, json_numbers, read_json};
 
 /// COCO-17 or CrowdPose-14.
@@ -186,26 +184,4 @@ impl CocoKeypoints {
     }
 }
 
-impl Dataset for CocoKeypoints {
-    fn name(&self) -> &str {
-        &self.name
-    }
-
-    fn split(&self) -> Split {
-        self.split
-    }
-
-    fn len(&self) -> usize {
-        self.frames.len()
-    }
-
-    fn frame(&self, index: usize) -> Result<FrameAnnotation, DataError> {
-        self.frames.get(index).cloned().ok_or_else(|| {
-            DataError::Config(format!(
-                "{}: frame {index} out of range ({} frames)",
-                self.name,
-                self.frames.len()
-            ))
-        })
-    }
-}
+frames_dataset!(CocoKeypoints);

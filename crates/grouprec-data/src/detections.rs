@@ -14,7 +14,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::DataError;
-use crate::annotation::{Dataset, FrameAnnotation, PersonAnnotation, Split};
+use crate::annotation::{FrameAnnotation, PersonAnnotation, Split};
 use crate::values::{json_fixed, read_json};
 
 /// How to open a detections file.
@@ -193,26 +193,4 @@ impl Detections {
     }
 }
 
-impl Dataset for Detections {
-    fn name(&self) -> &str {
-        &self.name
-    }
-
-    fn split(&self) -> Split {
-        self.split
-    }
-
-    fn len(&self) -> usize {
-        self.frames.len()
-    }
-
-    fn frame(&self, index: usize) -> Result<FrameAnnotation, DataError> {
-        self.frames.get(index).cloned().ok_or_else(|| {
-            DataError::Config(format!(
-                "{}: frame {index} out of range ({} frames)",
-                self.name,
-                self.frames.len()
-            ))
-        })
-    }
-}
+frames_dataset!(Detections);

@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 
 use crate::DataError;
 use crate::annotation::{
-    Dataset, FrameAnnotation, Intrinsics, JointLayout, Keypoints2d, PersonAnnotation, Split,
+    FrameAnnotation, Intrinsics, JointLayout, Keypoints2d, PersonAnnotation, Split,
 };
 use crate::values::{json_fixed, json_fixed_opt, json_numbers, read_json, read_npy};
 
@@ -189,26 +189,4 @@ fn read_scene(root: &Path, name: &str, scene: &str) -> Result<Vec<FrameAnnotatio
     Ok(frames)
 }
 
-impl Dataset for GigaCrowd {
-    fn name(&self) -> &str {
-        &self.name
-    }
-
-    fn split(&self) -> Split {
-        self.split
-    }
-
-    fn len(&self) -> usize {
-        self.frames.len()
-    }
-
-    fn frame(&self, index: usize) -> Result<FrameAnnotation, DataError> {
-        self.frames.get(index).cloned().ok_or_else(|| {
-            DataError::Config(format!(
-                "{}: frame {index} out of range ({} frames)",
-                self.name,
-                self.frames.len()
-            ))
-        })
-    }
-}
+frames_dataset!(GigaCrowd);

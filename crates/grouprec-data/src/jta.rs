@@ -22,11 +22,11 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use crate::DataError;
 use crate::annotation::{
     Dataset, FrameAnnotation, Intrinsics, JointLayout, Joints3d, Keypoints2d, PersonAnnotation,
     Split,
 };
+use crate::{DataError, frame_out_of_range};
 
 /// JTA's focal length in pixels.
 pub const JTA_FOCAL: f64 = 1158.0;
@@ -291,13 +291,10 @@ impl Dataset for Jta {
     }
 
     fn frame(&self, index: usize) -> Result<FrameAnnotation, DataError> {
-        let f = self.frames.get(index).ok_or_else(|| {
-            DataError::Config(format!(
-                "{}: frame {index} out of range ({} frames)",
-                self.name,
-                self.frames.len()
-            ))
-        })?;
+        let f = self
+            .frames
+            .get(index)
+            .ok_or_else(|| frame_out_of_range(&self.name, index, self.frames.len()))?;
         let seq = &self.sequences[f.sequence];
         Ok(FrameAnnotation {
             dataset: self.name.clone(),

@@ -32,6 +32,36 @@
 //! - [`fixtures`]: tiny files in each native format, for tests and examples.
 #![warn(missing_docs)]
 
+/// Implements [`annotation::Dataset`] for a reader that decodes every frame at construction
+/// into the fields `name: String`, `split: Split` and `frames: Vec<FrameAnnotation>`.
+macro_rules! frames_dataset {
+    ($t:ty) => {
+        impl $crate::annotation::Dataset for $t {
+            fn name(&self) -> &str {
+                &self.name
+            }
+
+            fn split(&self) -> $crate::annotation::Split {
+                self.split
+            }
+
+            fn len(&self) -> usize {
+                self.frames.len()
+            }
+
+            fn frame(
+                &self,
+                index: usize,
+            ) -> Result<$crate::annotation::FrameAnnotation, $crate::DataError> {
+                self.frames
+                    .get(index)
+                    .cloned()
+                    .ok_or_else(|| $crate::frame_out_of_range(&self.name, index, self.frames.len()))
+            }
+        }
+    };
+}
+
 pub mod annotation;
 pub mod coco;
 pub mod config;
@@ -171,4 +201,9 @@ impl DataError {
     pub fn io(path: &std::path::Path, source: std::io::Error) -> Self {
         Self::Io { path: path.to_owned(), source }
     }
+}
+
+/// The error of [`annotation::Dataset::frame`] for an index past the end.
+pub(crate) fn frame_out_of_range(name: &str, index: usize, frames: usize) -> DataError {
+    DataError::Config(format!("{name}: frame {index} out of range ({frames} frames)"))
 }

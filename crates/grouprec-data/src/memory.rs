@@ -1,8 +1,7 @@
 //! A dataset held in memory: frames built by code (tests, examples, converters, the
 //! synthetic generator's output) behind the [`Dataset`] trait.
 
-use crate::DataError;
-use crate::annotation::{Dataset, FrameAnnotation, Split};
+use crate::annotation::{FrameAnnotation, Split};
 
 /// Frames in memory, served in the order given.
 #[derive(Debug, Clone, PartialEq)]
@@ -22,26 +21,4 @@ impl InMemory {
     }
 }
 
-impl Dataset for InMemory {
-    fn name(&self) -> &str {
-        &self.name
-    }
-
-    fn split(&self) -> Split {
-        self.split
-    }
-
-    fn len(&self) -> usize {
-        self.frames.len()
-    }
-
-    fn frame(&self, index: usize) -> Result<FrameAnnotation, DataError> {
-        self.frames.get(index).cloned().ok_or_else(|| {
-            DataError::Config(format!(
-                "{}: frame {index} out of range ({} frames)",
-                self.name,
-                self.frames.len()
-            ))
-        })
-    }
-}
+frames_dataset!(InMemory);

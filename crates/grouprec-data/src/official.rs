@@ -32,8 +32,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::DataError;
 use crate::annotation::{
-    CropWindow, Dataset, FrameAnnotation, Intrinsics, JointLayout, Joints3d, Keypoints2d,
-    PersonAnnotation, SmplParams, Split,
+    CropWindow, FrameAnnotation, Intrinsics, JointLayout, Joints3d, Keypoints2d, PersonAnnotation,
+    SmplParams, Split,
 };
 use crate::values::{Numbers, pickle_numbers};
 
@@ -153,29 +153,7 @@ impl OfficialPkl {
     }
 }
 
-impl Dataset for OfficialPkl {
-    fn name(&self) -> &str {
-        &self.name
-    }
-
-    fn split(&self) -> Split {
-        self.split
-    }
-
-    fn len(&self) -> usize {
-        self.frames.len()
-    }
-
-    fn frame(&self, index: usize) -> Result<FrameAnnotation, DataError> {
-        self.frames.get(index).cloned().ok_or_else(|| {
-            DataError::Config(format!(
-                "{}: frame {index} out of range ({} frames)",
-                self.name,
-                self.frames.len()
-            ))
-        })
-    }
-}
+frames_dataset!(OfficialPkl);
 
 fn key_name(key: &Value) -> Option<String> {
     key.as_str().map(str::to_owned).or_else(|| key.as_i64().map(|i| i.to_string()))

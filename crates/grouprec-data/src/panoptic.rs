@@ -26,13 +26,13 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::DataError;
 use crate::annotation::{
     Dataset, FrameAnnotation, Intrinsics, JointLayout, Joints3d, Keypoints2d, PersonAnnotation,
     Split,
 };
 use crate::joints::{COCO19_TO_BEV14, COCO19_TO_LSP14, select};
 use crate::values::{json_numbers, read_json};
+use crate::{DataError, frame_out_of_range};
 
 /// The four evaluation sequences (Haggling, Mafia, Ultimatum, Pizza).
 pub const EVAL_SEQUENCES: [&str; 4] =
@@ -349,13 +349,10 @@ impl Dataset for Panoptic {
     }
 
     fn frame(&self, index: usize) -> Result<FrameAnnotation, DataError> {
-        let e = self.entries.get(index).ok_or_else(|| {
-            DataError::Config(format!(
-                "{}: frame {index} out of range ({} frames)",
-                self.name,
-                self.entries.len()
-            ))
-        })?;
+        let e = self
+            .entries
+            .get(index)
+            .ok_or_else(|| frame_out_of_range(&self.name, index, self.entries.len()))?;
         let (seq, cam_name) = (&self.sequences[e.sequence], &self.cameras[e.camera]);
         let cam = &self.calibration[e.sequence][e.camera];
         let path = scene_path(&self.root, seq, e.frame);

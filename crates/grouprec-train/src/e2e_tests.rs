@@ -263,34 +263,31 @@ fn official_annotation_files_train_head_only_and_end_to_end() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
-/// The whole loop on wgpu (only with `--features wgpu`; skipped with the reason when no Vulkan
-/// device, real or software, is present): one epoch of the tiny run, finite and falling
-/// within the epoch's steps, and its numbers close to the CPU run's first step.
+/// Training steps on wgpu (only with `--features wgpu`; skipped with the reason when no
+/// Vulkan device, real or software, is present): the loss of a repeated batch is finite and
+/// falls. (Kept to a few steps: on Mesa's software rasteriser every kernel is compiled on
+/// first use.)
 #[cfg(feature = "wgpu")]
 #[test]
-fn one_epoch_trains_on_wgpu() {
+fn training_steps_run_on_wgpu() {
     if let Some(why) = grouprec_device::wgpu_unavailable_reason() {
         eprintln!("skipping the wgpu training smoke test: {why}");
         return;
     }
-    let gpu = grouprec_device::device(grouprec_device::DeviceName::Wgpu).expect("wgpu");
-    let cpu = grouprec_device::flex();
-    let mut firsts = Vec::new();
-    for (tag, device) in [("wgpu", gpu), ("cpu", cpu)] {
-        let out = out_dir(tag);
-        let c = config(&out, 1);
-        let d = data(&c);
-        let mut t = Trainer::new(c, &device, d.train.len()).expect("trainer");
-        t.quiet = true;
-        let r = t.fit(&d).expect("fit");
-        assert!(r.history[0].total().is_finite(), "{tag}");
-        let steps = RunLog::read_steps(&out.join("steps.jsonl")).expect("steps");
-        firsts.push(steps[0].total());
-        let _ = std::fs::remove_dir_all(&out);
-    }
-    // Same seed, same data: the first step's loss agrees across backends to float accuracy
-    // (initialisation draws from each device's generator, so only the first step is compared
-    // loosely).
-    eprintln!("first-step loss wgpu {} / cpu {}", firsts[0], firsts[1]);
-    assert!(firsts.iter().all(|l| l.is_finite() && *l > 0.0));
+    let device = grouprec_device::device(grouprec_device::DeviceName::Wgpu).expect("wgpu");
+    let out = out_dir("wgpu");
+    // The no-graph model: the loop, the decode, the losses and the optimizer on wgpu with the
+    // fewest distinct kernels (the relational modules are covered on the CPU backends).
+    let mut c = config(&out, 1);
+    c.apply(&Overrides { individual: true, ..Default::default() }).expect("individual");
+    let d = data(&c);
+    let (_, mut batches) = d.train.batches(None, c.run.batch_size, c.model.slots);
+    let batch = batches.next().expect("a batch").expect("collate");
+    let mut t = Trainer::new(c, &device, 2 * batch.batch).expect("trainer");
+    t.start_epoch();
+    let losses: Vec<f64> = (0..2).map(|_| t.step(&batch).expect("step").total()).collect();
+    eprintln!("wgpu losses {losses:?}");
+    assert!(losses.iter().all(|l| l.is_finite()), "{losses:?}");
+    assert!(losses[1] < losses[0], "loss did not fall on wgpu: {losses:?}");
+    let _ = std::fs::remove_dir_all(&out);
 }

@@ -30,7 +30,7 @@ use crate::log::{Progress, RunLog, StepRecord};
 use crate::rng::HostRng;
 use crate::schedule::{CyclicLrWithRestarts, ScheduleConfig, StepParams};
 use crate::step::{EvalBody, EvalSummary, evaluate, loss_input};
-use crate::synthetic::CrowdGenerator;
+use crate::synthetic::{CrowdGenerator, SyntheticScene};
 
 /// One split's samples: in memory (synthetic crowds) or behind a dataset loader.
 #[derive(Debug, Clone)]
@@ -172,25 +172,40 @@ impl TrainData {
         body: &BodyModel,
         device: &Device,
     ) -> Result<Self, TrainError> {
-        let d = &config.data.synthetic;
-        let generator = CrowdGenerator::new(d.generator.clone(), body, device)?;
-        let mut rng = HostRng::seeded(d.seed);
         let slots = config.model.slots;
-        let mut split = |name: &str, scenes: usize| -> SampleSet {
-            // A child stream per split: the test scenes do not depend on the train count.
-            let mut r = rng.fork();
+        let [train, val, test] = synthetic_scenes(config, body, device)?.map(|(name, scenes)| {
             SampleSet::Memory(
-                (0..scenes)
-                    .flat_map(|i| generator.scene(&mut r).to_samples(slots, name, &i.to_string()))
+                scenes
+                    .iter()
+                    .enumerate()
+                    .flat_map(|(i, sc)| sc.to_samples(slots, name, &i.to_string()))
                     .collect(),
             )
-        };
-        Ok(Self {
-            train: split("synthetic-train", d.train_scenes),
-            val: split("synthetic-val", d.val_scenes),
-            test: split("synthetic-test", d.test_scenes),
-        })
+        });
+        Ok(Self { train, val, test })
     }
+}
+
+/// The scenes of the three synthetic splits of `config`, named `synthetic-train`, `-val` and
+/// `-test`. Each split draws from its own child stream of `data.synthetic.seed`, so the test
+/// scenes do not depend on the number of training scenes.
+pub fn synthetic_scenes(
+    config: &TrainConfig,
+    body: &BodyModel,
+    device: &Device,
+) -> Result<[(&'static str, Vec<SyntheticScene>); 3], TrainError> {
+    let d = &config.data.synthetic;
+    let generator = CrowdGenerator::new(d.generator.clone(), body, device)?;
+    let mut rng = HostRng::seeded(d.seed);
+    let mut split = |scenes: usize| -> Vec<SyntheticScene> {
+        let mut r = rng.fork();
+        (0..scenes).map(|_| generator.scene(&mut r)).collect()
+    };
+    Ok([
+        ("synthetic-train", split(d.train_scenes)),
+        ("synthetic-val", split(d.val_scenes)),
+        ("synthetic-test", split(d.test_scenes)),
+    ])
 }
 
 /// The body model of a config: the file it names, or the bundled surrogate.

@@ -1,4 +1,5 @@
 use super::*;
+use crate::annotation::Dataset;
 use crate::fixtures::pickle::{Py, to_pickle};
 
 fn scratch(name: &str) -> PathBuf {
