@@ -76,59 +76,25 @@ pub const COCO19_TO_LSP14: [usize; 14] = [14, 13, 12, 6, 7, 8, 11, 10, 9, 3, 4, 
 /// centre (pelvis) in the last slot instead of the nose.
 pub const COCO19_TO_BEV14: [usize; 14] = [14, 13, 12, 6, 7, 8, 11, 10, 9, 3, 4, 5, 0, 2];
 
+/// Halpe-26 onto itself: joint `i` is slot `i` (its first 17 are COCO-17).
+const HALPE_IDENTITY: [Option<usize>; 26] = {
+    let mut slots = [None; 26];
+    let mut i = 0;
+    while i < 26 {
+        slots[i] = Some(i);
+        i += 1;
+    }
+    slots
+};
+
 /// For each joint of `layout`, its Halpe-26 index, or `None` where Halpe has no joint of that
 /// meaning (JTA's spine, SMPL's collars, H36M's spine / thorax / head, …).
 pub fn halpe_slots(layout: JointLayout) -> &'static [Option<usize>] {
     const N: Option<usize> = None;
     match layout {
-        JointLayout::Halpe26 => &[
-            Some(0),
-            Some(1),
-            Some(2),
-            Some(3),
-            Some(4),
-            Some(5),
-            Some(6),
-            Some(7),
-            Some(8),
-            Some(9),
-            Some(10),
-            Some(11),
-            Some(12),
-            Some(13),
-            Some(14),
-            Some(15),
-            Some(16),
-            Some(17),
-            Some(18),
-            Some(19),
-            Some(20),
-            Some(21),
-            Some(22),
-            Some(23),
-            Some(24),
-            Some(25),
-        ],
+        JointLayout::Halpe26 => &HALPE_IDENTITY,
         // Halpe's first 17 joints are COCO-17.
-        JointLayout::Coco17 => &[
-            Some(0),
-            Some(1),
-            Some(2),
-            Some(3),
-            Some(4),
-            Some(5),
-            Some(6),
-            Some(7),
-            Some(8),
-            Some(9),
-            Some(10),
-            Some(11),
-            Some(12),
-            Some(13),
-            Some(14),
-            Some(15),
-            Some(16),
-        ],
+        JointLayout::Coco17 => &HALPE_IDENTITY[..17],
         JointLayout::CrowdPose14 => &[
             Some(5),
             Some(6),
@@ -273,28 +239,10 @@ pub fn halpe_slots(layout: JointLayout) -> &'static [Option<usize>] {
 /// Joint names of `layout`, in order.
 pub fn joint_names(layout: JointLayout) -> &'static [&'static str] {
     use grouprec_smpl::joints as j;
-    const COCO17: [&str; 17] = [
-        "nose",
-        "left_eye",
-        "right_eye",
-        "left_ear",
-        "right_ear",
-        "left_shoulder",
-        "right_shoulder",
-        "left_elbow",
-        "right_elbow",
-        "left_wrist",
-        "right_wrist",
-        "left_hip",
-        "right_hip",
-        "left_knee",
-        "right_knee",
-        "left_ankle",
-        "right_ankle",
-    ];
     match layout {
         JointLayout::Halpe26 => &j::HALPE_26,
-        JointLayout::Coco17 => &COCO17,
+        // Halpe's first 17 joints are COCO-17, in COCO order.
+        JointLayout::Coco17 => &j::HALPE_26[..17],
         JointLayout::CrowdPose14 => &CROWDPOSE_14,
         JointLayout::PanopticCoco19 => &PANOPTIC_COCO19,
         JointLayout::H36m17 => &j::H36M_17,
