@@ -506,13 +506,19 @@ impl Trainer {
             }
             log.epoch(&summary)?;
             self.history.push(summary);
-            let files = self.checkpoint_files()?;
-            if self.epoch.is_multiple_of(self.config.checkpoint.every) || self.epoch == epochs {
-                checkpoint::write(&checkpoint::epoch_dir(&output, self.epoch), &files)?;
-                checkpoint::prune(&output, self.config.checkpoint.keep)?;
-            }
-            if improved {
-                checkpoint::write(&checkpoint::checkpoints_dir(&output).join("best"), &files)?;
+            let periodic =
+                self.epoch.is_multiple_of(self.config.checkpoint.every) || self.epoch == epochs;
+            // Serialising the model and the optimizer moments costs a host copy of every
+            // tensor: only for an epoch that writes a checkpoint.
+            if periodic || improved {
+                let files = self.checkpoint_files()?;
+                if periodic {
+                    checkpoint::write(&checkpoint::epoch_dir(&output, self.epoch), &files)?;
+                    checkpoint::prune(&output, self.config.checkpoint.keep)?;
+                }
+                if improved {
+                    checkpoint::write(&checkpoint::checkpoints_dir(&output).join("best"), &files)?;
+                }
             }
             crate::plot::write_png(&output.join("loss_curves.png"), &self.history)?;
         }
