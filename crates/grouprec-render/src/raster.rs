@@ -671,6 +671,111 @@ mod tests {
         }
     }
 
+    /// xorshift32 in `[-1, 1)`.
+    fn uniform(state: &mut u32) -> f32 {
+        *state ^= *state << 13;
+        *state ^= *state >> 17;
+        *state ^= *state << 5;
+        (*state >> 8) as f32 / (1u32 << 23) as f32 - 1.0
+    }
+
+    #[test]
+    fn clipped_edge_crossings_do_not_depend_on_edge_direction() {
+        // The two triangles sharing an edge walk it in opposite directions; both must get the
+        // bit-identical crossing point or the clipped edge can crack. These edges (found by a
+        // search over wide-range coordinates) round differently when interpolated from either
+        // end, even in f64.
+        let near = [0.0, 0.0, 1.0, -0.01];
+        let edges = [
+            ([3237.653, -1.866_773_7e-5, 918.3091], [-243.653_44, -1.086_035_6e-5, -0.033_798_08]),
+            ([-1.434_247_7, 5.210_106, 1525.718], [0.514_004_47, -3.534_03e-5, -0.000_347_616_15]),
+        ];
+        for (a, b) in edges {
+            let (a, b) = (ClipVertex { p: a, shade: 0.25 }, ClipVertex { p: b, shade: 0.75 });
+            let (da, db) = (plane_distance(&near, a.p), plane_distance(&near, b.p));
+            let naive = |a: ClipVertex, b: ClipVertex, da: f32, db: f32| {
+                let t = f64::from(da) / (f64::from(da) - f64::from(db));
+                [0, 1, 2].map(|k| {
+                    (f64::from(a.p[k]) + t * (f64::from(b.p[k]) - f64::from(a.p[k]))) as f32
+                })
+            };
+            assert_ne!(naive(a, b, da, db), naive(b, a, db, da), "the case must be sensitive");
+            let (ab, ba) = (crossing(a, b, da, db), crossing(b, a, db, da));
+            assert_eq!(ab.p.map(f32::to_bits), ba.p.map(f32::to_bits));
+            assert_eq!(ab.shade.to_bits(), ba.shade.to_bits());
+        }
+    }
+
+    #[test]
+    fn near_plane_crossings_sit_exactly_on_the_plane() {
+        let near = 0.01;
+        let plane = [0.0, 0.0, 1.0, -near];
+        let mut state = 99u32;
+        for _ in 0..500 {
+            let tri: Vec<ClipVertex> = (0..3)
+                .map(|_| ClipVertex {
+                    p: [uniform(&mut state), uniform(&mut state), 5.0 * uniform(&mut state)],
+                    shade: 1.0,
+                })
+                .collect();
+            for v in clip_polygon(&tri, &plane, true) {
+                assert!(v.p[2] >= near, "{v:?}");
+                let original = tri.iter().any(|t| t.p == v.p);
+                assert!(original || v.p[2] == near, "{v:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_jittered_floor_through_the_camera_plane_has_no_cracks() {
+        // Irregular triangles 1 m below the camera from 20 m behind to 30 m ahead: many shared
+        // edges cross the near plane and the guard band, walked both ways.
+        let cam = Camera::pinhole(60.0, 96, 64);
+        let n = 24;
+        let mut state = 4242u32;
+        let mut v = Vec::new();
+        for j in 0..=n {
+            for i in 0..=n {
+                let border = i == 0 || j == 0 || i == n || j == n;
+                let (dx, dz) = if border {
+                    (0.0, 0.0)
+                } else {
+                    (0.7 * uniform(&mut state), 0.7 * uniform(&mut state))
+                };
+                let x = -30.0 + 60.0 * i as f32 / n as f32 + dx;
+                let z = -20.0 + 50.0 * j as f32 / n as f32 + dz;
+                v.push([x, 1.0, z]);
+            }
+        }
+        let mut f = Vec::new();
+        for j in 0..n {
+            for i in 0..n {
+                let a = (j * (n + 1) + i) as u32;
+                let (b, c, d) = (a + 1, a + n as u32 + 1, a + n as u32 + 2);
+                if (i + j) % 2 == 0 {
+                    f.extend([[a, b, d], [a, d, c]]);
+                } else {
+                    f.extend([[b, c, a], [b, d, c]]);
+                }
+            }
+        }
+        let count = coverage(&cam, &v, &f);
+        // Horizon of the far edge z = 30: v = 32 + 60/30 = 34; the x extent ±30 m at 30 m is
+        // ±60 px, beyond the image. Rows from 35 down are floor, each sample exactly once.
+        for y in 0..64 {
+            for x in 0..96 {
+                let c = count[(y * 96 + x) as usize];
+                assert!(c <= 1, "({x}, {y}) covered {c} times");
+                if y >= 35 {
+                    assert_eq!(c, 1, "crack at ({x}, {y})");
+                }
+                if y < 33 {
+                    assert_eq!(c, 0, "({x}, {y}) above the horizon");
+                }
+            }
+        }
+    }
+
     #[test]
     fn the_nearer_mesh_wins_whatever_the_draw_order() {
         let cam = Camera::pinhole(100.0, 40, 40);
