@@ -1,5 +1,5 @@
 //! Times a demo-sized overlay: 10 SMPL-sized closed meshes (6890 vertices, 13776 faces each)
-//! over a 1920×1080 photo, plus the side view and the OBJ/GLB encoders, on one thread.
+//! over a 1920×1080 photo, plus the side view and the GLB encoder, on one thread.
 //!
 //! `cargo run --release -p grouprec-render --example crowd_bench`
 
@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use grouprec_render::{
     Camera, GlbMesh, Image, MeshInstance, RenderOptions, Scene, Shading, palette, render,
-    write_glb, write_obj,
+    write_glb,
 };
 
 /// A closed UV ellipsoid with SMPL's vertex and face counts: 2 poles + 84 rings × 82 segments
@@ -94,12 +94,6 @@ fn main() -> Result<(), grouprec_render::Error> {
         render(&scene, &side, &RenderOptions::default(), None).expect("valid scene");
     });
     println!("side view, ssaa 2, Smooth, white canvas: {ms:.1} ms");
-    let ms = best_ms(5, || {
-        for (v, f) in &people {
-            write_obj(v, f).expect("valid mesh");
-        }
-    });
-    println!("10 OBJs: {ms:.1} ms");
     let meshes: Vec<GlbMesh> = people
         .iter()
         .enumerate()

@@ -1,7 +1,7 @@
 //! Binary glTF 2.0 (`.glb`) of a crowd: one scene, one named node and mesh per person.
 //!
 //! Axis convention: the vertex data is written **unchanged** in camera space (x right, y down,
-//! z forward — the same numbers as [`crate::write_obj`]), and a root node named
+//! z forward — the same numbers as the per-person OBJ files), and a root node named
 //! [`ROOT_NODE_NAME`] rotates it 180° about x (quaternion `[1, 0, 0, 0]`), which maps
 //! `(x, y, z)` to `(x, −y, −z)`: glTF's y-up, camera-looks-down-−z frame. Viewers show the
 //! people upright, facing the default glTF camera as they faced the photo's camera.
