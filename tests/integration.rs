@@ -14,3 +14,4 @@ mod smpl_golden;
 mod smpl_grad;
 mod smpl_loaders;
 mod wgpu_smoke;
+mod yolox;

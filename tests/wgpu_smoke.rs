@@ -30,3 +30,28 @@ fn wgpu_smpl_forward_matches_flex() {
     eprintln!("wgpu vs flex SMPL vertices: relative L2 {err:.3e}");
     assert!(err < 1e-5, "wgpu disagrees with flex: {err}");
 }
+
+/// YOLOX-S (the detector's smallest official size) at 64×96: the same weights, imported onto
+/// wgpu, give flex's decoded predictions.
+#[test]
+fn wgpu_yolox_forward_matches_flex() {
+    if let Some(reason) = wgpu_unavailable_reason() {
+        eprintln!("skipped: wgpu YOLOX smoke test: {reason}");
+        return;
+    }
+    let config = grouprec_detect::YoloxConfig::yolox_s();
+    let flex = grouprec_device::flex();
+    let reference = config.init(&flex);
+    let weights = reference.export_safetensors().unwrap();
+    let input: Vec<f32> = (0..3 * 64 * 96).map(|i| ((i as f32) * 0.013).sin()).collect();
+    let run = |model: &grouprec_detect::Yolox, device: &Device| -> Vec<f32> {
+        let x = Tensor::<1>::from_floats(input.as_slice(), device).reshape([1, 3, 64, 96]);
+        model.forward(x).into_data().iter::<f32>().collect()
+    };
+    let wgpu = grouprec_device::device(DeviceName::Wgpu).unwrap();
+    let mut on_wgpu = config.init(&wgpu);
+    on_wgpu.import(grouprec_backbone::WeightSource::SafetensorsBytes(weights)).unwrap();
+    let err = grouprec_parity::relative_l2(&run(&on_wgpu, &wgpu), &run(&reference, &flex));
+    eprintln!("wgpu vs flex YOLOX-S outputs: relative L2 {err:.3e}");
+    assert!(err < 1e-4, "wgpu disagrees with flex: {err}");
+}

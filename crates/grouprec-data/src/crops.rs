@@ -280,7 +280,7 @@ pub fn crops_to_tensor(crops: &[Crop], device: &Device) -> Result<Tensor<4>, Dat
 
 /// OpenCV interpolation of [`resize_window`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Kernel {
+pub(crate) enum Kernel {
     /// `INTER_LINEAR`.
     Linear,
     /// `INTER_CUBIC` (`A = −0.75`).
@@ -288,10 +288,10 @@ enum Kernel {
 }
 
 /// Per output index: the source taps (clamped to `[0, src)`) and their weights.
-struct Taps {
-    len: usize,
-    index: Vec<i64>,
-    weight: Vec<f32>,
+pub(crate) struct Taps {
+    pub(crate) len: usize,
+    pub(crate) index: Vec<i64>,
+    pub(crate) weight: Vec<f32>,
 }
 
 /// OpenCV `interpolateCubic` weights for fraction `x`.
@@ -304,7 +304,7 @@ fn cubic_weights(x: f32) -> [f32; 4] {
 }
 
 /// The taps of OpenCV's `resize` along one axis, `src` canvas pixels to `dst` output pixels.
-fn taps(src: i64, dst: usize, kernel: Kernel) -> Taps {
+pub(crate) fn taps(src: i64, dst: usize, kernel: Kernel) -> Taps {
     // cv::resize: inv_scale = dst/src, scale = 1/inv_scale, f = (float)((d + 0.5)·scale − 0.5).
     let scale = 1.0 / (dst as f64 / src as f64);
     let len = match kernel {

@@ -73,6 +73,7 @@ pub mod gigacrowd;
 pub mod groups;
 pub mod joints;
 pub mod jta;
+pub mod letterbox;
 pub mod loader;
 pub mod memory;
 pub mod official;

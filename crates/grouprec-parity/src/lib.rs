@@ -10,11 +10,16 @@ mod check_losses;
 mod check_metrics;
 mod check_relation_head;
 mod check_smpl;
+mod check_yolox;
 pub mod formula;
 mod golden;
 mod report;
 
 pub use check_full_models::{FULL_MODEL_TOLERANCE, formula_model, manifest};
+pub use check_yolox::{
+    YOLOX_MANIFEST, YOLOX_NETWORK_TOLERANCE, YOLOX_NMS_TOLERANCE, YOLOX_PREPROC_TOLERANCE,
+    read_key_map, yolox_formula_model,
+};
 
 use std::path::{Path, PathBuf};
 
@@ -69,7 +74,7 @@ struct Check {
     run: fn(&Golden, &Path, &Device) -> Result<Vec<ParityRow>, ParityError>,
 }
 
-const CHECKS: [Check; 8] = [
+const CHECKS: [Check; 9] = [
     Check { stem: "smpl_golden", run: check_smpl::check },
     Check { stem: "geometry_golden", run: check_geometry::check },
     Check { stem: "losses_golden", run: check_losses::check },
@@ -78,6 +83,7 @@ const CHECKS: [Check; 8] = [
     Check { stem: "relation_joint_resnet50_golden", run: check_full_models::check_relation_joint },
     Check { stem: "metrics_golden", run: check_metrics::check },
     Check { stem: "crops_golden", run: check_crops::check },
+    Check { stem: "yolox_golden", run: check_yolox::check },
 ];
 
 /// Runs every known golden present in `dir` on `device`.

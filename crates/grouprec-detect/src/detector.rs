@@ -1,0 +1,166 @@
+//! The official demo's detection step as one object: letterbox → YOLOX → postprocess → person
+//! filter, with the checkpoint deciding size, classes and preprocessing.
+
+use std::path::Path;
+
+use burn::prelude::*;
+use grouprec_data::crops::RgbImage;
+use grouprec_data::letterbox::letterbox;
+
+use crate::postprocess::{DEMO_CONF_THRESHOLD, DEMO_NMS_THRESHOLD, postprocess};
+use crate::weights::{Checkpoint, CheckpointFormat, DetectorKind};
+use crate::{DetectError, Preprocessing, Yolox, YoloxConfig, person_filter};
+
+/// The official demo's network input, `(H, W)`.
+pub const DEMO_INPUT_HW: [usize; 2] = [800, 1440];
+
+/// Input sizes must be multiples of the coarsest stride: the top-down path concatenates
+/// upsampled stride-32 maps with stride-16 ones (PyTorch fails on other sizes too).
+pub const INPUT_MULTIPLE: usize = 32;
+
+/// A person found by [`Detector::detect`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PersonBox {
+    /// `(x1, y1, x2, y2)` in original-image pixels (not clipped to the image, as the demo).
+    pub bbox: [f64; 4],
+    /// `obj · cls_conf`.
+    pub score: f64,
+}
+
+/// Choices that override what the checkpoint implies.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DetectorOptions {
+    /// Preprocessing; `None` = the checkpoint family's ([`DetectorKind::preprocessing`]).
+    pub preprocessing: Option<Preprocessing>,
+    /// Network input `(H, W)`; `None` = [`DEMO_INPUT_HW`].
+    pub input_hw: Option<[usize; 2]>,
+}
+
+/// What [`Detector::from_checkpoint`] found and did.
+#[derive(Debug, Clone)]
+pub struct DetectorImport {
+    /// The file's container.
+    pub format: CheckpointFormat,
+    /// The architecture read from its shapes.
+    pub config: YoloxConfig,
+    /// The family its class count implies.
+    pub kind: DetectorKind,
+    /// Whether the preprocessing was overridden (else it is the family's).
+    pub preprocessing_overridden: bool,
+    /// The strict import's counts.
+    pub weights: grouprec_backbone::ImportReport,
+}
+
+/// A YOLOX person detector with its preprocessing and input size.
+#[derive(Debug)]
+pub struct Detector {
+    /// The network.
+    pub model: Yolox,
+    /// How images are normalised.
+    pub preprocessing: Preprocessing,
+    /// Network input `(H, W)`, multiples of [`INPUT_MULTIPLE`].
+    pub input_hw: [usize; 2],
+    /// `postprocess`'s `conf_thre`.
+    pub conf_threshold: f32,
+    /// `postprocess`'s `nms_thre`.
+    pub nms_threshold: f64,
+    device: Device,
+}
+
+/// Checks a network input size.
+pub fn check_input_hw(input_hw: [usize; 2]) -> Result<(), DetectError> {
+    if input_hw.iter().any(|&v| v == 0 || !v.is_multiple_of(INPUT_MULTIPLE)) {
+        return Err(DetectError::InputSize {
+            hw: input_hw,
+            reason: format!("height and width must be positive multiples of {INPUT_MULTIPLE}"),
+        });
+    }
+    Ok(())
+}
+
+impl Detector {
+    /// A detector around `model` (already on `device`), with the demo's thresholds.
+    pub fn new(
+        model: Yolox,
+        preprocessing: Preprocessing,
+        input_hw: [usize; 2],
+        device: &Device,
+    ) -> Result<Self, DetectError> {
+        check_input_hw(input_hw)?;
+        Ok(Self {
+            model,
+            preprocessing,
+            input_hw,
+            conf_threshold: DEMO_CONF_THRESHOLD,
+            nms_threshold: DEMO_NMS_THRESHOLD,
+            device: device.clone(),
+        })
+    }
+
+    /// Random weights of `config` at the demo input size, preprocessing of its family (for
+    /// benchmarks and tests).
+    pub fn random(config: &YoloxConfig, device: &Device) -> Self {
+        Self {
+            model: config.init(device),
+            preprocessing: DetectorKind::from_num_classes(config.num_classes).preprocessing(),
+            input_hw: DEMO_INPUT_HW,
+            conf_threshold: DEMO_CONF_THRESHOLD,
+            nms_threshold: DEMO_NMS_THRESHOLD,
+            device: device.clone(),
+        }
+    }
+
+    /// Loads a checkpoint (safetensors, `torch.save({'model': sd})` or a bare state dict):
+    /// size and classes from its shapes, preprocessing from its family unless overridden,
+    /// strict import.
+    pub fn from_checkpoint(
+        path: &Path,
+        options: DetectorOptions,
+        device: &Device,
+    ) -> Result<(Self, DetectorImport), DetectError> {
+        let input_hw = options.input_hw.unwrap_or(DEMO_INPUT_HW);
+        check_input_hw(input_hw)?;
+        let checkpoint = Checkpoint::open(path)?;
+        let config = checkpoint.config()?;
+        let kind = DetectorKind::from_num_classes(config.num_classes);
+        let (model, weights) = Yolox::from_checkpoint(&checkpoint, device)?;
+        let preprocessing = options.preprocessing.unwrap_or(kind.preprocessing());
+        let detector = Self::new(model, preprocessing, input_hw, device)?;
+        let import = DetectorImport {
+            format: checkpoint.format,
+            config,
+            kind,
+            preprocessing_overridden: options.preprocessing.is_some(),
+            weights,
+        };
+        Ok((detector, import))
+    }
+
+    /// The device the model runs on.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    /// The demo's detection of one image: letterbox to [`Self::input_hw`], network,
+    /// `postprocess`, then the person filter; boxes in original-image pixels, in the filter's
+    /// order (confident tier first, each in descending score).
+    pub fn detect(&self, img: &RgbImage) -> Result<Vec<PersonBox>, DetectError> {
+        check_input_hw(self.input_hw)?;
+        let [h, w] = self.input_hw;
+        let input = letterbox(img, self.input_hw, self.preprocessing)?;
+        let x = Tensor::<1>::from_floats(input.data.as_slice(), &self.device).reshape([1, 3, h, w]);
+        let prediction: Vec<f32> = self.model.forward(x).into_data().iter::<f32>().collect();
+        let dets = postprocess(
+            &prediction,
+            self.model.num_classes(),
+            self.conf_threshold,
+            self.nms_threshold,
+        )?;
+        let (boxes, scores) = person_filter(&dets, input.ratio);
+        Ok(boxes
+            .into_iter()
+            .zip(scores)
+            .map(|(b, s)| PersonBox { bbox: b.map(f64::from), score: f64::from(s) })
+            .collect())
+    }
+}

@@ -1,0 +1,253 @@
+//! Checkpoints: what a file holds (format, keys and shapes), which model it is (size, classes,
+//! family → preprocessing), strict import and official-key export.
+//!
+//! Import goes through [`grouprec_backbone::load_weights`] with an empty prefix: the module
+//! paths are the official keys (`backbone.backbone.stem.conv.conv.weight`, `head.cls_preds.0.bias`),
+//! BatchNorm `weight`/`bias` are burn's `gamma`/`beta` (translated by burn-store's PyTorch
+//! adapters), and every problem is reported at once by official key.
+
+use std::collections::BTreeMap;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use burn::prelude::*;
+use burn::store::{ModuleStore, PytorchStore, SafetensorsStore};
+use grouprec_backbone::{WeightSource, export_safetensors, load_weights, state_dict_shapes};
+
+use crate::{DetectError, Preprocessing, Yolox, YoloxConfig};
+
+/// Key whose output channels give the width (`int(64 · width)`).
+pub const STEM_KEY: &str = "backbone.backbone.stem.conv.conv.weight";
+/// Key whose output channels give the class count.
+pub const CLASSES_KEY: &str = "head.cls_preds.0.weight";
+/// Dictionary of `torch.save({'model': state_dict, …})` files (YOLOX's and ByteTrack's
+/// trainers write `model`, `optimizer`, `start_epoch`).
+pub const TOP_LEVEL_KEY: &str = "model";
+
+/// Who trained a checkpoint, as far as the file tells: it decides the preprocessing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DetectorKind {
+    /// ByteTrack's person detectors (one class): `legacy` preprocessing (RGB, `/255`,
+    /// ImageNet mean / std), the official GroupRec demo's detector.
+    ByteTrack,
+    /// Megvii's COCO models (80 classes, person = 0) from YOLOX ≥ 0.2: raw BGR 0–255.
+    Coco,
+    /// Any other class count: treated like Megvii's current code (raw BGR), class 0 = person.
+    Other {
+        /// Classes of the head.
+        num_classes: usize,
+    },
+}
+
+impl DetectorKind {
+    /// The family of a head with `num_classes` classes.
+    pub fn from_num_classes(num_classes: usize) -> Self {
+        match num_classes {
+            1 => Self::ByteTrack,
+            80 => Self::Coco,
+            n => Self::Other { num_classes: n },
+        }
+    }
+
+    /// The preprocessing this family was trained with.
+    pub fn preprocessing(self) -> Preprocessing {
+        match self {
+            Self::ByteTrack => Preprocessing::Legacy,
+            Self::Coco | Self::Other { .. } => Preprocessing::Raw,
+        }
+    }
+}
+
+/// The on-disk container of a checkpoint.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum CheckpointFormat {
+    /// `.safetensors` with official keys.
+    Safetensors,
+    /// `torch.save` (zip or legacy pickle); `top_level_key` is the dictionary holding the
+    /// state dict (`Some("model")` for trainer checkpoints, `None` for a bare state dict).
+    Pytorch {
+        /// See above.
+        top_level_key: Option<String>,
+    },
+}
+
+/// A checkpoint's keys and PyTorch shapes, read without loading tensor data.
+#[derive(Debug, Clone)]
+pub struct Checkpoint {
+    /// The file.
+    pub path: PathBuf,
+    /// Its container.
+    pub format: CheckpointFormat,
+    /// Official key → PyTorch shape, every tensor of the state dict.
+    pub shapes: BTreeMap<String, Vec<usize>>,
+}
+
+impl Checkpoint {
+    /// Reads the keys and shapes of a safetensors file, a `torch.save({'model': sd, …})` file
+    /// or a bare `torch.save(sd)` file (format from the content, not the extension).
+    pub fn open(path: &Path) -> Result<Self, DetectError> {
+        let bad = |reason: String| DetectError::Checkpoint { path: path.to_owned(), reason };
+        let mut head = [0u8; 9];
+        let n = std::fs::File::open(path)
+            .and_then(|mut f| read_up_to(&mut f, &mut head))
+            .map_err(|e| bad(e.to_string()))?;
+        let head = &head[..n];
+        let (format, shapes) = if is_pytorch(head) {
+            let read = |key: Option<&str>| {
+                let mut store = PytorchStore::from_file(path);
+                if let Some(key) = key {
+                    store = store.with_top_level_key(key);
+                }
+                store.get_all_tensors().map(|t| shapes_of(t.values())).map_err(|e| e.to_string())
+            };
+            match read(Some(TOP_LEVEL_KEY)) {
+                Ok(shapes) => (
+                    CheckpointFormat::Pytorch { top_level_key: Some(TOP_LEVEL_KEY.into()) },
+                    shapes,
+                ),
+                Err(_) => {
+                    (CheckpointFormat::Pytorch { top_level_key: None }, read(None).map_err(bad)?)
+                }
+            }
+        } else if head.len() == 9 && head[8] == b'{' {
+            let mut store = SafetensorsStore::from_file(path);
+            let shapes = store
+                .get_all_tensors()
+                .map(|t| shapes_of(t.values()))
+                .map_err(|e| bad(e.to_string()))?;
+            (CheckpointFormat::Safetensors, shapes)
+        } else {
+            return Err(bad("neither a safetensors file nor a PyTorch checkpoint".into()));
+        };
+        if shapes.is_empty() {
+            return Err(bad("no tensors".into()));
+        }
+        Ok(Self { path: path.to_owned(), format, shapes })
+    }
+
+    /// The weight source [`Yolox::import`] reads this file through.
+    pub fn source(&self) -> WeightSource {
+        match &self.format {
+            CheckpointFormat::Safetensors => WeightSource::SafetensorsFile(self.path.clone()),
+            CheckpointFormat::Pytorch { top_level_key } => WeightSource::Pytorch {
+                path: self.path.clone(),
+                top_level_key: top_level_key.clone(),
+            },
+        }
+    }
+
+    /// The model the shapes describe, from [`config_from_shapes`].
+    pub fn config(&self) -> Result<YoloxConfig, DetectError> {
+        config_from_shapes(&self.shapes)
+            .map_err(|reason| DetectError::Architecture { path: self.path.clone(), reason })
+    }
+}
+
+/// The official multipliers that give `base_depth` bottlenecks (`round(3 · depth)`).
+const DEPTHS: [(usize, f64); 4] = [(1, 0.33), (2, 0.67), (3, 1.0), (4, 1.33)];
+
+/// Infers the architecture from a state dict's keys and shapes: width from the stem's output
+/// channels (`int(64 · width)`: 32 / 48 / 64 / 80 for S / M / L / X), depth from the number of
+/// bottlenecks in `dark2` (1 / 2 / 3 / 4 → 0.33 / 0.67 / 1.0 / 1.33), classes from
+/// `cls_preds.0`, depthwise convolutions from `dconv` keys. The strict import then checks every
+/// other key against the model built from it.
+pub fn config_from_shapes(shapes: &BTreeMap<String, Vec<usize>>) -> Result<YoloxConfig, String> {
+    let out_channels = |key: &str| -> Result<usize, String> {
+        match shapes.get(key).map(Vec::as_slice) {
+            Some([c, ..]) if *c > 0 => Ok(*c),
+            Some(s) => Err(format!("`{key}` has shape {s:?}")),
+            None => Err(format!("no `{key}`: not a YOLOX state dict")),
+        }
+    };
+    let stem = out_channels(STEM_KEY)?;
+    let num_classes = out_channels(CLASSES_KEY)?;
+    let blocks = (0..)
+        .take_while(|i| {
+            shapes.contains_key(&format!("backbone.backbone.dark2.1.m.{i}.conv1.conv.weight"))
+        })
+        .count();
+    let depth =
+        DEPTHS.iter().find(|(n, _)| *n == blocks).map(|&(_, d)| d).ok_or_else(|| {
+            format!("{blocks} bottlenecks in dark2: no official depth multiplier")
+        })?;
+    let depthwise = shapes.keys().any(|k| k.contains(".dconv."));
+    let width = stem as f64 / 64.0;
+    // Official widths are exact in binary except 0.375 / 1.25 / 0.75 … all k/64, so the
+    // channel rounding `int(c · width)` gives back exactly the checkpoint's channels.
+    Ok(YoloxConfig { depth, width, num_classes, depthwise })
+}
+
+impl Yolox {
+    /// Loads `source` strictly: every model tensor present with its shape, every key used
+    /// (BatchNorm `num_batches_tracked` counters ignored).
+    pub fn import(
+        &mut self,
+        source: WeightSource,
+    ) -> Result<grouprec_backbone::ImportReport, DetectError> {
+        let origin = source_name(&source);
+        load_weights(self, source, "").map_err(|e| DetectError::Weights { origin, source: e })
+    }
+
+    /// The model's weights as a safetensors container under the official keys (PyTorch
+    /// layout, no BatchNorm counters); [`Yolox::import`] reads it back.
+    pub fn export_safetensors(&self) -> Result<Vec<u8>, DetectError> {
+        export_safetensors(self, "")
+            .map_err(|e| DetectError::Weights { origin: "export".into(), source: e })
+    }
+
+    /// The state-dict entries an official checkpoint of this model has (official key,
+    /// PyTorch shape), without BatchNorm counters.
+    pub fn state_dict_shapes(&self) -> Vec<(String, Vec<usize>)> {
+        state_dict_shapes(self, "")
+    }
+
+    /// Elements of the official state dict, counters included: parameters, running
+    /// statistics and one `num_batches_tracked` per BatchNorm — the number YOLOX's
+    /// `get_model_info`-style counts and the reference quote (99,096,484 for YOLOX-X).
+    pub fn state_dict_len(&self) -> usize {
+        let entries = self.state_dict_shapes();
+        let batch_norms = entries.iter().filter(|(k, _)| k.ends_with(".running_var")).count();
+        entries.iter().map(|(_, s)| s.iter().product::<usize>()).sum::<usize>() + batch_norms
+    }
+
+    /// Builds the model a checkpoint describes and imports it strictly.
+    pub fn from_checkpoint(
+        checkpoint: &Checkpoint,
+        device: &Device,
+    ) -> Result<(Self, grouprec_backbone::ImportReport), DetectError> {
+        let mut model = checkpoint.config()?.init(device);
+        let report = model.import(checkpoint.source())?;
+        Ok((model, report))
+    }
+}
+
+fn source_name(source: &WeightSource) -> String {
+    match source {
+        WeightSource::SafetensorsFile(p) => p.display().to_string(),
+        WeightSource::SafetensorsBytes(_) => "in-memory safetensors".into(),
+        WeightSource::Pytorch { path, .. } => path.display().to_string(),
+    }
+}
+
+fn shapes_of<'a>(
+    tensors: impl Iterator<Item = &'a burn::store::burn_pack::Tensor>,
+) -> BTreeMap<String, Vec<usize>> {
+    tensors.map(|t| (t.name.clone(), t.shape.to_vec())).collect()
+}
+
+/// A zip archive (`torch.save` since PyTorch 1.6) or a pickle stream (the legacy format
+/// starts with the pickle protocol opcode).
+fn is_pytorch(head: &[u8]) -> bool {
+    head.starts_with(b"PK\x03\x04") || head.first() == Some(&0x80)
+}
+
+fn read_up_to(f: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut n = 0;
+    while n < buf.len() {
+        match f.read(&mut buf[n..])? {
+            0 => break,
+            k => n += k,
+        }
+    }
+    Ok(n)
+}
