@@ -339,6 +339,10 @@ impl Yolox {
 /// # Shapes
 /// - `raw`: `[batch, A, 5 + C]` from [`YoloxHead::forward_raw`]; `sizes`: `(h, w)` per level
 /// - output: same shape
+///
+/// # Panics
+/// When `sizes` do not add up to the `A` anchors of `raw` (they are the PAFPN output sizes
+/// `raw` was computed from).
 pub fn decode(raw: Tensor<3>, sizes: [[usize; 2]; 3]) -> Tensor<3> {
     let [_, a, d] = raw.dims();
     let device = raw.device();
