@@ -46,15 +46,23 @@ fn key(v: &serde_json::Value) -> Option<String> {
     }
 }
 
-impl Detections {
-    /// Reads and groups the detections.
-    pub fn open(options: &DetectionsOptions) -> Result<Self, DataError> {
-        let file = &options.file;
+/// The detections of one image as listed in a file, before any image is looked at.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImageDetections {
+    /// `image_id` as text.
+    pub id: String,
+    /// The image's file name (relative to the image directory).
+    pub file_name: String,
+    /// Size from the `images` list, when given there.
+    pub size: Option<[u32; 2]>,
+    /// The people, in file order, with `bbox` and `score`.
+    pub people: Vec<PersonAnnotation>,
+}
+
+/// Parses a detections file into its images, in frame order, without opening any image
+/// (inference decodes the images itself, so it needs neither their sizes nor their folder).
+pub fn parse_detections(file: &Path) -> Result<Vec<ImageDetections>, DataError> {
         let doc = read_json(file)?;
-        let image_dir = options
-            .images
-            .clone()
-            .unwrap_or_else(|| file.parent().map_or_else(PathBuf::new, Path::to_owned));
         // (image key, file name, optional size) in frame order.
         let mut images: Vec<(String, String, Option<[u32; 2]>)> = Vec::new();
         let records: &[serde_json::Value] = match &doc {
@@ -167,8 +175,25 @@ impl Detections {
                 ..Default::default()
             });
         }
-        let mut frames = Vec::with_capacity(images.len());
-        for ((id, name, size), people) in images.into_iter().zip(people) {
+        Ok(images
+            .into_iter()
+            .zip(people)
+            .map(|((id, file_name, size), people)| ImageDetections { id, file_name, size, people })
+            .collect())
+}
+
+impl Detections {
+    /// Reads and groups the detections; image sizes not in the file are read from the image
+    /// headers.
+    pub fn open(options: &DetectionsOptions) -> Result<Self, DataError> {
+        let file = &options.file;
+        let image_dir = options
+            .images
+            .clone()
+            .unwrap_or_else(|| file.parent().map_or_else(PathBuf::new, Path::to_owned));
+        let parsed = parse_detections(file)?;
+        let mut frames = Vec::with_capacity(parsed.len());
+        for ImageDetections { id, file_name: name, size, people } in parsed {
             let image = crate::values::join(&image_dir, &name);
             let [width, height] = match size {
                 Some(s) => s,

@@ -1,0 +1,315 @@
+//! Boxes of an image → crops → the GroupRec model → people, as the official demo groups them.
+//!
+//! Per person, the crop the model was trained on (CLIFF 256×192 for HRNet-W48, SPIN 224×224
+//! for ResNet-50) from `grouprec-data`, with its centre and scale. People are cut into samples
+//! of the model's slot count **in detection order** (the official `len(boxes) // 8 + 1`
+//! chunks, without the empty trailing one); padding slots carry valid 0, zero crop, focal 1 as
+//! the official loader pads. People of different samples never interact. Samples of several
+//! images share forward passes (up to [`Reconstructor::samples_per_forward`]); the result does
+//! not depend on that grouping, since samples are independent.
+
+use burn::prelude::*;
+use grouprec_data::crops::{Crop, RgbImage, cliff_crop, spin_crop};
+use grouprec_model::full::{Appearance, GroupRecInput};
+use grouprec_model::{BackboneKind, GroupRec, GumbelNoise, GumbelRng, HeadKind};
+use grouprec_smpl::Smpl;
+use grouprec_smpl::joints::{HALPE_26, RELATION_JOINT_HALPE_SLOTS};
+
+use crate::InferError;
+use crate::camera::ImageCamera;
+use crate::schema::{GroupSlot, SkippedBox};
+
+/// A person box `(x1, y1, x2, y2)` in pixels with its detector score.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PersonBox {
+    /// Corners in pixels.
+    pub bbox: [f64; 4],
+    /// Detector score (1 for given boxes without one).
+    pub score: f64,
+}
+
+/// One image to reconstruct.
+#[derive(Debug, Clone, Copy)]
+pub struct ImageJob<'a> {
+    /// The decoded photo.
+    pub image: &'a RgbImage,
+    /// Its people, in detection order.
+    pub boxes: &'a [PersonBox],
+    /// Its camera.
+    pub camera: ImageCamera,
+}
+
+/// One reconstructed person (host values; camera frame, metres; pixels for 2D).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Person {
+    /// The box it came from.
+    pub bbox: [f64; 4],
+    /// Detector score.
+    pub score: f64,
+    /// Sample and slot it was reasoned in.
+    pub group: GroupSlot,
+    /// SMPL axis-angle pose (72), for the SMPL models.
+    pub pose: Option<Vec<f32>>,
+    /// SMPL betas (10), for the SMPL models.
+    pub betas: Option<Vec<f32>>,
+    /// `pred_cam_t`: camera-frame translation of the body.
+    pub translation: [f32; 3],
+    /// Joints in the camera frame (body-frame joints + translation), rows [`joint_names`].
+    pub joints_3d: Vec<[f32; 3]>,
+    /// Pinhole projection of `joints_3d` with the image's camera (pixels).
+    pub keypoints_2d: Vec<[f32; 2]>,
+    /// Mesh vertices in the camera frame, for the SMPL models.
+    pub vertices: Option<Vec<[f32; 3]>>,
+}
+
+/// The people of one image.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Reconstruction {
+    /// Reconstructed people, in box order.
+    pub people: Vec<Person>,
+    /// Boxes that could not be cropped (degenerate), with the reason.
+    pub skipped: Vec<SkippedBox>,
+    /// Group samples the image was cut into.
+    pub samples: usize,
+}
+
+/// Names of the joint rows a model kind outputs: Halpe-26 for the SMPL models, the 14
+/// regressed joints (Halpe 5..18) for `relation_joint`.
+pub fn joint_names(head: HeadKind) -> Vec<&'static str> {
+    match head {
+        HeadKind::Smpl => HALPE_26.to_vec(),
+        HeadKind::Joints => HALPE_26[RELATION_JOINT_HALPE_SLOTS].to_vec(),
+    }
+}
+
+/// Runs a model over images of people.
+#[derive(Debug)]
+pub struct Reconstructor<'a> {
+    /// The model (with a backbone: `relation` or `relation_joint`).
+    pub model: &'a GroupRec,
+    /// The body model the SMPL kinds decode with (needs the Halpe regressor); unused by
+    /// `relation_joint`.
+    pub smpl: &'a Smpl,
+    /// Device the model lives on.
+    pub device: Device,
+    /// Most group samples per forward pass (memory bound: HRNet-W48 needs ≈ 0.2 GB per crop).
+    pub samples_per_forward: usize,
+    /// `None`: deterministic (Gumbel noise off, the default); `Some(seed)`: the official
+    /// stochastic behaviour with sampled noise.
+    pub noise_seed: Option<u64>,
+}
+
+/// A person waiting for a slot.
+struct Pending {
+    job: usize,
+    bbox: PersonBox,
+    crop: Crop,
+    group: GroupSlot,
+}
+
+/// Host values of one prediction row (valid people only, in row order).
+struct Outputs {
+    pose: Option<Vec<f32>>,
+    betas: Option<Vec<f32>>,
+    cam_t: Vec<f32>,
+    joints: Vec<f32>,
+    verts: Option<Vec<f32>>,
+    num_joints: usize,
+    num_verts: usize,
+    num_betas: usize,
+}
+
+fn host(t: Tensor<2>) -> Vec<f32> {
+    t.into_data().iter::<f32>().collect()
+}
+
+fn host3(t: Tensor<3>) -> Vec<f32> {
+    t.into_data().iter::<f32>().collect()
+}
+
+impl Reconstructor<'_> {
+    /// The crop kind of the model's backbone.
+    fn backbone(&self) -> Result<BackboneKind, InferError> {
+        self.model.backbone.as_ref().map(|b| b.kind()).ok_or_else(|| {
+            InferError::Model(format!(
+                "model {} has no image backbone: inference from photos needs relation or \
+                 relation_joint",
+                self.model.kind()
+            ))
+        })
+    }
+
+    /// Reconstructs the people of every job.
+    pub fn reconstruct(&self, jobs: &[ImageJob<'_>]) -> Result<Vec<Reconstruction>, InferError> {
+        let backbone = self.backbone()?;
+        let slots = self.model.config.slots;
+        let mut out: Vec<Reconstruction> = vec![Reconstruction::default(); jobs.len()];
+        // Crops and slots of everyone, in job then detection order.
+        let mut pending: Vec<Pending> = Vec::new();
+        for (j, job) in jobs.iter().enumerate() {
+            let mut placed = 0usize;
+            for b in job.boxes {
+                let crop = match backbone {
+                    BackboneKind::HrnetW48 => cliff_crop(job.image, b.bbox),
+                    BackboneKind::Resnet50 => spin_crop(job.image, b.bbox),
+                };
+                match crop {
+                    Ok(crop) => {
+                        let group = GroupSlot { sample: placed / slots, slot: placed % slots };
+                        pending.push(Pending { job: j, bbox: *b, crop, group });
+                        placed += 1;
+                    }
+                    Err(e) => {
+                        out[j].skipped.push(SkippedBox { bbox: b.bbox, reason: e.to_string() })
+                    }
+                }
+            }
+            out[j].samples = placed.div_ceil(slots);
+        }
+        // Samples as runs of `pending` (a sample never spans two images).
+        let mut samples: Vec<std::ops::Range<usize>> = Vec::new();
+        let mut start = 0;
+        for i in 0..pending.len() {
+            let last = i + 1 == pending.len()
+                || pending[i + 1].job != pending[i].job
+                || pending[i + 1].group.sample != pending[i].group.sample;
+            if last {
+                samples.push(start..i + 1);
+                start = i + 1;
+            }
+        }
+        let mut rng = self.noise_seed.map(GumbelRng::seeded);
+        for chunk in samples.chunks(self.samples_per_forward.max(1)) {
+            let outputs = self.forward(chunk, &pending, jobs, slots, rng.as_mut())?;
+            let mut row = 0;
+            for range in chunk {
+                for p in &pending[range.clone()] {
+                    let camera = jobs[p.job].camera;
+                    out[p.job].people.push(person(p, &outputs, row, camera));
+                    row += 1;
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// One forward pass over `chunk` samples.
+    fn forward(
+        &self,
+        chunk: &[std::ops::Range<usize>],
+        pending: &[Pending],
+        jobs: &[ImageJob<'_>],
+        slots: usize,
+        rng: Option<&mut GumbelRng>,
+    ) -> Result<Outputs, InferError> {
+        let b = chunk.len();
+        let (rows, cols) = {
+            let first = &pending[chunk[0].start].crop;
+            (first.rows, first.cols)
+        };
+        let crop_len = 3 * rows * cols;
+        let bn = b * slots;
+        let mut crops = vec![0.0f32; bn * crop_len];
+        let mut valid = vec![0.0f32; bn];
+        let mut center = vec![0.0f32; bn * 2];
+        let mut scale = vec![0.0f32; bn];
+        let mut img_h = vec![0.0f32; bn];
+        let mut img_w = vec![0.0f32; bn];
+        // The official loader pads focal with 1 (never 0: it divides by it).
+        let mut focal = vec![1.0f32; bn];
+        for (s, range) in chunk.iter().enumerate() {
+            for (k, p) in pending[range.clone()].iter().enumerate() {
+                let r = s * slots + k;
+                crops[r * crop_len..(r + 1) * crop_len].copy_from_slice(&p.crop.data);
+                valid[r] = 1.0;
+                center[2 * r] = p.crop.center[0] as f32;
+                center[2 * r + 1] = p.crop.center[1] as f32;
+                scale[r] = p.crop.scale as f32;
+                let camera = jobs[p.job].camera;
+                let [w, h] = camera.model_image_size();
+                img_w[r] = w as f32;
+                img_h[r] = h as f32;
+                focal[r] = camera.focal as f32;
+            }
+        }
+        let d = &self.device;
+        let t2 = |v: &[f32]| Tensor::<1>::from_floats(v, d).reshape([b, slots]);
+        let input = GroupRecInput {
+            appearance: Appearance::Crops(
+                Tensor::<1>::from_floats(crops.as_slice(), d).reshape([b, slots, 3, rows, cols]),
+            ),
+            valid: t2(&valid),
+            center: Tensor::<1>::from_floats(center.as_slice(), d).reshape([b, slots, 2]),
+            scale: t2(&scale),
+            img_h: t2(&img_h),
+            img_w: t2(&img_w),
+            focal: t2(&focal),
+        };
+        let noise = match rng {
+            Some(r) => GumbelNoise::Sampled(r),
+            None => GumbelNoise::Off,
+        };
+        let model_error = |e: grouprec_model::ConfigError| InferError::Model(e.to_string());
+        match self.model.head.config.head_kind {
+            HeadKind::Smpl => {
+                let p = self.model.predict(&input, noise, self.smpl).map_err(model_error)?;
+                let [_, nv, _] = p.pred_verts.dims();
+                let [_, nj, _] = p.pred_joints.dims();
+                let [_, nb] = p.pred_shape.dims();
+                Ok(Outputs {
+                    pose: Some(host(p.pred_pose)),
+                    betas: Some(host(p.pred_shape)),
+                    cam_t: host(p.pred_cam_t),
+                    joints: host3(p.pred_joints),
+                    verts: Some(host3(p.pred_verts)),
+                    num_joints: nj,
+                    num_verts: nv,
+                    num_betas: nb,
+                })
+            }
+            HeadKind::Joints => {
+                let p = self.model.predict_joints(&input, noise).map_err(model_error)?;
+                // Only the regressed slots carry joints; the others are exact zeros.
+                let joints = p.pred_joints.narrow(
+                    1,
+                    RELATION_JOINT_HALPE_SLOTS.start,
+                    RELATION_JOINT_HALPE_SLOTS.len(),
+                );
+                Ok(Outputs {
+                    pose: None,
+                    betas: None,
+                    cam_t: host(p.pred_cam_t),
+                    joints: host3(joints),
+                    verts: None,
+                    num_joints: RELATION_JOINT_HALPE_SLOTS.len(),
+                    num_verts: 0,
+                    num_betas: 0,
+                })
+            }
+        }
+    }
+}
+
+/// Row `row` of `outputs` as a person placed in the camera frame.
+fn person(p: &Pending, o: &Outputs, row: usize, camera: ImageCamera) -> Person {
+    let t = [o.cam_t[3 * row], o.cam_t[3 * row + 1], o.cam_t[3 * row + 2]];
+    let place = |v: &[f32], n: usize| -> Vec<[f32; 3]> {
+        v[row * n * 3..(row + 1) * n * 3]
+            .chunks_exact(3)
+            .map(|c| [c[0] + t[0], c[1] + t[1], c[2] + t[2]])
+            .collect()
+    };
+    let joints_3d = place(&o.joints, o.num_joints);
+    let keypoints_2d = joints_3d.iter().map(|&j| camera.project(j)).collect();
+    Person {
+        bbox: p.bbox.bbox,
+        score: p.bbox.score,
+        group: p.group,
+        pose: o.pose.as_ref().map(|v| v[row * 72..(row + 1) * 72].to_vec()),
+        betas: o.betas.as_ref().map(|v| v[row * o.num_betas..(row + 1) * o.num_betas].to_vec()),
+        translation: t,
+        joints_3d,
+        keypoints_2d,
+        vertices: o.verts.as_ref().map(|v| place(v, o.num_verts)),
+    }
+}
