@@ -95,6 +95,10 @@ pub struct RunConfig {
     pub body_model: Option<PathBuf>,
     /// Plain progress lines per epoch when stderr is not a terminal. Default 4.
     pub progress_lines: usize,
+    /// Held-out samples drawn into `<output>/scenes/scene_NN.png` after training (ground
+    /// truth beside prediction, camera and top view; test split, else validation). Default 4;
+    /// 0 = none.
+    pub scene_pictures: usize,
 }
 
 impl Default for RunConfig {
@@ -110,6 +114,7 @@ impl Default for RunConfig {
             noise: NoiseMode::Sampled,
             body_model: None,
             progress_lines: 4,
+            scene_pictures: crate::scenes::DEFAULT_SCENES,
         }
     }
 }

@@ -22,6 +22,7 @@ pub mod config;
 pub mod log;
 pub mod plot;
 pub mod rng;
+pub mod scenes;
 pub mod schedule;
 pub mod step;
 pub mod synthetic;

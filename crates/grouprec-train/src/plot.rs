@@ -13,9 +13,9 @@ use crate::checkpoint::EpochSummary;
 
 /// DejaVu Sans Mono (Bitstream Vera licence, see `assets/DejaVuSansMono-LICENSE.txt`).
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSansMono.ttf");
-const FAMILY: &str = "grouprec-mono";
+pub(crate) const FAMILY: &str = "grouprec-mono";
 
-fn register_font() -> Result<(), String> {
+pub(crate) fn register_font() -> Result<(), String> {
     static DONE: OnceLock<Result<(), String>> = OnceLock::new();
     DONE.get_or_init(|| {
         plotters::style::register_font(FAMILY, FontStyle::Normal, FONT)

@@ -227,6 +227,8 @@ pub struct FitReport {
     pub test_last: Option<EvalSummary>,
     /// Test-split numbers of the best checkpoint's weights.
     pub test_best: Option<EvalSummary>,
+    /// Scene pictures written (`scenes/scene_NN.png`).
+    pub scenes: Vec<PathBuf>,
     /// The output directory.
     pub output: PathBuf,
 }
@@ -420,6 +422,16 @@ impl Trainer {
         }
     }
 
+    /// The plain (non-autodiff) device validation runs on.
+    pub(crate) fn eval_device(&self) -> &Device {
+        &self.eval_device
+    }
+
+    /// The body model on [`Self::eval_device`].
+    pub(crate) fn eval_body(&self) -> &EvalBody {
+        &self.eval_body
+    }
+
     /// Validation / test numbers of the current weights on `samples` (in order).
     pub fn evaluate(&self, samples: &SampleSet) -> Result<EvalSummary, TrainError> {
         let model = self.model.valid();
@@ -533,11 +545,15 @@ impl Trainer {
             }
             _ => None,
         };
+        let shown = if data.test.is_empty() { &data.val } else { &data.test };
+        let scenes =
+            self.write_scene_pictures(shown, &output.join("scenes"), self.config.run.scene_pictures)?;
         Ok(FitReport {
             history: self.history.clone(),
             best: self.best,
             test_last,
             test_best,
+            scenes,
             output,
         })
     }

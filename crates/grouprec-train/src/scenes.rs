@@ -1,0 +1,178 @@
+//! Pictures of a few held-out scenes after training (`<output>/scenes/scene_NN.png`): ground
+//! truth and prediction side by side, seen from the camera (top row) and from above (bottom
+//! row), one colour per person in both — so a run ends with something to look at, not just a
+//! table. Rendered by `grouprec-render`; labels with the bundled font of [`crate::plot`].
+//!
+//! Both panels of a row share one camera (the top view is fitted to the ground-truth and the
+//! predicted meshes together), so a person drawn further left or lower in the prediction really
+//! is placed there.
+
+use std::path::{Path, PathBuf};
+
+use burn::prelude::*;
+use grouprec_model::GumbelNoise;
+use grouprec_render::{Camera, Image, MeshInstance, RenderOptions, Scene, palette, render};
+use plotters::prelude::*;
+
+use crate::TrainError;
+use crate::trainer::{SampleSet, Trainer};
+
+/// Scenes drawn by default.
+pub const DEFAULT_SCENES: usize = 4;
+
+/// Width of one panel (the scene's image scaled to it).
+const PANEL_WIDTH: u32 = 480;
+
+/// People's camera-frame meshes of one sample: `(ground truth, prediction)` per person.
+type Meshes = Vec<(Vec<[f32; 3]>, Vec<[f32; 3]>)>;
+
+fn placed(verts: &[f32], cam_t: &[f32], row: usize, nv: usize) -> Vec<[f32; 3]> {
+    let t = &cam_t[3 * row..3 * row + 3];
+    verts[row * nv * 3..(row + 1) * nv * 3]
+        .chunks_exact(3)
+        .map(|v| [v[0] + t[0], v[1] + t[1], v[2] + t[2]])
+        .collect()
+}
+
+fn render_error(path: &Path) -> impl Fn(String) -> TrainError + '_ {
+    move |message| TrainError::Checkpoint { path: path.to_owned(), message }
+}
+
+/// Draws the ground truth (`gt = true`) or the prediction of `people` with `camera`.
+fn panel(
+    people: &Meshes,
+    faces: &[[u32; 3]],
+    camera: &Camera,
+    gt: bool,
+) -> Result<Image, String> {
+    let scene = Scene {
+        meshes: people
+            .iter()
+            .enumerate()
+            .map(|(i, (g, p))| MeshInstance {
+                vertices: if gt { g } else { p },
+                faces,
+                colour: palette(i),
+            })
+            .collect(),
+    };
+    let options = RenderOptions { alpha: 1.0, canvas: [236, 236, 236, 255], ..Default::default() };
+    render(&scene, camera, &options, None).map_err(|e| e.to_string())
+}
+
+/// The 2×2 picture of one sample as RGB8, with labels.
+fn picture(
+    people: &Meshes,
+    faces: &[[u32; 3]],
+    focal: f32,
+    img_wh: [f32; 2],
+    title: &str,
+) -> Result<image::RgbImage, String> {
+    let s = PANEL_WIDTH as f32 / img_wh[0].max(1.0);
+    let (pw, ph) = (PANEL_WIDTH, ((img_wh[1] * s).round() as u32).max(1));
+    let front = Camera::pinhole(focal * s, pw, ph);
+    let all = people.iter().flat_map(|(g, p)| g.iter().chain(p.iter()).copied());
+    let top = front.top_view(all);
+    let panels = [
+        panel(people, faces, &front, true)?,
+        panel(people, faces, &front, false)?,
+        panel(people, faces, &top, true)?,
+        panel(people, faces, &top, false)?,
+    ];
+    let header = 28u32;
+    let (w, h) = (2 * pw, 2 * ph + header);
+    let mut out = image::RgbImage::from_pixel(w, h, image::Rgb([255, 255, 255]));
+    for (k, p) in panels.iter().enumerate() {
+        let (x0, y0) = ((k as u32 % 2) * pw, header + (k as u32 / 2) * ph);
+        for (i, px) in p.as_rgba8().chunks_exact(4).enumerate() {
+            let (x, y) = (i as u32 % pw, i as u32 / pw);
+            out.put_pixel(x0 + x, y0 + y, image::Rgb([px[0], px[1], px[2]]));
+        }
+    }
+    crate::plot::register_font()?;
+    {
+        let buf: &mut [u8] = &mut out;
+        let root = BitMapBackend::with_buffer(buf, (w, h)).into_drawing_area();
+        let font = (crate::plot::FAMILY, 15).into_font().color(&BLACK);
+        let label = |text: &str, x: u32, y: u32| {
+            root.draw(&Text::new(text.to_owned(), (x as i32 + 6, y as i32 + 5), font.clone()))
+                .map_err(|e| e.to_string())
+        };
+        label(&format!("{title} — ground truth"), 0, 0)?;
+        label("prediction", pw, 0)?;
+        label("camera view", 0, header)?;
+        label("top view (camera at the bottom)", 0, header + ph)?;
+        root.present().map_err(|e| e.to_string())?;
+    }
+    Ok(out)
+}
+
+impl Trainer {
+    /// Writes `scene_NN.png` for the first `count` samples of `samples` (in order) into `dir`,
+    /// with the current weights (noise off); samples without SMPL ground truth are passed over.
+    /// Returns the files written.
+    pub fn write_scene_pictures(
+        &self,
+        samples: &SampleSet,
+        dir: &Path,
+        count: usize,
+    ) -> Result<Vec<PathBuf>, TrainError> {
+        if count == 0 || samples.is_empty() {
+            return Ok(Vec::new());
+        }
+        let model = self.model().valid();
+        let device = self.eval_device();
+        let smpl = &self.eval_body().smpl;
+        let slots = self.config().model.slots;
+        let (_, mut batches) = samples.batches(None, count, slots);
+        let Some(batch) = batches.next().transpose()? else { return Ok(Vec::new()) };
+        let pred = model.predict(&batch.model_input(device), GumbelNoise::Off, smpl)?;
+        let targets = batch.targets(device, smpl);
+        let host = |t: Tensor<3>| t.into_data().iter::<f32>().collect::<Vec<f32>>();
+        let host2 = |t: Tensor<2>| t.into_data().iter::<f32>().collect::<Vec<f32>>();
+        let nv = smpl.num_vertices();
+        let (pv, pt) = (host(pred.pred_verts), host2(pred.pred_cam_t));
+        let (gv, gt) = (host(targets.gt_vertices), host2(targets.gt_cam_t));
+        let has_smpl: Vec<f32> = targets.has_smpl.into_data().iter::<f32>().collect();
+        std::fs::create_dir_all(dir)
+            .map_err(|source| TrainError::Io { path: dir.to_owned(), source })?;
+        let mut written = Vec::new();
+        let mut row = 0;
+        for b in 0..batch.batch {
+            let mut people: Meshes = Vec::new();
+            let mut focal = 0.0;
+            for s in 0..batch.slots {
+                let r = b * batch.slots + s;
+                if batch.valid[r] < 0.5 {
+                    continue;
+                }
+                if has_smpl[row] > 0.5 {
+                    people.push((placed(&gv, &gt, row, nv), placed(&pv, &pt, row, nv)));
+                    focal = batch.focal[r];
+                }
+                row += 1;
+            }
+            if people.is_empty() {
+                continue;
+            }
+            let r0 = b * batch.slots;
+            let path = dir.join(format!("scene_{:02}.png", written.len()));
+            let title = format!("scene {} ({} people)", written.len(), people.len());
+            let bad = render_error(&path);
+            let img = picture(
+                &people,
+                smpl.faces(),
+                focal,
+                [batch.img_w[r0], batch.img_h[r0]],
+                &title,
+            )
+            .map_err(&bad)?;
+            let mut png = std::io::Cursor::new(Vec::new());
+            img.write_to(&mut png, image::ImageFormat::Png).map_err(|e| bad(e.to_string()))?;
+            grouprec_smpl::load::write_atomic(&path, png.get_ref())?;
+            drop(bad);
+            written.push(path);
+        }
+        Ok(written)
+    }
+}
