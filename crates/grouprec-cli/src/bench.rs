@@ -9,7 +9,7 @@ use grouprec_device::DeviceName;
 use grouprec_smpl::{Pose, Smpl, SmplInput};
 
 #[path = "bench_crops.rs"]
-mod bench_crops;
+pub(crate) mod bench_crops;
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
@@ -53,6 +53,12 @@ pub enum BenchCommand {
         #[arg(long)]
         torch: bool,
     },
+    /// YOLOX alone: letterbox, network, NMS + person filter per input size (`--torch`: a
+    /// PyTorch YOLOX of the same architecture in the same run).
+    Detect(crate::bench_infer::InferBenchArgs),
+    /// The inference path stage by stage on a 1920×1080 photo: detector, crops, backbone,
+    /// head + SMPL, output files; images / s.
+    Infer(crate::bench_infer::InferBenchArgs),
     /// Head-only training steps (official head, 32 samples × 8 people, official losses, AdamW
     /// + SGDR): samples per second.
     Train {
@@ -242,6 +248,8 @@ fn torch_row(batch: usize, iters: usize) -> Result<String, String> {
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
         BenchCommand::Crops(args) => bench_crops::run(&args)?,
+        BenchCommand::Detect(args) => crate::bench_infer::run_detect(&args)?,
+        BenchCommand::Infer(args) => crate::bench_infer::run_infer(&args)?,
         BenchCommand::Train { iters, devices } => crate::bench_train::run(iters, &devices)?,
         BenchCommand::Model { smpl, iters, devices, torch } => {
             bench_model(smpl, iters, devices, torch)?;

@@ -22,7 +22,7 @@ pub struct CropsArgs {
 
 /// A deterministic 1920×1080 test image (smooth gradients plus a checker, so that the
 /// interpolation reads varied values).
-fn image() -> RgbImage {
+pub(crate) fn image() -> RgbImage {
     RgbImage::from_fn(1920, 1080, |x, y| {
         let checker = if (x / 16 + y / 16) % 2 == 0 { 40 } else { 0 };
         grouprec_data::crops::Rgb([
@@ -35,7 +35,7 @@ fn image() -> RgbImage {
 
 /// `n` person boxes of crowd-like sizes (40–400 px tall) spread over the image, a few of
 /// them leaving it.
-fn boxes(n: usize) -> Vec<[f64; 4]> {
+pub(crate) fn boxes(n: usize) -> Vec<[f64; 4]> {
     (0..n)
         .map(|i| {
             let t = i as f64;

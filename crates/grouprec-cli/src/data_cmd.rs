@@ -237,6 +237,7 @@ pub fn cache_features(args: &CacheFeaturesArgs) -> anyhow::Result<()> {
             batch: features.batch,
             crop,
             backbone: description.clone(),
+            image: d.read_options(),
         };
         let shards = dataset.len().div_ceil(job.shard_frames.max(1)) as u64;
         let bar = std::io::stderr().is_terminal().then(|| {

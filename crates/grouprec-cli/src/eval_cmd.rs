@@ -256,19 +256,35 @@ fn dataset_crop_loader(
 }
 
 fn load_body(section: Option<&BodyModelSection>) -> anyhow::Result<(BodyModel, String)> {
-    let Some(s) = section else {
+    match section {
+        None => load_body_files(None, None, None),
+        Some(s) => load_body_files(Some(&s.path), s.halpe.as_deref(), s.h36m.as_deref()),
+    }
+}
+
+/// The body model at `path` (`.pkl` / `.npz` / `.safetensors`) with optional extra regressors,
+/// or the surrogate when `path` is `None`; with the name every report prints.
+pub(crate) fn load_body_files(
+    path: Option<&Path>,
+    halpe: Option<&Path>,
+    h36m: Option<&Path>,
+) -> anyhow::Result<(BodyModel, String)> {
+    let Some(path) = path else {
+        if halpe.is_some() || h36m.is_some() {
+            bail!("a regressor was given without a body model file (the surrogate has its own)");
+        }
         return Ok((BodyModel::surrogate(), "surrogate (licence-free; not SMPL)".to_owned()));
     };
-    let mut body = grouprec_smpl::load::load_body_model(&s.path)
-        .with_context(|| format!("body model {}", s.path.display()))?;
+    let mut body = grouprec_smpl::load::load_body_model(path)
+        .with_context(|| format!("body model {}", path.display()))?;
     let nv = body.data.num_vertices;
-    if let Some(p) = &s.halpe {
+    if let Some(p) = halpe {
         body.halpe = Some(grouprec_smpl::load::load_regressor_npy(p, nv)?);
     }
-    if let Some(p) = &s.h36m {
+    if let Some(p) = h36m {
         body.h36m = Some(grouprec_smpl::load::load_regressor_npy(p, nv)?);
     }
-    Ok((body, s.path.display().to_string()))
+    Ok((body, path.display().to_string()))
 }
 
 /// The weight file inside a training checkpoint directory.

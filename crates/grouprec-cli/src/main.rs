@@ -2,9 +2,12 @@
 //! backend.
 
 mod bench;
+mod bench_infer;
 mod bench_train;
 mod data_cmd;
+mod detect_cmd;
 mod eval_cmd;
+mod infer_cmd;
 mod model_cmd;
 mod smpl_cmd;
 mod train_cmd;
@@ -64,6 +67,9 @@ enum Command {
     Train(train_cmd::TrainArgs),
     /// Evaluate a model on a dataset split and write JSON + Markdown reports.
     Eval(eval_cmd::EvalArgs),
+    /// Reconstruct the people of photos: JSON, smplx npz, OBJ + GLB meshes, overlay and
+    /// side-view pictures per image.
+    Infer(infer_cmd::InferArgs),
     /// Dataset tools: statistics of the configured datasets.
     Data {
         #[command(subcommand)]
@@ -96,14 +102,26 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         Command::Bench { command } => bench::run(command).map(|()| ExitCode::SUCCESS),
         Command::Model { command } => model_cmd::run(command).map(|()| ExitCode::SUCCESS),
-        Command::ImportWeights(a) => {
-            model_cmd::import_weights(&a.input, &a.out, &a.arch).map(|_| ExitCode::SUCCESS)
-        }
-        Command::ExportWeights(a) => {
-            model_cmd::export_weights(&a.input, &a.out, &a.arch).map(|_| ExitCode::SUCCESS)
-        }
+        // A detector file takes the same path either way: strict import, official keys out.
+        Command::ImportWeights(a) => match a.arch.model {
+            model_cmd::WeightsModel::Yolox(size) => {
+                detect_cmd::import_detector(&a.input, &a.out, size).map(|()| ExitCode::SUCCESS)
+            }
+            model_cmd::WeightsModel::GroupRec(_) => {
+                model_cmd::import_weights(&a.input, &a.out, &a.arch).map(|_| ExitCode::SUCCESS)
+            }
+        },
+        Command::ExportWeights(a) => match a.arch.model {
+            model_cmd::WeightsModel::Yolox(size) => {
+                detect_cmd::import_detector(&a.input, &a.out, size).map(|()| ExitCode::SUCCESS)
+            }
+            model_cmd::WeightsModel::GroupRec(_) => {
+                model_cmd::export_weights(&a.input, &a.out, &a.arch).map(|_| ExitCode::SUCCESS)
+            }
+        },
         Command::Train(a) => train_cmd::run(&a).map(|()| ExitCode::SUCCESS),
         Command::Eval(a) => eval_cmd::run(&a).map(|()| ExitCode::SUCCESS),
+        Command::Infer(a) => infer_cmd::run(&a),
         Command::Data { command } => data_cmd::run(command).map(|()| ExitCode::SUCCESS),
         Command::CacheFeatures(a) => data_cmd::cache_features(&a).map(|()| ExitCode::SUCCESS),
     }

@@ -39,14 +39,37 @@ pub fn read_config(path: &Path) -> anyhow::Result<ModelConfig> {
     Ok(config)
 }
 
+/// The `--model` of the weight commands: a GroupRec model type or a YOLOX detector size.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WeightsModel {
+    /// `relation_head`, `relation`, `relation_joint`.
+    GroupRec(ModelKind),
+    /// `yolox_s`, `yolox_m`, `yolox_l`, `yolox_x`.
+    Yolox(crate::detect_cmd::YoloxSize),
+}
+
+impl std::str::FromStr for WeightsModel {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        use crate::detect_cmd::YoloxSize;
+        let sizes = [YoloxSize::S, YoloxSize::M, YoloxSize::L, YoloxSize::X];
+        if let Some(size) = sizes.into_iter().find(|z| z.name() == s) {
+            return Ok(Self::Yolox(size));
+        }
+        s.parse::<ModelKind>().map(Self::GroupRec).map_err(|e| {
+            format!("{e} (or a detector: yolox_s, yolox_m, yolox_l, yolox_x)")
+        })
+    }
+}
+
 /// Which architecture a weight file is read into (the head, or the full model when the file
 /// holds `backbone.*` keys too).
 #[derive(Debug, Args)]
 pub struct Architecture {
-    /// Official model type whose head or full model the file holds (relation_head, relation,
-    /// relation_joint).
+    /// What the file holds: a GroupRec model type (relation_head, relation, relation_joint:
+    /// its head or full model) or a YOLOX detector (yolox_s, yolox_m, yolox_l, yolox_x).
     #[arg(long, default_value = "relation_head")]
-    model: ModelKind,
+    pub model: WeightsModel,
     /// A named preset instead (e.g. an ablation of Table 5); overrides --model.
     #[arg(long, conflicts_with = "config")]
     preset: Option<String>,
@@ -59,7 +82,7 @@ impl Architecture {
     /// An architecture for `model` with no preset.
     #[cfg(test)]
     pub fn official(model: ModelKind) -> Self {
-        Self { model, preset: None, config: None }
+        Self { model: WeightsModel::GroupRec(model), preset: None, config: None }
     }
 
     /// The model configuration selected.
@@ -67,7 +90,12 @@ impl Architecture {
         Ok(match (&self.preset, &self.config) {
             (Some(name), _) => ModelConfig::preset(name)?,
             (None, Some(path)) => read_config(path)?,
-            (None, None) => ModelConfig::official(self.model),
+            (None, None) => match self.model {
+                WeightsModel::GroupRec(kind) => ModelConfig::official(kind),
+                WeightsModel::Yolox(size) => {
+                    anyhow::bail!("{} is a detector, not a GroupRec model", size.name())
+                }
+            },
         })
     }
 
@@ -498,7 +526,11 @@ mod tests {
         let config = read_config(&path).unwrap();
         assert_eq!(config, ModelConfig::official(ModelKind::RelationJoint));
         let arch =
-            Architecture { model: ModelKind::RelationHead, preset: None, config: Some(path) };
+            Architecture {
+            model: WeightsModel::GroupRec(ModelKind::RelationHead),
+            preset: None,
+            config: Some(path),
+        };
         assert_eq!(
             arch.head_config().unwrap(),
             grouprec_model::RelationHeadConfig::relation_joint()

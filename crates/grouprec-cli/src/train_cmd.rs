@@ -110,8 +110,10 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     write_atomic(&output.join("report.json"), serde_json::to_string_pretty(&json)?.as_bytes())?;
     println!("{table}");
     println!(
-        "wrote {}/{{report.md, report.json, loss_curves.png, steps.jsonl, epochs.jsonl, checkpoints/}} in {wall:.1} s",
-        output.display()
+        "wrote {}/{{report.md, report.json, loss_curves.png, steps.jsonl, epochs.jsonl, checkpoints/, \
+         scenes/ ({} pictures)}} in {wall:.1} s",
+        output.display(),
+        report.scenes.len()
     );
     Ok(())
 }
