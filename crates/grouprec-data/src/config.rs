@@ -16,11 +16,22 @@
 //! weight = 1.0                   # mixing proportion (optional; none anywhere = concatenate)
 //! sequences = ["160422_haggling1"] # optional: sequences / scenes to read
 //! cache_dir = "cache/features"   # optional: backbone feature cache to read features from
+//! exif_orientation = true        # apply images' EXIF orientation as cv2.imread (default)
 //! ```
 //!
 //! Every key but `name`, `format` and `root` has a default; unknown keys are errors. The
 //! format-specific keys (`cameras`, `joints`, `frame_step`, `images`, `official_joints`,
 //! `gt`, `crop`) are documented on [`DatasetConfig`].
+//!
+//! **Image orientation.** Images are decoded as the official code's `cv2.imread` does
+//! ([`crate::imread`]), which turns a photo by its EXIF orientation tag. Panoptic (HD frames
+//! extracted from the videos), JTA (frames of its game-engine videos) and GigaCrowd (stitched
+//! gigapixel panoramas) images carry no orientation tag, so the key changes nothing for them
+//! and the default reproduces the official pipeline. COCO and CrowdPose annotations, and the
+//! `width` / `height` their JSON records, refer to the pixels as stored (they were annotated
+//! in browsers that ignored the tag): if some of your images carry a tag other than 1, set
+//! `exif_orientation = false` for them — the only case that needs it off. Detections made by
+//! a tool that applies the tag (most do) go with the default.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -33,6 +44,7 @@ use crate::coco::{CocoKeypoints, CocoOptions, KeypointFormat};
 use crate::detections::{Detections, DetectionsOptions};
 use crate::gigacrowd::{GigaCrowd, GigaCrowdOptions};
 use crate::groups::{CropStyle, GtBranch, SampleOptions};
+use crate::imread::{Orientation, ReadOptions};
 use crate::jta::{Jta, JtaOptions};
 use crate::loader::Source;
 use crate::official::{OfficialJoints, OfficialOptions, OfficialPkl, annotation_path};
@@ -88,6 +100,9 @@ fn default_workers() -> usize {
 fn default_prefetch() -> usize {
     2
 }
+fn default_exif_orientation() -> bool {
+    true
+}
 
 /// One dataset of a config.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -137,6 +152,18 @@ pub struct DatasetConfig {
     /// model).
     #[serde(default)]
     pub crop: CropStyle,
+    /// Apply each image's EXIF orientation tag when decoding, as `cv2.imread` does (default
+    /// `true`); `false` keeps the pixels as stored, for annotations made on them (see the
+    /// module docs for which datasets that concerns).
+    #[serde(default = "default_exif_orientation")]
+    pub exif_orientation: bool,
+}
+
+impl DatasetConfig {
+    /// How this dataset's images are decoded (`exif_orientation`).
+    pub fn read_options(&self) -> ReadOptions {
+        ReadOptions { orientation: Orientation::from_flag(self.exif_orientation) }
+    }
 }
 
 /// The `[data]` section.
@@ -276,7 +303,7 @@ pub fn sample_options(config: &DatasetConfig, slots: usize, features: bool) -> S
         },
         _ => GtBranch::Auto,
     });
-    SampleOptions { slots, branch, crop: config.crop, features }
+    SampleOptions { slots, branch, crop: config.crop, features, image: config.read_options() }
 }
 
 /// A loader source for a configured dataset: the dataset (with features from its
@@ -317,6 +344,12 @@ mod tests {
             (d.split, d.weight, d.crop, d.official_joints),
             (Split::Train, None, CropStyle::Cliff, OfficialJoints::Auto)
         );
+        assert!(d.exif_orientation);
+        assert_eq!(sample_options(d, 8, true).image.orientation, Orientation::Apply);
+        let stored = "[data]\n[[data.datasets]]\nname = \"c\"\nformat = \"coco\"\n\
+                      root = \"c.json\"\nexif_orientation = false\n";
+        let stored = DataConfig::from_toml(stored, Path::new("s.toml")).expect("parses");
+        assert_eq!(stored.datasets[0].read_options().orientation, Orientation::Ignore);
         assert_eq!(sample_options(d, 8, true).branch, GtBranch::Joints);
         let unknown = "[data]\nslot = 4\n";
         let err = DataConfig::from_toml(unknown, Path::new("y.toml"))

@@ -21,7 +21,6 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use burn::prelude::*;
-use image::{ImageReader, Limits};
 /// The decoded image type the crops read, and its pixel (re-exported from `image`).
 pub use image::{Rgb, RgbImage};
 
@@ -44,19 +43,15 @@ pub const DECODE_MAX_ALLOC: u64 = 4 << 30;
 /// window arithmetic stays exact in `i64` and `f64`.
 const MAX_COORD: f64 = 1e9;
 
-/// Decodes an image file (PNG or JPEG, format guessed from the content) into RGB8.
+/// Decodes an image file into RGB8 exactly as the official code's `cv2.imread(path)`: JPEG,
+/// PNG, WebP, BMP, TIFF or PNM (format from the content), EXIF orientation applied, alpha
+/// dropped, 16-bit scaled to 8 bits. The project's one image reader; see [`crate::imread`]
+/// (and [`crate::imread::read_rgb_with`] to keep the stored orientation).
 ///
 /// Errors name the file: [`DataError::Io`] when it cannot be opened, [`DataError::Decode`] when
 /// its data is not a readable image (including a truncated file).
 pub fn read_rgb(path: &Path) -> Result<RgbImage, DataError> {
-    let io = |source| DataError::Io { path: path.to_owned(), source };
-    let decode = |source| DataError::Decode { path: path.to_owned(), source };
-    let mut reader = ImageReader::open(path).map_err(io)?.with_guessed_format().map_err(io)?;
-    let mut limits = Limits::default();
-    limits.max_alloc = Some(DECODE_MAX_ALLOC);
-    reader.limits(limits);
-    // `into_rgb8` moves an RGB8 image out without copying it.
-    Ok(reader.decode().map_err(decode)?.into_rgb8())
+    crate::imread::read_rgb_with(path, &crate::imread::ReadOptions::default())
 }
 
 /// A crop window in image pixels: the canvas covers columns `ul[0]..br[0]` and rows

@@ -20,8 +20,9 @@ use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
 use crate::DataError;
 use crate::annotation::{Dataset, FrameAnnotation, Split};
-use crate::crops::{Crop, cliff_crop, crops_to_tensor, read_rgb, spin_crop};
+use crate::crops::{Crop, cliff_crop, crops_to_tensor, spin_crop};
 use crate::groups::CropStyle;
+use crate::imread::{ReadOptions, read_rgb_with};
 
 /// The directory of one dataset split's shards.
 pub fn shard_dir(cache_dir: &Path, dataset: &str, split: Split) -> PathBuf {
@@ -46,6 +47,8 @@ pub struct CacheJob {
     pub crop: CropStyle,
     /// Backbone description stored in each shard's metadata.
     pub backbone: String,
+    /// How the images are decoded (the dataset's `exif_orientation`).
+    pub image: ReadOptions,
 }
 
 /// Progress of a run, reported after each shard.
@@ -164,7 +167,7 @@ pub fn write_feature_cache(
                     frame.dataset, frame.sequence, frame.frame
                 ))
             })?;
-            let img = read_rgb(image)?;
+            let img = read_rgb_with(image, &job.image)?;
             for k in 0..frame.people.len() {
                 let b = person_box(&frame, k)?;
                 pending.push(match job.crop {

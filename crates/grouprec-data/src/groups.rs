@@ -26,6 +26,7 @@ use grouprec_smpl::{BodyModel, Pose, Smpl, SmplInput};
 use crate::DataError;
 use crate::annotation::{FrameAnnotation, JointLayout, PersonAnnotation, SmplParams};
 use crate::crops::{CliffCrop, SpinCrop};
+use crate::imread::ReadOptions;
 use crate::joints::to_halpe26;
 use crate::sample::{
     GroupSample, KEYPOINT_NORM, NUM_BETAS, NUM_KEYPOINTS, POSE_DIM, PersonSample, SampleSource,
@@ -72,11 +73,19 @@ pub struct SampleOptions {
     /// Take each person's backbone feature (`gt_box_cliff_features_hr48` or the cache); an
     /// error names a person without one. `false`: empty features (crop batches).
     pub features: bool,
+    /// How the loader decodes the images it crops (default: as `cv2.imread`).
+    pub image: ReadOptions,
 }
 
 impl Default for SampleOptions {
     fn default() -> Self {
-        Self { slots: 8, branch: GtBranch::Smpl, crop: CropStyle::Cliff, features: true }
+        Self {
+            slots: 8,
+            branch: GtBranch::Smpl,
+            crop: CropStyle::Cliff,
+            features: true,
+            image: ReadOptions::default(),
+        }
     }
 }
 

@@ -21,6 +21,8 @@
 //! Modules:
 //! - [`annotation`]: what every reader produces and the [`annotation::Dataset`] trait.
 //! - [`sample`]: official per-person ground truth and the padded `(B, N)` batch.
+//! - [`imread`]: the one image reader (`cv2.imread`'s pixels: libjpeg-turbo JPEG, EXIF
+//!   orientation, PNG / WebP / BMP / TIFF / PNM).
 //! - [`crops`]: image decoding and the CLIFF / SPIN person crops.
 //! - [`joints`]: index maps from each dataset's skeleton to Halpe-26, LSP-14 and BEV-14.
 //! - [`groups`]: frames → group samples (`create_data`).
@@ -71,6 +73,7 @@ pub mod features;
 pub mod fixtures;
 pub mod gigacrowd;
 pub mod groups;
+pub mod imread;
 pub mod joints;
 pub mod jta;
 pub mod letterbox;

@@ -27,8 +27,9 @@ use std::thread::JoinHandle;
 
 use crate::DataError;
 use crate::annotation::Dataset;
-use crate::crops::{cliff_crop, read_rgb, spin_crop};
+use crate::crops::{cliff_crop, spin_crop};
 use crate::groups::{SampleOptions, SmplJoints, build_chunk, num_chunks};
+use crate::imread::read_rgb_with;
 use crate::sample::{Batch, BatchCrops, collate};
 
 /// A source of random 64-bit words (the trainer's RNG, a seeded generator, or any closure).
@@ -350,14 +351,15 @@ fn build_batch(shared: &Shared, refs: &[SampleRef]) -> Result<Batch, DataError> 
     };
     let per = 3 * rows * cols;
     let mut data = vec![0.0f32; samples.len() * opts.slots * per];
-    for (si, s) in samples.iter().enumerate() {
+    for ((si, s), r) in samples.iter().enumerate().zip(refs) {
         let path = s.image.as_deref().ok_or_else(|| {
             DataError::Batch(format!(
                 "{} {} frame {}: crops need an image",
                 s.source.dataset, s.source.sequence, s.source.frame
             ))
         })?;
-        let img = read_rgb(path)?;
+        let read = shared.sources.get(r.source).map(|src| src.sample.image).unwrap_or_default();
+        let img = read_rgb_with(path, &read)?;
         for (k, p) in s.people.iter().enumerate() {
             let bbox = p.bbox.map(f64::from);
             let crop = match opts.crops {

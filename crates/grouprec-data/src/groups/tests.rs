@@ -227,8 +227,7 @@ fn annotated_torso_centres_reach_the_samples_and_the_batch() {
     let frame = crate::annotation::Dataset::frame(&ds, 0).expect("frame");
     let annotated: Vec<Option<[f64; 3]>> = frame.people.iter().map(|p| p.torso_center).collect();
     assert!(annotated.iter().any(Option::is_some), "fixture without torso centres");
-    let opts =
-        SampleOptions { slots: 8, branch: GtBranch::Auto, crop: CropStyle::Cliff, features: false };
+    let opts = SampleOptions { branch: GtBranch::Auto, features: false, ..Default::default() };
     let samples = build_samples(&frame, &opts, None).expect("samples");
     let got: Vec<Option<[f32; 3]>> =
         samples.iter().flat_map(|s| s.people.iter().map(|p| p.torso)).collect();

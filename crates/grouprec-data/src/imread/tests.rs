@@ -1,0 +1,55 @@
+use image::{ImageBuffer, Luma, LumaA, Rgba};
+
+use super::*;
+
+#[test]
+fn cmyk_is_converted_with_opencvs_integer_formula() {
+    // c' = k − ((255 − c)·k >> 8) per channel, RGB order, in place.
+    let px = vec![0, 128, 255, 200, 10, 20, 30, 0, 255, 255, 255, 255];
+    let f = |v: u32, k: u32| (k - (((255 - v) * k) >> 8)) as u8;
+    let want = vec![f(0, 200), f(128, 200), f(255, 200), 0, 0, 0, 255, 255, 255];
+    assert_eq!(cmyk_to_rgb(px), want);
+    assert_eq!(want[..3], [1, 101, 200]);
+}
+
+#[test]
+fn sixteen_bit_is_truncated_alpha_dropped_grey_repeated() {
+    // 0x01FF: OpenCV (libpng strip_16) gives 1; a rounding conversion would give 2.
+    let grey16: ImageBuffer<Luma<u16>, Vec<u16>> =
+        ImageBuffer::from_raw(2, 1, vec![0x01FF, 0xFFFF]).expect("buffer");
+    let rgb = to_rgb8(DynamicImage::ImageLuma16(grey16)).expect("convert");
+    assert_eq!(rgb.as_raw(), &[1, 1, 1, 255, 255, 255]);
+
+    let rgba16: ImageBuffer<Rgba<u16>, Vec<u16>> =
+        ImageBuffer::from_raw(1, 1, vec![0x80FF, 0x00FF, 0x1234, 0]).expect("buffer");
+    let rgb = to_rgb8(DynamicImage::ImageRgba16(rgba16)).expect("convert");
+    assert_eq!(rgb.as_raw(), &[0x80, 0x00, 0x12]);
+
+    // Alpha is dropped, not composited: a fully transparent pixel keeps its colour.
+    let rgba: ImageBuffer<Rgba<u8>, Vec<u8>> =
+        ImageBuffer::from_raw(1, 1, vec![10, 20, 30, 0]).expect("buffer");
+    let rgb = to_rgb8(DynamicImage::ImageRgba8(rgba)).expect("convert");
+    assert_eq!(rgb.as_raw(), &[10, 20, 30]);
+    let la: ImageBuffer<LumaA<u8>, Vec<u8>> =
+        ImageBuffer::from_raw(1, 1, vec![77, 3]).expect("buffer");
+    let rgb = to_rgb8(DynamicImage::ImageLumaA8(la)).expect("convert");
+    assert_eq!(rgb.as_raw(), &[77, 77, 77]);
+}
+
+#[test]
+fn a_jpeg_source_notices_when_libjpeg_reads_past_the_end() {
+    let flag = Rc::new(Cell::new(false));
+    let mut src = JpegSource { data: b"abc", pos: 0, ran_out: Rc::clone(&flag) };
+    assert_eq!(src.fill_buf().expect("fill"), b"abc");
+    src.consume(3);
+    assert!(!flag.get());
+    assert!(src.fill_buf().expect("fill").is_empty());
+    assert!(flag.get());
+}
+
+#[test]
+fn options_default_to_opencv() {
+    assert_eq!(ReadOptions::default().orientation, Orientation::Apply);
+    assert_eq!(Orientation::from_flag(false), Orientation::Ignore);
+    assert_eq!(Orientation::from_flag(true), Orientation::Apply);
+}
