@@ -26,7 +26,7 @@ pub struct Golden {
 }
 
 impl Golden {
-    /// Reads every tensor of a safetensors file (f32, f64, i64 or i32).
+    /// Reads every tensor of a safetensors file (f32, f64, i64, i32 or u8).
     pub fn open(path: &Path) -> Result<Self, ParityError> {
         let file = path.display().to_string();
         let bytes = std::fs::read(path)
@@ -57,6 +57,7 @@ impl Golden {
                     .chunks_exact(4)
                     .map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f32)
                     .collect(),
+                Dtype::U8 => b.iter().map(|&v| f32::from(v)).collect(),
                 other => {
                     return Err(ParityError::Golden {
                         file,

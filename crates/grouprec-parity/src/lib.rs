@@ -6,6 +6,7 @@
 mod check_crops;
 mod check_full_models;
 mod check_geometry;
+mod check_images;
 mod check_losses;
 mod check_metrics;
 mod check_relation_head;
@@ -16,6 +17,7 @@ mod golden;
 mod report;
 
 pub use check_full_models::{FULL_MODEL_TOLERANCE, formula_model, manifest};
+pub use check_images::IMAGE_TOLERANCE;
 pub use check_yolox::{
     YOLOX_MANIFEST, YOLOX_NETWORK_TOLERANCE, YOLOX_NMS_TOLERANCE, YOLOX_PREPROC_TOLERANCE,
     read_key_map, yolox_formula_model,
@@ -74,7 +76,7 @@ struct Check {
     run: fn(&Golden, &Path, &Device) -> Result<Vec<ParityRow>, ParityError>,
 }
 
-const CHECKS: [Check; 9] = [
+const CHECKS: [Check; 10] = [
     Check { stem: "smpl_golden", run: check_smpl::check },
     Check { stem: "geometry_golden", run: check_geometry::check },
     Check { stem: "losses_golden", run: check_losses::check },
@@ -84,34 +86,62 @@ const CHECKS: [Check; 9] = [
     Check { stem: "metrics_golden", run: check_metrics::check },
     Check { stem: "crops_golden", run: check_crops::check },
     Check { stem: "yolox_golden", run: check_yolox::check },
+    Check { stem: "image_decode_golden", run: check_images::check },
 ];
 
-/// Runs every known golden present in `dir` on `device`.
+/// Runs every known golden present in `dir`, and in its immediate subfolders, on `device`.
 ///
-/// Body-model files (`smpl_synthetic.pkl`, `.npz`, the regressors) are taken from `dir` when
-/// present, else from [`reference_dir`]. Golden files (`*_golden.safetensors`) that are not
-/// known yet are listed in [`ParityReport::skipped`].
+/// A golden in a subfolder (e.g. `images/image_decode_golden.safetensors`) is checked against
+/// the files of that subfolder. Body-model files (`smpl_synthetic.pkl`, `.npz`, the
+/// regressors) are taken from the golden's folder when present, else from [`reference_dir`].
+/// Golden files (`*_golden.safetensors`) that are not known yet are listed in
+/// [`ParityReport::skipped`] (with their subfolder).
 pub fn run(dir: &Path, device: &Device) -> Result<ParityReport, ParityError> {
-    let entries = std::fs::read_dir(dir)
-        .map_err(|source| ParityError::Io { path: dir.to_owned(), source })?;
+    let list = |dir: &Path| {
+        std::fs::read_dir(dir)
+            .map(|entries| entries.flatten().collect::<Vec<_>>())
+            .map_err(|source| ParityError::Io { path: dir.to_owned(), source })
+    };
+    let mut report = ParityReport::default();
+    let entries = list(dir)?;
+    run_folder(dir, "", &entries, device, &mut report)?;
+    let mut folders: Vec<PathBuf> =
+        entries.iter().map(std::fs::DirEntry::path).filter(|p| p.is_dir()).collect();
+    folders.sort();
+    for folder in folders {
+        let prefix = folder.file_name().map(|n| n.to_string_lossy().into_owned());
+        let prefix = format!("{}/", prefix.unwrap_or_default());
+        run_folder(&folder, &prefix, &list(&folder)?, device, &mut report)?;
+    }
+    Ok(report)
+}
+
+/// The goldens of one folder (not its subfolders) into `report`.
+fn run_folder(
+    dir: &Path,
+    prefix: &str,
+    entries: &[std::fs::DirEntry],
+    device: &Device,
+    report: &mut ParityReport,
+) -> Result<(), ParityError> {
     let mut stems: Vec<String> = entries
-        .flatten()
+        .iter()
+        .filter(|e| !e.path().is_dir())
         .filter_map(|e| e.file_name().to_str().map(str::to_owned))
         .filter_map(|n| n.strip_suffix(".safetensors").map(str::to_owned))
         .filter(|n| n.ends_with("_golden"))
         .collect();
     stems.sort();
-    let mut report = ParityReport::default();
     for stem in stems {
         match CHECKS.iter().find(|c| c.stem == stem) {
             Some(check) => {
                 let golden = Golden::open(&dir.join(format!("{stem}.safetensors")))?;
                 report.rows.extend((check.run)(&golden, dir, device)?);
             }
-            None => report.skipped.push(stem),
+            None => report.skipped.push(format!("{prefix}{stem}")),
         }
     }
-    Ok(report)
+    Ok(())
 }
 
 /// Finds a body-model side file: in `dir` if present, else in the default reference dir.
