@@ -5,6 +5,7 @@ mod backbones;
 mod crops;
 mod full_models;
 mod geometry;
+mod images;
 mod losses;
 mod metrics;
 mod parity;
