@@ -9,7 +9,7 @@ use grouprec_data::letterbox::letterbox;
 
 use crate::postprocess::{DEMO_CONF_THRESHOLD, DEMO_NMS_THRESHOLD, postprocess};
 use crate::weights::{Checkpoint, CheckpointFormat, DetectorKind};
-use crate::{DetectError, Preprocessing, Yolox, YoloxConfig, person_filter};
+use crate::{DetectError, Detection, Preprocessing, Yolox, YoloxConfig, person_filter};
 
 /// The official demo's network input, `(H, W)`.
 pub const DEMO_INPUT_HW: [usize; 2] = [800, 1440];
@@ -141,14 +141,12 @@ impl Detector {
         &self.device
     }
 
-    /// The demo's detection of one image: letterbox to [`Self::input_hw`], network,
-    /// `postprocess`, then the person filter; boxes in original-image pixels, in the filter's
-    /// order (confident tier first, each in descending score).
-    pub fn detect(&self, img: &RgbImage) -> Result<Vec<PersonBox>, DetectError> {
+    /// Letterbox, network and `postprocess` of one image: every detection of every class, in
+    /// NMS order, in network-input pixels, with the letterbox ratio that maps them back.
+    pub fn predict(&self, img: &RgbImage) -> Result<(Vec<Detection>, f64), DetectError> {
         check_input_hw(self.input_hw)?;
-        let [h, w] = self.input_hw;
         let input = letterbox(img, self.input_hw, self.preprocessing)?;
-        let x = Tensor::<1>::from_floats(input.data.as_slice(), &self.device).reshape([1, 3, h, w]);
+        let x = input.to_tensor(&self.device);
         let prediction: Vec<f32> = self.model.forward(x).into_data().iter::<f32>().collect();
         let dets = postprocess(
             &prediction,
@@ -156,7 +154,15 @@ impl Detector {
             self.conf_threshold,
             self.nms_threshold,
         )?;
-        let (boxes, scores) = person_filter(&dets, input.ratio);
+        Ok((dets, input.ratio))
+    }
+
+    /// The demo's detection of one image: [`Self::predict`], then the person filter; boxes in
+    /// original-image pixels, in the filter's order (confident tier first, each in descending
+    /// score).
+    pub fn detect(&self, img: &RgbImage) -> Result<Vec<PersonBox>, DetectError> {
+        let (dets, ratio) = self.predict(img)?;
+        let (boxes, scores) = person_filter(&dets, ratio);
         Ok(boxes
             .into_iter()
             .zip(scores)

@@ -169,6 +169,9 @@ fn detector_checks_its_input() {
         30,
         grouprec_data::crops::Rgb([90, 20, 200]),
     );
+    let (dets, ratio) = det.predict(&img).unwrap();
+    assert_eq!(ratio, 64.0 / 50.0);
+    assert!(dets.windows(2).all(|w| w[0].score() >= w[1].score()), "NMS order");
     for p in det.detect(&img).unwrap() {
         assert!(p.score >= f64::from(DEMO_LOW_SCORE) && p.bbox[2] >= p.bbox[0]);
     }
