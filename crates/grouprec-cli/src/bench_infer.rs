@@ -90,7 +90,8 @@ fn detector_rows(
     })?;
     row(&label("network"), t_net, "images", 1.0);
     let (t_post, _) = time(args.iters, || {
-        let dets = postprocess(&pred, det.model.num_classes(), det.conf_threshold, det.nms_threshold)?;
+        let dets =
+            postprocess(&pred, det.model.num_classes(), det.conf_threshold, det.nms_threshold)?;
         Ok(person_filter(&dets, input.ratio))
     })?;
     row(&label("NMS + person filter"), t_post, "images", 1.0);
@@ -99,7 +100,8 @@ fn detector_rows(
 
 /// Runs the PyTorch YOLOX at `size`; its table row, or why it could not run.
 fn torch_row(args: &InferBenchArgs, size: InputSize) -> Result<String, String> {
-    let script = std::env::temp_dir().join(format!("grouprec-yolox-torch-{}.py", std::process::id()));
+    let script =
+        std::env::temp_dir().join(format!("grouprec-yolox-torch-{}.py", std::process::id()));
     std::fs::write(&script, TORCH_YOLOX_SCRIPT).map_err(|e| e.to_string())?;
     let c = args.yolox.config(1);
     let [h, w] = size.0;
@@ -132,7 +134,11 @@ fn header(title: &str) {
 pub fn run_detect(args: &InferBenchArgs) -> anyhow::Result<()> {
     let device = grouprec_device::device(args.device)?;
     let img = crate::bench::bench_crops::image();
-    header(&format!("bench detect: {} (1 class, random weights) on {}, 1920×1080 image", args.yolox.name(), args.device));
+    header(&format!(
+        "bench detect: {} (1 class, random weights) on {}, 1920×1080 image",
+        args.yolox.name(),
+        args.device
+    ));
     for &size in &args.sizes {
         let total = detector_rows(args, size, &img, &device)?;
         let [h, w] = size.0;
@@ -176,7 +182,8 @@ pub fn run_infer(args: &InferBenchArgs) -> anyhow::Result<()> {
     let t2 = |v: Vec<f32>| Tensor::<1>::from_floats(v.as_slice(), &device).reshape([1, slots]);
     let input = GroupRecInput {
         appearance: Appearance::Crops(
-            Tensor::<1>::from_floats(crop_data.as_slice(), &device).reshape([1, slots, 3, 256, 192]),
+            Tensor::<1>::from_floats(crop_data.as_slice(), &device)
+                .reshape([1, slots, 3, 256, 192]),
         ),
         valid: t2(vec![1.0; slots]),
         center: Tensor::<1>::from_floats(
@@ -205,10 +212,15 @@ pub fn run_infer(args: &InferBenchArgs) -> anyhow::Result<()> {
     };
     let job = ImageJob { image: &img, boxes: &boxes, camera };
     let rec = reconstructor.reconstruct(&[job])?.remove(0);
-    let dir: PathBuf = std::env::temp_dir().join(format!("grouprec-bench-infer-{}", std::process::id()));
+    let dir: PathBuf =
+        std::env::temp_dir().join(format!("grouprec-bench-infer-{}", std::process::id()));
     let context = ResultContext {
         image: ImageInfo { path: "synthetic.png".into(), width: img.width(), height: img.height() },
-        camera: CameraInfo { source: "diagonal".into(), focal: camera.focal, principal_point: camera.principal_point },
+        camera: CameraInfo {
+            source: "diagonal".into(),
+            focal: camera.focal,
+            principal_point: camera.principal_point,
+        },
         model: ModelInfo {
             kind: "relation".into(),
             weights: None,
@@ -217,11 +229,15 @@ pub fn run_infer(args: &InferBenchArgs) -> anyhow::Result<()> {
             gumbel_noise: "off".into(),
         },
         detector: DetectorInfo { source: "boxes".into(), weights: None, min_score: 0.0 },
-        joint_names: joint_names(model.head.config.head_kind).into_iter().map(str::to_owned).collect(),
+        joint_names: joint_names(model.head.config.head_kind)
+            .into_iter()
+            .map(str::to_owned)
+            .collect(),
     };
     let result = image_result(context, &rec);
     let (t_write, _) = time(args.iters, || {
-        let files = crate::infer_cmd::result_files("bench", &result, &rec, &img, smpl.faces(), true)?;
+        let files =
+            crate::infer_cmd::result_files("bench", &result, &rec, &img, smpl.faces(), true)?;
         crate::infer_cmd::write_files(&dir, &files)
     })?;
     let _ = std::fs::remove_dir_all(&dir);
@@ -229,7 +245,12 @@ pub fn run_infer(args: &InferBenchArgs) -> anyhow::Result<()> {
     let after = t_crop + t_backbone + t_head + t_write;
     for (size, t_det) in detect_seconds {
         let [h, w] = size.0;
-        row(&format!("whole image (detector {h}×{w} + {BOXES} people)"), t_det + after, "images", 1.0);
+        row(
+            &format!("whole image (detector {h}×{w} + {BOXES} people)"),
+            t_det + after,
+            "images",
+            1.0,
+        );
     }
     Ok(())
 }

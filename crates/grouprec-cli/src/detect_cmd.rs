@@ -176,7 +176,11 @@ pub fn import_detector(input: &Path, out: &Path, size: YoloxSize) -> anyhow::Res
     }
     let bytes = loaded.detector.model.export_safetensors()?;
     grouprec_smpl::load::write_atomic(out, &bytes)?;
-    println!("wrote {} ({} official keys)", out.display(), loaded.detector.model.state_dict_shapes().len());
+    println!(
+        "wrote {} ({} official keys)",
+        out.display(),
+        loaded.detector.model.state_dict_shapes().len()
+    );
     Ok(())
 }
 

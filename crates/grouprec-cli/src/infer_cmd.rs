@@ -223,12 +223,14 @@ fn load_model(args: &InferArgs, device: &Device) -> anyhow::Result<(GroupRec, Op
         eprintln!("warning: --random-weights: the model is randomly initialised");
         return Ok((model, None));
     };
-    let file = if path.is_dir() { path.join(crate::eval_cmd::CHECKPOINT_WEIGHTS) } else { path.clone() };
+    let file =
+        if path.is_dir() { path.join(crate::eval_cmd::CHECKPOINT_WEIGHTS) } else { path.clone() };
     if !file.is_file() {
         bail!("weights {}: no such file", file.display());
     }
-    let (model, report) =
-        model.import(&file).with_context(|| format!("importing {} as {}", file.display(), args.model))?;
+    let (model, report) = model
+        .import(&file)
+        .with_context(|| format!("importing {} as {}", file.display(), args.model))?;
     eprintln!("read {}: {report}", file.display());
     Ok((model, Some(file.display().to_string())))
 }
@@ -259,6 +261,10 @@ pub fn result_files(
     faces: &[[u32; 3]],
     pictures: bool,
 ) -> anyhow::Result<Vec<(PathBuf, Vec<u8>)>> {
+    // NaN would be written as JSON `null` and break every reader of the schema.
+    if let Some(i) = rec.people.iter().position(|p| !p.is_finite()) {
+        bail!("the model predicted non-finite values for person {i} (broken weights?)");
+    }
     let named = |suffix: &str| PathBuf::from(format!("{stem}{suffix}"));
     let mut files = vec![(named(".json"), serde_json::to_vec_pretty(result)?)];
     let camera = result.camera.camera();
@@ -272,14 +278,23 @@ pub fn result_files(
         }
         files.push((named(".glb"), scene::glb(rec, faces)?));
         if pictures {
-            files.push((named("_overlay.png"), scene::png(&scene::overlay(image, rec, faces, camera)?)?));
-            files.push((named("_side.png"), scene::png(&scene::side_view(image, rec, faces, camera)?)?));
+            files.push((
+                named("_overlay.png"),
+                scene::png(&scene::overlay(image, rec, faces, camera)?)?,
+            ));
+            files.push((
+                named("_side.png"),
+                scene::png(&scene::side_view(image, rec, faces, camera)?)?,
+            ));
         }
     } else {
         files.push((named("_joints.npz"), joints_npz(rec)?));
         if pictures {
             let names: Vec<&str> = result.joint_names.iter().map(String::as_str).collect();
-            files.push((named("_skeleton.png"), scene::png(&scene::skeleton_overlay(image, rec, &names)?)?));
+            files.push((
+                named("_skeleton.png"),
+                scene::png(&scene::skeleton_overlay(image, rec, &names)?)?,
+            ));
         }
     }
     Ok(files)
@@ -301,9 +316,9 @@ fn progress(len: u64) -> indicatif::ProgressBar {
         return indicatif::ProgressBar::hidden();
     }
     let bar = indicatif::ProgressBar::new(len);
-    if let Ok(style) =
-        indicatif::ProgressStyle::with_template("infer {bar:40} {pos}/{len} images [{elapsed}<{eta}] {msg}")
-    {
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "infer {bar:40} {pos}/{len} images [{elapsed}<{eta}] {msg}",
+    ) {
         bar.set_style(style);
     }
     bar
@@ -329,18 +344,27 @@ pub fn infer(args: &InferArgs) -> anyhow::Result<InferSummary> {
     }
     let (model, weights) = load_model(args, &device)?;
     let head = model.head.config.head_kind;
-    let (body, body_name) = crate::eval_cmd::load_body_files(args.body_model.as_deref(), args.halpe.as_deref(), None)?;
+    let (body, body_name) =
+        crate::eval_cmd::load_body_files(args.body_model.as_deref(), args.halpe.as_deref(), None)?;
     if args.body_model.is_none() && head == HeadKind::Smpl {
         eprintln!("note: no --body-model: meshes use the licence-free surrogate (not SMPL)");
     }
     let smpl = Smpl::new(&body, &device);
     if head == HeadKind::Smpl && !smpl.has_halpe() {
-        bail!("body model {body_name} has no Halpe-26 regressor: pass --halpe J_regressor_halpe.npy");
+        bail!(
+            "body model {body_name} has no Halpe-26 regressor: pass --halpe J_regressor_halpe.npy"
+        );
     }
     let source = match (&args.boxes, &args.detector.detector_weights) {
-        (Some(path), _) => BoxSource::File { path: path.clone(), by_name: read_boxes(path, args.min_score)? },
-        (None, Some(_)) => BoxSource::Detector(Box::new(LoadedDetector::load(&args.detector, &device)?)),
-        (None, None) => bail!("give --detector-weights (YOLOX checkpoint) or --boxes (detections file)"),
+        (Some(path), _) => {
+            BoxSource::File { path: path.clone(), by_name: read_boxes(path, args.min_score)? }
+        }
+        (None, Some(_)) => {
+            BoxSource::Detector(Box::new(LoadedDetector::load(&args.detector, &device)?))
+        }
+        (None, None) => {
+            bail!("give --detector-weights (YOLOX checkpoint) or --boxes (detections file)")
+        }
     };
     let camera = camera_choice(args)?;
     let reconstructor = Reconstructor {
@@ -355,17 +379,21 @@ pub fn infer(args: &InferArgs) -> anyhow::Result<InferSummary> {
         weights,
         body_model: (head == HeadKind::Smpl).then(|| body_name.clone()),
         relation: format!("chunks of {} in detection order (official)", model.config.slots),
-        gumbel_noise: args.gumbel_seed.map_or_else(|| "off".into(), |s| format!("sampled, seed {s}")),
+        gumbel_noise: args
+            .gumbel_seed
+            .map_or_else(|| "off".into(), |s| format!("sampled, seed {s}")),
     };
     let names: Vec<String> = joint_names(head).into_iter().map(str::to_owned).collect();
     let stems = unique_stems(&images);
-    std::fs::create_dir_all(&args.output).with_context(|| format!("creating {}", args.output.display()))?;
+    std::fs::create_dir_all(&args.output)
+        .with_context(|| format!("creating {}", args.output.display()))?;
     let bar = progress(images.len() as u64);
     let mut summary = InferSummary::default();
     let indices: Vec<usize> = (0..images.len()).collect();
     for batch in indices.chunks(args.batch_images.max(1)) {
         // Decode and detect; failures are recorded and the image leaves the batch.
-        let mut ready: Vec<(usize, RgbImage, Vec<PersonBox>, grouprec_infer::ImageCamera)> = Vec::new();
+        let mut ready: Vec<(usize, RgbImage, Vec<PersonBox>, grouprec_infer::ImageCamera)> =
+            Vec::new();
         for &i in batch {
             let path = &images[i];
             let prepared = (|| -> anyhow::Result<_> {
@@ -391,15 +419,24 @@ pub fn infer(args: &InferArgs) -> anyhow::Result<InferSummary> {
         for ((i, image, _, cam), rec) in ready.iter().zip(&recs) {
             let path = &images[*i];
             let context = ResultContext {
-                image: ImageInfo { path: path.display().to_string(), width: image.width(), height: image.height() },
-                camera: CameraInfo { source: camera.name().into(), focal: cam.focal, principal_point: cam.principal_point },
+                image: ImageInfo {
+                    path: path.display().to_string(),
+                    width: image.width(),
+                    height: image.height(),
+                },
+                camera: CameraInfo {
+                    source: camera.name().into(),
+                    focal: cam.focal,
+                    principal_point: cam.principal_point,
+                },
                 model: model_info.clone(),
                 detector: source.info(args.min_score),
                 joint_names: names.clone(),
             };
             let result = image_result(context, rec);
-            let written = result_files(&stems[*i], &result, rec, image, smpl.faces(), !args.no_pictures)
-                .and_then(|files| write_files(&args.output, &files));
+            let written =
+                result_files(&stems[*i], &result, rec, image, smpl.faces(), !args.no_pictures)
+                    .and_then(|files| write_files(&args.output, &files));
             match written {
                 Ok(()) => {
                     summary.written += 1;
@@ -441,7 +478,8 @@ mod tests {
     use grouprec_infer::schema::SCHEMA_VERSION;
 
     fn scratch(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("grouprec-infer-{}-{name}", std::process::id()));
+        let dir =
+            std::env::temp_dir().join(format!("grouprec-infer-{}-{name}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         dir
@@ -449,7 +487,11 @@ mod tests {
 
     fn write_photo(path: &Path, w: u32, h: u32) {
         let img = RgbImage::from_fn(w, h, |x, y| {
-            grouprec_data::crops::Rgb([(x % 200) as u8 + 30, (y % 180) as u8 + 40, ((x + y) % 97) as u8])
+            grouprec_data::crops::Rgb([
+                (x % 200) as u8 + 30,
+                (y % 180) as u8 + 40,
+                ((x + y) % 97) as u8,
+            ])
         });
         img.save(path).unwrap();
     }
@@ -567,7 +609,8 @@ mod tests {
             let smpl = p.smpl.as_ref().unwrap();
             assert_eq!((smpl.pose.len(), smpl.betas.len(), p.joints_3d.len()), (72, 10, 26));
             // The OBJ is the camera-frame mesh: its vertices average near the translation.
-            let obj = std::fs::read_to_string(out.join(format!("crowd/person_{i:03}.obj"))).unwrap();
+            let obj =
+                std::fs::read_to_string(out.join(format!("crowd/person_{i:03}.obj"))).unwrap();
             let v: Vec<[f32; 3]> = obj
                 .lines()
                 .filter_map(|l| l.strip_prefix("v "))
@@ -579,7 +622,11 @@ mod tests {
             assert_eq!(v.len(), grouprec_smpl::BodyModel::surrogate().data.num_vertices);
             assert!(obj.lines().any(|l| l.starts_with("f ")));
             let mean_z = v.iter().map(|p| p[2]).sum::<f32>() / v.len() as f32;
-            assert!((mean_z - p.translation[2]).abs() < 1.0, "person {i}: {mean_z} vs {:?}", p.translation);
+            assert!(
+                (mean_z - p.translation[2]).abs() < 1.0,
+                "person {i}: {mean_z} vs {:?}",
+                p.translation
+            );
         }
         let glb = std::fs::read(out.join("crowd.glb")).unwrap();
         let gltf = gltf::Gltf::from_slice(&glb).unwrap();
@@ -595,7 +642,11 @@ mod tests {
 
     #[test]
     fn stems_stay_unique_and_folders_list_images_only() {
-        let stems = unique_stems(&[PathBuf::from("a/x.jpg"), PathBuf::from("b/x.png"), PathBuf::from("y.png")]);
+        let stems = unique_stems(&[
+            PathBuf::from("a/x.jpg"),
+            PathBuf::from("b/x.png"),
+            PathBuf::from("y.png"),
+        ]);
         assert_eq!(stems, ["x", "x_1", "y"]);
         let dir = scratch("list");
         for f in ["b.PNG", "a.jpg", "c.txt"] {

@@ -56,9 +56,9 @@ impl std::str::FromStr for WeightsModel {
         if let Some(size) = sizes.into_iter().find(|z| z.name() == s) {
             return Ok(Self::Yolox(size));
         }
-        s.parse::<ModelKind>().map(Self::GroupRec).map_err(|e| {
-            format!("{e} (or a detector: yolox_s, yolox_m, yolox_l, yolox_x)")
-        })
+        s.parse::<ModelKind>()
+            .map(Self::GroupRec)
+            .map_err(|e| format!("{e} (or a detector: yolox_s, yolox_m, yolox_l, yolox_x)"))
     }
 }
 
@@ -525,8 +525,7 @@ mod tests {
             .unwrap();
         let config = read_config(&path).unwrap();
         assert_eq!(config, ModelConfig::official(ModelKind::RelationJoint));
-        let arch =
-            Architecture {
+        let arch = Architecture {
             model: WeightsModel::GroupRec(ModelKind::RelationHead),
             preset: None,
             config: Some(path),

@@ -62,124 +62,121 @@ pub struct ImageDetections {
 /// Parses a detections file into its images, in frame order, without opening any image
 /// (inference decodes the images itself, so it needs neither their sizes nor their folder).
 pub fn parse_detections(file: &Path) -> Result<Vec<ImageDetections>, DataError> {
-        let doc = read_json(file)?;
-        // (image key, file name, optional size) in frame order.
-        let mut images: Vec<(String, String, Option<[u32; 2]>)> = Vec::new();
-        let records: &[serde_json::Value] = match &doc {
-            serde_json::Value::Array(list) => list,
-            serde_json::Value::Object(_) => {
-                let list = doc.get("images").and_then(|v| v.as_array()).ok_or_else(|| {
-                    DataError::field(file, "document", "images", "missing or not a list")
+    let doc = read_json(file)?;
+    // (image key, file name, optional size) in frame order.
+    let mut images: Vec<(String, String, Option<[u32; 2]>)> = Vec::new();
+    let records: &[serde_json::Value] = match &doc {
+        serde_json::Value::Array(list) => list,
+        serde_json::Value::Object(_) => {
+            let list = doc.get("images").and_then(|v| v.as_array()).ok_or_else(|| {
+                DataError::field(file, "document", "images", "missing or not a list")
+            })?;
+            for (i, img) in list.iter().enumerate() {
+                let record = format!("image {i}");
+                let id = img
+                    .get("id")
+                    .and_then(key)
+                    .ok_or_else(|| DataError::field(file, &record, "id", "missing"))?;
+                let name = img.get("file_name").and_then(|v| v.as_str()).ok_or_else(|| {
+                    DataError::field(file, &record, "file_name", "missing or not a string")
                 })?;
-                for (i, img) in list.iter().enumerate() {
-                    let record = format!("image {i}");
-                    let id = img
-                        .get("id")
-                        .and_then(key)
-                        .ok_or_else(|| DataError::field(file, &record, "id", "missing"))?;
-                    let name = img.get("file_name").and_then(|v| v.as_str()).ok_or_else(|| {
-                        DataError::field(file, &record, "file_name", "missing or not a string")
-                    })?;
-                    let size = match (
-                        img.get("width").and_then(|v| v.as_u64()),
-                        img.get("height").and_then(|v| v.as_u64()),
-                    ) {
-                        (Some(w), Some(h))
-                            if w >= 1
-                                && h >= 1
-                                && w <= u64::from(u32::MAX)
-                                && h <= u64::from(u32::MAX) =>
-                        {
-                            Some([w as u32, h as u32])
-                        }
-                        _ => None,
-                    };
-                    images.push((id, name.to_owned(), size));
-                }
-                doc.get("annotations").and_then(|v| v.as_array()).map(Vec::as_slice).ok_or_else(
-                    || DataError::field(file, "document", "annotations", "missing or not a list"),
-                )?
+                let size = match (
+                    img.get("width").and_then(|v| v.as_u64()),
+                    img.get("height").and_then(|v| v.as_u64()),
+                ) {
+                    (Some(w), Some(h))
+                        if w >= 1
+                            && h >= 1
+                            && w <= u64::from(u32::MAX)
+                            && h <= u64::from(u32::MAX) =>
+                    {
+                        Some([w as u32, h as u32])
+                    }
+                    _ => None,
+                };
+                images.push((id, name.to_owned(), size));
             }
-            other => {
-                return Err(DataError::field(
-                    file,
-                    "document",
-                    "(top level)",
-                    format!("expected a list or an object, found {other}"),
-                ));
-            }
-        };
-        let listed = !images.is_empty();
-        let mut people: Vec<Vec<PersonAnnotation>> = vec![Vec::new(); images.len()];
-        for (ri, r) in records.iter().enumerate() {
-            let record = format!("detection {ri}");
-            if r.get("category_id").and_then(|c| c.as_i64()).is_some_and(|c| c != 1) {
-                continue;
-            }
-            let id = r
-                .get("image_id")
-                .and_then(key)
-                .ok_or_else(|| DataError::field(file, &record, "image_id", "missing"))?;
-            let slot = match images.iter().position(|(k, _, _)| *k == id) {
-                Some(s) => s,
-                None if listed => {
-                    return Err(DataError::field(
-                        file,
-                        &record,
-                        "image_id",
-                        format!("{id} is not in `images`"),
-                    ));
-                }
-                None => {
-                    let name = match (
-                        r.get("file_name").and_then(|v| v.as_str()),
-                        r.get("image_id"),
-                    ) {
-                        (Some(n), _) => n.to_owned(),
-                        (None, Some(serde_json::Value::String(s))) => s.clone(),
-                        _ => {
-                            return Err(DataError::field(
-                                file,
-                                &record,
-                                "file_name",
-                                "an integer image_id needs a file_name (or the {images, annotations} layout)",
-                            ));
-                        }
-                    };
-                    images.push((id, name, None));
-                    people.push(Vec::new());
-                    images.len() - 1
-                }
-            };
-            let [x, y, w, h] = json_fixed::<4>(file, &record, r, "bbox")?;
-            if !(w > 0.0 && h > 0.0) {
+            doc.get("annotations").and_then(|v| v.as_array()).map(Vec::as_slice).ok_or_else(
+                || DataError::field(file, "document", "annotations", "missing or not a list"),
+            )?
+        }
+        other => {
+            return Err(DataError::field(
+                file,
+                "document",
+                "(top level)",
+                format!("expected a list or an object, found {other}"),
+            ));
+        }
+    };
+    let listed = !images.is_empty();
+    let mut people: Vec<Vec<PersonAnnotation>> = vec![Vec::new(); images.len()];
+    for (ri, r) in records.iter().enumerate() {
+        let record = format!("detection {ri}");
+        if r.get("category_id").and_then(|c| c.as_i64()).is_some_and(|c| c != 1) {
+            continue;
+        }
+        let id = r
+            .get("image_id")
+            .and_then(key)
+            .ok_or_else(|| DataError::field(file, &record, "image_id", "missing"))?;
+        let slot = match images.iter().position(|(k, _, _)| *k == id) {
+            Some(s) => s,
+            None if listed => {
                 return Err(DataError::field(
                     file,
                     &record,
-                    "bbox",
-                    format!("width {w} and height {h} must be positive"),
+                    "image_id",
+                    format!("{id} is not in `images`"),
                 ));
             }
-            let score = match r.get("score") {
-                Some(v) => Some(
-                    v.as_f64()
-                        .ok_or_else(|| DataError::field(file, &record, "score", "not a number"))?,
-                ),
-                None => None,
-            };
-            let list = &mut people[slot];
-            list.push(PersonAnnotation {
-                id: list.len().to_string(),
-                bbox: Some([x, y, x + w, y + h]),
-                score,
-                ..Default::default()
-            });
+            None => {
+                let name = match (r.get("file_name").and_then(|v| v.as_str()), r.get("image_id")) {
+                    (Some(n), _) => n.to_owned(),
+                    (None, Some(serde_json::Value::String(s))) => s.clone(),
+                    _ => {
+                        return Err(DataError::field(
+                            file,
+                            &record,
+                            "file_name",
+                            "an integer image_id needs a file_name (or the {images, annotations} layout)",
+                        ));
+                    }
+                };
+                images.push((id, name, None));
+                people.push(Vec::new());
+                images.len() - 1
+            }
+        };
+        let [x, y, w, h] = json_fixed::<4>(file, &record, r, "bbox")?;
+        if !(w > 0.0 && h > 0.0) {
+            return Err(DataError::field(
+                file,
+                &record,
+                "bbox",
+                format!("width {w} and height {h} must be positive"),
+            ));
         }
-        Ok(images
-            .into_iter()
-            .zip(people)
-            .map(|((id, file_name, size), people)| ImageDetections { id, file_name, size, people })
-            .collect())
+        let score = match r.get("score") {
+            Some(v) => Some(
+                v.as_f64()
+                    .ok_or_else(|| DataError::field(file, &record, "score", "not a number"))?,
+            ),
+            None => None,
+        };
+        let list = &mut people[slot];
+        list.push(PersonAnnotation {
+            id: list.len().to_string(),
+            bbox: Some([x, y, x + w, y + h]),
+            score,
+            ..Default::default()
+        });
+    }
+    Ok(images
+        .into_iter()
+        .zip(people)
+        .map(|((id, file_name, size), people)| ImageDetections { id, file_name, size, people })
+        .collect())
 }
 
 impl Detections {

@@ -63,7 +63,8 @@ pub fn image_result(context: ResultContext, rec: &Reconstruction) -> ImageResult
 fn npy(shape: &[u64], data: &[f32]) -> std::io::Result<Vec<u8>> {
     use npyz::WriterBuilder;
     let mut bytes = Vec::new();
-    let mut w = npyz::WriteOptions::new().default_dtype().shape(shape).writer(&mut bytes).begin_nd()?;
+    let mut w =
+        npyz::WriteOptions::new().default_dtype().shape(shape).writer(&mut bytes).begin_nd()?;
     w.extend(data.iter().copied())?;
     w.finish()?;
     Ok(bytes)
@@ -130,8 +131,8 @@ fn npz(members: &[(&str, &[u64], &[f32])]) -> Result<Vec<u8>, InferError> {
     let io = |e: std::io::Error| InferError::Encode(format!("npz: {e}"));
     let zip_error = |e: zip::result::ZipError| InferError::Encode(format!("npz: {e}"));
     let mut zip = zip::ZipWriter::new(Cursor::new(Vec::new()));
-    let options = zip::write::SimpleFileOptions::default()
-        .compression_method(zip::CompressionMethod::Stored);
+    let options =
+        zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
     for &(name, shape, data) in members {
         let expected: u64 = shape.iter().product();
         if expected != data.len() as u64 {

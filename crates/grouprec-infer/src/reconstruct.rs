@@ -62,6 +62,18 @@ pub struct Person {
     pub vertices: Option<Vec<[f32; 3]>>,
 }
 
+impl Person {
+    /// Every predicted number is finite.
+    pub fn is_finite(&self) -> bool {
+        let flat = |v: &[[f32; 3]]| v.iter().flatten().all(|x| x.is_finite());
+        self.translation.iter().all(|x| x.is_finite())
+            && flat(&self.joints_3d)
+            && self.keypoints_2d.iter().flatten().all(|x| x.is_finite())
+            && self.pose.iter().chain(&self.betas).flatten().all(|x| x.is_finite())
+            && self.vertices.as_deref().is_none_or(flat)
+    }
+}
+
 /// The people of one image.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Reconstruction {

@@ -72,7 +72,11 @@ fn meshes<'a>(rec: &'a Reconstruction, faces: &'a [[u32; 3]]) -> Scene<'a> {
             .iter()
             .enumerate()
             .filter_map(|(i, p)| {
-                p.vertices.as_deref().map(|v| MeshInstance { vertices: v, faces, colour: palette(i) })
+                p.vertices.as_deref().map(|v| MeshInstance {
+                    vertices: v,
+                    faces,
+                    colour: palette(i),
+                })
             })
             .collect(),
     }

@@ -14,7 +14,9 @@ use crate::export::{joints_npz, smplx_npz};
 use crate::reconstruct::{ImageJob, PersonBox, Reconstructor};
 
 fn photo() -> RgbImage {
-    RgbImage::from_fn(640, 480, |x, y| Rgb([(x % 251) as u8, (y % 241) as u8, ((x * y) % 239) as u8]))
+    RgbImage::from_fn(640, 480, |x, y| {
+        Rgb([(x % 251) as u8, (y % 241) as u8, ((x * y) % 239) as u8])
+    })
 }
 
 /// `n` boxes in a row across the image (the last ones partly outside it).
@@ -22,7 +24,10 @@ fn boxes(n: usize) -> Vec<PersonBox> {
     (0..n)
         .map(|i| {
             let x = 20.0 + 70.0 * i as f64;
-            PersonBox { bbox: [x, 100.0 + 5.0 * i as f64, x + 60.0, 300.0], score: 1.0 - 0.01 * i as f64 }
+            PersonBox {
+                bbox: [x, 100.0 + 5.0 * i as f64, x + 60.0, 300.0],
+                score: 1.0 - 0.01 * i as f64,
+            }
         })
         .collect()
 }
@@ -49,7 +54,8 @@ fn official_input(
         .collect();
     let (rows, cols) = (crops[0].rows, crops[0].cols);
     let mut data = vec![0.0f32; n * 3 * rows * cols];
-    let (mut valid, mut center, mut scale) = (vec![0.0f32; n], vec![0.0f32; 2 * n], vec![0.0f32; n]);
+    let (mut valid, mut center, mut scale) =
+        (vec![0.0f32; n], vec![0.0f32; 2 * n], vec![0.0f32; n]);
     let (mut h, mut w, mut f) = (vec![0.0f32; n], vec![0.0f32; n], vec![1.0f32; n]);
     for (i, c) in crops.iter().enumerate() {
         data[i * 3 * rows * cols..(i + 1) * 3 * rows * cols].copy_from_slice(&c.data);
@@ -91,7 +97,13 @@ fn smpl_people_are_what_the_model_predicts_chunked_in_detection_order() {
     let img = photo();
     let camera = CameraChoice::Diagonal.resolve(640, 480).unwrap();
     let given = boxes(10);
-    let r = Reconstructor { model: &model, smpl: &smpl, device: device.clone(), samples_per_forward: 1, noise_seed: None };
+    let r = Reconstructor {
+        model: &model,
+        smpl: &smpl,
+        device: device.clone(),
+        samples_per_forward: 1,
+        noise_seed: None,
+    };
     let rec = r.reconstruct(&[ImageJob { image: &img, boxes: &given, camera }]).unwrap().remove(0);
     // More people than slots: everyone comes back, 8 in sample 0, 2 in sample 1, in order.
     assert_eq!((rec.people.len(), rec.samples, rec.skipped.len()), (10, 2, 0));
@@ -101,7 +113,8 @@ fn smpl_people_are_what_the_model_predicts_chunked_in_detection_order() {
     }
     // Each sample is exactly the official input; outputs are the model's own.
     for (s, people) in [(0usize, 0..8), (1, 8..10)] {
-        let input = official_input(&img, &given[people.clone()], camera, ModelKind::Relation, &device);
+        let input =
+            official_input(&img, &given[people.clone()], camera, ModelKind::Relation, &device);
         let pred = model.predict(&input, GumbelNoise::Off, &smpl).unwrap();
         let cam_t = host2(pred.pred_cam_t);
         let pose = host2(pred.pred_pose);
@@ -113,14 +126,24 @@ fn smpl_people_are_what_the_model_predicts_chunked_in_detection_order() {
             for a in 0..3 {
                 assert!(close(p.translation[a], cam_t[3 * k + a], 1e-5), "person {i} translation");
             }
-            assert!(p.pose.as_ref().unwrap().iter().zip(&pose[72 * k..72 * k + 72]).all(|(a, b)| close(*a, *b, 1e-5)));
+            assert!(
+                p.pose
+                    .as_ref()
+                    .unwrap()
+                    .iter()
+                    .zip(&pose[72 * k..72 * k + 72])
+                    .all(|(a, b)| close(*a, *b, 1e-5))
+            );
             // The JSON keypoints are the pinhole projection of the 3D joints …
             for (j, kp2) in p.keypoints_2d.iter().enumerate() {
                 assert_eq!(*kp2, camera.project(p.joints_3d[j]));
                 // … and agree with the official projection (relative to the crop centre / 256).
                 for a in 0..2 {
                     let official = kp[(k * 26 + j) * 2 + a] * 256.0 + centers[2 * k + a];
-                    assert!((kp2[a] - official).abs() < 0.05, "person {i} joint {j}: {kp2:?} vs {official}");
+                    assert!(
+                        (kp2[a] - official).abs() < 0.05,
+                        "person {i} joint {j}: {kp2:?} vs {official}"
+                    );
                 }
             }
             // Mesh and joints are placed at the translation.
@@ -158,7 +181,13 @@ fn the_joint_model_gives_its_14_joints_and_bad_boxes_are_skipped() {
     let mut given = boxes(3);
     given.insert(1, PersonBox { bbox: [50.0, 50.0, 50.0, 90.0], score: 0.9 });
     given.push(PersonBox { bbox: [f64::NAN, 0.0, 10.0, 10.0], score: 0.5 });
-    let r = Reconstructor { model: &model, smpl: &smpl, device: device.clone(), samples_per_forward: 4, noise_seed: None };
+    let r = Reconstructor {
+        model: &model,
+        smpl: &smpl,
+        device: device.clone(),
+        samples_per_forward: 4,
+        noise_seed: None,
+    };
     let rec = r.reconstruct(&[ImageJob { image: &img, boxes: &given, camera }]).unwrap().remove(0);
     assert_eq!(rec.people.len(), 3);
     assert_eq!(rec.skipped.len(), 2);
@@ -197,7 +226,13 @@ fn an_image_without_people_runs_no_model_and_gives_an_empty_result() {
     let smpl = Smpl::new(&BodyModel::surrogate(), &device);
     let img = photo();
     let camera = CameraChoice::Diagonal.resolve(640, 480).unwrap();
-    let r = Reconstructor { model: &model, smpl: &smpl, device, samples_per_forward: 4, noise_seed: None };
+    let r = Reconstructor {
+        model: &model,
+        smpl: &smpl,
+        device,
+        samples_per_forward: 4,
+        noise_seed: None,
+    };
     let recs = r.reconstruct(&[ImageJob { image: &img, boxes: &[], camera }]).unwrap();
     assert_eq!(recs.len(), 1);
     assert!(recs[0].people.is_empty() && recs[0].skipped.is_empty());
@@ -213,7 +248,39 @@ fn a_model_without_backbone_is_refused() {
     let smpl = Smpl::new(&BodyModel::surrogate(), &device);
     let img = photo();
     let camera = CameraChoice::Diagonal.resolve(640, 480).unwrap();
-    let r = Reconstructor { model: &model, smpl: &smpl, device, samples_per_forward: 4, noise_seed: None };
+    let r = Reconstructor {
+        model: &model,
+        smpl: &smpl,
+        device,
+        samples_per_forward: 4,
+        noise_seed: None,
+    };
     let err = r.reconstruct(&[ImageJob { image: &img, boxes: &boxes(2), camera }]).unwrap_err();
     assert!(err.to_string().contains("no image backbone"), "{err}");
+}
+
+#[test]
+fn a_person_with_a_non_finite_value_is_not_finite() {
+    use crate::schema::GroupSlot;
+    let person = crate::Person {
+        bbox: [0.0, 0.0, 1.0, 1.0],
+        score: 1.0,
+        group: GroupSlot { sample: 0, slot: 0 },
+        pose: Some(vec![0.0; 72]),
+        betas: Some(vec![0.0; 10]),
+        translation: [0.0, 0.0, 5.0],
+        joints_3d: vec![[0.0, 0.0, 5.0]; 26],
+        keypoints_2d: vec![[1.0, 1.0]; 26],
+        vertices: Some(vec![[0.0, 0.0, 5.0]; 4]),
+    };
+    assert!(person.is_finite());
+    let mut bad = person.clone();
+    bad.betas.as_mut().unwrap()[3] = f32::NAN;
+    assert!(!bad.is_finite());
+    let mut bad = person.clone();
+    bad.vertices.as_mut().unwrap()[2][1] = f32::INFINITY;
+    assert!(!bad.is_finite());
+    let mut bad = person;
+    bad.keypoints_2d[0][0] = f32::NAN;
+    assert!(!bad.is_finite());
 }

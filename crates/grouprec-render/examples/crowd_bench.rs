@@ -6,8 +6,7 @@
 use std::time::Instant;
 
 use grouprec_render::{
-    Camera, GlbMesh, Image, MeshInstance, RenderOptions, Scene, Shading, palette, render,
-    write_glb,
+    Camera, GlbMesh, Image, MeshInstance, RenderOptions, Scene, Shading, palette, render, write_glb,
 };
 
 /// A closed UV ellipsoid with SMPL's vertex and face counts: 2 poles + 84 rings × 82 segments

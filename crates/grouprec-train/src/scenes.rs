@@ -39,12 +39,7 @@ fn render_error(path: &Path) -> impl Fn(String) -> TrainError + '_ {
 }
 
 /// Draws the ground truth (`gt = true`) or the prediction of `people` with `camera`.
-fn panel(
-    people: &Meshes,
-    faces: &[[u32; 3]],
-    camera: &Camera,
-    gt: bool,
-) -> Result<Image, String> {
+fn panel(people: &Meshes, faces: &[[u32; 3]], camera: &Camera, gt: bool) -> Result<Image, String> {
     let scene = Scene {
         meshes: people
             .iter()
@@ -159,14 +154,9 @@ impl Trainer {
             let path = dir.join(format!("scene_{:02}.png", written.len()));
             let title = format!("scene {} ({} people)", written.len(), people.len());
             let bad = render_error(&path);
-            let img = picture(
-                &people,
-                smpl.faces(),
-                focal,
-                [batch.img_w[r0], batch.img_h[r0]],
-                &title,
-            )
-            .map_err(&bad)?;
+            let img =
+                picture(&people, smpl.faces(), focal, [batch.img_w[r0], batch.img_h[r0]], &title)
+                    .map_err(&bad)?;
             let mut png = std::io::Cursor::new(Vec::new());
             img.write_to(&mut png, image::ImageFormat::Png).map_err(|e| bad(e.to_string()))?;
             grouprec_smpl::load::write_atomic(&path, png.get_ref())?;

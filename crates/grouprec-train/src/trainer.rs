@@ -546,8 +546,11 @@ impl Trainer {
             _ => None,
         };
         let shown = if data.test.is_empty() { &data.val } else { &data.test };
-        let scenes =
-            self.write_scene_pictures(shown, &output.join("scenes"), self.config.run.scene_pictures)?;
+        let scenes = self.write_scene_pictures(
+            shown,
+            &output.join("scenes"),
+            self.config.run.scene_pictures,
+        )?;
         Ok(FitReport {
             history: self.history.clone(),
             best: self.best,
