@@ -14,8 +14,8 @@ use grouprec_detect::{
     CheckpointFormat, DetectError, Detector, DetectorKind, DetectorOptions, YoloxConfig,
     config_from_shapes,
 };
-use grouprec_parity::formula::{ManifestEntry, formula_state_dict};
-use grouprec_parity::{Golden, YOLOX_MANIFEST, read_key_map};
+use grouprec_parity::formula::{ManifestEntry, formula_state_dict, read_manifest};
+use grouprec_parity::{Golden, YOLOX_MANIFEST};
 use grouprec_tests::fixture;
 
 fn flex() -> Device {
@@ -33,7 +33,7 @@ fn temp_dir(name: &str) -> PathBuf {
 fn yolox_x_paths_are_the_official_keys_and_the_size_is_upstream() {
     let model = YoloxConfig::yolox_x().init(&flex());
     let ours: BTreeMap<String, Vec<usize>> = model.state_dict_shapes().into_iter().collect();
-    let entries = read_key_map(&fixture(YOLOX_MANIFEST)).unwrap();
+    let entries = read_manifest(&fixture(YOLOX_MANIFEST)).unwrap();
     let (floats, counters): (Vec<_>, Vec<_>) = entries.iter().partition(|e| e.dtype == "float32");
     for c in &counters {
         assert!(c.key.ends_with(".num_batches_tracked") && c.dtype == "int64", "{c:?}");

@@ -31,7 +31,6 @@
 //! preset = "synthetic"
 //! ```
 
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
@@ -432,7 +431,7 @@ fn evaluate(
         };
     let bar = progress(count as u64);
     let mut evaluator = Evaluator::new(protocol.clone(), &body, &device)?;
-    let tty = std::io::stderr().is_terminal();
+    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
     for (i, batch) in batches.enumerate() {
         let batch = batch?;
         let out = predict(&model, &batch, &smpl, &device, rng.as_mut())?;
@@ -455,16 +454,7 @@ fn evaluate(
 }
 
 fn progress(len: u64) -> indicatif::ProgressBar {
-    if !std::io::stderr().is_terminal() {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(len);
-    if let Ok(style) = indicatif::ProgressStyle::with_template(
-        "eval {bar:40} {pos}/{len} batches [{elapsed}<{eta}]",
-    ) {
-        bar.set_style(style);
-    }
-    bar
+    crate::progress::bar(len, "eval {bar:40} {pos}/{len} batches [{elapsed}<{eta}]")
 }
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {

@@ -9,7 +9,6 @@
 //! and skipped, the others go on, and the exit code is non-zero at the end if any failed.
 
 use std::collections::BTreeMap;
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -312,16 +311,7 @@ pub fn write_files(root: &Path, files: &[(PathBuf, Vec<u8>)]) -> anyhow::Result<
 }
 
 fn progress(len: u64) -> indicatif::ProgressBar {
-    if !std::io::stderr().is_terminal() {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(len);
-    if let Ok(style) = indicatif::ProgressStyle::with_template(
-        "infer {bar:40} {pos}/{len} images [{elapsed}<{eta}] {msg}",
-    ) {
-        bar.set_style(style);
-    }
-    bar
+    crate::progress::bar(len, "infer {bar:40} {pos}/{len} images [{elapsed}<{eta}] {msg}")
 }
 
 /// What `infer` did.

@@ -9,6 +9,7 @@ mod detect_cmd;
 mod eval_cmd;
 mod infer_cmd;
 mod model_cmd;
+mod progress;
 mod smpl_cmd;
 mod train_cmd;
 

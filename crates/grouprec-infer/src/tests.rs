@@ -81,6 +81,14 @@ fn official_input(
     }
 }
 
+fn reconstructor<'a>(
+    model: &'a GroupRec,
+    smpl: &'a Smpl,
+    samples_per_forward: usize,
+) -> Reconstructor<'a> {
+    Reconstructor { model, smpl, device: flex(), samples_per_forward, noise_seed: None }
+}
+
 fn host2(t: Tensor<2>) -> Vec<f32> {
     t.into_data().iter::<f32>().collect()
 }
@@ -97,13 +105,7 @@ fn smpl_people_are_what_the_model_predicts_chunked_in_detection_order() {
     let img = photo();
     let camera = CameraChoice::Diagonal.resolve(640, 480).unwrap();
     let given = boxes(10);
-    let r = Reconstructor {
-        model: &model,
-        smpl: &smpl,
-        device: device.clone(),
-        samples_per_forward: 1,
-        noise_seed: None,
-    };
+    let r = reconstructor(&model, &smpl, 1);
     let rec = r.reconstruct(&[ImageJob { image: &img, boxes: &given, camera }]).unwrap().remove(0);
     // More people than slots: everyone comes back, 8 in sample 0, 2 in sample 1, in order.
     assert_eq!((rec.people.len(), rec.samples, rec.skipped.len()), (10, 2, 0));
@@ -181,13 +183,7 @@ fn the_joint_model_gives_its_14_joints_and_bad_boxes_are_skipped() {
     let mut given = boxes(3);
     given.insert(1, PersonBox { bbox: [50.0, 50.0, 50.0, 90.0], score: 0.9 });
     given.push(PersonBox { bbox: [f64::NAN, 0.0, 10.0, 10.0], score: 0.5 });
-    let r = Reconstructor {
-        model: &model,
-        smpl: &smpl,
-        device: device.clone(),
-        samples_per_forward: 4,
-        noise_seed: None,
-    };
+    let r = reconstructor(&model, &smpl, 4);
     let rec = r.reconstruct(&[ImageJob { image: &img, boxes: &given, camera }]).unwrap().remove(0);
     assert_eq!(rec.people.len(), 3);
     assert_eq!(rec.skipped.len(), 2);
@@ -226,13 +222,7 @@ fn an_image_without_people_runs_no_model_and_gives_an_empty_result() {
     let smpl = Smpl::new(&BodyModel::surrogate(), &device);
     let img = photo();
     let camera = CameraChoice::Diagonal.resolve(640, 480).unwrap();
-    let r = Reconstructor {
-        model: &model,
-        smpl: &smpl,
-        device,
-        samples_per_forward: 4,
-        noise_seed: None,
-    };
+    let r = reconstructor(&model, &smpl, 4);
     let recs = r.reconstruct(&[ImageJob { image: &img, boxes: &[], camera }]).unwrap();
     assert_eq!(recs.len(), 1);
     assert!(recs[0].people.is_empty() && recs[0].skipped.is_empty());
@@ -248,13 +238,7 @@ fn a_model_without_backbone_is_refused() {
     let smpl = Smpl::new(&BodyModel::surrogate(), &device);
     let img = photo();
     let camera = CameraChoice::Diagonal.resolve(640, 480).unwrap();
-    let r = Reconstructor {
-        model: &model,
-        smpl: &smpl,
-        device,
-        samples_per_forward: 4,
-        noise_seed: None,
-    };
+    let r = reconstructor(&model, &smpl, 4);
     let err = r.reconstruct(&[ImageJob { image: &img, boxes: &boxes(2), camera }]).unwrap_err();
     assert!(err.to_string().contains("no image backbone"), "{err}");
 }

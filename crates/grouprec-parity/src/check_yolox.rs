@@ -18,7 +18,7 @@ use grouprec_data::letterbox::{Preprocessing, letterbox};
 use grouprec_detect::postprocess::{DEMO_CONF_THRESHOLD, DEMO_NMS_THRESHOLD};
 use grouprec_detect::{Yolox, config_from_shapes, decode, person_filter, postprocess};
 
-use crate::formula::{ManifestEntry, formula_state_dict};
+use crate::formula::{formula_state_dict, read_manifest};
 use crate::{Golden, GoldenTensor, ParityError, ParityRow, relative_l2, side_file};
 
 /// Key manifest of ByteTrack's YOLOX-X (a JSON object `key → {shape, dtype}`).
@@ -37,32 +37,11 @@ fn golden_error(golden: &Golden, reason: impl std::fmt::Display) -> ParityError 
     ParityError::Golden { file: golden.name.clone(), reason: reason.to_string() }
 }
 
-/// Reads a key manifest written as a JSON object `{key: {shape, dtype}, …}` (YOLOX's) into the
-/// entries [`formula_state_dict`] takes, in file order.
-pub fn read_key_map(path: &Path) -> Result<Vec<ManifestEntry>, ParityError> {
-    let file = path.display().to_string();
-    let bad = |reason: String| ParityError::Golden { file: file.clone(), reason };
-    let text = std::fs::read_to_string(path)
-        .map_err(|source| ParityError::Io { path: path.to_owned(), source })?;
-    let json: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
-    let map = json.as_object().ok_or_else(|| bad("manifest is not a JSON object".into()))?;
-    map.iter()
-        .map(|(key, v)| {
-            let shape = v["shape"]
-                .as_array()
-                .and_then(|dims| dims.iter().map(|d| d.as_u64().map(|d| d as usize)).collect())
-                .ok_or_else(|| bad(format!("{key}: bad shape")))?;
-            let dtype = v["dtype"].as_str().ok_or_else(|| bad(format!("{key}: no dtype")))?;
-            Ok(ManifestEntry { key: key.clone(), shape, dtype: dtype.to_owned() })
-        })
-        .collect()
-}
-
 /// The YOLOX of `yolox_x_keys.json` (found in `dir`, else the reference dir) with formula
 /// weights for every key, architecture inferred from the manifest's shapes and imported
 /// strictly as a full checkpoint (counters included, then ignored).
 pub fn yolox_formula_model(dir: &Path, device: &Device) -> Result<Yolox, ParityError> {
-    let entries = read_key_map(&side_file(dir, YOLOX_MANIFEST))?;
+    let entries = read_manifest(&side_file(dir, YOLOX_MANIFEST))?;
     let bad = |reason: String| ParityError::Golden { file: YOLOX_MANIFEST.into(), reason };
     let shapes: BTreeMap<String, Vec<usize>> =
         entries.iter().map(|e| (e.key.clone(), e.shape.clone())).collect();

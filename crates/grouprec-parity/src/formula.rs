@@ -23,27 +23,35 @@ pub struct ManifestEntry {
     pub dtype: String,
 }
 
-/// Reads a key manifest (`[{key, shape, dtype}, …]`).
+/// Reads a key manifest: a list `[{key, shape, dtype}, …]` (the GroupRec models') or an
+/// object `{key: {shape, dtype}, …}` (YOLOX's; entries then come sorted by key).
 pub fn read_manifest(path: &Path) -> Result<Vec<ManifestEntry>, ParityError> {
     let file = path.display().to_string();
     let bad = |reason: String| ParityError::Golden { file: file.clone(), reason };
     let text = std::fs::read_to_string(path)
         .map_err(|source| ParityError::Io { path: path.to_owned(), source })?;
     let json: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
-    let items = json.as_array().ok_or_else(|| bad("manifest is not a JSON array".into()))?;
-    items
-        .iter()
-        .map(|item| {
-            let key =
-                item["key"].as_str().ok_or_else(|| bad(format!("entry without key: {item}")))?;
-            let shape = item["shape"]
-                .as_array()
-                .and_then(|dims| dims.iter().map(|d| d.as_u64().map(|d| d as usize)).collect())
-                .ok_or_else(|| bad(format!("{key}: bad shape")))?;
-            let dtype = item["dtype"].as_str().ok_or_else(|| bad(format!("{key}: no dtype")))?;
-            Ok(ManifestEntry { key: key.to_owned(), shape, dtype: dtype.to_owned() })
-        })
-        .collect()
+    let entry = |key: &str, item: &serde_json::Value| -> Result<ManifestEntry, ParityError> {
+        let shape = item["shape"]
+            .as_array()
+            .and_then(|dims| dims.iter().map(|d| d.as_u64().map(|d| d as usize)).collect())
+            .ok_or_else(|| bad(format!("{key}: bad shape")))?;
+        let dtype = item["dtype"].as_str().ok_or_else(|| bad(format!("{key}: no dtype")))?;
+        Ok(ManifestEntry { key: key.to_owned(), shape, dtype: dtype.to_owned() })
+    };
+    match &json {
+        serde_json::Value::Array(items) => items
+            .iter()
+            .map(|item| {
+                let key = item["key"]
+                    .as_str()
+                    .ok_or_else(|| bad(format!("entry without key: {item}")))?;
+                entry(key, item)
+            })
+            .collect(),
+        serde_json::Value::Object(map) => map.iter().map(|(key, item)| entry(key, item)).collect(),
+        _ => Err(bad("manifest is neither a JSON array nor an object".into())),
+    }
 }
 
 /// FNV-1a, 32 bit.

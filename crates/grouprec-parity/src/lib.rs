@@ -20,7 +20,7 @@ pub use check_full_models::{FULL_MODEL_TOLERANCE, formula_model, manifest};
 pub use check_images::IMAGE_TOLERANCE;
 pub use check_yolox::{
     YOLOX_MANIFEST, YOLOX_NETWORK_TOLERANCE, YOLOX_NMS_TOLERANCE, YOLOX_PREPROC_TOLERANCE,
-    read_key_map, yolox_formula_model,
+    yolox_formula_model,
 };
 
 use std::path::{Path, PathBuf};
