@@ -12,7 +12,7 @@ use grouprec_backbone::{
 };
 use grouprec_parity::formula::{ManifestEntry, formula_state_dict, formula_values, read_manifest};
 use grouprec_parity::{Golden, ParityRow};
-use grouprec_tests::{devices, fixture};
+use grouprec_tests::{assert_keys_match_manifest, devices, fixture};
 
 const HRNET_MANIFEST: &str = "relation_hrnet_w48_keys.json";
 const RESNET_MANIFEST: &str = "relation_joint_resnet50_keys.json";
@@ -35,25 +35,7 @@ fn flex() -> Device {
 fn assert_keys_match<M: Module>(model: &M, manifest: &str) {
     let ours: BTreeMap<String, Vec<usize>> =
         state_dict_shapes(model, OFFICIAL_PREFIX).into_iter().collect();
-    let entries = backbone_entries(manifest);
-    let (floats, counters): (Vec<_>, Vec<_>) = entries.iter().partition(|e| e.dtype == "float32");
-    for c in &counters {
-        assert!(c.key.ends_with(".num_batches_tracked") && c.dtype == "int64", "{c:?}");
-        let bn = c.key.trim_end_matches("num_batches_tracked");
-        assert!(ours.contains_key(&format!("{bn}running_var")), "counter without BN: {}", c.key);
-    }
-    let theirs: BTreeMap<String, Vec<usize>> =
-        floats.iter().map(|e| (e.key.clone(), e.shape.clone())).collect();
-    let only_ours: Vec<_> = ours.keys().filter(|k| !theirs.contains_key(*k)).collect();
-    let only_theirs: Vec<_> = theirs.keys().filter(|k| !ours.contains_key(*k)).collect();
-    assert!(
-        only_ours.is_empty() && only_theirs.is_empty(),
-        "{manifest}: only in the model {only_ours:?}\nonly in the manifest {only_theirs:?}"
-    );
-    for (key, shape) in &theirs {
-        assert_eq!(&ours[key], shape, "{manifest}: shape of {key}");
-    }
-    assert_eq!(ours.len(), theirs.len());
+    assert_keys_match_manifest(&ours, &backbone_entries(manifest), manifest);
 }
 
 #[test]

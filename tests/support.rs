@@ -1,6 +1,7 @@
 //! Shared helpers of the integration tests: fixture paths and device lists.
 #![allow(missing_docs)]
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 pub use grouprec_parity::reference_dir;
@@ -59,4 +60,31 @@ pub fn read_entries(path: &Path) -> Vec<Entry> {
 /// Writes [`serialize_entries`] to a file.
 pub fn write_entries(path: &Path, entries: &[Entry]) {
     std::fs::write(path, serialize_entries(entries)).expect("write safetensors file");
+}
+
+/// Asserts that `ours` (official key → PyTorch shape) is exactly the float entries of a key
+/// manifest, and that every other entry is the `num_batches_tracked` counter of one of our
+/// BatchNorms. `label` names the manifest in the messages.
+pub fn assert_keys_match_manifest(
+    ours: &BTreeMap<String, Vec<usize>>,
+    entries: &[grouprec_parity::formula::ManifestEntry],
+    label: &str,
+) {
+    let (floats, counters): (Vec<_>, Vec<_>) = entries.iter().partition(|e| e.dtype == "float32");
+    for c in &counters {
+        assert!(c.key.ends_with(".num_batches_tracked") && c.dtype == "int64", "{c:?}");
+        let bn = c.key.trim_end_matches("num_batches_tracked");
+        assert!(ours.contains_key(&format!("{bn}running_var")), "counter without BN: {}", c.key);
+    }
+    let theirs: BTreeMap<String, Vec<usize>> =
+        floats.iter().map(|e| (e.key.clone(), e.shape.clone())).collect();
+    let only_ours: Vec<_> = ours.keys().filter(|k| !theirs.contains_key(*k)).collect();
+    let only_theirs: Vec<_> = theirs.keys().filter(|k| !ours.contains_key(*k)).collect();
+    assert!(
+        only_ours.is_empty() && only_theirs.is_empty(),
+        "{label}: only in the model {only_ours:?}\nonly in the manifest {only_theirs:?}"
+    );
+    for (key, shape) in &theirs {
+        assert_eq!(&ours[key], shape, "{label}: shape of {key}");
+    }
 }

@@ -16,7 +16,7 @@ use grouprec_detect::{
 };
 use grouprec_parity::formula::{ManifestEntry, formula_state_dict, read_manifest};
 use grouprec_parity::{Golden, YOLOX_MANIFEST};
-use grouprec_tests::fixture;
+use grouprec_tests::{assert_keys_match_manifest, fixture};
 
 fn flex() -> Device {
     grouprec_device::flex()
@@ -34,27 +34,11 @@ fn yolox_x_paths_are_the_official_keys_and_the_size_is_upstream() {
     let model = YoloxConfig::yolox_x().init(&flex());
     let ours: BTreeMap<String, Vec<usize>> = model.state_dict_shapes().into_iter().collect();
     let entries = read_manifest(&fixture(YOLOX_MANIFEST)).unwrap();
-    let (floats, counters): (Vec<_>, Vec<_>) = entries.iter().partition(|e| e.dtype == "float32");
-    for c in &counters {
-        assert!(c.key.ends_with(".num_batches_tracked") && c.dtype == "int64", "{c:?}");
-        let bn = c.key.trim_end_matches("num_batches_tracked");
-        assert!(ours.contains_key(&format!("{bn}running_var")), "counter without BN: {}", c.key);
-    }
-    let theirs: BTreeMap<String, Vec<usize>> =
-        floats.iter().map(|e| (e.key.clone(), e.shape.clone())).collect();
-    let only_ours: Vec<_> = ours.keys().filter(|k| !theirs.contains_key(*k)).collect();
-    let only_theirs: Vec<_> = theirs.keys().filter(|k| !ours.contains_key(*k)).collect();
-    assert!(
-        only_ours.is_empty() && only_theirs.is_empty(),
-        "only in the model {only_ours:?}\nonly in the manifest {only_theirs:?}"
-    );
-    for (key, shape) in &theirs {
-        assert_eq!(&ours[key], shape, "shape of {key}");
-    }
+    assert_keys_match_manifest(&ours, &entries, YOLOX_MANIFEST);
     // The reference's 99,096,484 counts every state-dict element: parameters, running
     // statistics and the 146 BatchNorm counters.
     assert_eq!(model.state_dict_len(), 99_096_484);
-    assert_eq!(counters.len(), 146);
+    assert_eq!(entries.iter().filter(|e| e.dtype == "int64").count(), 146);
     assert_eq!(trainable_parameter_count(&model), 98_995_378);
     assert_eq!(model.num_classes(), 1);
     // The manifest alone determines the architecture.

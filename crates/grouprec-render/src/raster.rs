@@ -490,7 +490,7 @@ mod tests {
     use super::*;
     use crate::camera::Pose;
     use crate::palette;
-    use crate::test_meshes::{octahedron_at, square};
+    use crate::test_meshes::{octahedron_at, pixels_of, square};
 
     const BLACK: [u8; 4] = [0, 0, 0, 255];
 
@@ -791,7 +791,7 @@ mod tests {
             assert_eq!(img.pixel(20, 20), Some([255, 0, 0, 255]));
             // The near square spans 20 ± 10 px, the far one 20 ± 10 px too (0.5/5 = 0.3/3)...
             // so red covers all of blue's pixels: blue never shows.
-            assert!(drawn_colour(&img, [0, 0, 255]).is_empty());
+            assert!(pixels_of(&img, [0, 0, 255]).is_empty());
         }
         // Shrink the near one: blue shows around it, red in the middle.
         let (vn, fnear) = square(-0.15, -0.15, 0.15, 0.15, 3.0);
@@ -800,21 +800,9 @@ mod tests {
             let img = render(&Scene { meshes }, &cam, &exact(), Some(&bg)).expect("valid");
             assert_eq!(img.pixel(20, 20), Some([255, 0, 0, 255]));
             assert_eq!(img.pixel(12, 20), Some([0, 0, 255, 255]));
-            assert_eq!(drawn_colour(&img, [255, 0, 0]).len(), 100); // 10 × 10 px
-            assert_eq!(drawn_colour(&img, [0, 0, 255]).len(), 400 - 100); // 20 × 20 px − red
+            assert_eq!(pixels_of(&img, [255, 0, 0]).len(), 100); // 10 × 10 px
+            assert_eq!(pixels_of(&img, [0, 0, 255]).len(), 400 - 100); // 20 × 20 px − red
         }
-    }
-
-    fn drawn_colour(img: &Image, c: [u8; 3]) -> Vec<(u32, u32)> {
-        let mut out = Vec::new();
-        for y in 0..img.height() {
-            for x in 0..img.width() {
-                if img.pixel(x, y) == Some([c[0], c[1], c[2], 255]) {
-                    out.push((x, y));
-                }
-            }
-        }
-        out
     }
 
     #[test]
@@ -1029,11 +1017,11 @@ mod tests {
             ..exact()
         };
         let front = render(&scene, &cam, &opts, None).expect("ok");
-        assert!(drawn_colour(&front, [0, 0, 255]).is_empty());
+        assert!(pixels_of(&front, [0, 0, 255]).is_empty());
         let side_cam = cam.side_view(scene.vertices());
         let side = render(&scene, &side_cam, &opts, None).expect("ok");
         let centroid = |c| {
-            let px = drawn_colour(&side, c);
+            let px = pixels_of(&side, c);
             assert!(!px.is_empty(), "{c:?} visible in the side view");
             let n = px.len() as f32;
             (

@@ -100,6 +100,7 @@ fn fill_capsule(image: &mut Image, a: [f32; 2], b: [f32; 2], radius: f32, colour
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_meshes::pixels_of;
 
     const BG: [u8; 4] = [10, 20, 30, 255];
 
@@ -112,25 +113,13 @@ mod tests {
         }
     }
 
-    fn coloured(img: &Image, c: [u8; 3]) -> Vec<(u32, u32)> {
-        let mut out = Vec::new();
-        for y in 0..img.height() {
-            for x in 0..img.width() {
-                if img.pixel(x, y) == Some([c[0], c[1], c[2], 255]) {
-                    out.push((x, y));
-                }
-            }
-        }
-        out
-    }
-
     #[test]
     fn a_horizontal_bone_fills_a_band_of_its_thickness() {
         let mut img = Image::filled(40, 20, BG);
         // Along row centres y = 10.5; thickness 3 covers centres within 1.5: rows 9, 10, 11.
         draw_skeleton(&mut img, &[[5.5, 10.5], [30.5, 10.5]], &[[0, 1]], &style(3.0, 0.0))
             .expect("valid skeleton");
-        let px = coloured(&img, [200, 0, 0]);
+        let px = pixels_of(&img, [200, 0, 0]);
         let mut expected = Vec::new();
         for y in 9..=11 {
             for x in 4..=31 {
@@ -151,7 +140,7 @@ mod tests {
         let mut img = Image::filled(30, 30, BG);
         draw_skeleton(&mut img, &[[10.5, 10.5], [20.5, 20.5]], &[[0, 1]], &style(1.0, 2.0))
             .expect("valid skeleton");
-        let dots = coloured(&img, [0, 200, 0]);
+        let dots = pixels_of(&img, [0, 200, 0]);
         // Centres within radius 2 of each joint: the 13 integer offsets with dx² + dy² ≤ 4.
         assert_eq!(dots.len(), 2 * 13);
         assert!(dots.contains(&(10, 10)) && dots.contains(&(20, 22)));
@@ -168,7 +157,7 @@ mod tests {
         // The bone to (-5, 8.5) is clipped at the left border.
         assert_eq!(img.pixel(0, 8), Some([200, 0, 0, 255]));
         // Only the in-image joint's dot is drawn: the 4 centres within 1 px of (8, 8).
-        assert_eq!(coloured(&img, [0, 200, 0]).len(), 4);
+        assert_eq!(pixels_of(&img, [0, 200, 0]).len(), 4);
         // The bone towards (1e30, -1e30) runs up-right from (8, 8) to the border.
         assert_eq!(img.pixel(12, 3), Some([200, 0, 0, 255]));
         assert_eq!(img.pixel(15, 0), Some([200, 0, 0, 255]));

@@ -40,3 +40,16 @@ pub(crate) fn square(x0: f32, y0: f32, x1: f32, y1: f32, z: f32) -> TestMesh {
     let v = vec![[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]];
     (v, vec![[0, 1, 2], [0, 2, 3]])
 }
+
+/// The pixels of `img` that are exactly the opaque colour `c`, row by row.
+pub(crate) fn pixels_of(img: &crate::Image, c: [u8; 3]) -> Vec<(u32, u32)> {
+    let mut out = Vec::new();
+    for y in 0..img.height() {
+        for x in 0..img.width() {
+            if img.pixel(x, y) == Some([c[0], c[1], c[2], 255]) {
+                out.push((x, y));
+            }
+        }
+    }
+    out
+}
