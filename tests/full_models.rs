@@ -13,7 +13,10 @@ use grouprec_model::{
 };
 use grouprec_parity::formula::{ManifestEntry, formula_state_dict, read_manifest};
 use grouprec_parity::{FULL_MODEL_TOLERANCE, Golden, ParityRow, formula_model, manifest};
-use grouprec_tests::{Entry, devices, entries_of, fixture, reference_dir, serialize_entries};
+use grouprec_tests::{
+    Entry, assert_keys_match_manifest, devices, entries_of, fixture, reference_dir,
+    serialize_entries,
+};
 use safetensors::Dtype;
 
 const HRNET_GOLDEN: &str = "relation_hrnet_w48_golden";
@@ -47,24 +50,10 @@ fn full_model_keys_and_shapes_are_precisely_the_official_manifests() {
         let ours: BTreeMap<String, Vec<usize>> =
             model.official_shapes().unwrap().into_iter().collect();
         let entries = manifest_entries(kind);
-        let (float, int): (Vec<_>, Vec<_>) = entries.iter().partition(|e| e.dtype == "float32");
-        // Everything that is not float32 is a BatchNorm counter of a BN the model has.
-        for c in &int {
-            assert!(c.dtype == "int64" && c.key.ends_with(".num_batches_tracked"), "{c:?}");
-            let bn = c.key.trim_end_matches("num_batches_tracked");
-            assert!(ours.contains_key(&format!("{bn}running_var")), "{}", c.key);
-        }
-        let theirs: BTreeMap<String, Vec<usize>> =
-            float.iter().map(|e| (e.key.clone(), e.shape.clone())).collect();
-        let only_ours: Vec<_> = ours.keys().filter(|k| !theirs.contains_key(*k)).collect();
-        let only_theirs: Vec<_> = theirs.keys().filter(|k| !ours.contains_key(*k)).collect();
-        assert!(
-            only_ours.is_empty() && only_theirs.is_empty(),
-            "{kind}: only in the model {only_ours:?}\nonly in the manifest {only_theirs:?}"
-        );
-        assert_eq!(ours, theirs, "{kind}: shapes");
+        assert_keys_match_manifest(&ours, &entries, &kind.to_string());
+        let counters = entries.iter().filter(|e| e.dtype != "float32").count();
         let backbone = ours.keys().filter(|k| k.starts_with("backbone.")).count();
-        println!("{kind}: {} keys ({backbone} backbone.*), {} counters", ours.len(), int.len());
+        println!("{kind}: {} keys ({backbone} backbone.*), {counters} counters", ours.len());
     }
 }
 
