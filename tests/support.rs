@@ -12,7 +12,7 @@ pub fn fixture(name: &str) -> PathBuf {
     let path = reference_dir().join(name);
     assert!(
         path.exists(),
-        "reference fixture {} not found (set {} or lay out ../shared/fixtures/reference beside the workspace)",
+        "reference fixture {} not found (the workspace's tests/fixtures/reference, or ${} when set)",
         path.display(),
         grouprec_parity::REFERENCE_DIR_ENV
     );

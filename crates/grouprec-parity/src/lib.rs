@@ -33,17 +33,22 @@ pub use report::{ParityReport, ParityRow, relative_l2};
 /// Environment variable that overrides the reference-fixture directory everywhere.
 pub const REFERENCE_DIR_ENV: &str = "GROUPREC_REFERENCE_DIR";
 
-/// The reference fixtures: `$GROUPREC_REFERENCE_DIR`, else `../shared/fixtures/reference`
-/// resolved from the workspace root this crate was built in.
+/// The reference fixtures: `$GROUPREC_REFERENCE_DIR` when set and non-empty, else
+/// [`workspace_reference_dir`].
 pub fn reference_dir() -> PathBuf {
     match std::env::var_os(REFERENCE_DIR_ENV) {
         Some(dir) if !dir.is_empty() => PathBuf::from(dir),
-        _ => {
-            let dir =
-                Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures/reference");
-            std::fs::canonicalize(&dir).unwrap_or(dir)
-        }
+        _ => workspace_reference_dir(),
     }
+}
+
+/// The copy of the fixtures committed with the sources, `tests/fixtures/reference` under the
+/// workspace root this crate was compiled in. The path is fixed at compile time, so a binary
+/// installed from elsewhere (a registry, a deleted clone) points at a folder that may not exist:
+/// [`run`] then says to pass `--reference DIR` or set [`REFERENCE_DIR_ENV`].
+pub fn workspace_reference_dir() -> PathBuf {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/reference");
+    std::fs::canonicalize(&dir).unwrap_or(dir)
 }
 
 /// What can stop a parity run before it produces rows.
@@ -56,6 +61,16 @@ pub enum ParityError {
         path: PathBuf,
         /// Underlying error.
         source: std::io::Error,
+    },
+    /// The fixture directory itself is missing: the usual case of an installed binary whose
+    /// compile-time default no longer exists.
+    #[error(
+        "reference fixtures not found at {path}: pass `--reference DIR` or set \
+         GROUPREC_REFERENCE_DIR to a copy of the source tree's tests/fixtures/reference"
+    )]
+    NoReference {
+        /// The directory that was looked for.
+        path: PathBuf,
     },
     /// A golden file is malformed or lacks a key.
     #[error("{file}: {reason}")]
@@ -102,6 +117,9 @@ pub fn run(dir: &Path, device: &Device) -> Result<ParityReport, ParityError> {
             .map(|entries| entries.flatten().collect::<Vec<_>>())
             .map_err(|source| ParityError::Io { path: dir.to_owned(), source })
     };
+    if !dir.exists() {
+        return Err(ParityError::NoReference { path: dir.to_owned() });
+    }
     let mut report = ParityReport::default();
     let entries = list(dir)?;
     run_folder(dir, "", &entries, device, &mut report)?;
@@ -148,4 +166,34 @@ fn run_folder(
 pub(crate) fn side_file(dir: &Path, name: &str) -> PathBuf {
     let local = dir.join(name);
     if local.exists() { local } else { reference_dir().join(name) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The committed fixtures are found without `../shared` or the variable: a fresh clone alone
+    /// passes its tests.
+    #[test]
+    fn the_default_is_the_committed_copy_in_the_workspace() {
+        let dir = workspace_reference_dir();
+        let root =
+            std::fs::canonicalize(Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")).unwrap();
+        assert_eq!(dir, root.join("tests/fixtures/reference"));
+        assert!(dir.join("smpl_golden.safetensors").is_file(), "{}", dir.display());
+        assert!(dir.join("images/image_decode_golden.safetensors").is_file(), "{}", dir.display());
+        if std::env::var_os(REFERENCE_DIR_ENV).is_none_or(|v| v.is_empty()) {
+            assert_eq!(reference_dir(), dir);
+        }
+    }
+
+    #[test]
+    fn a_missing_directory_names_the_flag_and_the_variable() {
+        let missing = std::env::temp_dir().join("grouprec-parity-no-such-reference-dir");
+        let err = run(&missing, &Device::flex()).unwrap_err();
+        let text = err.to_string();
+        assert!(matches!(err, ParityError::NoReference { .. }), "{text}");
+        assert!(text.contains(&missing.display().to_string()), "{text}");
+        assert!(text.contains("--reference DIR") && text.contains(REFERENCE_DIR_ENV), "{text}");
+    }
 }

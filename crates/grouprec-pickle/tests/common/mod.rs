@@ -4,14 +4,14 @@
 
 use std::path::{Path, PathBuf};
 
-/// The reference-fixture directory: `$GROUPREC_REFERENCE_DIR` if set, else
-/// `<workspace root>/../shared/fixtures/reference`.
+/// The reference-fixture directory: `$GROUPREC_REFERENCE_DIR` if set and non-empty, else the
+/// committed copy `<workspace root>/tests/fixtures/reference`. The same rule as
+/// `grouprec_parity::reference_dir`, restated because this crate sits below the parity crate.
 pub fn reference_dir() -> PathBuf {
-    if let Some(dir) = std::env::var_os("GROUPREC_REFERENCE_DIR") {
-        return PathBuf::from(dir);
+    match std::env::var_os("GROUPREC_REFERENCE_DIR") {
+        Some(dir) if !dir.is_empty() => PathBuf::from(dir),
+        _ => Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/reference"),
     }
-    let workspace_root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    workspace_root.join("../shared/fixtures/reference")
 }
 
 /// The path of fixture `name`; panics with a clear message when it is missing, so that a
@@ -20,8 +20,8 @@ pub fn fixture_path(name: &str) -> PathBuf {
     let path = reference_dir().join(name);
     assert!(
         path.is_file(),
-        "reference fixture {} is missing (set GROUPREC_REFERENCE_DIR to the directory holding \
-         the shared reference fixtures)",
+        "reference fixture {} is missing (the workspace's tests/fixtures/reference, or \
+         $GROUPREC_REFERENCE_DIR when set)",
         path.display()
     );
     path
