@@ -177,8 +177,8 @@ mod tests {
     #[test]
     fn the_default_is_the_committed_copy_in_the_workspace() {
         let dir = workspace_reference_dir();
-        let root =
-            std::fs::canonicalize(Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")).unwrap();
+        let root = std::fs::canonicalize(Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."))
+            .expect("the workspace root exists");
         assert_eq!(dir, root.join("tests/fixtures/reference"));
         assert!(dir.join("smpl_golden.safetensors").is_file(), "{}", dir.display());
         assert!(dir.join("images/image_decode_golden.safetensors").is_file(), "{}", dir.display());
@@ -190,7 +190,7 @@ mod tests {
     #[test]
     fn a_missing_directory_names_the_flag_and_the_variable() {
         let missing = std::env::temp_dir().join("grouprec-parity-no-such-reference-dir");
-        let err = run(&missing, &Device::flex()).unwrap_err();
+        let Err(err) = run(&missing, &Device::flex()) else { panic!("a missing folder must fail") };
         let text = err.to_string();
         assert!(matches!(err, ParityError::NoReference { .. }), "{text}");
         assert!(text.contains(&missing.display().to_string()), "{text}");
