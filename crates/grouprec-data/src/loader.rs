@@ -49,17 +49,13 @@ impl<F: FnMut() -> u64> RandomSource for F {
     }
 }
 
-/// SplitMix64: a tiny seeded generator for [`Loader::plan_seeded`] and tests.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct SplitMix64(pub u64);
+/// SplitMix64 (`grouprec-rng`'s): a tiny seeded generator for [`Loader::plan_seeded`] and
+/// tests.
+pub use grouprec_rng::SplitMix64;
 
 impl RandomSource for SplitMix64 {
     fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        SplitMix64::next_u64(self)
     }
 }
 

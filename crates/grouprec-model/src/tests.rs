@@ -138,6 +138,18 @@ fn gumbel_off_is_deterministic_and_sampled_reproduces_with_its_seed() {
     assert_ne!(first, run(GumbelNoise::Sampled(&mut other)));
 }
 
+/// Sampled noise is part of every checkpointed run: these words were printed by the generator
+/// before it moved onto `grouprec-rng`, and must never change.
+#[test]
+fn gumbel_stream_is_pinned() {
+    let mut rng = GumbelRng::seeded(42);
+    assert_eq!(rng.next_u64(), 0xBDD7_3226_2FEB_6E95);
+    assert_eq!(rng.uniform_f32().to_bits(), 0x3E23_BF8C);
+    let g: Vec<u32> = (0..3).map(|_| rng.gumbel().to_bits()).collect();
+    assert_eq!(g, [0xBE7B_29AF, 0xBD83_F81D, 0xBF97_A0F2]);
+    assert_eq!(rng.state(), 0x1715_609F_7C74_6C93);
+}
+
 #[test]
 fn gumbel_samples_follow_the_official_transform() {
     let mut rng = GumbelRng::seeded(1);

@@ -1,7 +1,7 @@
-//! The host RNG every source of training randomness draws from (shuffling, synthetic scenes,
-//! augmentation, Gumbel noise): xoshiro256** (Blackman & Vigna 2018), seeded through
-//! splitmix64. Its whole state is four `u64`s, serialisable, so a checkpoint can hold it and a
-//! resumed run continues the same stream.
+//! The host RNG every source of training randomness draws from (the loader's shuffle, synthetic
+//! scenes, the seeds of the Gumbel noise): xoshiro256** seeded through splitmix64, the steps of
+//! `grouprec-rng`. Its whole state is four `u64`s, serialisable, so a checkpoint can hold it
+//! and a resumed run continues the same stream.
 
 use grouprec_model::GumbelRng;
 use serde::{Deserialize, Serialize};
@@ -60,20 +60,10 @@ impl TryFrom<StateRepr> for HostRngState {
     }
 }
 
-fn splitmix64(x: &mut u64) -> u64 {
-    *x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    let mut z = *x;
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
 impl HostRng {
     /// A generator seeded with `seed` (the four words come from splitmix64, never all zero).
     pub fn seeded(seed: u64) -> Self {
-        let mut x = seed;
-        let s = [splitmix64(&mut x), splitmix64(&mut x), splitmix64(&mut x), splitmix64(&mut x)];
-        Self { s, spare_normal: None }
+        Self { s: grouprec_rng::xoshiro256_seed(seed), spare_normal: None }
     }
 
     /// The state; [`HostRng::from_state`] continues the same stream.
@@ -89,25 +79,17 @@ impl HostRng {
 
     /// Next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
-        let result = self.s[1].wrapping_mul(5).rotate_left(7).wrapping_mul(9);
-        let t = self.s[1] << 17;
-        self.s[2] ^= self.s[0];
-        self.s[3] ^= self.s[1];
-        self.s[1] ^= self.s[2];
-        self.s[0] ^= self.s[3];
-        self.s[2] ^= t;
-        self.s[3] = self.s[3].rotate_left(45);
-        result
+        grouprec_rng::xoshiro256_next(&mut self.s)
     }
 
     /// Uniform in `[0, 1)` with 24 random bits.
     pub fn uniform_f32(&mut self) -> f32 {
-        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
+        grouprec_rng::unit_f32(self.next_u64())
     }
 
     /// Uniform in `[0, 1)` with 53 random bits.
     pub fn uniform_f64(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+        grouprec_rng::unit_f64(self.next_u64())
     }
 
     /// Uniform in `[lo, hi)`.
@@ -225,6 +207,40 @@ mod tests {
         assert_eq!(r.next_u64(), 0);
         assert_eq!(r.next_u64(), 1509978240);
         assert_eq!(r.next_u64(), 1215971899390074240);
+    }
+
+    /// Checkpoints and the README's demo numbers follow from this stream: every value below was
+    /// printed by `HostRng` before its steps moved to `grouprec-rng`, and must never change.
+    #[test]
+    fn seeded_stream_is_pinned() {
+        let mut r = HostRng::seeded(42);
+        assert_eq!(
+            r.state().s,
+            [
+                0xBDD7_3226_2FEB_6E95,
+                0x28EF_E333_B266_F103,
+                0x4752_6757_130F_9F52,
+                0x581C_E1FF_0E4A_E394
+            ]
+        );
+        let words: Vec<u64> = (0..4).map(|_| r.next_u64()).collect();
+        assert_eq!(
+            words,
+            [
+                0x1578_0B2E_0C2E_C716,
+                0x6104_D986_6D11_3A7E,
+                0xAE17_5332_39E4_99A1,
+                0xECB8_AD47_03B3_60A1
+            ]
+        );
+        assert_eq!(r.uniform_f32().to_bits(), 0x3F7D_E6DC);
+        assert_eq!(r.uniform_f64().to_bits(), 0x3FE8_A1B4_A620_2F2A);
+        assert_eq!(r.normal().to_bits(), 0x3FED_FB98_9FA2_2575);
+        assert_eq!(r.normal().to_bits(), 0xBFF4_A1AF_C5A1_3A38);
+        assert_eq!(r.below(13), 9);
+        assert_eq!(r.permutation(8), [0, 3, 2, 5, 6, 1, 7, 4]);
+        assert_eq!(r.gumbel_rng().state(), 0x9DE4_159E_DA9C_EF95);
+        assert_eq!(r.fork().next_u64(), 0x2834_FA9B_E64E_67CE);
     }
 
     #[test]

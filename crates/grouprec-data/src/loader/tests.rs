@@ -85,6 +85,17 @@ fn plans_are_a_pure_function_of_the_seed() {
     assert_eq!(seq.plan_seeded(1, 1).iter().map(|r| r.frame).collect::<Vec<_>>(), [0, 1, 2, 3, 4]);
 }
 
+/// Seeded epochs must keep their order across versions (checkpointed runs replay them): the
+/// shuffle and the index draw below were printed before the generator moved to `grouprec-rng`.
+#[test]
+fn seeded_shuffle_is_pinned() {
+    let mut rng = SplitMix64(7);
+    let mut items: Vec<usize> = (0..10).collect();
+    shuffle(&mut items, &mut rng);
+    assert_eq!(items, [9, 5, 8, 6, 1, 2, 4, 7, 0, 3]);
+    assert_eq!(rng.below(1000), 413);
+}
+
 #[test]
 fn weights_set_each_dataset_share_of_an_epoch() {
     let sources = vec![

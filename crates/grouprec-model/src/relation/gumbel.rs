@@ -10,7 +10,7 @@ use burn::tensor::activation::softmax;
 /// ε of the official `sample_gumbel`: `g = −log(ε − log(U + ε))`.
 pub const GUMBEL_EPS: f64 = 1e-10;
 
-/// A small seeded PRNG (splitmix64) whose whole state is one `u64`, so a run can be saved and
+/// A small seeded PRNG (splitmix64, from `grouprec-rng`) whose whole state is one `u64`, so a run can be saved and
 /// resumed bit-exactly. Not the PyTorch generator: sampled noise matches the official
 /// *distribution*, not its numbers (use [`GumbelNoise::Injected`] for that).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -29,18 +29,14 @@ impl GumbelRng {
         self.state
     }
 
-    /// Next 64 random bits (splitmix64, Steele et al. 2014).
+    /// Next 64 random bits ([`grouprec_rng::splitmix64`]).
     pub fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        grouprec_rng::splitmix64(&mut self.state)
     }
 
     /// Uniform `U ∈ [0, 1)` with 24 random bits, like `torch.rand`'s float32.
     pub fn uniform_f32(&mut self) -> f32 {
-        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
+        grouprec_rng::unit_f32(self.next_u64())
     }
 
     /// One already-transformed Gumbel sample `g = −log(ε − log(U + ε))`.
