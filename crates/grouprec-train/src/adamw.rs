@@ -1,8 +1,10 @@
 //! The project's own AdamW step (PyTorch `torch.optim.AdamW` semantics) with a learning rate
 //! **and** a weight decay chosen per step, as the official schedule rewrites both every batch.
 //!
-//! burn's `AdamW` fixes its weight decay at construction and uses `ε` 1e-5 inside the
-//! bias-corrected root, so the project owns this step. Per parameter, with `t` the step count:
+//! burn's `AdamW` computes the same update (its ε is settable too, `with_epsilon`), but takes its
+//! weight decay once, at construction, while the official schedule (`CyclicLRWithRestarts`)
+//! sets a new one for every batch; so the project owns this step. Per parameter, with `t` the
+//! step count:
 //!
 //! ```text
 //! p ← p · (1 − lr · wd)
@@ -11,10 +13,10 @@
 //! ```
 //!
 //! Three steps with changing lr and weight decay agree with `torch.optim.AdamW` to 1e-7 (test
-//! `matches_torch_adamw_with_per_step_lr_and_wd`). Moments are keyed by the parameter's module path (`head.0.weight`), which is stable across
-//! processes, unlike burn's `ParamId`; [`AdamW::snapshot`] turns them into host vectors for a
-//! checkpoint. Parameters without a gradient (e.g. frozen ones) are left untouched and keep no
-//! state, like PyTorch.
+//! `matches_torch_adamw_with_per_step_lr_and_wd`). Moments are keyed by the parameter's module
+//! path (`head.0.weight`), which is stable across processes, unlike burn's `ParamId`;
+//! [`AdamW::snapshot`] turns them into host vectors for a checkpoint. Parameters without a
+//! gradient (e.g. frozen ones) are left untouched and keep no state, like PyTorch.
 
 use std::collections::BTreeMap;
 
