@@ -2,7 +2,8 @@
 //! every key has the default written here — and the command-line overrides users expect.
 //!
 //! ```toml
-//! [run]          # name, output, seed, epochs, batch_size, device, mode, noise, body_model
+//! [run]          # name, output, seed, epochs, batch_size, device, mode, noise, body_model,
+//!                # halpe, h36m
 //! [model]        # grouprec_model::ModelConfig (model, scales, slots, feature_dim, …)
 //! [losses]       # preset = "official" | "paper" | "none", [losses.weights] overrides
 //! [optimizer]    # AdamW: lr, beta_1, beta_2, epsilon, weight_decay, clip_grad_norm
@@ -93,6 +94,12 @@ pub struct RunConfig {
     pub noise: NoiseMode,
     /// SMPL body-model file (pkl / npz / safetensors); default: the bundled surrogate model.
     pub body_model: Option<PathBuf>,
+    /// Halpe-26 regressor (`J_regressor_halpe.npy`) added to `body_model`, whose `.pkl` /
+    /// `.npz` carry none; the same key as `[body_model] halpe` of an evaluation config.
+    pub halpe: Option<PathBuf>,
+    /// H36M-17 regressor (`J_regressor_h36m.npy`) added to `body_model` (the Panoptic
+    /// validation joints); the same key as `[body_model] h36m` of an evaluation config.
+    pub h36m: Option<PathBuf>,
     /// Plain progress lines per epoch when stderr is not a terminal. Default 4.
     pub progress_lines: usize,
     /// Held-out samples drawn into `<output>/scenes/scene_NN.png` after training (ground
@@ -113,6 +120,8 @@ impl Default for RunConfig {
             mode: TrainMode::HeadOnly,
             noise: NoiseMode::Sampled,
             body_model: None,
+            halpe: None,
+            h36m: None,
             progress_lines: 4,
             scene_pictures: crate::scenes::DEFAULT_SCENES,
         }
@@ -466,6 +475,11 @@ impl TrainConfig {
         if self.run.batch_size == 0 {
             return bad("[run] batch_size must be ≥ 1".into());
         }
+        if self.run.body_model.is_none() && (self.run.halpe.is_some() || self.run.h36m.is_some()) {
+            return bad("[run] halpe / h36m need [run] body_model: they are added to that file \
+                 (the bundled surrogate has its own regressors)"
+                .into());
+        }
         if self.run.device.parse::<grouprec_device::DeviceName>().is_err() {
             return bad(format!(
                 "[run] device = {:?}: expected cpu, ndarray, flex or wgpu",
@@ -640,5 +654,60 @@ mod tests {
             .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(paper.run.mode, TrainMode::EndToEnd);
         assert_eq!(paper.losses.weights(), LossWeights::paper());
+    }
+
+    #[test]
+    fn the_body_model_takes_the_eval_configs_regressor_keys() {
+        let c = parse(&format!(
+            "{SMALL}[run]\nbody_model = \"SMPL_NEUTRAL.pkl\"\nhalpe = \"J_regressor_halpe.npy\"\n\
+             h36m = \"J_regressor_h36m.npy\"\n"
+        ))
+        .expect("regressors");
+        assert_eq!(c.run.halpe.as_deref(), Some(Path::new("J_regressor_halpe.npy")));
+        assert_eq!(c.run.h36m.as_deref(), Some(Path::new("J_regressor_h36m.npy")));
+        // what a checkpoint records reads back the same
+        assert_eq!(TrainConfig::from_toml(&c.to_toml(), Path::new("x")).expect("round trip"), c);
+        let e = parse(&format!("{SMALL}[run]\nhalpe = \"J_regressor_halpe.npy\"\n"))
+            .expect_err("a regressor without a body model")
+            .to_string();
+        assert!(e.contains("t.toml") && e.contains("[run] body_model"), "{e}");
+    }
+
+    #[test]
+    fn the_training_body_model_carries_the_configured_regressors() {
+        let dir = std::env::temp_dir().join(format!("grouprec-train-regs-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        // A body-model file without regressors, as SMPL's .pkl is, and a Halpe regressor whose
+        // joint j is vertex j (a weight the surrogate's own regressor does not have).
+        let mut bare = grouprec_smpl::BodyModel::surrogate();
+        let nv = bare.data.num_vertices;
+        let own_halpe = bare.halpe.take().expect("the surrogate has a Halpe regressor");
+        bare.h36m = None;
+        let body_path = dir.join("bare.safetensors");
+        grouprec_smpl::load::save_safetensors(&bare, &body_path).expect("save");
+        let mut weights = vec![0f32; 26 * nv];
+        for j in 0..26 {
+            weights[j * nv + j] = 1.0;
+        }
+        let halpe_path = dir.join("halpe.npy");
+        grouprec_data::fixtures::write_npy_f32(&halpe_path, &[26, nv as u64], &weights)
+            .expect("npy");
+        let mut c = parse(SMALL).expect("config");
+        c.run.body_model = Some(body_path.clone());
+        let body = crate::trainer::body_model(&c).expect("body");
+        assert!(body.halpe.is_none() && body.h36m.is_none());
+        c.run.halpe = Some(halpe_path);
+        let body = crate::trainer::body_model(&c).expect("body");
+        let halpe = body.halpe.expect("the [run] halpe regressor is loaded");
+        assert_eq!((halpe.num_joints, halpe.num_vertices), (26, nv));
+        assert_eq!(halpe.weights[3 * nv + 3], 1.0);
+        assert_ne!(halpe.weights, own_halpe.weights);
+        // a regressor of the wrong width names its file
+        let wrong = dir.join("wrong.npy");
+        grouprec_data::fixtures::write_npy_f32(&wrong, &[17, 10], &[0.0; 170]).expect("npy");
+        c.run.h36m = Some(wrong);
+        let e = crate::trainer::body_model(&c).expect_err("shape").to_string();
+        assert!(e.contains("wrong.npy"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -208,12 +208,19 @@ pub fn synthetic_scenes(
     ])
 }
 
-/// The body model of a config: the file it names, or the bundled surrogate.
+/// The body model of a config: the file it names with the `[run] halpe` / `h36m` regressors
+/// added, or the bundled surrogate.
 pub fn body_model(config: &TrainConfig) -> Result<BodyModel, TrainError> {
-    match &config.run.body_model {
-        Some(p) => Ok(grouprec_smpl::load::load_body_model(p)?),
-        None => Ok(BodyModel::surrogate()),
+    let Some(path) = &config.run.body_model else { return Ok(BodyModel::surrogate()) };
+    let mut body = grouprec_smpl::load::load_body_model(path)?;
+    let nv = body.data.num_vertices;
+    if let Some(p) = &config.run.halpe {
+        body.halpe = Some(grouprec_smpl::load::load_regressor_npy(p, nv)?);
     }
+    if let Some(p) = &config.run.h36m {
+        body.h36m = Some(grouprec_smpl::load::load_regressor_npy(p, nv)?);
+    }
+    Ok(body)
 }
 
 /// What [`Trainer::fit`] ends with.
