@@ -14,13 +14,20 @@ pub(crate) mod bench_crops;
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
     /// CLIFF crops per second: 32 boxes from a 1920×1080 image, one thread and several.
+    #[command(after_help = "Examples:\n  \
+        grouprec bench crops\n  \
+        grouprec bench crops --boxes 64 --threads 2")]
     Crops(bench_crops::CropsArgs),
     /// SMPL forward (betas + axis-angle → vertices + Halpe joints), meshes per second.
+    #[command(after_help = "Examples:\n  \
+        grouprec bench smpl\n  \
+        grouprec bench smpl --batch 64 --devices ndarray,flex --torch\n  \
+        grouprec bench smpl --body-model SMPL_NEUTRAL.pkl")]
     Smpl {
         /// Body model; default: the SMPL-sized synthetic model of the reference fixtures when
         /// present (6890 vertices, pose correctives), else the bundled surrogate.
-        #[arg(long)]
-        model: Option<PathBuf>,
+        #[arg(long, alias = "model")]
+        body_model: Option<PathBuf>,
         /// Batch size.
         #[arg(long, default_value_t = 64)]
         batch: usize,
@@ -38,10 +45,14 @@ pub enum BenchCommand {
     /// The model parts: relation head + SMPL decode (people / s, 32 samples × 8 people),
     /// HRNet-W48 on 256×192 and ResNet-50 on 224×224 crops (crops / s, batch 8). Weights are
     /// random: speed does not depend on their values.
+    #[command(after_help = "Examples:\n  \
+        grouprec bench model\n  \
+        grouprec bench model --devices ndarray,flex --torch\n  \
+        grouprec bench model --body-model SMPL_NEUTRAL.pkl")]
     Model {
         /// Body model for the decode (pkl / npz / safetensors); default: the bundled surrogate.
-        #[arg(long)]
-        smpl: Option<PathBuf>,
+        #[arg(long, alias = "smpl")]
+        body_model: Option<PathBuf>,
         /// Timed iterations per row (after one warm-up iteration).
         #[arg(long, default_value_t = 5)]
         iters: usize,
@@ -55,12 +66,21 @@ pub enum BenchCommand {
     },
     /// YOLOX alone: letterbox, network, NMS + person filter per input size (`--torch`: a
     /// PyTorch YOLOX of the same architecture in the same run).
+    #[command(after_help = "Examples:\n  \
+        grouprec bench detect\n  \
+        grouprec bench detect --yolox s --sizes 384x640 --torch")]
     Detect(crate::bench_infer::InferBenchArgs),
     /// The inference path stage by stage on a 1920×1080 photo: detector, crops, backbone,
     /// head + SMPL, output files; images / s.
+    #[command(after_help = "Examples:\n  \
+        grouprec bench infer\n  \
+        grouprec bench infer --sizes 800x1440 --iters 3")]
     Infer(crate::bench_infer::InferBenchArgs),
     /// Head-only training steps (official head, 32 samples × 8 people, official losses, AdamW
     /// + SGDR): samples per second.
+    #[command(after_help = "Examples:\n  \
+        grouprec bench train\n  \
+        grouprec bench train --devices ndarray,flex --iters 10")]
     Train {
         /// Timed steps per device (after one warm-up step).
         #[arg(long, default_value_t = 5)]
@@ -116,7 +136,7 @@ fn time_it(iters: usize, mut step: impl FnMut()) -> f64 {
 }
 
 fn bench_model(
-    smpl: Option<PathBuf>,
+    body_model: Option<PathBuf>,
     iters: usize,
     devices: Vec<DeviceName>,
     torch: bool,
@@ -125,7 +145,7 @@ fn bench_model(
     use grouprec_model::model::BackboneKind;
     use grouprec_model::{Backbone, GumbelNoise, GumbelRng, RelationHeadConfig, RelationHeadInput};
 
-    let body = match &smpl {
+    let body = match &body_model {
         Some(path) => {
             let mut body = crate::smpl_cmd::body_model(Some(path))?;
             if body.halpe.is_none() {
@@ -137,7 +157,7 @@ fn bench_model(
         }
         None => grouprec_smpl::BodyModel::surrogate(),
     };
-    let name = smpl.map_or("surrogate (bundled)".to_owned(), |p| p.display().to_string());
+    let name = body_model.map_or("surrogate (bundled)".to_owned(), |p| p.display().to_string());
     println!(
         "model parts, {iters} timed iterations after 1 warm-up, random weights; body model {name} \
          ({} vertices)",
@@ -251,12 +271,12 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Detect(args) => crate::bench_infer::run_detect(&args)?,
         BenchCommand::Infer(args) => crate::bench_infer::run_infer(&args)?,
         BenchCommand::Train { iters, devices } => crate::bench_train::run(iters, &devices)?,
-        BenchCommand::Model { smpl, iters, devices, torch } => {
-            bench_model(smpl, iters, devices, torch)?;
+        BenchCommand::Model { body_model, iters, devices, torch } => {
+            bench_model(body_model, iters, devices, torch)?;
         }
-        BenchCommand::Smpl { model, batch, iters, devices, torch } => {
+        BenchCommand::Smpl { body_model, batch, iters, devices, torch } => {
             let default_model = grouprec_parity::reference_dir().join("smpl_synthetic.pkl");
-            let path = model.or_else(|| default_model.exists().then_some(default_model));
+            let path = body_model.or_else(|| default_model.exists().then_some(default_model));
             let mut body = crate::smpl_cmd::body_model(path.as_deref())?;
             if body.halpe.is_none() {
                 let halpe = grouprec_parity::reference_dir().join("J_regressor_halpe.npy");

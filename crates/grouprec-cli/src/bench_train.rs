@@ -53,7 +53,7 @@ pub fn run(iters: usize, devices: &[DeviceName]) -> anyhow::Result<()> {
         );
     }
     println!(
-        "\nReference (issue #6): the official PyTorch head step on this machine ≈ 64 samples / s."
+        "\nReference: the official PyTorch head step, measured on this machine, ≈ 64 samples / s."
     );
     Ok(())
 }

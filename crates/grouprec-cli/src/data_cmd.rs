@@ -1,5 +1,5 @@
-//! `grouprec data …` and `grouprec cache-features`: dataset statistics and the backbone
-//! feature cache.
+//! `grouprec data stats` and `grouprec data cache-features`: dataset statistics and the
+//! backbone feature cache.
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -19,11 +19,20 @@ use serde::Deserialize;
 #[derive(Debug, Subcommand)]
 pub enum DataCommand {
     /// Per-dataset counts (frames, people, people-per-frame histogram) of a config's datasets.
+    #[command(after_help = "Examples:\n  \
+        grouprec data stats --config configs/data/official_pkl.toml\n  \
+        grouprec data stats --config configs/official_relation_head.toml")]
     Stats {
         /// Training or evaluation config (TOML).
         #[arg(long)]
         config: PathBuf,
     },
+    /// Run a backbone over every person crop of a dataset and write sharded feature files
+    /// (resumable: finished shards are kept).
+    #[command(after_help = "Examples:\n  \
+        grouprec data cache-features --config configs/data/cache_features.toml\n  \
+        grouprec data cache-features --config configs/data/cache_features.toml --output output/features")]
+    CacheFeatures(CacheFeaturesArgs),
 }
 
 #[derive(Debug, Args)]
@@ -31,6 +40,11 @@ pub struct CacheFeaturesArgs {
     /// Config naming the datasets, the backbone and the cache directory (TOML).
     #[arg(long)]
     pub config: PathBuf,
+    /// Cache root for every dataset (`<output>/<dataset>/<split>/shard-*.safetensors`),
+    /// replacing the config's `cache_dir`s; default: each dataset's `cache_dir`, else
+    /// `[features] cache_dir`, else `output/features`.
+    #[arg(long)]
+    pub output: Option<PathBuf>,
 }
 
 pub fn run(command: DataCommand) -> anyhow::Result<()> {
@@ -39,6 +53,7 @@ pub fn run(command: DataCommand) -> anyhow::Result<()> {
             print!("{}", stats(&config)?);
             Ok(())
         }
+        DataCommand::CacheFeatures(args) => cache_features(&args),
     }
 }
 
@@ -155,7 +170,7 @@ fn synthetic_stats(config: &grouprec_train::TrainConfig, out: &mut String) -> an
     Ok(())
 }
 
-/// The `[features]` section of a `cache-features` config.
+/// The `[features]` section of a `data cache-features` config.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct FeaturesConfig {
@@ -202,6 +217,20 @@ fn read_features_config(path: &Path) -> anyhow::Result<FeaturesConfig> {
     section.clone().try_into().with_context(|| format!("{}: [features]", path.display()))
 }
 
+/// Where a dataset's shards go: `--output`, else the dataset's `cache_dir` (where training
+/// reads them), else `[features] cache_dir`, else `output/features`.
+fn cache_root(
+    output: Option<&Path>,
+    dataset: &grouprec_data::config::DatasetConfig,
+    features: &FeaturesConfig,
+) -> PathBuf {
+    output
+        .map(Path::to_path_buf)
+        .or_else(|| dataset.cache_dir.clone())
+        .or_else(|| features.cache_dir.clone())
+        .unwrap_or_else(|| crate::output::default_path(&["features"]))
+}
+
 pub fn cache_features(args: &CacheFeaturesArgs) -> anyhow::Result<()> {
     let data = DataConfig::from_file(&args.config)?;
     let features = read_features_config(&args.config)?;
@@ -226,10 +255,7 @@ pub fn cache_features(args: &CacheFeaturesArgs) -> anyhow::Result<()> {
             println!("{}: synthetic, skipped", d.name);
             continue;
         }
-        let cache_dir =
-            d.cache_dir.clone().or_else(|| features.cache_dir.clone()).with_context(|| {
-                format!("dataset {}: no cache_dir (set it there or in [features])", d.name)
-            })?;
+        let cache_dir = cache_root(args.output.as_deref(), d, &features);
         let dataset = open_dataset(d).with_context(|| format!("opening dataset {}", d.name))?;
         let job = CacheJob {
             cache_dir: cache_dir.clone(),

@@ -1,5 +1,5 @@
 //! The person detector as the commands use it: `infer --detector-weights …` and
-//! `import-weights --model yolox_*`.
+//! `import-weights --arch yolox_*`.
 
 use std::path::{Path, PathBuf};
 
@@ -144,7 +144,7 @@ impl LoadedDetector {
     }
 }
 
-/// `import-weights --model yolox_*`: strict import into the size the file has (the flag must
+/// `import-weights --arch yolox_*`: strict import into the size the file has (the flag must
 /// agree), written as official-key safetensors.
 pub fn import_detector(input: &Path, out: &Path, size: YoloxSize) -> anyhow::Result<()> {
     if out.extension().and_then(|e| e.to_str()) != Some("safetensors") {
@@ -175,6 +175,7 @@ pub fn import_detector(input: &Path, out: &Path, size: YoloxSize) -> anyhow::Res
         );
     }
     let bytes = loaded.detector.model.export_safetensors()?;
+    crate::output::create_parent(out)?;
     grouprec_smpl::load::write_atomic(out, &bytes)?;
     println!(
         "wrote {} ({} official keys)",

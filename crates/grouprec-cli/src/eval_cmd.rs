@@ -7,9 +7,9 @@
 //! noise = "off"             # default; "sampled" = the official stochastic Gumbel noise
 //! seed = 0                  # default; Gumbel seed when noise = "sampled"
 //! batch_size = 32           # default: the protocol's; samples per model batch
-//! output = "out/eval/x"     # default out/eval/<protocol>; --output overrides
+//! output = "output/eval/x"  # default output/eval/<protocol>; --output overrides
 //!
-//! [body_model]              # optional; default: the bundled surrogate
+//! [body_model]              # optional; default: the bundled surrogate (a warning on real data)
 //! path = "SMPL_NEUTRAL.pkl" # .pkl / .npz / .safetensors
 //! halpe = "J_regressor_halpe.npy"   # optional extra regressors (.pkl / .npz have none)
 //! h36m = "J_regressor_h36m.npy"
@@ -61,7 +61,8 @@ pub struct EvalArgs {
     /// model is randomly initialised and the report says so.
     #[arg(long)]
     pub weights: Option<PathBuf>,
-    /// Output directory for report.json and report.md (overrides the config's `output`).
+    /// Output directory for report.json and report.md (overrides the config's `output`;
+    /// default `output/eval/<protocol>`).
     #[arg(long)]
     pub output: Option<PathBuf>,
     /// Device (cpu, ndarray, flex, wgpu); overrides the config's `device`.
@@ -138,6 +139,24 @@ struct EvalConfig {
 struct Resolved {
     config: EvalConfig,
     protocol: ProtocolConfig,
+}
+
+/// [`crate::guards::surrogate_warning`] for an evaluation config (`[body_model] path`).
+fn eval_surrogate_warning(config: &EvalConfig) -> Option<String> {
+    let real = match &config.data {
+        DataSection::Dataset { dataset }
+            if dataset.format != grouprec_data::config::DatasetFormat::Synthetic =>
+        {
+            vec![dataset.name.as_str()]
+        }
+        _ => Vec::new(),
+    };
+    let use_ = crate::guards::BodyModelUse {
+        real_datasets: &real,
+        body_model_set: config.body_model.is_some(),
+        smpl_head: config.model.model.head_kind() == HeadKind::Smpl,
+    };
+    crate::guards::surrogate_warning(use_, "[body_model] path", "[body_model] halpe")
 }
 
 fn read_config(path: &Path) -> anyhow::Result<Resolved> {
@@ -459,13 +478,16 @@ fn progress(len: u64) -> indicatif::ProgressBar {
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let resolved = read_config(&args.config)?;
+    if let Some(warning) = eval_surrogate_warning(&resolved.config) {
+        eprintln!("{warning}");
+    }
     let device = args.device.or(resolved.config.device).unwrap_or(DeviceName::Cpu);
     let report = evaluate(&resolved, args.weights.as_deref(), device)?;
     let dir = args
         .output
         .clone()
         .or_else(|| resolved.config.output.clone())
-        .unwrap_or_else(|| PathBuf::from("out/eval").join(&resolved.protocol.name));
+        .unwrap_or_else(|| crate::output::default_path(&["eval", &resolved.protocol.name]));
     report.write(&dir).with_context(|| format!("writing the report to {}", dir.display()))?;
     println!("{}", report.to_markdown());
     println!("wrote {} and {}", dir.join("report.json").display(), dir.join("report.md").display());
@@ -501,6 +523,29 @@ mod tests {
         assert!(err.to_string().contains("grops"), "{err}");
         let c = synthetic_config(Some(&serde_json::json!({"groups": [1, 2]})), 64).expect("ok");
         assert_eq!((c.groups, c.feature_dim), ((1, 2), 64));
+    }
+
+    #[test]
+    fn eval_on_a_real_dataset_with_the_surrogate_warns_naming_the_key() {
+        let config = |text: &str| parse_config(text).expect("config").config;
+        // the shipped Panoptic config names SMPL; without it the warning names the key
+        let mut panoptic = config(include_str!("../../../configs/eval/panoptic.toml"));
+        assert_eq!(eval_surrogate_warning(&panoptic), None);
+        panoptic.body_model = None;
+        let text = eval_surrogate_warning(&panoptic).expect("a warning");
+        assert!(text.contains("`[body_model] path`") && text.contains("(Panoptic)"), "{text}");
+        let giga = config(include_str!("../../../configs/eval/gigacrowd.toml"));
+        assert!(eval_surrogate_warning(&giga).is_some_and(|t| t.contains("GigaCrowd")));
+        // JTA's joint model predicts joints without a body model
+        assert_eq!(
+            eval_surrogate_warning(&config(include_str!("../../../configs/eval/jta.toml"))),
+            None
+        );
+        // the synthetic demo split is made on the surrogate: nothing to warn about
+        assert_eq!(
+            eval_surrogate_warning(&config(include_str!("../../../configs/eval/demo.toml"))),
+            None
+        );
     }
 
     #[test]

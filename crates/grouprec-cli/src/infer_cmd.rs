@@ -46,8 +46,8 @@ pub enum CameraArg {
 
 #[derive(Debug, Args)]
 #[command(after_help = "Examples:\n  \
-    grouprec infer photos/ --weights relation_common_group8.pkl --detector-weights bytetrack_x_mot17.pth.tar --body-model SMPL_NEUTRAL.pkl --halpe J_regressor_halpe.npy\n  \
-    grouprec infer img.jpg --model relation_joint --weights relation_joint.pkl --boxes detections.json\n  \
+    grouprec infer photos/ --weights relation_common_group8.pkl --detector-weights bytetrack_x_mot17.pth.tar --body-model SMPL_NEUTRAL.pkl --halpe J_regressor_halpe.npy --output output/infer\n  \
+    grouprec infer img.jpg --arch relation_joint --weights relation_joint.pkl --boxes detections.json\n  \
     grouprec infer img.jpg --random-weights --boxes detections.json   # try the pipeline without downloads")]
 pub struct InferArgs {
     /// Images, or folders searched (not recursively) for .jpg/.jpeg/.png/.webp/.bmp/.tif.
@@ -60,9 +60,9 @@ pub struct InferArgs {
     /// Run with random weights (pipeline checks; the people are meaningless).
     #[arg(long, conflicts_with = "weights")]
     pub random_weights: bool,
-    /// Model type: relation (HRNet-W48 + SMPL) or relation_joint (ResNet-50, 3D joints).
-    #[arg(long, default_value = "relation")]
-    pub model: ModelKind,
+    /// Architecture: relation (HRNet-W48 + SMPL) or relation_joint (ResNet-50, 3D joints).
+    #[arg(long, alias = "model", default_value = "relation")]
+    pub arch: ModelKind,
     #[command(flatten)]
     pub detector: DetectorArgs,
     /// A detections file (COCO results JSON: image_id = file name, bbox = [x, y, w, h],
@@ -79,7 +79,7 @@ pub struct InferArgs {
     /// Halpe-26 regressor (`J_regressor_halpe.npy`) for a body model that lacks one.
     #[arg(long)]
     pub halpe: Option<PathBuf>,
-    /// Output folder.
+    /// Output folder (default `output/infer`).
     #[arg(long, default_value = DEFAULT_OUTPUT)]
     pub output: PathBuf,
     /// Device (cpu, ndarray, flex, wgpu).
@@ -209,13 +209,13 @@ pub fn unique_stems(images: &[PathBuf]) -> Vec<String> {
 }
 
 fn load_model(args: &InferArgs, device: &Device) -> anyhow::Result<(GroupRec, Option<String>)> {
-    let config = ModelConfig::official(args.model);
+    let config = ModelConfig::official(args.arch);
     let model = GroupRec::new(&config, device)?;
     if model.backbone.is_none() {
         bail!(
-            "--model {}: inference from photos needs a model with an image backbone (relation or \
+            "--arch {}: inference from photos needs a model with an image backbone (relation or \
              relation_joint)",
-            args.model
+            args.arch
         );
     }
     let Some(path) = &args.weights else {
@@ -229,7 +229,7 @@ fn load_model(args: &InferArgs, device: &Device) -> anyhow::Result<(GroupRec, Op
     }
     let (model, report) = model
         .import(&file)
-        .with_context(|| format!("importing {} as {}", file.display(), args.model))?;
+        .with_context(|| format!("importing {} as {}", file.display(), args.arch))?;
     eprintln!("read {}: {report}", file.display());
     Ok((model, Some(file.display().to_string())))
 }
@@ -365,7 +365,7 @@ pub fn infer(args: &InferArgs) -> anyhow::Result<InferSummary> {
         noise_seed: args.gumbel_seed,
     };
     let model_info = ModelInfo {
-        kind: args.model.to_string(),
+        kind: args.arch.to_string(),
         weights,
         body_model: (head == HeadKind::Smpl).then(|| body_name.clone()),
         relation: format!("chunks of {} in detection order (official)", model.config.slots),
@@ -502,7 +502,7 @@ mod tests {
             inputs,
             weights: None,
             random_weights: true,
-            model,
+            arch: model,
             detector: DetectorArgs {
                 detector_weights: None,
                 detector_size: crate::detect_cmd::InputSize([800, 1440]),

@@ -7,11 +7,16 @@ mod bench_train;
 mod data_cmd;
 mod detect_cmd;
 mod eval_cmd;
+mod guards;
 mod infer_cmd;
 mod model_cmd;
+mod output;
 mod progress;
 mod smpl_cmd;
 mod train_cmd;
+
+#[cfg(test)]
+mod cli_tests;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -27,7 +32,19 @@ use grouprec_device::DeviceName;
 
 /// GroupRec in Rust: reconstruct groups of people in 3D with hypergraph relational reasoning.
 #[derive(Debug, Parser)]
-#[command(name = "grouprec", version, about, long_about = None)]
+#[command(
+    name = "grouprec",
+    version,
+    about,
+    long_about = None,
+    after_help = "One vocabulary: --output is where a command writes (default under output/), \
+        --body-model a body-model file (SMPL .pkl / .npz / .safetensors; default: the \
+        licence-free surrogate), --arch a GroupRec architecture, --config a TOML config.\n\n\
+        Examples:\n  \
+        grouprec train --config configs/demo.toml\n  \
+        grouprec eval --config configs/eval/demo.toml --weights output/demo/checkpoints/best\n  \
+        grouprec infer photos/ --weights relation_common_group8.pkl --boxes detections.json"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -41,6 +58,9 @@ enum Command {
         command: smpl_cmd::SmplCommand,
     },
     /// Compare against the golden outputs of the official PyTorch code.
+    #[command(after_help = "Examples:\n  \
+        grouprec parity\n  \
+        grouprec parity --reference ../shared/fixtures/reference --device ndarray")]
     Parity {
         /// Directory holding `*_golden.safetensors` (and the body-model files they need).
         #[arg(long, default_value_os_t = grouprec_parity::reference_dir())]
@@ -59,24 +79,40 @@ enum Command {
         #[command(subcommand)]
         command: model_cmd::ModelCommand,
     },
-    /// Read official weights strictly and write burn's native record (.bpk).
+    /// Read official weights strictly and write burn's native record (.bpk; a YOLOX detector:
+    /// official-key .safetensors).
+    #[command(after_help = "Examples:\n  \
+        grouprec import-weights relation_head_checkpoint.pkl --output output/weights/head.bpk\n  \
+        grouprec import-weights relation_joint.pkl --arch relation_joint\n  \
+        grouprec import-weights bytetrack_x_mot17.pth.tar --arch yolox_x --output output/weights/yolox_x.safetensors")]
     ImportWeights(model_cmd::WeightsArgs),
     /// Write safetensors with the official key names and PyTorch layouts (atomically) from a
     /// .bpk or an official file.
+    #[command(after_help = "Examples:\n  \
+        grouprec export-weights output/weights/head.bpk --output output/weights/head.safetensors\n  \
+        grouprec export-weights output/weights/relation_joint.bpk --arch relation_joint")]
     ExportWeights(model_cmd::WeightsArgs),
     /// Train a model from a config file (`configs/demo.toml` trains on synthetic crowds).
+    #[command(after_help = "Examples:\n  \
+        grouprec train --config configs/demo.toml\n  \
+        grouprec train --config configs/demo.toml --output output/demo-b --epochs 5 --seed 1\n  \
+        grouprec train --config configs/demo.toml --resume output/demo")]
     Train(train_cmd::TrainArgs),
     /// Evaluate a model on a dataset split and write JSON + Markdown reports.
+    #[command(after_help = "Examples:\n  \
+        grouprec eval --config configs/eval/demo.toml --weights output/demo/checkpoints/best\n  \
+        grouprec eval --config configs/eval/panoptic.toml --weights relation_head_checkpoint.pkl --output output/eval/panoptic")]
     Eval(eval_cmd::EvalArgs),
     /// Reconstruct the people of photos: JSON, smplx npz, OBJ + GLB meshes, overlay and
     /// side-view pictures per image.
     Infer(infer_cmd::InferArgs),
-    /// Dataset tools: statistics of the configured datasets.
+    /// Dataset tools: statistics of the configured datasets, the backbone feature cache.
     Data {
         #[command(subcommand)]
         command: data_cmd::DataCommand,
     },
-    /// Run a backbone over every person crop of a dataset and write sharded feature files.
+    /// Former spelling of `grouprec data cache-features` (kept for one release).
+    #[command(hide = true)]
     CacheFeatures(data_cmd::CacheFeaturesArgs),
 }
 
@@ -104,26 +140,35 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Bench { command } => bench::run(command).map(|()| ExitCode::SUCCESS),
         Command::Model { command } => model_cmd::run(command).map(|()| ExitCode::SUCCESS),
         // A detector file takes the same path either way: strict import, official keys out.
-        Command::ImportWeights(a) => match a.arch.model {
-            model_cmd::WeightsModel::Yolox(size) => {
-                detect_cmd::import_detector(&a.input, &a.out, size).map(|()| ExitCode::SUCCESS)
+        Command::ImportWeights(a) => {
+            let out = a.output_path(model_cmd::WeightsCommand::Import);
+            match a.arch.arch {
+                model_cmd::WeightsModel::Yolox(size) => {
+                    detect_cmd::import_detector(&a.input, &out, size).map(|()| ExitCode::SUCCESS)
+                }
+                model_cmd::WeightsModel::GroupRec(_) => {
+                    model_cmd::import_weights(&a.input, &out, &a.arch).map(|_| ExitCode::SUCCESS)
+                }
             }
-            model_cmd::WeightsModel::GroupRec(_) => {
-                model_cmd::import_weights(&a.input, &a.out, &a.arch).map(|_| ExitCode::SUCCESS)
+        }
+        Command::ExportWeights(a) => {
+            let out = a.output_path(model_cmd::WeightsCommand::Export);
+            match a.arch.arch {
+                model_cmd::WeightsModel::Yolox(size) => {
+                    detect_cmd::import_detector(&a.input, &out, size).map(|()| ExitCode::SUCCESS)
+                }
+                model_cmd::WeightsModel::GroupRec(_) => {
+                    model_cmd::export_weights(&a.input, &out, &a.arch).map(|_| ExitCode::SUCCESS)
+                }
             }
-        },
-        Command::ExportWeights(a) => match a.arch.model {
-            model_cmd::WeightsModel::Yolox(size) => {
-                detect_cmd::import_detector(&a.input, &a.out, size).map(|()| ExitCode::SUCCESS)
-            }
-            model_cmd::WeightsModel::GroupRec(_) => {
-                model_cmd::export_weights(&a.input, &a.out, &a.arch).map(|_| ExitCode::SUCCESS)
-            }
-        },
+        }
         Command::Train(a) => train_cmd::run(&a).map(|()| ExitCode::SUCCESS),
         Command::Eval(a) => eval_cmd::run(&a).map(|()| ExitCode::SUCCESS),
         Command::Infer(a) => infer_cmd::run(&a),
         Command::Data { command } => data_cmd::run(command).map(|()| ExitCode::SUCCESS),
-        Command::CacheFeatures(a) => data_cmd::cache_features(&a).map(|()| ExitCode::SUCCESS),
+        Command::CacheFeatures(a) => {
+            eprintln!("note: `grouprec cache-features` is now `grouprec data cache-features`");
+            data_cmd::cache_features(&a).map(|()| ExitCode::SUCCESS)
+        }
     }
 }

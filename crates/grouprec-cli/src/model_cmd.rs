@@ -17,7 +17,11 @@ use grouprec_model::{
 #[derive(Debug, Subcommand)]
 pub enum ModelCommand {
     /// Parameter counts of the paper's Table 5 presets and the official heads, beside the
-    /// reference numbers of spec §11.
+    /// counts of the official PyTorch models.
+    #[command(after_help = "Examples:\n  \
+        grouprec model info\n  \
+        grouprec model info --preset relation_joint\n  \
+        grouprec model info --config my_model.toml")]
     Info {
         /// Show only this preset, with its per-module breakdown (individual, 1, 1,3, 1,3,5,
         /// 1,2,3,5, 1,3,5,11, relation_head, relation, relation_joint).
@@ -39,7 +43,7 @@ pub fn read_config(path: &Path) -> anyhow::Result<ModelConfig> {
     Ok(config)
 }
 
-/// The `--model` of the weight commands: a GroupRec model type or a YOLOX detector size.
+/// The `--arch` of the weight commands: a GroupRec model type or a YOLOX detector size.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum WeightsModel {
     /// `relation_head`, `relation`, `relation_joint`.
@@ -66,14 +70,14 @@ impl std::str::FromStr for WeightsModel {
 /// holds `backbone.*` keys too).
 #[derive(Debug, Args)]
 pub struct Architecture {
-    /// What the file holds: a GroupRec model type (relation_head, relation, relation_joint:
+    /// What the file holds: a GroupRec architecture (relation_head, relation, relation_joint:
     /// its head or full model) or a YOLOX detector (yolox_s, yolox_m, yolox_l, yolox_x).
-    #[arg(long, default_value = "relation_head")]
-    pub model: WeightsModel,
-    /// A named preset instead (e.g. an ablation of Table 5); overrides --model.
+    #[arg(long, alias = "model", default_value = "relation_head")]
+    pub arch: WeightsModel,
+    /// A named preset instead (e.g. an ablation of Table 5); overrides --arch.
     #[arg(long, conflicts_with = "config")]
     preset: Option<String>,
-    /// A model config file (TOML) instead; overrides --model.
+    /// A model config file (TOML) instead; overrides --arch.
     #[arg(long)]
     config: Option<PathBuf>,
 }
@@ -82,7 +86,7 @@ impl Architecture {
     /// An architecture for `model` with no preset.
     #[cfg(test)]
     pub fn official(model: ModelKind) -> Self {
-        Self { model: WeightsModel::GroupRec(model), preset: None, config: None }
+        Self { arch: WeightsModel::GroupRec(model), preset: None, config: None }
     }
 
     /// The model configuration selected.
@@ -90,7 +94,7 @@ impl Architecture {
         Ok(match (&self.preset, &self.config) {
             (Some(name), _) => ModelConfig::preset(name)?,
             (None, Some(path)) => read_config(path)?,
-            (None, None) => match self.model {
+            (None, None) => match self.arch {
                 WeightsModel::GroupRec(kind) => ModelConfig::official(kind),
                 WeightsModel::Yolox(size) => {
                     anyhow::bail!("{} is a detector, not a GroupRec model", size.name())
@@ -147,7 +151,7 @@ impl BackboneCounts {
     }
 }
 
-/// One table row: our count of the preset's head beside the spec numbers.
+/// One table row: our count of the preset's head beside the official model's.
 fn row(p: &Preset, head: &RelationHead, backbones: BackboneCounts) -> String {
     let ours = head.num_params();
     let ok = |a: usize, b: usize| if a == b { "ok" } else { "DIFFERS" };
@@ -163,7 +167,7 @@ fn row(p: &Preset, head: &RelationHead, backbones: BackboneCounts) -> String {
     let paper = p.paper_millions.map_or("-".to_owned(), |m| format!("{m:.2}M"));
     let backbone = p.config.backbone().ok().flatten().map_or("none", |b| b.name());
     format!(
-        "{:<15} {:<15} {:<10} {:<9} {:>11} {:>11} {:<7} {:>12} {:>12}  {:<31} {:>7}",
+        "{:<15} {:<15} {:<10} {:<9} {:>11} {:>15} {:<7} {:>12} {:>12}  {:<32} {:>7}",
         p.name,
         p.config.model.name(),
         backbone,
@@ -233,10 +237,13 @@ fn info(preset: Option<&str>, config: Option<&Path>) -> anyhow::Result<()> {
     };
     let backbones = BackboneCounts::count(&device);
     let ok = |a: usize, b: usize| if a == b { "ok" } else { "DIFFERS" };
-    println!("parameter counts: ours = counted from the burn modules; spec = reference spec §11");
+    println!(
+        "parameter counts: ours = counted from the burn modules; official = counted from the \
+         official PyTorch model constructors"
+    );
     println!(
         "backbones counted from the grouprec-backbone modules (BN running statistics excluded): \
-         ResNet-50 {} (no fc; spec {}, {}), HRNet-W48 {} (no classifier; spec {}, {})",
+         ResNet-50 {} (no fc; official {}, {}), HRNet-W48 {} (no classifier; official {}, {})",
         thousands(backbones.resnet50),
         thousands(RESNET50_PARAMS),
         ok(backbones.resnet50, RESNET50_PARAMS),
@@ -250,17 +257,17 @@ fn info(preset: Option<&str>, config: Option<&Path>) -> anyhow::Result<()> {
         OFFICIAL_SMPL_BUFFER_PARAMS
     );
     println!(
-        "{:<15} {:<15} {:<10} {:<9} {:>11} {:>11} {:<7} {:>12} {:>12}  {:<31} {:>7}",
+        "{:<15} {:<15} {:<10} {:<9} {:>11} {:>15} {:<7} {:>12} {:>12}  {:<32} {:>7}",
         "preset",
         "model",
         "backbone",
         "scales",
         "head (ours)",
-        "head (spec)",
+        "head (official)",
         "match",
         "+ ResNet-50",
         "+ HRNet-W48",
-        "spec total (backbone, match)",
+        "official total (backbone, match)",
         "paper"
     );
     for p in &selected {
@@ -273,7 +280,7 @@ fn info(preset: Option<&str>, config: Option<&Path>) -> anyhow::Result<()> {
     }
     println!(
         "\npaper = Table 5 (GigaCrowd, ResNet-50); its 29.17M for (1,3) is read as a typo for \
-         28.17M (spec §11)"
+         28.17M, the official model's count for that configuration"
     );
     Ok(())
 }
@@ -365,7 +372,7 @@ pub fn read_weights(input: &Path, arch: &Architecture) -> anyhow::Result<(Loaded
     } else if backbone_keys > 0 {
         bail!(
             "{}: the file holds a full model ({backbone_keys} backbone.* keys), but {} has no \
-             backbone — choose --model relation or relation_joint",
+             backbone — choose --arch relation or relation_joint",
             input.display(),
             config.model
         );
@@ -377,7 +384,7 @@ fn print_report(input: &Path, report: &ImportReport) {
     println!("read {}: {report}", input.display());
 }
 
-/// `grouprec import-weights IN --out OUT.bpk`: official file → burn's native record.
+/// `grouprec import-weights IN --output OUT.bpk`: official file → burn's native record.
 pub fn import_weights(
     input: &Path,
     out: &Path,
@@ -385,6 +392,7 @@ pub fn import_weights(
 ) -> anyhow::Result<ImportReport> {
     let (model, report) = read_weights(input, arch)?;
     print_report(input, &report);
+    crate::output::create_parent(out)?;
     model.save_burnpack(out).with_context(|| format!("writing {}", out.display()))?;
     println!(
         "wrote {} ({}, {} parameters)",
@@ -395,7 +403,7 @@ pub fn import_weights(
     Ok(report)
 }
 
-/// `grouprec export-weights IN --out OUT.safetensors`: `.bpk` (or official file) → safetensors
+/// `grouprec export-weights IN --output OUT.safetensors`: `.bpk` (or official file) → safetensors
 /// with the official key names and PyTorch layouts, written atomically.
 pub fn export_weights(
     input: &Path,
@@ -404,6 +412,7 @@ pub fn export_weights(
 ) -> anyhow::Result<ImportReport> {
     let (model, report) = read_weights(input, arch)?;
     print_report(input, &report);
+    crate::output::create_parent(out)?;
     model.save_safetensors(out).with_context(|| format!("writing {}", out.display()))?;
     println!(
         "wrote {} ({}, {} official keys, PyTorch layouts)",
@@ -420,11 +429,36 @@ pub struct WeightsArgs {
     /// Input: official checkpoint (.pkl/.pth/.pt/.tar with top-level `model`), official
     /// .safetensors, or a burnpack .bpk.
     pub input: PathBuf,
-    /// Output file.
-    #[arg(long)]
-    pub out: PathBuf,
+    /// Output file; default `output/weights/<input name>.bpk` (import) or `.safetensors`
+    /// (export, and a detector either way).
+    #[arg(long, alias = "out")]
+    pub output: Option<PathBuf>,
     #[command(flatten)]
     pub arch: Architecture,
+}
+
+/// Which of the two weight commands runs (they differ in what they write).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WeightsCommand {
+    /// `import-weights`: a burnpack (a detector: safetensors).
+    Import,
+    /// `export-weights`: official-key safetensors.
+    Export,
+}
+
+impl WeightsArgs {
+    /// `--output`, or `output/weights/<input name>.<bpk|safetensors>`.
+    pub fn output_path(&self, command: WeightsCommand) -> PathBuf {
+        if let Some(p) = &self.output {
+            return p.clone();
+        }
+        let ext = match (command, self.arch.arch) {
+            (WeightsCommand::Import, WeightsModel::GroupRec(_)) => "bpk",
+            _ => "safetensors",
+        };
+        let name = format!("{}.{ext}", crate::output::bare_stem(&self.input));
+        crate::output::default_path(&["weights", &name])
+    }
 }
 
 #[cfg(test)]
@@ -526,7 +560,7 @@ mod tests {
         let config = read_config(&path).unwrap();
         assert_eq!(config, ModelConfig::official(ModelKind::RelationJoint));
         let arch = Architecture {
-            model: WeightsModel::GroupRec(ModelKind::RelationHead),
+            arch: WeightsModel::GroupRec(ModelKind::RelationHead),
             preset: None,
             config: Some(path),
         };

@@ -12,32 +12,50 @@ use grouprec_smpl::mesh::{bounding_box, is_closed_manifold, signed_volume, write
 pub enum SmplCommand {
     /// Convert a body model (.pkl as distributed, .npz, .safetensors) to the project's
     /// safetensors layout, optionally bundling the Halpe / H36M regressors.
+    #[command(after_help = "Examples:\n  \
+        grouprec smpl convert --body-model SMPL_NEUTRAL.pkl --halpe J_regressor_halpe.npy --h36m J_regressor_h36m.npy\n  \
+        grouprec smpl convert --body-model SMPL_NEUTRAL.pkl --output data/smpl_neutral.safetensors")]
     Convert {
         /// Input body model.
-        input: PathBuf,
-        /// Output `.safetensors` file (written atomically).
-        output: PathBuf,
+        #[arg(long, required_unless_present = "legacy_input")]
+        body_model: Option<PathBuf>,
+        /// Output `.safetensors` file (written atomically); default
+        /// `output/smpl/<input name>.safetensors`.
+        #[arg(long)]
+        output: Option<PathBuf>,
         /// `J_regressor_halpe.npy` to bundle.
         #[arg(long)]
         halpe: Option<PathBuf>,
         /// `J_regressor_h36m.npy` to bundle.
         #[arg(long)]
         h36m: Option<PathBuf>,
+        /// Former spelling `smpl convert IN OUT` (kept for one release).
+        #[arg(hide = true, conflicts_with = "body_model")]
+        legacy_input: Option<PathBuf>,
+        #[arg(hide = true, conflicts_with = "output", requires = "legacy_input")]
+        legacy_output: Option<PathBuf>,
     },
     /// Print a body model's statistics (the bundled surrogate when no file is given).
+    #[command(after_help = "Examples:\n  \
+        grouprec smpl info\n  \
+        grouprec smpl info --body-model SMPL_NEUTRAL.pkl")]
     Info {
         /// Body model file; omit for the surrogate.
-        #[arg(long)]
-        model: Option<PathBuf>,
+        #[arg(long, alias = "model")]
+        body_model: Option<PathBuf>,
     },
     /// Write a body model's rest pose (T-pose) as a Wavefront OBJ.
+    #[command(after_help = "Examples:\n  \
+        grouprec smpl export-obj\n  \
+        grouprec smpl export-obj --body-model SMPL_NEUTRAL.pkl --output output/smpl/smpl_tpose.obj")]
     ExportObj {
         /// Body model file; omit for the surrogate.
+        #[arg(long, alias = "model")]
+        body_model: Option<PathBuf>,
+        /// Output `.obj` file; default `output/smpl/<body model name>_tpose.obj`
+        /// (`surrogate_tpose.obj` for the surrogate).
         #[arg(long)]
-        model: Option<PathBuf>,
-        /// Output `.obj` file.
-        #[arg(long, default_value = "out/surrogate_tpose.obj")]
-        output: PathBuf,
+        output: Option<PathBuf>,
     },
 }
 
@@ -77,7 +95,12 @@ fn print_stats(name: &str, model: &BodyModel) {
 
 pub fn run(command: SmplCommand) -> anyhow::Result<()> {
     match command {
-        SmplCommand::Convert { input, output, halpe, h36m } => {
+        SmplCommand::Convert { body_model, output, halpe, h36m, legacy_input, legacy_output } => {
+            let input = body_model.or(legacy_input).context("no --body-model given")?;
+            let output = output.or(legacy_output).unwrap_or_else(|| {
+                let name = format!("{}.safetensors", crate::output::bare_stem(&input));
+                crate::output::default_path(&["smpl", &name])
+            });
             let mut model = load_body_model(&input)?;
             let nv = model.data.num_vertices;
             if let Some(p) = halpe {
@@ -86,27 +109,27 @@ pub fn run(command: SmplCommand) -> anyhow::Result<()> {
             if let Some(p) = h36m {
                 model.h36m = Some(load_regressor_npy(&p, nv)?);
             }
+            crate::output::create_parent(&output)?;
             save_safetensors(&model, &output)?;
             println!("wrote {}", output.display());
             print_stats(&input.display().to_string(), &model);
         }
-        SmplCommand::Info { model } => {
-            let name = model
-                .as_ref()
-                .map_or("surrogate (bundled)".to_owned(), |p| p.display().to_string());
-            print_stats(&name, &body_model(model.as_deref())?);
+        SmplCommand::Info { body_model: path } => {
+            let name =
+                path.as_ref().map_or("surrogate (bundled)".to_owned(), |p| p.display().to_string());
+            print_stats(&name, &body_model(path.as_deref())?);
         }
-        SmplCommand::ExportObj { model, output } => {
-            let name = model
-                .as_ref()
-                .map_or("surrogate (bundled)".to_owned(), |p| p.display().to_string());
-            let body = body_model(model.as_deref())?;
+        SmplCommand::ExportObj { body_model: path, output } => {
+            let name =
+                path.as_ref().map_or("surrogate (bundled)".to_owned(), |p| p.display().to_string());
+            let output = output.unwrap_or_else(|| {
+                let stem = path.as_deref().map_or("surrogate".to_owned(), crate::output::bare_stem);
+                crate::output::default_path(&["smpl", &format!("{stem}_tpose.obj")])
+            });
+            let body = body_model(path.as_deref())?;
             let mut bytes = Vec::new();
             write_obj(&mut bytes, &body.data.v_template, &body.data.faces)?;
-            if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
-                std::fs::create_dir_all(dir)
-                    .with_context(|| format!("creating {}", dir.display()))?;
-            }
+            crate::output::create_parent(&output)?;
             write_atomic(&output, &bytes)?;
             println!("wrote {}", output.display());
             print_stats(&name, &body);

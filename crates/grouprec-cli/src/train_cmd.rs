@@ -22,7 +22,8 @@ pub struct TrainArgs {
     /// Training config (TOML; see configs/).
     #[arg(long)]
     pub config: PathBuf,
-    /// Output directory (logs, plot, checkpoints, report); default `[run] output`.
+    /// Output directory (logs, plot, checkpoints, report); default `[run] output`, else
+    /// `output/<run name>`.
     #[arg(long)]
     pub output: Option<PathBuf>,
     /// Device (cpu, ndarray, flex, wgpu); default `[run] device`.
@@ -59,6 +60,9 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     if args.print_config {
         print!("{}", config.to_toml());
         return Ok(());
+    }
+    if let Some(warning) = crate::guards::train_surrogate_warning(&config) {
+        eprintln!("{warning}");
     }
     let device_name: DeviceName = config.run.device.parse().map_err(anyhow::Error::msg)?;
     let device = grouprec_device::device(device_name)?;
