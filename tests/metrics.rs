@@ -1,6 +1,6 @@
 //! The evaluation metrics: every `metric.*` golden of the official implementation on each CPU
-//! backend, and the device-side joint regression against its host twin. The worked examples of
-//! the datasets doc §1 / §5.6 are unit tests in `grouprec-eval` (`metrics::tests`).
+//! backend, and the device-side joint regression against its host twin. Hand-worked examples of
+//! each metric are unit tests in `grouprec-eval` (`metrics::tests`).
 
 use burn::prelude::*;
 use grouprec_eval::metrics::{

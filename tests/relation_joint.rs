@@ -292,7 +292,7 @@ fn decoded_joints_fill_halpe_slots_5_to_18_and_project_with_the_camera() {
                     assert_eq!(got, [0.0; 3], "{name}: slot {j}");
                 }
             }
-            // cam_crop_to_full (spec §4.9), in f64 on the host.
+            // cam_crop_to_full (paper Eq. 6), in f64 on the host.
             let f = f64::from(focal[i]);
             let (cx, cy) = (f64::from(center[r * 2]), f64::from(center[r * 2 + 1]));
             let (w, h) = (f64::from(img_w[r]), f64::from(img_h[r]));

@@ -21,10 +21,10 @@ pub enum JointLayout {
     Coco17,
     /// CrowdPose-14 keypoints, in CrowdPose order.
     CrowdPose14,
-    /// CMU Panoptic `coco19` (neck, nose, body centre, …; datasets doc §2.1).
+    /// CMU Panoptic `coco19` (neck, nose, body centre, …; the toolbox's `joints19`).
     PanopticCoco19,
     /// H36M-17 (`grouprec_smpl::joints::H36M_17`); the official Panoptic GT is the *hybrid*
-    /// H36M-17 of reference spec §7.1.
+    /// H36M-17 that the official `MPJPE_H36M` metric reads.
     H36m17,
     /// LSP-14 (`grouprec_smpl::joints::LSP_14`).
     Lsp14,
@@ -34,7 +34,7 @@ pub enum JointLayout {
     Smpl24,
     /// BEV's 14 Panoptic evaluation joints: LSP-14 with the head top replaced by the pelvis
     /// (`[R-ankle, R-knee, R-hip, L-hip, L-knee, L-ankle, R-wrist, R-elbow, R-shoulder,
-    /// L-shoulder, L-elbow, L-wrist, neck, pelvis]`, datasets doc §1.1 B).
+    /// L-shoulder, L-elbow, L-wrist, neck, pelvis]`, as BEV's Panoptic evaluation orders them).
     Bev14,
 }
 

@@ -1,4 +1,4 @@
-//! COCO and CrowdPose keypoint annotations (datasets doc §2.6): `images[{id, file_name,
+//! COCO and CrowdPose keypoint annotations: `images[{id, file_name,
 //! height, width[, crowdIndex]}]`, `annotations[{id, image_id, category_id, keypoints: [x, y,
 //! v] × J, num_keypoints, bbox: [x, y, w, h], iscrowd}]` with J = 17 (COCO) or 14 (CrowdPose).
 //!

@@ -1,5 +1,6 @@
-//! Image decoding and the two person crops of the official implementation (reference spec
-//! §2.1 and §2.2), reproducing OpenCV's `cv2.resize` exactly enough for the golden crops.
+//! Image decoding and the two person crops of the official implementation (CLIFF's for
+//! `relation`, SPIN's for `relation_joint`), reproducing OpenCV's `cv2.resize` exactly enough
+//! for the golden crops.
 //!
 //! Both crops follow the same steps as the official code: a crop window `[ul, br)` in image
 //! pixels, a zero canvas of that size holding the overlapping image region, a resize of the
@@ -139,7 +140,7 @@ fn checked_window(
     Ok(window)
 }
 
-/// The CLIFF crop geometry of `relation` (spec §2.1): aspect-adjusted box times 1.1.
+/// The CLIFF crop geometry of `relation` (`utils/cliff_module.py`): aspect-adjusted box times 1.1.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CliffCrop {
     /// Box centre `(cx, cy)` in image pixels.
@@ -180,7 +181,7 @@ impl CliffCrop {
     }
 }
 
-/// The SPIN crop geometry of `relation_joint` (spec §2.2): square box, no rescale.
+/// The SPIN crop geometry of `relation_joint` (`utils/imutils.crop`): square box, no rescale.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SpinCrop {
     /// Box centre `(cx, cy)` in image pixels.
@@ -214,7 +215,7 @@ impl SpinCrop {
     }
 }
 
-/// The `relation` input crop of `bbox` (spec §2.1): `(3, 256, 192)` normalized CHW.
+/// The `relation` input crop of `bbox`: `(3, 256, 192)` normalized CHW.
 pub fn cliff_crop(img: &RgbImage, bbox: [f64; 4]) -> Result<Crop, DataError> {
     let geom = CliffCrop::from_box(bbox)?;
     let window = box_window(bbox, geom.window())?;
@@ -228,7 +229,7 @@ pub fn cliff_crop(img: &RgbImage, bbox: [f64; 4]) -> Result<Crop, DataError> {
     })
 }
 
-/// The `relation_joint` input crop of `bbox` (spec §2.2) with the demo's pixel noise (all
+/// The `relation_joint` input crop of `bbox` with the demo's pixel noise (all
 /// ones): `(3, 224, 224)` normalized CHW.
 pub fn spin_crop(img: &RgbImage, bbox: [f64; 4]) -> Result<Crop, DataError> {
     spin_crop_with_pixel_noise(img, bbox, [1.0; 3])

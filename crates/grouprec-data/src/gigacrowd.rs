@@ -1,4 +1,4 @@
-//! GigaCrowd / LargeCrowd (datasets doc §2.3, Crowd3D `largecrowd.md`): one JSON per scene,
+//! GigaCrowd / LargeCrowd (Crowd3D's `largecrowd.md`): one JSON per scene,
 //! `annotations/<scene>.json` = `{"image_shape": {"height", "width"}, "frame_info":
 //! {<image name>: [person, …]}}` with person = `{"bbox": [l, t, r, b] (px), "keypoints":
 //! [x1, y1, …, x17, y17] (COCO-17, **normalised to 0–1** by W and H) | null, "type": "normal" |

@@ -1,4 +1,4 @@
-//! Frames → group samples, exactly as `Relation_Feature_Data.create_data` (reference spec §8.6).
+//! Frames → group samples, exactly as `Relation_Feature_Data.create_data`.
 //!
 //! A frame's people are taken in order and cut into chunks of at most `slots` people (frames
 //! with no people give no sample). Per person:

@@ -1,6 +1,5 @@
 //! Index maps from each dataset's skeleton to the sets GroupRec uses: Halpe-26 (the model's
-//! 2D keypoints), and LSP-14 / BEV-14 for the native CMU Panoptic joints (datasets doc §1.0,
-//! §2.1).
+//! 2D keypoints), and LSP-14 / BEV-14 for the native CMU Panoptic joints.
 //!
 //! Left and right are the *person's* left and right, as every format here names them; the
 //! tests check each map joint by joint against the names of both sets, so a mirrored map

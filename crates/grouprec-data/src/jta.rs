@@ -1,4 +1,4 @@
-//! JTA (datasets doc §2.2): `annotations/<split>/seq_<k>.json` (or `seq_<k>.npy`), each an
+//! JTA: `annotations/<split>/seq_<k>.json` (or `seq_<k>.npy`), each an
 //! N×10 table of rows `[frame (1-based), person_id, joint_type (0–21), x2d, y2d, x3d, y3d,
 //! z3d, occluded, self_occluded]`, 2D in pixels of the 1920×1080 frames, 3D in metres in the
 //! camera frame; intrinsics fx = fy = 1158, c = (960, 540) for every sequence.

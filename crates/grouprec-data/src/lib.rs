@@ -8,9 +8,9 @@
 //!
 //! | official code / format | here |
 //! |---|---|
-//! | `data/datasets/<Name>/annot/{train,test}.pkl` (reference spec §8.7) | [`official::OfficialPkl`] |
-//! | `Relation_Feature_Data.create_data` (spec §8.6) | [`groups::build_samples`] |
-//! | `DataLoader(ConcatDataset, shuffle=True)` (spec §8.4) | [`loader::Loader`] |
+//! | `data/datasets/<Name>/annot/{train,test}.pkl` | [`official::OfficialPkl`] |
+//! | `Relation_Feature_Data.create_data` | [`groups::build_samples`] |
+//! | `DataLoader(ConcatDataset, shuffle=True)` | [`loader::Loader`] |
 //! | `utils/cliff_module.py` crop / `utils/imutils.crop` | [`crops::cliff_crop`], [`crops::spin_crop`] |
 //! | CMU Panoptic `hdPose3d_stage1_coco19` + calibration | [`panoptic::Panoptic`] |
 //! | JTA `seq_*.json` / `.npy` | [`jta::Jta`] |

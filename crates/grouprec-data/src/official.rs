@@ -1,5 +1,5 @@
-//! The official GroupRec annotation files `data/datasets/<Name>/annot/{train,test}.pkl`
-//! (reference spec §8.7), read with the allow-listed pickle VM (nothing is executed).
+//! The official GroupRec annotation files `data/datasets/<Name>/annot/{train,test}.pkl`,
+//! read with the allow-listed pickle VM (nothing is executed).
 //!
 //! The file is a list of sequences, each a list of frames; a frame is a dict with `img_path`
 //! (relative to the dataset directory), `h_w` = (H, W) and one dict per person under any

@@ -1,4 +1,4 @@
-//! CMU Panoptic from the toolbox files (datasets doc §2.1): per-frame
+//! CMU Panoptic from the toolbox files: per-frame
 //! `<seq>/hdPose3d_stage1_coco19/body3DScene_<frame:08>.json` (`bodies[].joints19`: 19 ×
 //! `[x, y, z, conf]`, centimetres, world frame) and `<seq>/calibration_<seq>.json` (HD cameras
 //! by `name`, `K`, `distCoef` = `[k1, k2, p1, p2, k3]`, `R`, `t` in cm).

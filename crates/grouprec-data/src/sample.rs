@@ -2,7 +2,7 @@
 //! and their padded `(B, N)` batches — the one input format of the trainer and of `eval`,
 //! whatever the source (official annotation pkl, native readers, synthetic crowds).
 //!
-//! Conventions are those of `Relation_Feature_Data.create_data` (reference spec §8.6):
+//! Conventions are those of `Relation_Feature_Data.create_data`:
 //! 2D keypoints are Halpe-26 in normalised crop units `((px − centre) / 256, conf)`, 3D joints
 //! carry a confidence column, people without SMPL ground truth have zeros and `has_smpl = 0`,
 //! and padding slots are valid 0, features 0, focal 1, everything else 0.

@@ -1,5 +1,5 @@
 //! Box descriptor, crop camera → full-image translation, and perspective projection
-//! (reference spec §2.3, §4.9; paper Eq. 5–6).
+//! (paper Eq. 5–6).
 
 use burn::prelude::*;
 

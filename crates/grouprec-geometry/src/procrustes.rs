@@ -1,5 +1,5 @@
 //! Similarity (Procrustes) alignment, SPIN's `compute_similarity_transform_batch` as used by
-//! the official `PA_MPJPE` (reference spec §7.1).
+//! the official `PA_MPJPE` (`loss_func.py`).
 //!
 //! Runs on the host in `f64` with nalgebra's SVD: the official code also runs it on the CPU, and
 //! the alignment is an evaluation step, never differentiated.

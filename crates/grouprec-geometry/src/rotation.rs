@@ -1,6 +1,7 @@
 //! Rotation representations: 6D, rotation matrices, quaternions (internal) and axis-angle.
 //!
-//! Reference spec §4.8 (6D and matrix → axis-angle) and §6–7 (the two Rodrigues variants).
+//! 6D and matrix → axis-angle as the heads' decoding uses them; the two Rodrigues variants of
+//! the SMPL layer and of SPIN's `batch_rodrigues`.
 
 use burn::prelude::*;
 

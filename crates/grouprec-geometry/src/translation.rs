@@ -1,5 +1,5 @@
 //! The weighted linear least-squares camera-translation fit of the official data pipeline
-//! (SPIN's `estimate_translation_np`, used for `gt_cam_t`; reference spec §8.6).
+//! (SPIN's `estimate_translation_np`, used for `gt_cam_t` by `create_data`).
 
 use nalgebra::{Matrix3, Vector3};
 

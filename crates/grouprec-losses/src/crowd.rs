@@ -63,7 +63,8 @@ fn mean_image_std(membership: Tensor<2>, roots: Tensor<2>, directions: Tensor<2>
 /// `plane_loss` (the official `Plane_Loss`, internal weight 1): the crowd constraint on the
 /// **translation-free** predicted joints, root = hip midpoint (Halpe 11, 12), `l̄` = the plain
 /// mean of the people's unit up vectors, **not renormalised** — exactly the released code, which
-/// therefore never constrains the translations (spec §12 item 7).
+/// therefore never constrains the translations (the paper's form on camera-frame roots is
+/// [`crowd_loss_paper`]).
 ///
 /// # Shapes
 /// - `pred_joints`: `[n, 26, 3]` Halpe joints without translation, `n = Σ valid`

@@ -11,7 +11,7 @@ use crate::{
 
 /// The released code's weights: every official class multiplies its raw term by an internal
 /// weight, and `modules.LossLoader` multiplies every class's output by [`GLOBAL_WEIGHT`](official::GLOBAL_WEIGHT)
-/// (spec §7). The effective weight of a term is `GLOBAL_WEIGHT × internal`; the values in
+/// (`modules.py`). The effective weight of a term is `GLOBAL_WEIGHT × internal`; the values in
 /// `losses_golden.safetensors` are `internal × raw`, i.e. before the ×60.
 pub mod official {
     /// `LossLoader`'s factor on every term.

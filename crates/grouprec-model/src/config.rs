@@ -36,7 +36,7 @@ pub enum ConfigError {
     },
 }
 
-/// What the heads after the relational reasoning regress (official model classes, spec §5).
+/// What the heads after the relational reasoning regress (official model classes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum HeadKind {
     /// `relation_head` / `relation`: `head` → 24 × 6D rotations (144), `shape_head` → 10 betas,
@@ -63,10 +63,10 @@ impl HeadKind {
     }
 }
 
-/// Configuration of [`RelationHead`] (official `relation_head.__init__`, spec §4).
+/// Configuration of [`RelationHead`] (official `relation_head.__init__`).
 ///
 /// The head input is always `1024 (p) + 1024 (relation) + 3 (bbox_info) = 2051`, as in the
-/// paper's ablations (spec §11: the counts only match with fixed head sizes). The relation
+/// paper's ablations (their parameter counts only match with fixed head sizes). The relation
 /// feature has four 256-d slots `[V, G0, G_K1, G_K2]`; a configuration with fewer graph modules
 /// leaves the remaining slots zero, one with more adds every extra hyper output onto the last
 /// slot (the released code never runs such a configuration; this is our reconstruction).
@@ -169,7 +169,7 @@ impl RelationHeadConfig {
     }
 
     /// The head of the official `relation_joint` model (JTA): the (1,3,5) relational reasoning
-    /// with the 42-output joint head and no `shape_head` (spec §5).
+    /// with the 42-output joint head and no `shape_head` (`model/relation_joint.py`).
     pub fn relation_joint() -> Self {
         Self::default().with_head_kind(HeadKind::Joints)
     }

@@ -1,4 +1,4 @@
-//! Head outputs → rotations, camera translation, SMPL mesh and 2D keypoints (spec §4.8–4.9).
+//! Head outputs → rotations, camera translation, SMPL mesh and 2D keypoints.
 
 use burn::prelude::*;
 use grouprec_geometry::{
@@ -75,7 +75,7 @@ pub fn decode(
 }
 
 /// Projects body-frame joints placed at `cam_t` into the full image and expresses them
-/// relative to the crop centre in units of [`KEYPOINT_NORMALIZER`] (spec §4.9).
+/// relative to the crop centre in units of [`KEYPOINT_NORMALIZER`].
 ///
 /// # Shapes
 /// - `joints`: `[n, J, 3]`; `cam_t`: `[n, 3]`; `camera`: `n` rows
@@ -90,7 +90,7 @@ pub fn keypoints_2d(joints: Tensor<3>, cam_t: Tensor<2>, camera: &CameraBatch) -
     (projected - camera.center.clone().reshape([n, 1, 2])) / KEYPOINT_NORMALIZER
 }
 
-/// Decodes the raw `relation_joint` outputs (spec §5): the 42 numbers become 14 joints in
+/// Decodes the raw `relation_joint` outputs: the 42 numbers become 14 joints in
 /// Halpe slots 5..18 of an otherwise zero `[n, 26, 3]` array, the crop camera becomes the
 /// full-image translation, and the 26 joints are projected.
 ///

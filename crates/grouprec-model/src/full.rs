@@ -51,7 +51,7 @@ impl Backbone {
     }
 
     /// Trainable parameters, counted from the module (BN running statistics excluded, as in
-    /// spec §11).
+    /// the reference counts of [`crate::model`]).
     pub fn trainable_params(&self) -> usize {
         grouprec_backbone::trainable_parameter_count(self)
     }

@@ -36,7 +36,7 @@ impl NormLinear {
     }
 }
 
-/// The relation head (spec §4, §5): `[q, b] → v`, `q → p`, relational reasoning on v, then
+/// The relation head: `[q, b] → v`, `q → p`, relational reasoning on v, then
 /// `head`, `shape_head` (SMPL kind only), `cam_head` on `[p, relation, b]` of the valid people.
 #[derive(Module, Debug)]
 pub struct RelationHead {

@@ -1,7 +1,7 @@
 //! The GroupRec relation head and its decoding into meshes — no losses, no datasets; the only IO is weight import/export in [`weights`].
 //!
-//! A re-implementation of the official `model/relation_head.py` (GroupRec, ICCV 2023) on burn,
-//! following the reference spec §4. Official module → Rust item:
+//! A re-implementation of the official `model/relation_head.py` (GroupRec, ICCV 2023) on burn.
+//! Official module → Rust item:
 //!
 //! | official | Rust |
 //! |---|---|

@@ -1,5 +1,6 @@
 //! The three official model types, a serde-friendly configuration that selects one, and the
-//! paper's presets with their reference parameter counts (spec §1, §11).
+//! paper's presets with their reference parameter counts (counted analytically from the official
+//! module constructors; BatchNorm running statistics excluded).
 //!
 //! | [`ModelKind`] | input | backbone ([`BackboneKind`]) | head ([`HeadKind`]) |
 //! |---|---|---|---|
@@ -21,9 +22,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{HeadKind, RelationHeadConfig};
 
-/// ResNet-50 without fc (spec §11; counted by the official constructors).
+/// ResNet-50 without fc (counted by the official constructors).
 pub const RESNET50_PARAMS: usize = 23_508_032;
-/// HRNet-W48-C without its classifier (spec §11).
+/// HRNet-W48-C without its classifier (counted by the official constructors).
 pub const HRNET_W48_PARAMS: usize = 75_420_864;
 /// The `smpl.pose` (72) + `smpl.shape` (10) buffers the official SMPL-kind models register
 /// as parameters; they carry no weights and are not part of our heads.
@@ -94,10 +95,10 @@ impl std::str::FromStr for ModelKind {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum BackboneKind {
-    /// HRNet-W48-C, classification variant without classifier (spec §3.1), used by `relation`.
+    /// HRNet-W48-C, classification variant without classifier (`cls_hrnet.py`), used by `relation`.
     HrnetW48,
-    /// ResNet-50 with 7×7 average pooling, no fc (spec §3.2), used by `relation_joint` and by
-    /// every row of the paper's Table 5.
+    /// ResNet-50 with 7×7 average pooling, no fc (SPIN's `resnet.py`), used by `relation_joint`
+    /// and by every row of the paper's Table 5.
     Resnet50,
 }
 
@@ -123,7 +124,7 @@ impl BackboneKind {
         2048
     }
 
-    /// Parameter count from spec §11 (BN running statistics excluded).
+    /// Reference parameter count, from the official constructors (BN running statistics excluded).
     pub fn spec_num_params(self) -> usize {
         match self {
             Self::HrnetW48 => HRNET_W48_PARAMS,
@@ -343,16 +344,16 @@ pub struct Preset {
     pub description: &'static str,
     /// The configuration.
     pub config: ModelConfig,
-    /// Head parameters (everything but the backbone) from spec §11.
+    /// Reference head parameters (everything but the backbone), from the official constructors.
     pub spec_head_params: usize,
-    /// The full model's count from spec §11 with its backbone, where the spec gives one.
+    /// The reference count of the full model with its backbone, where one is known.
     pub spec_total: Option<(BackboneKind, usize)>,
     /// The paper's Table 5 count in millions (ResNet-50 models), where it gives one.
     pub paper_millions: Option<f64>,
 }
 
 /// The paper's Table 5 ablations (all on ResNet-50, head sizes fixed) and the three official
-/// model types, with the counts of spec §11.
+/// model types, with their reference counts (from the official constructors).
 pub fn presets() -> Vec<Preset> {
     let table5 = |name, description, scales: Vec<usize>, total: usize, paper: f64| Preset {
         name,
@@ -372,7 +373,7 @@ pub fn presets() -> Vec<Preset> {
     vec![
         table5("individual", "Table 5 Individual (no graph)", vec![], 26_474_188, 26.47),
         table5("1", "Table 5 hypergraph-(1)", vec![1], 27_154_836, 27.15),
-        // The paper prints 29.17M; spec §11 reads it as a typo for 28.17M.
+        // The paper prints 29.17M; the constructors give 28.17M, so the paper's figure is a typo.
         table5("1,3", "Table 5 hypergraph-(1,3)", vec![1, 3], 28_166_240, 29.17),
         table5("1,3,5", "Table 5 hypergraph-(1,3,5)", vec![1, 3, 5], 29_177_644, 29.18),
         table5("1,2,3,5", "Table 5 hypergraph-(1,2,3,5)", vec![1, 2, 3, 5], 30_189_048, 30.19),

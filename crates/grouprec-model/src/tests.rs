@@ -12,7 +12,7 @@ use crate::{
     RelationHeadInput,
 };
 
-/// ResNet-50 without fc (spec §11), added to the head in the paper's Table 5.
+/// ResNet-50 without fc (official constructors), added to the head in the paper's Table 5.
 const RESNET50: usize = 23_508_032;
 
 fn device() -> Device {
@@ -34,7 +34,7 @@ fn parameter_counts_match_spec_section_11() {
     for (name, config, expected) in cases {
         assert_eq!(config.init(&d).num_params(), expected, "{name}");
     }
-    // Component counts of spec §11.
+    // Component counts of the official constructors.
     let head = RelationHeadConfig::official().init(&d);
     assert_eq!(head.project.num_params(), 529_414);
     assert_eq!(head.project1.num_params(), 2_102_272);

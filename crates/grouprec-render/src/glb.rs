@@ -14,7 +14,7 @@ use crate::scene::{check_mesh, vertex_normals_unchecked};
 /// Name of the root node that carries the camera-space → glTF axis flip.
 pub const ROOT_NODE_NAME: &str = "camera_to_gltf";
 
-/// glTF constants (spec §3.6, §5.1).
+/// glTF constants (glTF 2.0 specification §3.6, §5.1).
 const FLOAT: u32 = 5126;
 const UNSIGNED_INT: u32 = 5125;
 const ARRAY_BUFFER: u32 = 34962;
@@ -148,8 +148,8 @@ fn srgb_to_linear(c: u8) -> f32 {
     linear as f32
 }
 
-/// GLB container (spec §4.4): 12-byte header, JSON chunk padded with spaces, then the BIN
-/// chunk (if any) padded with zeros, each chunk length a multiple of 4.
+/// GLB container (glTF 2.0 specification §4.4): 12-byte header, JSON chunk padded with
+/// spaces, then the BIN chunk (if any) padded with zeros, each chunk length a multiple of 4.
 fn assemble(json: &str, bin: &[u8]) -> Result<Vec<u8>, Error> {
     let pad = |n: usize| (4 - n % 4) % 4;
     let json_len = json.len() + pad(json.len());

@@ -1,7 +1,7 @@
 //! Host-side body-model arrays: what every loader produces and what the LBS layer consumes.
 //!
 //! Official counterpart: the fields `utils/smpl_torch_batch.py::SMPLModel.__init__` reads
-//! from `SMPL_NEUTRAL.pkl` (reference spec §6).
+//! from `SMPL_NEUTRAL.pkl`.
 
 use crate::error::SmplError;
 
@@ -10,7 +10,7 @@ pub const NUM_SMPL_JOINTS: usize = 24;
 /// Number of pose-corrective blend-shape coefficients: 23 non-root joints × 9 entries of `R − I`.
 pub const NUM_POSE_BASIS: usize = (NUM_SMPL_JOINTS - 1) * 9;
 
-/// SMPL's kinematic tree (parent of each joint; the root's parent is −1), spec §6.
+/// SMPL's kinematic tree (parent of each joint; the root's parent is −1).
 pub const SMPL_PARENTS: [i64; NUM_SMPL_JOINTS] =
     [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21];
 

@@ -1,4 +1,4 @@
-//! Joint sets and the index maps between them (reference spec §6.1; datasets doc §1).
+//! Joint sets and the index maps between them (`constants.py` of the official code).
 //!
 //! Each map is "for each joint of the target set, the index in the source set", exactly the
 //! arrays of the official code.
@@ -135,7 +135,7 @@ pub const HALPE_TO_H36M: [usize; 17] =
     [19, 12, 14, 16, 11, 13, 15, 19, 19, 18, 17, 5, 7, 9, 6, 8, 10];
 
 /// The H36M-17 slots that the hybrid Panoptic joint set takes from the H36M regressor
-/// instead of from Halpe (`MPJPE_H36M`, spec §7.1).
+/// instead of from Halpe (`MPJPE_H36M` in `loss_func.py`).
 pub const HYBRID_H36M_FROM_REGRESSOR: [usize; 4] = [7, 8, 9, 10];
 
 /// Halpe-26 → the 14 JTA evaluation joints (`Halpe2JTA_useful`).

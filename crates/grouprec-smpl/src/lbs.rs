@@ -1,8 +1,8 @@
 //! Differentiable linear blend skinning: the SMPL forward pass of
-//! `utils/smpl_torch_batch.py::SMPLModel.forward` (reference spec §6), as pure functions of
+//! `utils/smpl_torch_batch.py::SMPLModel.forward`, as pure functions of
 //! device tensors.
 //!
-//! Steps (numbered as in the spec):
+//! Steps (the comments in the code below use the same numbers):
 //! 1. `v_shaped = v_template + Σ_k β_k · shapedirs[:, :, k]`
 //! 2. `J = J_regressor · v_shaped` (done as `J_regressor·v_template + β·(J_regressor·shapedirs)`,
 //!    the same linear map with the product precomputed on the host in f64)

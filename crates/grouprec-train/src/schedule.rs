@@ -1,5 +1,5 @@
 //! The official learning-rate / weight-decay schedule: `CyclicLRWithRestarts` (cosine SGDR,
-//! `utils/cyclic_scheduler.py`, spec §8.3), reproduced step for step.
+//! `utils/cyclic_scheduler.py`), reproduced step for step.
 //!
 //! Checked bit for bit against the released class (adamwr's `cyclic_scheduler.py`, cosine
 //! policy) driven by torch 2.15 over 75 epochs and three restarts (test

@@ -1,5 +1,5 @@
 //! The graph modules `MS_HGNN_oridinary` (pairwise, G0) and `MS_HGNN_hyper` (top-K, G3/G5):
-//! one module type, two incidence builders (spec §4.3–4.4). Field names are the official
+//! one module type, two incidence builders. Field names are the official
 //! state-dict names (CamelCase ones renamed in `weights.rs`).
 
 use burn::nn::{Linear, LinearConfig};
@@ -122,7 +122,7 @@ impl GraphModule {
         }
     }
 
-    /// One node → edge → node pass (spec §4.3 steps 1–12).
+    /// One node → edge → node pass (the official `forward`).
     ///
     /// # Shapes
     /// - `h`: `[B, N, D]`, `incidence`: `[B, E, N]`, `noise`: `[B, E, T]`

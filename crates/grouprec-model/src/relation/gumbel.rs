@@ -1,4 +1,5 @@
-//! Gumbel-softmax over edge types (spec §4.5) and the three ways of choosing its noise.
+//! Gumbel-softmax over edge types (the official `gumbel_softmax`, τ = 0.5) and the three ways
+//! of choosing its noise.
 //!
 //! The official code never checks `self.training`, so noise is drawn at inference too; the
 //! three modes let callers reproduce it ([`GumbelNoise::Sampled`]), replay recorded samples

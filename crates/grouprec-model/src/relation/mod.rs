@@ -1,4 +1,4 @@
-//! Relational reasoning: the official `PastEncoder` and its graph modules (spec §4.2–4.5).
+//! Relational reasoning: the official `PastEncoder` and its graph modules.
 
 pub mod graph;
 pub mod gumbel;
@@ -105,7 +105,8 @@ impl PastEncoder {
             outputs.push(m.forward(nodes.clone(), incidence, g, self.tau));
         }
         // Four fixed slots [V, G0, G_K1, G_K2]: missing blocks are zero, extra hyper blocks
-        // are added onto the last slot (keeps the head input at 2051, spec §11).
+        // are added onto the last slot (keeps the head input at 2051,
+        // as the parameter counts need).
         let mut slots = vec![nodes.clone()];
         for o in &outputs {
             if slots.len() < RELATION_SLOTS {
