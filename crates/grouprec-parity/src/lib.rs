@@ -172,8 +172,8 @@ pub(crate) fn side_file(dir: &Path, name: &str) -> PathBuf {
 mod tests {
     use super::*;
 
-    /// The committed fixtures are found without `../shared` or the variable: a fresh clone alone
-    /// passes its tests.
+    /// The committed fixtures are found with nothing beside the clone and no variable set: a
+    /// clone alone passes its tests.
     #[test]
     fn the_default_is_the_committed_copy_in_the_workspace() {
         let dir = workspace_reference_dir();
