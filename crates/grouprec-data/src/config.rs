@@ -252,6 +252,7 @@ pub fn open_dataset(config: &DatasetConfig) -> Result<Arc<dyn Dataset>, DataErro
             sequences: config.sequences.clone(),
             cameras: config.cameras.clone(),
             joints: config.joints.unwrap_or(JointLayout::Bev14),
+            visibility: Default::default(),
         })?),
         DatasetFormat::Jta => Arc::new(Jta::open(&JtaOptions {
             name,
@@ -259,6 +260,7 @@ pub fn open_dataset(config: &DatasetConfig) -> Result<Arc<dyn Dataset>, DataErro
             split,
             sequences: config.sequences.clone(),
             frame_step: config.frame_step,
+            protocol: None,
         })?),
         DatasetFormat::Gigacrowd => Arc::new(GigaCrowd::open(&GigaCrowdOptions {
             name,

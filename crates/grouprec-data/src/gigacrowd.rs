@@ -5,13 +5,20 @@
 //! "severe_occlusion" | "truncation" | "ghost", "hvip2d": [x, y] | null, "hvip3d": [X, Y, Z] |
 //! null, "torso_center": [X, Y, Z] | null}`; scene parameters
 //! `params/<scene>/{cam_para.npy (3×3), ground.npy (4: A x + B y + C z + D = 0)}` (also looked
-//! up under `params/pre_grounds/<scene>/`, Crowd3D's layout; optional — the test scenes may
-//! lack them).
+//! up under `params/pre_grounds/<scene>/` and Crowd3D's
+//! `params/pre_grounds/ground_info_predict_1106/<scene>/`; optional — the test scenes may lack
+//! them).
 //!
 //! Every person is kept; `severe_occlusion` sets [`PersonAnnotation::occluded`] (a "ghost" is a
 //! distorted or dislocated body, still a person in the image). Keypoints become pixels with
 //! conf 1 (the format has no visibility flag). Frames are the images in name order; images are
-//! read from `images/<scene>/<image name>`.
+//! read from `images/<split>/<scene>/<image name>` when that folder exists (Crowd3D's own code
+//! reads `images/test/<scene>/`), else `images/<scene>/<image name>`.
+//!
+//! **Units.** Crowd3D's docs give every coordinate as a float in 0–1; the keypoints always are.
+//! Boxes and `hvip2d` are accepted in either unit, decided per scene: a scene whose every box
+//! (every `hvip2d`) lies within `[-1, 1]` is normalised and scaled by the image size (no pixel
+//! box of a person fits in 1 px); a scene mixing both is an error naming a person of each.
 
 use std::path::{Path, PathBuf};
 
@@ -43,9 +50,41 @@ pub struct GigaCrowd {
 }
 
 fn scene_params(root: &Path, scene: &str) -> Option<PathBuf> {
-    [root.join("params").join(scene), root.join("params/pre_grounds").join(scene)]
-        .into_iter()
-        .find(|d| d.is_dir())
+    [
+        root.join("params").join(scene),
+        root.join("params/pre_grounds").join(scene),
+        root.join("params/pre_grounds/ground_info_predict_1106").join(scene),
+    ]
+    .into_iter()
+    .find(|d| d.is_dir())
+}
+
+/// The scene's image folder: `images/<split>/<scene>` (Crowd3D) when it exists, else
+/// `images/<scene>`.
+fn image_dir(root: &Path, split: Split, scene: &str) -> PathBuf {
+    let split_dir = root.join("images").join(split.to_string()).join(scene);
+    if split_dir.is_dir() { split_dir } else { root.join("images").join(scene) }
+}
+
+/// Whether a scene's values of one field (boxes, or hvip2d) are normalised: `Ok(true)` when
+/// every value lies in `[-1, 1]`, `Ok(false)` when none of the records does; a mix is an error.
+fn normalised(path: &Path, field: &str, records: &[(String, Vec<f64>)]) -> Result<bool, DataError> {
+    let small = |v: &[f64]| v.iter().all(|x| x.abs() <= 1.0);
+    let (a, b) = (records.iter().find(|r| small(&r.1)), records.iter().find(|r| !small(&r.1)));
+    match (a, b) {
+        (Some(n), Some(p)) => Err(DataError::field(
+            path,
+            &n.0,
+            field,
+            format!(
+                "{:?} is normalised (all within [-1, 1]) but {} has {:?} in pixels: one unit \
+                 per scene",
+                n.1, p.0, p.1
+            ),
+        )),
+        (Some(_), None) => Ok(true),
+        _ => Ok(false),
+    }
 }
 
 impl GigaCrowd {
@@ -70,13 +109,18 @@ impl GigaCrowd {
         };
         let mut frames = Vec::new();
         for scene in &scenes {
-            frames.extend(read_scene(&options.root, &options.name, scene)?);
+            frames.extend(read_scene(&options.root, &options.name, options.split, scene)?);
         }
         Ok(Self { name: options.name.clone(), split: options.split, frames })
     }
 }
 
-fn read_scene(root: &Path, name: &str, scene: &str) -> Result<Vec<FrameAnnotation>, DataError> {
+fn read_scene(
+    root: &Path,
+    name: &str,
+    split: Split,
+    scene: &str,
+) -> Result<Vec<FrameAnnotation>, DataError> {
     let path = root.join("annotations").join(format!("{scene}.json"));
     let doc = read_json(&path)?;
     let shape = doc
@@ -122,6 +166,7 @@ fn read_scene(root: &Path, name: &str, scene: &str) -> Result<Vec<FrameAnnotatio
         DataError::field(&path, "scene", "frame_info", "missing or not an object")
     })?;
     let (w, h) = (f64::from(width), f64::from(height));
+    let images = image_dir(root, split, scene);
     let mut frames = Vec::with_capacity(info.len());
     for (image, people) in info {
         let list = people.as_array().ok_or_else(|| {
@@ -177,7 +222,7 @@ fn read_scene(root: &Path, name: &str, scene: &str) -> Result<Vec<FrameAnnotatio
             dataset: name.to_owned(),
             sequence: scene.to_owned(),
             frame: image.clone(),
-            image: Some(root.join("images").join(scene).join(image)),
+            image: Some(images.join(image)),
             width,
             height,
             intrinsics,
@@ -186,7 +231,35 @@ fn read_scene(root: &Path, name: &str, scene: &str) -> Result<Vec<FrameAnnotatio
             ..Default::default()
         });
     }
+    scale_normalised(&path, &mut frames, w, h)?;
     Ok(frames)
+}
+
+/// Scales a scene's normalised boxes and `hvip2d` to pixels (see the module docs).
+fn scale_normalised(
+    path: &Path,
+    frames: &mut [FrameAnnotation],
+    w: f64,
+    h: f64,
+) -> Result<(), DataError> {
+    let record = |f: &FrameAnnotation, k: usize| format!("image {} person {k}", f.frame);
+    let people =
+        || frames.iter().flat_map(|f| f.people.iter().enumerate().map(move |(k, p)| (f, k, p)));
+    let boxes: Vec<(String, Vec<f64>)> =
+        people().filter_map(|(f, k, p)| Some((record(f, k), p.bbox?.to_vec()))).collect();
+    let hvips: Vec<(String, Vec<f64>)> =
+        people().filter_map(|(f, k, p)| Some((record(f, k), p.hvip?.to_vec()))).collect();
+    let (scale_boxes, scale_hvip) =
+        (normalised(path, "bbox", &boxes)?, normalised(path, "hvip2d", &hvips)?);
+    for p in frames.iter_mut().flat_map(|f| f.people.iter_mut()) {
+        if scale_boxes && let Some(b) = &mut p.bbox {
+            *b = [b[0] * w, b[1] * h, b[2] * w, b[3] * h];
+        }
+        if scale_hvip && let Some(v) = &mut p.hvip {
+            *v = [v[0] * w, v[1] * h];
+        }
+    }
+    Ok(())
 }
 
 frames_dataset!(GigaCrowd);

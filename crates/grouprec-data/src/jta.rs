@@ -6,14 +6,22 @@
 //! **Protocol** (LoCO `testing_set.py`): the test split is every sequence of
 //! `annotations/test` (the even numbers 256–510) at frames 10, 20, …, 900, i.e.
 //! `frame_step = 10`; other splits default to every frame. A person whose 22 joints are all
-//! `occluded` is dropped (`to_poses.py`'s `Pose.invisible`), and so is a person with no joint
-//! on screen (nothing of them is in the image).
+//! `occluded` is dropped (`to_poses.py`'s `Pose.invisible`). Which frames and which other
+//! people are kept is [`JtaProtocol`]: LoCO's (the test split's default) emits every frame up
+//! to 900 — annotated or not — and keeps people with no joint on screen (their joints simply
+//! fail the on-screen test); [`JtaProtocol::Annotated`] (the other splits' default) stops at
+//! the last annotated frame and drops people with nothing on screen.
 //!
 //! Per person: [`PersonAnnotation::joints_3d`] (JTA-22) has conf 1 for joints on screen —
 //! `0 ≤ int(x2d) ≤ 1920` and `0 ≤ int(y2d) ≤ 1080`, occluded joints **kept**, as LoCO's
 //! evaluation keeps them; [`PersonAnnotation::keypoints_2d`] (JTA-22) has conf 1 for joints on
 //! screen and neither occluded nor self-occluded; the box is the extent of the on-screen
-//! joints, grown by 10 % on each side. Joints a person has no row for are zeros with conf 0.
+//! joints (of every annotated joint when none is on screen), grown by 10 % on each side.
+//! Joints a person has no row for are zeros with conf 0. The raw rows are also given as the
+//! evaluation skeleton, as the official test pkl stores `JTA_joints_3d` / `JTA_joints_2d`:
+//! [`PersonAnnotation::eval_joints_3d`] (3D, conf 1 = the joint has a row) and
+//! [`PersonAnnotation::eval_keypoints_2d`] (2D positions, same conf), so the evaluation
+//! applies its on-screen test to both sources alike.
 //! Images are expected at `frames/<split>/seq_<k>/<frame>.jpg`.
 //!
 //! Frames are kept compact in memory (22 × 5 `f32` + flags per person); the full train
@@ -36,6 +44,19 @@ pub const JTA_WIDTH: u32 = 1920;
 pub const JTA_HEIGHT: u32 = 1080;
 /// Joints per JTA person.
 pub const JTA_JOINTS: usize = 22;
+/// Frames per JTA sequence (30 s at 30 fps): LoCO's test frames run up to this one.
+pub const JTA_FRAMES: u32 = 900;
+
+/// Which frames and people a JTA split yields.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JtaProtocol {
+    /// LoCO's test protocol: frames up to [`JTA_FRAMES`] (frames without annotation rows are
+    /// empty frames) and people with no joint on screen kept.
+    Loco,
+    /// Frames up to the last annotated one; people with no joint on screen dropped.
+    Annotated,
+}
 
 /// How to open JTA.
 #[derive(Debug, Clone, PartialEq)]
@@ -51,6 +72,9 @@ pub struct JtaOptions {
     /// Keep frames whose number is a multiple of this; `None` = the protocol's (test 10,
     /// others 1).
     pub frame_step: Option<usize>,
+    /// Frames and people; `None` = [`JtaProtocol::Loco`] for the test split,
+    /// [`JtaProtocol::Annotated`] for the others.
+    pub protocol: Option<JtaProtocol>,
 }
 
 #[derive(Debug, Clone)]
@@ -77,6 +101,7 @@ pub struct Jta {
     root: PathBuf,
     sequences: Vec<String>,
     frames: Vec<CompactFrame>,
+    protocol: JtaProtocol,
 }
 
 /// A JTA row `[frame, person_id, joint_type, x2d, y2d, x3d, y3d, z3d, occ, self_occ]`.
@@ -90,12 +115,17 @@ impl Jta {
             Some(list) => list.clone(),
             None => list_sequences(&dir)?,
         };
-        let step =
-            options.frame_step.unwrap_or(if options.split == Split::Test { 10 } else { 1 }).max(1);
+        let test = options.split == Split::Test;
+        let step = options.frame_step.unwrap_or(if test { 10 } else { 1 }).max(1);
+        let protocol = options.protocol.unwrap_or(if test {
+            JtaProtocol::Loco
+        } else {
+            JtaProtocol::Annotated
+        });
         let mut frames = Vec::new();
         for (si, seq) in sequences.iter().enumerate() {
             let (path, rows) = read_sequence(&dir, seq)?;
-            frames.extend(compact_frames(&path, si, &rows, step)?);
+            frames.extend(compact_frames(&path, si, &rows, step, protocol)?);
         }
         Ok(Self {
             name: options.name.clone(),
@@ -103,6 +133,7 @@ impl Jta {
             root: options.root.clone(),
             sequences,
             frames,
+            protocol,
         })
     }
 }
@@ -166,6 +197,7 @@ fn compact_frames(
     sequence: usize,
     rows: &[JtaRow],
     step: usize,
+    protocol: JtaProtocol,
 ) -> Result<Vec<CompactFrame>, DataError> {
     // frame → person id → person, people in order of first appearance.
     let mut by_frame: BTreeMap<u32, Vec<CompactPerson>> = BTreeMap::new();
@@ -211,7 +243,11 @@ fn compact_frames(
         p.flags[joint] = 1 | (occ << 1) | (self_occ << 2);
     }
     let step = step as u32;
-    Ok((1..=max_frame)
+    let last = match protocol {
+        JtaProtocol::Loco => max_frame.max(JTA_FRAMES),
+        JtaProtocol::Annotated => max_frame,
+    };
+    Ok((1..=last)
         .filter(|f| f % step == 0)
         .map(|number| CompactFrame {
             sequence,
@@ -240,7 +276,11 @@ pub fn on_screen(x: f64, y: f64) -> bool {
     (0.0..=f64::from(JTA_WIDTH)).contains(&x) && (0.0..=f64::from(JTA_HEIGHT)).contains(&y)
 }
 
-fn person_annotation(p: &CompactPerson) -> Option<PersonAnnotation> {
+fn grow(extent: [f64; 4], q: &[f64]) -> [f64; 4] {
+    [extent[0].min(q[0]), extent[1].min(q[1]), extent[2].max(q[0]), extent[3].max(q[1])]
+}
+
+fn person_annotation(p: &CompactPerson, protocol: JtaProtocol) -> Option<PersonAnnotation> {
     let present = |j: usize| p.flags[j] & 1 != 0;
     let occluded = |j: usize| p.flags[j] & 2 != 0;
     if (0..JTA_JOINTS).all(occluded) {
@@ -248,24 +288,32 @@ fn person_annotation(p: &CompactPerson) -> Option<PersonAnnotation> {
     }
     let mut kp = Vec::with_capacity(JTA_JOINTS);
     let mut j3 = Vec::with_capacity(JTA_JOINTS);
-    let mut extent = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+    let mut eval_2d = Vec::with_capacity(JTA_JOINTS);
+    let mut eval_3d = Vec::with_capacity(JTA_JOINTS);
+    let empty = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+    let (mut extent, mut all) = (empty, empty);
     for (j, q) in p.joints.iter().enumerate() {
         let q = q.map(f64::from);
         let screen = present(j) && on_screen(q[0], q[1]);
         let visible = screen && p.flags[j] & 6 == 0;
+        let row = f64::from(u8::from(present(j)));
         kp.push([q[0], q[1], f64::from(u8::from(visible))]);
         j3.push([q[2], q[3], q[4], f64::from(u8::from(screen))]);
+        eval_2d.push([q[0], q[1], row]);
+        eval_3d.push([q[2], q[3], q[4], row]);
         if screen {
-            extent = [
-                extent[0].min(q[0]),
-                extent[1].min(q[1]),
-                extent[2].max(q[0]),
-                extent[3].max(q[1]),
-            ];
+            extent = grow(extent, &q);
+        }
+        if present(j) {
+            all = grow(all, &q);
         }
     }
     if !extent[0].is_finite() {
-        return None;
+        // Nothing on screen: LoCO keeps the person (every joint fails the on-screen test).
+        if protocol == JtaProtocol::Annotated || !all[0].is_finite() {
+            return None;
+        }
+        extent = all;
     }
     let (mx, my) = (0.1 * (extent[2] - extent[0]), 0.1 * (extent[3] - extent[1]));
     Some(PersonAnnotation {
@@ -273,6 +321,8 @@ fn person_annotation(p: &CompactPerson) -> Option<PersonAnnotation> {
         bbox: Some([extent[0] - mx, extent[1] - my, extent[2] + mx, extent[3] + my]),
         keypoints_2d: Some(Keypoints2d { layout: JointLayout::Jta22, points: kp }),
         joints_3d: Some(Joints3d { layout: JointLayout::Jta22, points: j3 }),
+        eval_joints_3d: Some(Joints3d { layout: JointLayout::Jta22, points: eval_3d }),
+        eval_keypoints_2d: Some(Keypoints2d { layout: JointLayout::Jta22, points: eval_2d }),
         ..Default::default()
     })
 }
@@ -304,7 +354,7 @@ impl Dataset for Jta {
             width: JTA_WIDTH,
             height: JTA_HEIGHT,
             intrinsics: Some(Intrinsics { fx: JTA_FOCAL, fy: JTA_FOCAL, cx: 960.0, cy: 540.0 }),
-            people: f.people.iter().filter_map(person_annotation).collect(),
+            people: f.people.iter().filter_map(|p| person_annotation(p, self.protocol)).collect(),
             ..Default::default()
         })
     }

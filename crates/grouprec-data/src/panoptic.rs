@@ -12,9 +12,17 @@
 //!   person's, as coco19 names them (`lShoulder` = index 3).
 //! - 2D ([`JointLayout::PanopticCoco19`]): the full projection with OpenCV's distortion model
 //!   and `K` (skew included), in pixels of the full-resolution HD image (not CRMH's 832×512
-//!   letterbox); conf 1 for joints with `c > 0.1`, in front of the camera and inside the image.
-//!   Bodies with no such joint are skipped (as CRMH does).
-//! - box: extent of those 2D joints grown by 10 % per side, clipped to the image.
+//!   letterbox). Which joints count is [`Visibility2d`]: by default CRMH's preprocessing
+//!   (the protocol behind the published Panoptic numbers) — conf 1 for every joint with
+//!   `c > 0.1`, wherever it projects; [`Visibility2d::InImage`] also asks for it to be in
+//!   front of the camera and inside the image. Bodies with no such joint are skipped.
+//! - box: extent of those 2D joints grown by 10 % per side, clamped to the image; a body whose
+//!   clamped box is empty (nothing of it projects into the image) is skipped as well.
+//!
+//! **Distortion.** The toolbox's `projectPoints` (`panutils.py`) overwrites `x` with its
+//! distorted value before computing `y`'s tangential term `2·p2·x·y`; here both terms use the
+//! undistorted `x`, as OpenCV's model does (the correct form). The difference measured
+//! on the evaluation cameras is ≤ 0.034 px.
 //!
 //! **Not available here:** the *hybrid* H36M-17 joints of GroupRec's own Panoptic protocol
 //! (spine, jaw and head come from SMPL fits that CRMH distributes pre-processed): asking for
@@ -42,6 +50,20 @@ pub const EVAL_CAMERAS: [&str; 2] = ["00_16", "00_30"];
 /// Joint confidence threshold (CRMH: `c > 0.1`).
 pub const CONF_THRESHOLD: f64 = 0.1;
 
+/// Which projected joints a Panoptic body's 2D keypoints (and box) use.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Visibility2d {
+    /// CRMH's preprocessing: every joint with `c > 0.1`, wherever it projects (CRMH tests
+    /// neither the depth nor the image bounds; the box is clamped to the image afterwards).
+    #[default]
+    Crmh,
+    /// Only joints with `c > 0.1` that are in front of the camera and inside the image.
+    InImage,
+}
+
 /// How to open CMU Panoptic.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PanopticOptions {
@@ -57,6 +79,8 @@ pub struct PanopticOptions {
     pub cameras: Option<Vec<String>>,
     /// Layout of the 3D joints.
     pub joints: JointLayout,
+    /// Which joints the 2D keypoints and the box use (default CRMH's).
+    pub visibility: Visibility2d,
 }
 
 /// One HD camera.
@@ -88,6 +112,12 @@ impl Camera {
         if p[2] <= 0.0 {
             return None;
         }
+        self.project_any(p)
+    }
+
+    /// [`Self::project`] for any depth but 0 (a point behind the camera lands mirrored, as in
+    /// CRMH's projection); `None` when the result is not finite.
+    pub fn project_any(&self, p: [f64; 3]) -> Option<[f64; 2]> {
         let (x, y) = (p[0] / p[2], p[1] / p[2]);
         let [k1, k2, p1, p2, k3] = self.dist;
         let r2 = x * x + y * y;
@@ -95,7 +125,8 @@ impl Camera {
         let xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x);
         let yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y;
         let k = &self.k;
-        Some([k[0] * xd + k[1] * yd + k[2], k[3] * xd + k[4] * yd + k[5]])
+        let px = [k[0] * xd + k[1] * yd + k[2], k[3] * xd + k[4] * yd + k[5]];
+        px.iter().all(|v| v.is_finite()).then_some(px)
     }
 }
 
@@ -117,6 +148,7 @@ pub struct Panoptic {
     /// `[sequence][camera]`.
     calibration: Vec<Vec<Camera>>,
     joints: JointLayout,
+    visibility: Visibility2d,
     entries: Vec<Entry>,
 }
 
@@ -262,6 +294,7 @@ impl Panoptic {
             cameras,
             calibration,
             joints: options.joints,
+            visibility: options.visibility,
             entries,
         })
     }
@@ -273,6 +306,7 @@ fn body_person(
     body: &serde_json::Value,
     cam: &Camera,
     layout: JointLayout,
+    visibility: Visibility2d,
 ) -> Result<Option<PersonAnnotation>, DataError> {
     let record = format!("body {bi}");
     let id = match body.get("id") {
@@ -303,11 +337,19 @@ fn body_person(
         let pc = cam.to_camera([q[0], q[1], q[2]]);
         let ok = q[3] > CONF_THRESHOLD;
         j3.push([pc[0] / 100.0, pc[1] / 100.0, pc[2] / 100.0, f64::from(u8::from(ok))]);
-        let px = cam.project(pc);
-        let inside = px.filter(|p| ok && (0.0..w).contains(&p[0]) && (0.0..h).contains(&p[1]));
+        let px = match visibility {
+            Visibility2d::Crmh => cam.project_any(pc),
+            Visibility2d::InImage => cam.project(pc),
+        };
+        let used = px.filter(|p| {
+            ok && match visibility {
+                Visibility2d::Crmh => true,
+                Visibility2d::InImage => (0.0..w).contains(&p[0]) && (0.0..h).contains(&p[1]),
+            }
+        });
         let [x, y] = px.unwrap_or([0.0; 2]);
-        kp.push([x, y, f64::from(u8::from(inside.is_some()))]);
-        if inside.is_some() {
+        kp.push([x, y, f64::from(u8::from(used.is_some()))]);
+        if used.is_some() {
             extent = [extent[0].min(x), extent[1].min(y), extent[2].max(x), extent[3].max(y)];
         }
     }
@@ -316,11 +358,15 @@ fn body_person(
     }
     let (mx, my) = (0.1 * (extent[2] - extent[0]), 0.1 * (extent[3] - extent[1]));
     let bbox = [
-        (extent[0] - mx).max(0.0),
-        (extent[1] - my).max(0.0),
-        (extent[2] + mx).min(w),
-        (extent[3] + my).min(h),
+        (extent[0] - mx).clamp(0.0, w),
+        (extent[1] - my).clamp(0.0, h),
+        (extent[2] + mx).clamp(0.0, w),
+        (extent[3] + my).clamp(0.0, h),
     ];
+    if bbox[2] <= bbox[0] || bbox[3] <= bbox[1] {
+        // Nothing of the body projects into the image: an empty box cannot be cropped.
+        return Ok(None);
+    }
     let points = match layout {
         JointLayout::Bev14 => select(&j3, &COCO19_TO_BEV14),
         JointLayout::Lsp14 => select(&j3, &COCO19_TO_LSP14),
@@ -363,7 +409,7 @@ impl Dataset for Panoptic {
             .ok_or_else(|| DataError::field(&path, "scene", "bodies", "missing or not a list"))?;
         let mut people = Vec::new();
         for (bi, body) in bodies.iter().enumerate() {
-            if let Some(p) = body_person(&path, bi, body, cam, self.joints)? {
+            if let Some(p) = body_person(&path, bi, body, cam, self.joints, self.visibility)? {
                 people.push(p);
             }
         }

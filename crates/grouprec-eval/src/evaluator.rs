@@ -5,6 +5,7 @@ use std::borrow::Borrow;
 use std::collections::HashMap;
 
 use burn::prelude::*;
+use grouprec_data::annotation::{Dataset, FrameAnnotation};
 use grouprec_data::sample::{Batch, NUM_KEYPOINTS};
 use grouprec_model::{JointPrediction, Prediction};
 use grouprec_smpl::{BodyModel, JointRegressor, Smpl};
@@ -72,6 +73,11 @@ pub struct Evaluator {
     frames: Vec<EvalFrame>,
     index: HashMap<FrameKey, usize>,
     next_sample: usize,
+    /// Per frame slot and GT person: its index in the frame's annotation, when known.
+    person_index: Vec<Vec<Option<usize>>>,
+    /// Evaluation-only ground truth of annotated frames, in the order they were added: per
+    /// person a [`GtPerson`] holding only what [`GtPerson::annotate`] takes.
+    annotations: Vec<(FrameKey, Vec<GtPerson>)>,
 }
 
 impl Evaluator {
@@ -103,6 +109,8 @@ impl Evaluator {
             frames: Vec::new(),
             index: HashMap::new(),
             next_sample: 0,
+            person_index: Vec::new(),
+            annotations: Vec::new(),
         })
     }
 
@@ -122,6 +130,7 @@ impl Evaluator {
         let slot = self.frame_slot(&frame.key);
         let target = &mut self.frames[slot];
         let offset = target.gt.len();
+        self.person_index[slot].extend(frame.gt.iter().map(|_| None));
         target.gt.extend(frame.gt);
         target.pred.extend(frame.pred.into_iter().map(|mut p| {
             p.gt_index = p.gt_index.map(|g| g + offset);
@@ -136,6 +145,7 @@ impl Evaluator {
             return i;
         }
         self.frames.push(EvalFrame { key: key.clone(), ..Default::default() });
+        self.person_index.push(Vec::new());
         self.index.insert(key.clone(), self.frames.len() - 1);
         self.frames.len() - 1
     }
@@ -233,6 +243,7 @@ impl Evaluator {
                 bbox,
                 torso: (batch.gt_torso[r * 4 + 3] > 0.5)
                     .then(|| std::array::from_fn(|c| f64::from(batch.gt_torso[r * 4 + c]))),
+                ..Default::default()
             };
             let pred = PredPerson {
                 gt_index: None, // set below, once the frame offset is known
@@ -253,14 +264,80 @@ impl Evaluator {
             let frame = &mut self.frames[slot];
             frame.pred.push(PredPerson { gt_index: Some(frame.gt.len()), ..pred });
             frame.gt.push(gt);
+            // Valid people come first in each sample, in the chunk's order.
+            self.person_index[slot].push(Some(source.chunk * batch.slots + r % batch.slots));
         }
         self.next_sample += batch.batch;
         Ok(())
     }
 
+    /// Adds the evaluation-only ground truth of one annotated frame: each person's JTA-22
+    /// evaluation skeleton (JTA F1), `hvip3d` (GigaCrowd PCOD) and torso centre, which the
+    /// batches do not carry. At [`Self::finish`] they are given to the batch people of the
+    /// same frame (by their index in the annotation), and an annotated frame without people
+    /// that no batch holds (group samples skip them) is evaluated as an empty frame — JTA's
+    /// F1 counts it (LoCO: both sets empty ⇒ 100 %).
+    pub fn add_annotation(&mut self, frame: &FrameAnnotation) {
+        let people = frame
+            .people
+            .iter()
+            .map(|p| {
+                let mut g = GtPerson::default();
+                g.annotate(p);
+                g
+            })
+            .collect();
+        self.annotations.push((FrameKey::of(frame), people));
+    }
+
+    /// [`Self::add_annotation`] for every frame of `dataset`, in its order.
+    pub fn add_annotations(&mut self, dataset: &dyn Dataset) -> Result<(), EvalError> {
+        for i in 0..dataset.len() {
+            self.add_annotation(&dataset.frame(i)?);
+        }
+        Ok(())
+    }
+
+    /// The frames with the annotations merged in (see [`Self::add_annotation`]).
+    fn merged_frames(mut self) -> Result<Vec<EvalFrame>, EvalError> {
+        for (key, people) in std::mem::take(&mut self.annotations) {
+            let Some(&slot) = self.index.get(&key) else {
+                if !people.is_empty() {
+                    return Err(EvalError::Input {
+                        frame: key.to_string(),
+                        reason: format!(
+                            "annotated with {} people, but no batch held the frame",
+                            people.len()
+                        ),
+                    });
+                }
+                self.frames.push(EvalFrame { key, ..Default::default() });
+                continue;
+            };
+            let frame = &mut self.frames[slot];
+            for (g, gt) in frame.gt.iter_mut().enumerate() {
+                let Some(i) = self.person_index[slot][g] else { continue };
+                let a = people.get(i).ok_or_else(|| EvalError::Input {
+                    frame: key.to_string(),
+                    reason: format!(
+                        "GT person {g} is person {i} of its chunk, the annotation has {}",
+                        people.len()
+                    ),
+                })?;
+                gt.eval_joints.clone_from(&a.eval_joints);
+                gt.hvip_3d = a.hvip_3d;
+                if gt.torso.is_none() {
+                    gt.torso = a.torso;
+                }
+            }
+        }
+        Ok(self.frames)
+    }
+
     /// Evaluates everything added.
     pub fn finish(self, run: RunInfo) -> Result<Report, EvalError> {
-        runner::evaluate(&self.frames, &self.protocol, run)
+        let protocol = self.protocol.clone();
+        runner::evaluate(&self.merged_frames()?, &protocol, run)
     }
 }
 

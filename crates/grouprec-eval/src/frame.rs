@@ -3,6 +3,7 @@
 //! ([`crate::Evaluator::add_batch`]) builds these from batches; tests and external
 //! predictions can build them directly.
 
+use grouprec_data::annotation::{FrameAnnotation, JointLayout, PersonAnnotation};
 use serde::{Deserialize, Serialize};
 
 /// Which image a frame is.
@@ -22,8 +23,31 @@ impl std::fmt::Display for FrameKey {
     }
 }
 
-/// One ground-truth person.
+/// A person's JTA-22 evaluation skeleton (the official test pkl's `JTA_joints_3d` /
+/// `JTA_joints_2d`, or the native reader's rows): what the JTA F1 compares, whatever layout
+/// `joints` has.
 #[derive(Debug, Clone, PartialEq)]
+pub struct EvalSkeleton {
+    /// 22 camera-frame joints `(x, y, z, conf)`, metres; conf > 0 = annotated.
+    pub joints_3d: Vec<[f64; 4]>,
+    /// The same joints' 2D positions in full-image pixels (the on-screen test reads them).
+    pub keypoints_2d: Vec<[f64; 2]>,
+}
+
+impl EvalSkeleton {
+    /// The skeleton of an annotated person, when it has JTA-22 evaluation joints (and their
+    /// 2D positions).
+    pub fn of(person: &PersonAnnotation) -> Option<Self> {
+        let (j, k) = (person.eval_joints_3d.as_ref()?, person.eval_keypoints_2d.as_ref()?);
+        (j.layout == JointLayout::Jta22 && k.layout == JointLayout::Jta22).then(|| Self {
+            joints_3d: j.points.clone(),
+            keypoints_2d: k.points.iter().map(|q| [q[0], q[1]]).collect(),
+        })
+    }
+}
+
+/// One ground-truth person.
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct GtPerson {
     /// Index of the group sample (≤ N-person chunk) this person was batched in, in test order;
     /// [`crate::Aggregation::MeanOfBatchMeans`] forms batches of consecutive samples.
@@ -42,10 +66,32 @@ pub struct GtPerson {
     /// Camera-frame torso centre when the annotation has one (GigaCrowd `torso_center`);
     /// `None` = the mean of the layout's shoulders and hips (absolute).
     pub torso: Option<[f64; 3]>,
+    /// The JTA-22 evaluation skeleton, when known ([`crate::F1GroundTruth::JtaEval`]).
+    pub eval_joints: Option<EvalSkeleton>,
+    /// GigaCrowd's `hvip3d` (camera frame, metres): the depth [`crate::PcodDepth::Hvip`] reads.
+    pub hvip_3d: Option<[f64; 3]>,
+}
+
+impl GtPerson {
+    /// Takes the evaluation-only ground truth of `person` (its annotation): the JTA-22
+    /// evaluation skeleton, `hvip3d`, and the torso centre when this person has none.
+    pub fn annotate(&mut self, person: &PersonAnnotation) {
+        self.eval_joints = EvalSkeleton::of(person);
+        self.hvip_3d = person.hvip_3d;
+        if self.torso.is_none() {
+            self.torso = person.torso_center;
+        }
+    }
+
+    /// Whether the person has 2D keypoints (a COCO-17 keypoint with conf > 0): GigaCrowd's
+    /// `keypoints: null` people have none and are left out of OKS.
+    pub fn has_keypoints(&self) -> bool {
+        self.keypoints_2d.iter().take(17).any(|k| k[2] > 0.0)
+    }
 }
 
 /// One predicted person.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct PredPerson {
     /// The ground-truth person (index into [`EvalFrame::gt`]) whose box this prediction was
     /// made from; `None` for detections. [`crate::Association::GtBoxes`] pairs on it.
@@ -71,6 +117,17 @@ impl PredPerson {
             && self.h36m.as_deref().is_none_or(pts)
             && self.vertices.as_deref().is_none_or(pts)
             && self.keypoints_2d.as_ref().is_none_or(|k| k.iter().flatten().all(|x| x.is_finite()))
+    }
+}
+
+impl FrameKey {
+    /// The key of an annotated frame.
+    pub fn of(frame: &FrameAnnotation) -> Self {
+        Self {
+            dataset: frame.dataset.clone(),
+            sequence: frame.sequence.clone(),
+            frame: frame.frame.clone(),
+        }
     }
 }
 

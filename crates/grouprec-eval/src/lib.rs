@@ -62,16 +62,18 @@ mod runner;
 
 pub use error::EvalError;
 pub use evaluator::{EvalModel, Evaluator, ModelOutput, evaluate_batches};
-pub use frame::{EvalFrame, FrameKey, GtPerson, PredPerson};
+pub use frame::{EvalFrame, EvalSkeleton, FrameKey, GtPerson, PredPerson};
 pub use metrics::PerPerson;
 pub use poses::{AnnotatedPoses, Poses};
 pub use protocol::{
-    Aggregation, Association, GtFrame, MetricKind, Preset, ProtocolConfig, SequenceGroup,
-    TableLayout,
+    Aggregation, Association, F1GroundTruth, FewMatches, GtFrame, MetricKind, PaFit, PcodDepth,
+    Preset, ProtocolConfig, SequenceGroup, TableLayout,
 };
 pub use report::{Column, Counts, MetricValue, NoiseSetting, NonFiniteEntry, Report, RunInfo};
 pub use runner::evaluate;
 
+#[cfg(test)]
+mod fidelity_tests;
 #[cfg(test)]
 mod native_tests;
 #[cfg(test)]

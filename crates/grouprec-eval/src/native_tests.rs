@@ -36,15 +36,15 @@ fn gt_people(f: &FrameAnnotation, sample: usize) -> Vec<GtPerson> {
             {
                 kp[..17].copy_from_slice(&k.points);
             }
-            GtPerson {
+            let mut g = GtPerson {
                 sample,
                 joints,
-                cam_t: [0.0; 3],
-                vertices: None,
                 keypoints_2d: kp,
                 bbox: p.bbox.unwrap_or([0.0; 4]),
-                torso: p.torso_center,
-            }
+                ..Default::default()
+            };
+            g.annotate(p);
+            g
         })
         .collect()
 }
@@ -85,6 +85,7 @@ fn native_panoptic_fixture_gives_the_panoptic_table() {
         sequences: Some(vec!["160422_haggling1".into()]),
         cameras: None,
         joints: JointLayout::PanopticCoco19,
+        visibility: Default::default(),
     })
     .expect("open");
     let protocol = ProtocolConfig::preset(Preset::PanopticLsp14);
@@ -124,6 +125,7 @@ fn native_jta_fixture_gives_the_jta_table() {
         split: Split::Test,
         sequences: None,
         frame_step: None,
+        protocol: None,
     })
     .expect("open");
     let protocol = ProtocolConfig::preset(Preset::Jta);
@@ -206,24 +208,127 @@ fn native_gigacrowd_fixture_gives_the_gigacrowd_table() {
         eval_frames.push(EvalFrame { key: key(f), gt, pred });
     }
     // The fixture's two people of image 0 have identical keypoints: OKS-greedy gives both
-    // the same prediction and drops the second GT (no second-best retry) ⇒ image 0: OKS
-    // 1 × 1/2, one match (PA-PPDS 0, PCOD n/a); image 1: one person, OKS 1 ⇒ mean 75 %.
+    // the same prediction and drops the second GT (no second-best retry) ⇒ one match in each
+    // image, so by default (few_matches = zero) every positive metric is 0 in both.
     let r = run(&eval_frames, &protocol);
     assert_eq!((r.counts.matched, r.counts.unmatched_gt, r.counts.false_positives), (2, 1, 1));
-    assert!(r.value("oks").is_some_and(|v| (v - 75.0).abs() < 1e-9), "{r:?}");
-    assert_eq!(
-        (r.value("pa_ppds"), r.value("pcod_gigacrowd"), r.value("rp")),
-        (Some(0.0), None, Some(0.0))
-    );
-    // With GT boxes: OKS 100; PA-PPDS 100 on image 0 (two exact torsos), 0 on image 1 (one
-    // person) ⇒ 50; PCOD 100 on image 0, n/a on image 1 ⇒ 100.
+    for k in ["pa_ppds", "oks", "pcod_gigacrowd", "ss", "score"] {
+        assert_eq!(r.value(k), Some(0.0), "{k}");
+    }
+    assert_eq!(r.value("rp"), Some(0.0));
+    // Excluding those frames from the pairwise metrics: OKS image 0 = 1 × 1/2, image 1 = 1
+    // ⇒ 75 %; PA-PPDS and PCOD n/a (no frame with two matches).
+    let exclude = ProtocolConfig { few_matches: crate::FewMatches::Exclude, ..protocol.clone() };
+    let e = run(&eval_frames, &exclude);
+    assert!(e.value("oks").is_some_and(|v| (v - 75.0).abs() < 1e-9), "{e:?}");
+    assert_eq!((e.value("pa_ppds"), e.value("pcod_gigacrowd")), (None, None));
+    // With GT boxes: image 0 has both people exactly (PA-PPDS, OKS 100; PCOD 100 on the hvip
+    // depths 30 < 31 against the predicted torsos 30 < 31), image 1 one person ⇒ 0 ⇒ 50 each.
     let gt_boxes = ProtocolConfig { association: crate::Association::GtBoxes, ..protocol.clone() };
     let b = run(&eval_frames, &gt_boxes);
-    assert!(b.value("oks").is_some_and(|v| (v - 100.0).abs() < 1e-9), "{b:?}");
-    assert!(b.value("pa_ppds").is_some_and(|v| (v - 50.0).abs() < 1e-9), "{b:?}");
-    assert!(b.value("pcod_gigacrowd").is_some_and(|v| (v - 100.0).abs() < 1e-9), "{b:?}");
+    for k in ["pa_ppds", "oks", "pcod_gigacrowd"] {
+        assert!(b.value(k).is_some_and(|v| (v - 50.0).abs() < 1e-9), "{k}: {b:?}");
+    }
     let md = r.to_markdown();
-    assert!(md.contains("| set | PA-PPDS (%)↑ | OKS (%)↑ | PCOD (%)↑ | RP↓ |"), "{md}");
+    assert!(
+        md.contains("| set | PA-PPDS (%)↑ | OKS (%)↑ | PCOD (%)↑ | RP↓ | SS (%)↑ | Score (%)↑ |"),
+        "{md}"
+    );
     assert!(md.contains("official evaluator not public"), "{md}");
+    // The report names its choices.
+    for c in ["pa_fit = rms_ratio", "pcod_depth = hvip", "few_matches = zero", "+ ε"] {
+        assert!(md.contains(c), "{c}: {md}");
+    }
     let _ = std::fs::remove_dir_all(&root);
+}
+
+/// The official pkl and the native reader give identical F1 on the same frames (issue 18):
+/// both read the JTA-22 evaluation skeleton and apply the same 2D on-screen test.
+#[test]
+fn native_and_pkl_jta_give_identical_f1() {
+    use grouprec_data::annotation::Joints3d;
+    use grouprec_data::official::{OfficialJoints, OfficialOptions, OfficialPkl};
+    let dir = temp("jta-pkl");
+    let root = fixtures::example_jta(&dir).expect("fixture");
+    let native = Jta::open(&JtaOptions {
+        name: "JTA".into(),
+        root: root.clone(),
+        split: Split::Test,
+        sequences: None,
+        frame_step: None,
+        protocol: None,
+    })
+    .expect("open");
+    let native_frames = frames(&native);
+    // The same frames as the official test pkl stores them: Halpe-26 `halpe_joints_3d` (the
+    // JTA joints copied into their Halpe slots, so that the layout path would agree on
+    // positions) beside `JTA_joints_3d` / `JTA_joints_2d`.
+    let pkl_frames: Vec<FrameAnnotation> = native_frames
+        .iter()
+        .map(|f| {
+            let mut f = f.clone();
+            for p in &mut f.people {
+                let jta = p.joints_3d.clone().expect("3D");
+                let mut halpe = vec![[0.0; 4]; 26];
+                for (&h, &j) in HALPE_TO_JTA_14.iter().zip(&JTA_22_TO_JTA_14) {
+                    halpe[h] = [jta.points[j][0], jta.points[j][1], jta.points[j][2], 1.0];
+                }
+                p.joints_3d = Some(Joints3d { layout: JointLayout::Halpe26, points: halpe });
+            }
+            f
+        })
+        .collect();
+    let file = dir.join("JTA/annot/test.pkl");
+    fixtures::write_official_pkl(&file, &dir.join("JTA"), &[pkl_frames]).expect("pkl");
+    let pkl = OfficialPkl::open(&OfficialOptions {
+        name: "JTA".into(),
+        split: Split::Test,
+        file,
+        image_root: dir.join("JTA"),
+        joints: OfficialJoints::Auto,
+    })
+    .expect("read pkl");
+    let pkl_frames = frames(&pkl);
+    assert_eq!(pkl_frames.len(), native_frames.len());
+    // Predictions from the native frames for both: every person exactly but the last of each
+    // frame (missed).
+    let build = |fs: &[FrameAnnotation]| -> Vec<EvalFrame> {
+        fs.iter()
+            .zip(&native_frames)
+            .enumerate()
+            .map(|(s, (f, n))| {
+                let gt = gt_people(f, s);
+                let truth = gt_people(n, s);
+                let kept = truth.len().saturating_sub(1);
+                let pred = truth[..kept]
+                    .iter()
+                    .enumerate()
+                    .map(|(i, g)| oracle(g, &HALPE_TO_JTA_14, &JTA_22_TO_JTA_14, i))
+                    .collect();
+                EvalFrame { key: key(f), gt, pred }
+            })
+            .collect()
+    };
+    let jta = ProtocolConfig::preset(Preset::Jta);
+    let from_native = run(&build(&native_frames), &jta);
+    let halpe = ProtocolConfig { gt_joints: JointLayout::Halpe26, ..jta.clone() };
+    let from_pkl = run(&build(&pkl_frames), &halpe);
+    // By hand: per sequence, 90 LoCO frames (10 … 900), 88 of them without people (both sets
+    // empty ⇒ 100 %). Frame 10: person 1 predicted, person 2 missed; GT joints = 13 of person 1
+    // (head top at x2d −5 off screen) + 14 of person 2 ⇒ at 0.4 and 0.8 m TP 13, FP 1 (its
+    // head top), FN 14 ⇒ 26/41; at 1.2 m that head top reaches person 2's (1 m away) ⇒ TP 14,
+    // FP 0, FN 13 ⇒ 28/41. Frame 20: TP 14, FN 14, FP 0 ⇒ 2/3 at every threshold (person 2's
+    // joints, 1 m from person 1's predictions, lose the column pass to person 1's own).
+    let expect = |f10: f64| (88.0 * 100.0 + 100.0 * f10 + 100.0 * 2.0 / 3.0) / 90.0;
+    for (t, f10) in [("f1@0.4", 26.0 / 41.0), ("f1@0.8", 26.0 / 41.0), ("f1@1.2", 28.0 / 41.0)] {
+        let (a, b) = (from_native.value(t), from_pkl.value(t));
+        assert_eq!(a, b, "{t}: native {a:?}, pkl {b:?}");
+        assert!(a.is_some_and(|v| (v - expect(f10)).abs() < 1e-9), "{t}: {a:?}");
+    }
+    // The old pkl path — Halpe joints with conf |x + y + z| > 0, no 2D test — keeps the
+    // off-screen head top: frame 10 becomes TP 14, FN 14 ⇒ 2/3 at 0.4 m.
+    let layout = ProtocolConfig { f1_ground_truth: crate::F1GroundTruth::GtJoints, ..halpe };
+    let old = run(&build(&pkl_frames), &layout).value("f1@0.4");
+    assert!(old.is_some_and(|v| (v - expect(2.0 / 3.0)).abs() < 1e-9), "{old:?}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

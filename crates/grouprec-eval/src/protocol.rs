@@ -22,11 +22,19 @@
 //! aggregation = "mean_of_batch_means"  # default; or "per_person_mean"
 //! batch_size = 32                # default; samples per batch for mean_of_batch_means (unshuffled)
 //! metrics = ["mpjpe_h36m"]       # mpjpe_h36m | mpjpe_lsp | pa_mpjpe_lsp | pve | pck | f1 | pcod
-//!                                # | pa_ppds | ppds | oks | pcod_gigacrowd | rp
+//!                                # | pa_ppds | ppds | oks | pcod_gigacrowd | rp | ss | score
 //! pck_threshold_m = 0.15         # default
 //! f1_thresholds_m = [0.4, 0.8, 1.2]    # default
 //! official = true                # default false: whether the numbers are the benchmark's own
 //! notes = []                     # default []: printed under the table
+//! f1_ground_truth = "jta_eval"   # default: JTA-22 evaluation joints + 2D on-screen test (official);
+//!                                # "gt_joints": the gt_joints layout's 14 JTA joints, conf > 0
+//! compat_grouprec_bounds = false # default: LoCO's on-screen test; true: GroupRec jta()'s
+//! pcod_depth = "hvip"            # default: GT hvip3d z (GigaCrowd doc §1.3); "torso": torso z
+//! few_matches = "zero"           # default: frames with < 2 matches score 0 (reproduction);
+//!                                # "exclude": they leave the pairwise metrics' means
+//! pa_fit = "rms_ratio"           # default: trimesh's RMS-spread scale (reproduction);
+//!                                # "least_squares": Umeyama
 //! [[protocol.sequences]]         # default []: per-sequence columns (substring of the sequence name)
 //! label = "Haggling"
 //! contains = "haggling"
@@ -156,6 +164,10 @@ pub enum MetricKind {
     PcodGigacrowd,
     /// GigaCrowd redundancy penalty `clip(P/G − 1.02, 0, 1)` (a fraction; lower is better).
     Rp,
+    /// GigaCrowd scale score SS of the PA-PPDS fit (`a` if `a ≤ 1`, else `1/(a + 1e-9)`), %.
+    Ss,
+    /// GigaCrowd Score `0.3·PA-PPDS + 0.2·SS + 0.1·PCOD + 0.4·OKS − 0.5·RP` per frame, %.
+    Score,
 }
 
 impl MetricKind {
@@ -179,7 +191,7 @@ pub enum TableLayout {
     Panoptic,
     /// Paper Table 2: 3DPCK, F1@0.4, F1@0.8, F1@1.2.
     Jta,
-    /// Paper Table 1: PA-PPDS, OKS, PCOD, RP.
+    /// Paper Table 1: PA-PPDS, OKS, PCOD, RP (and the reproduction's SS and Score).
     Gigacrowd,
     /// MPJPE, PA-MPJPE, PVE.
     Synthetic,
@@ -195,6 +207,49 @@ pub struct SequenceGroup {
     /// Substring of the sequence name (e.g. `haggling`).
     pub contains: String,
 }
+
+/// Which ground truth the JTA F1 compares.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum F1GroundTruth {
+    /// The official `jta()` / LoCO: the 14 `JTA_useful` joints of each person's JTA-22
+    /// evaluation skeleton ([`crate::GtPerson::eval_joints`]: the pkl's `JTA_joints_3d` /
+    /// `JTA_joints_2d`, or the native reader's rows), kept when their **2D** position is on
+    /// screen. Without an evaluation skeleton, JTA-22 `gt_joints` are used as they are (the
+    /// native reader's conf is that same test); other layouts are an error.
+    #[default]
+    JtaEval,
+    /// The `gt_joints` layout's 14 JTA joints with conf > 0 (e.g. Halpe-26 `halpe_joints_3d`:
+    /// Halpe head / neck for JTA head top / neck). Not the benchmark's definition.
+    GtJoints,
+}
+
+/// Which ground-truth depth the GigaCrowd PCOD orders people by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PcodDepth {
+    /// The z of the GT `hvip3d` (the torso projected onto the ground plane), as datasets doc
+    /// §1.3 and the public reproduction compare; a matched person without one is an error.
+    #[default]
+    Hvip,
+    /// The z of the GT torso centre (`torso_center`, else the layout's shoulders and hips).
+    Torso,
+}
+
+/// What a frame with fewer than two matched people scores in the per-frame crowd metrics
+/// (PCOD, PPDS, PA-PPDS, SS, OKS, Score).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FewMatches {
+    /// 0 for every positive metric (the public reproduction); RP is computed as usual.
+    #[default]
+    Zero,
+    /// Undefined for the pairwise metrics (PCOD, PPDS, PA-PPDS, SS, Score), so the frame
+    /// leaves their means; OKS is computed as usual.
+    Exclude,
+}
+
+pub use crate::metrics::PaFit;
 
 fn default_iou() -> f64 {
     0.05
@@ -261,6 +316,23 @@ pub struct ProtocolConfig {
     /// Printed under the table.
     #[serde(default)]
     pub notes: Vec<String>,
+    /// F1 ground truth.
+    #[serde(default)]
+    pub f1_ground_truth: F1GroundTruth,
+    /// F1's on-screen test as GroupRec's `jta()` evaluates it (its y test is defeated by
+    /// operator precedence: a joint is dropped only when `x < 0` or `x > 1920`, `x > 1921`
+    /// when `y` is off screen); default false = LoCO's `0 ≤ int(x) ≤ 1920, 0 ≤ int(y) ≤ 1080`.
+    #[serde(default)]
+    pub compat_grouprec_bounds: bool,
+    /// GigaCrowd PCOD ground-truth depth.
+    #[serde(default)]
+    pub pcod_depth: PcodDepth,
+    /// Frames with fewer than two matched people.
+    #[serde(default)]
+    pub few_matches: FewMatches,
+    /// PA-PPDS scale fit.
+    #[serde(default)]
+    pub pa_fit: PaFit,
 }
 
 /// Halpe-26 → GigaCrowd torso (both shoulders, both hips), in the order shoulder L/R, hip L/R.
@@ -329,6 +401,11 @@ impl ProtocolConfig {
             f1_thresholds_m: default_f1_thresholds(),
             official: false,
             notes: Vec::new(),
+            f1_ground_truth: F1GroundTruth::JtaEval,
+            compat_grouprec_bounds: false,
+            pcod_depth: PcodDepth::Hvip,
+            few_matches: FewMatches::Zero,
+            pa_fit: PaFit::RmsRatio,
         };
         let panoptic_sequences = ["Haggling", "Mafia", "Ultimatum", "Pizza"]
             .map(|s| SequenceGroup { label: s.to_owned(), contains: s.to_ascii_lowercase() })
@@ -391,10 +468,12 @@ impl ProtocolConfig {
                     MetricKind::Oks,
                     MetricKind::PcodGigacrowd,
                     MetricKind::Rp,
+                    MetricKind::Ss,
+                    MetricKind::Score,
                 ],
                 notes: vec![
                     "local reproduction, official evaluator not public (GigaCrowd is scored \
-                     by its benchmark server); torso = Halpe shoulders and hips, depth = torso z."
+                     by its benchmark server); predicted torso = Halpe shoulders and hips."
                         .into(),
                 ],
                 ..base
@@ -464,16 +543,34 @@ impl ProtocolConfig {
                     lsp_map(layout).is_some()
                 }
                 MetricKind::Pcod => lsp_map(layout).is_some(),
-                MetricKind::F1 => jta14_map(layout).is_some(),
                 MetricKind::Pve => true,
                 MetricKind::PaPpds
                 | MetricKind::Ppds
                 | MetricKind::Oks
                 | MetricKind::PcodGigacrowd
+                | MetricKind::Ss
+                | MetricKind::Score
                 | MetricKind::Rp => torso_map(layout).is_some(),
+                MetricKind::F1 => match self.f1_ground_truth {
+                    F1GroundTruth::GtJoints => jta14_map(layout).is_some(),
+                    // Checked per person: the evaluation skeleton may come from annotations.
+                    F1GroundTruth::JtaEval => true,
+                },
             };
             if !ok {
                 return bad(format!("metric {m:?} cannot be computed from {layout} ground truth"));
+            }
+        }
+        if self.metrics.contains(&MetricKind::Score) {
+            let parts = [
+                MetricKind::PaPpds,
+                MetricKind::Ss,
+                MetricKind::PcodGigacrowd,
+                MetricKind::Oks,
+                MetricKind::Rp,
+            ];
+            if let Some(m) = parts.iter().find(|m| !self.metrics.contains(m)) {
+                return bad(format!("score needs {m:?} among the metrics"));
             }
         }
         if self.association == Association::Argmin3d && lsp_map(layout).is_none() {

@@ -6,7 +6,10 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::protocol::{ProtocolConfig, TableLayout};
+use crate::protocol::{
+    Aggregation, F1GroundTruth, FewMatches, MetricKind, PaFit, PcodDepth, ProtocolConfig,
+    TableLayout,
+};
 use crate::{EvalError, FrameKey};
 
 /// The Gumbel noise of the relation head during evaluation.
@@ -76,6 +79,13 @@ pub struct Counts {
     pub non_finite_predictions: usize,
     /// Matched people without SMPL ground truth, left out of PVE.
     pub without_gt_mesh: usize,
+    /// Frames with people but fewer than two matched ones (their pairwise crowd metrics follow
+    /// [`crate::FewMatches`]).
+    #[serde(default)]
+    pub frames_few_matches: usize,
+    /// Ground-truth people without 2D keypoints, left out of OKS (GigaCrowd `keypoints: null`).
+    #[serde(default)]
+    pub gt_without_keypoints: usize,
 }
 
 /// One metric value of one column.
@@ -134,6 +144,10 @@ pub struct Report {
     pub columns: Vec<Column>,
     /// Every non-finite prediction.
     pub non_finite: Vec<NonFiniteEntry>,
+    /// The protocol choices behind the numbers (aggregation, ground truth, fits, depth
+    /// source, degenerate frames), one sentence each, as `report.md` prints them.
+    #[serde(default)]
+    pub choices: Vec<String>,
     /// Remarks (protocol notes and what the runner had to leave out).
     pub notes: Vec<String>,
 }
@@ -229,16 +243,26 @@ impl Report {
             "- body model: {}; device: {}; noise: {}\n",
             r.body_model, r.device, r.noise
         );
+        if !self.choices.is_empty() {
+            let _ = writeln!(out, "Choices:\n");
+            for c in &self.choices {
+                let _ = writeln!(out, "- {c}");
+            }
+            out.push('\n');
+        }
         out.push_str(&self.table_markdown());
         let _ = writeln!(
             out,
-            "\nframes {} ({} without people), samples {}, GT people {}, predictions {}, matched {}, \
-             unmatched GT {} (miss penalty {} mm), false positives {}, shared {}, non-finite \
-             predictions {}, without GT mesh {}",
+            "\nframes {} ({} without people, {} with fewer than two matches), samples {}, GT \
+             people {} ({} without keypoints), predictions {}, matched {}, unmatched GT {} (miss \
+             penalty {} mm), false positives {}, shared {}, non-finite predictions {}, without GT \
+             mesh {}",
             c.frames,
             c.frames_without_people,
+            c.frames_few_matches,
             c.samples,
             c.gt_people,
+            c.gt_without_keypoints,
             c.predictions,
             c.matched,
             c.unmatched_gt,
@@ -249,7 +273,11 @@ impl Report {
             c.without_gt_mesh
         );
         if !self.non_finite.is_empty() {
-            let _ = writeln!(out, "\nNon-finite predictions (left out of every value):\n");
+            let _ = writeln!(
+                out,
+                "\nNon-finite predictions (left out of the association and the per-person values; \
+                 false positives in F1, counted in RP):\n"
+            );
             for e in self.non_finite.iter().take(50) {
                 let _ = writeln!(
                     out,
@@ -289,4 +317,115 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), EvalError> {
     let io = |source| EvalError::Io { path: path.to_owned(), source };
     std::fs::write(&tmp, bytes).map_err(io)?;
     std::fs::rename(&tmp, path).map_err(io)
+}
+
+/// The sentences naming every choice `protocol` makes for its metrics (printed as the report's
+/// "Choices", stored in `report.json`).
+pub fn choices(protocol: &ProtocolConfig, counts: &Counts) -> Vec<String> {
+    let p = protocol;
+    let has = |m: MetricKind| p.metrics.contains(&m);
+    let mut out = Vec::new();
+    if p.metrics.iter().any(|m| m.is_per_person()) {
+        out.push(match p.aggregation {
+            Aggregation::MeanOfBatchMeans => format!(
+                "per-person metrics: mean of per-batch means (aggregation = \
+                 mean_of_batch_means, {} samples a batch, test order)",
+                p.batch_size
+            ),
+            Aggregation::PerPersonMean => {
+                "per-person metrics: mean over people (aggregation = per_person_mean)".to_owned()
+            }
+        });
+    }
+    if p.metrics.iter().any(|m| !m.is_per_person()) {
+        out.push(
+            "per-frame metrics: mean of the per-frame values over the frames that define them"
+                .to_owned(),
+        );
+    }
+    if has(MetricKind::F1) {
+        out.push(match p.f1_ground_truth {
+            F1GroundTruth::JtaEval => format!(
+                "F1 ground truth: the 14 JTA_useful joints of the JTA-22 evaluation skeleton \
+                 (f1_ground_truth = jta_eval), kept when on screen in 2D — {}",
+                if p.compat_grouprec_bounds {
+                    "GroupRec jta()'s test as it runs (compat_grouprec_bounds = true: dropped \
+                     only when x < 0 or x > 1920, 1921 with y off screen)"
+                } else {
+                    "LoCO's 0 ≤ int(x) ≤ 1920 and 0 ≤ int(y) ≤ 1080 \
+                     (compat_grouprec_bounds = false)"
+                }
+            ),
+            F1GroundTruth::GtJoints => format!(
+                "F1 ground truth: the 14 JTA joints of the {} gt_joints with conf > 0 \
+                 (f1_ground_truth = gt_joints; not the benchmark's definition)",
+                p.gt_joints
+            ),
+        });
+        out.push(
+            "F1 predictions: every predicted person's 14 joints; non-finite joints are false \
+             positives"
+                .to_owned(),
+        );
+    }
+    let crowd = [
+        MetricKind::PaPpds,
+        MetricKind::Ppds,
+        MetricKind::Oks,
+        MetricKind::PcodGigacrowd,
+        MetricKind::Ss,
+        MetricKind::Score,
+        MetricKind::Pcod,
+    ];
+    if crowd.iter().any(|&m| has(m)) {
+        out.push(match p.few_matches {
+            FewMatches::Zero => format!(
+                "frames with fewer than two matched people ({}): 0 in every positive per-frame \
+                 metric (few_matches = zero, the public reproduction)",
+                counts.frames_few_matches
+            ),
+            FewMatches::Exclude => format!(
+                "frames with fewer than two matched people ({}): left out of PCOD, PPDS, \
+                 PA-PPDS, SS and Score (few_matches = exclude)",
+                counts.frames_few_matches
+            ),
+        });
+    }
+    if has(MetricKind::PaPpds) || has(MetricKind::Ss) {
+        out.push(match p.pa_fit {
+            PaFit::RmsRatio => "PA-PPDS / SS similarity: proper rotation, scale = ratio of the \
+                                RMS spreads of the two torso sets (pa_fit = rms_ratio, trimesh \
+                                procrustes as the public reproduction)"
+                .to_owned(),
+            PaFit::LeastSquares => "PA-PPDS / SS similarity: least squares (Umeyama; pa_fit = \
+                                    least_squares)"
+                .to_owned(),
+        });
+    }
+    if has(MetricKind::PcodGigacrowd) {
+        out.push(match p.pcod_depth {
+            PcodDepth::Hvip => "PCOD depth: GT hvip3d z against the predicted torso z \
+                                (pcod_depth = hvip, datasets doc §1.3)"
+                .to_owned(),
+            PcodDepth::Torso => {
+                "PCOD depth: GT torso z against the predicted torso z (pcod_depth = torso)"
+                    .to_owned()
+            }
+        });
+    }
+    if has(MetricKind::Oks) {
+        out.push(format!(
+            "OKS: all 17 COCO joints, COCO sigmas, GT box area floored at ε for the association, \
+             + ε in the reported value; people without keypoints ({}) left out",
+            counts.gt_without_keypoints
+        ));
+    }
+    if has(MetricKind::Score) {
+        out.push(
+            "Score = 0.3·PA-PPDS + 0.2·SS + 0.1·PCOD + 0.4·OKS − 0.5·RP per frame (fractions, \
+             shown ×100)"
+                .to_owned(),
+        );
+    }
+    out
 }

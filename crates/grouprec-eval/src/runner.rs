@@ -11,7 +11,9 @@
 
 use std::collections::BTreeSet;
 
-use grouprec_smpl::joints::{HALPE_TO_JTA_14, HALPE_TO_LSP, halpe};
+use grouprec_data::annotation::JointLayout;
+use grouprec_data::jta::{JTA_HEIGHT, JTA_WIDTH, on_screen};
+use grouprec_smpl::joints::{HALPE_TO_JTA_14, HALPE_TO_LSP, JTA_22_TO_JTA_14, halpe};
 
 use crate::frame::{EvalFrame, GtPerson, PredPerson};
 use crate::metrics::{
@@ -20,8 +22,8 @@ use crate::metrics::{
     TypedJoint,
 };
 use crate::protocol::{
-    Aggregation, Association, GtFrame, MetricKind, PRED_TORSO, ProtocolConfig, jta14_map, lsp_map,
-    torso_map,
+    Aggregation, Association, F1GroundTruth, FewMatches, GtFrame, MetricKind, PRED_TORSO,
+    PcodDepth, ProtocolConfig, jta14_map, lsp_map, torso_map,
 };
 use crate::report::{Column, Counts, MetricValue, NonFiniteEntry, Report, RunInfo};
 use crate::{AnnotatedPoses, EvalError, Poses};
@@ -46,6 +48,8 @@ struct FrameValues {
     oks: Option<f64>,
     pcod_gigacrowd: Option<f64>,
     rp: Option<f64>,
+    ss: Option<f64>,
+    score: Option<f64>,
 }
 
 #[derive(Debug, Default)]
@@ -113,6 +117,34 @@ fn check_frame(frame: &EvalFrame, protocol: &ProtocolConfig) -> Result<(), EvalE
         if !p.joints.iter().flatten().chain(&p.cam_t).all(|x| x.is_finite()) {
             return Err(input_error(frame, format!("GT person {g} has a non-finite joint")));
         }
+        if let Some(e) = &p.eval_joints {
+            if e.joints_3d.len() != 22 || e.keypoints_2d.len() != 22 {
+                return Err(input_error(
+                    frame,
+                    format!(
+                        "GT person {g}: the JTA evaluation skeleton has {} 3D and {} 2D joints, \
+                         JTA-22 expected",
+                        e.joints_3d.len(),
+                        e.keypoints_2d.len()
+                    ),
+                ));
+            }
+            if !e
+                .joints_3d
+                .iter()
+                .flatten()
+                .chain(e.keypoints_2d.iter().flatten())
+                .all(|x| x.is_finite())
+            {
+                return Err(input_error(
+                    frame,
+                    format!("GT person {g} has a non-finite evaluation joint"),
+                ));
+            }
+        }
+        if p.hvip_3d.is_some_and(|h| !h.iter().all(|x| x.is_finite())) {
+            return Err(input_error(frame, format!("GT person {g} has a non-finite hvip3d")));
+        }
     }
     for (k, p) in frame.pred.iter().enumerate() {
         if p.joints.len() != 26 {
@@ -133,7 +165,12 @@ fn check_frame(frame: &EvalFrame, protocol: &ProtocolConfig) -> Result<(), EvalE
     Ok(())
 }
 
-fn oks_of(pred: &PredPerson, gt: &GtPerson) -> Option<f64> {
+/// The all-joints OKS of `pred` against `gt` (`None` without keypoints on either side):
+/// [`OksVariant::AllJointsMatch`] for the association, [`OksVariant::AllJoints`] reported.
+fn oks_of(pred: &PredPerson, gt: &GtPerson, variant: OksVariant) -> Option<f64> {
+    if !gt.has_keypoints() {
+        return None;
+    }
     let kp = pred.keypoints_2d.as_ref()?;
     let p: Vec<[f64; 2]> = kp.iter().take(17).copied().collect();
     let g: Vec<[f64; 2]> = gt.keypoints_2d.iter().take(17).map(|k| [k[0], k[1]]).collect();
@@ -144,7 +181,7 @@ fn oks_of(pred: &PredPerson, gt: &GtPerson) -> Option<f64> {
     let area = ((gt.bbox[2] - gt.bbox[0]) * (gt.bbox[3] - gt.bbox[1])).abs();
     metrics::oks(
         &OksInput { pred: &p, gt: &g, visibility: &vis, area, gt_box: None, sigmas: &COCO_SIGMAS },
-        OksVariant::AllJoints,
+        variant,
     )
 }
 
@@ -247,7 +284,10 @@ fn associate(
                             format!("oks_greedy: prediction {k} has no 2D keypoints"),
                         ));
                     }
-                    row.push(oks_of(&frame.pred[k], g).unwrap_or(f64::NAN));
+                    // A GT without keypoints has no OKS: it is never associated.
+                    row.push(
+                        oks_of(&frame.pred[k], g, OksVariant::AllJointsMatch).unwrap_or(f64::NAN),
+                    );
                 }
                 matrix.push(row);
             }
@@ -363,34 +403,96 @@ fn person_values(
     Ok(out)
 }
 
+/// The 14 typed F1 ground-truth joints of every GT person of a frame (absolute, camera frame).
+fn f1_ground_truth(
+    frame: &EvalFrame,
+    protocol: &ProtocolConfig,
+) -> Result<Vec<TypedJoint>, EvalError> {
+    let mut out = Vec::new();
+    for (g, p) in frame.gt.iter().enumerate() {
+        let layout_joints = |out: &mut Vec<TypedJoint>| {
+            let abs = gt_absolute(p, protocol.gt_frame);
+            let map = jta14_map(protocol.gt_joints).unwrap_or_default();
+            out.extend(
+                map.into_iter()
+                    .enumerate()
+                    .filter(|&(_, k)| p.joints[k][3] > 0.0)
+                    .map(|(t, k)| TypedJoint { joint_type: t, xyz: abs[k] }),
+            );
+        };
+        match (protocol.f1_ground_truth, &p.eval_joints) {
+            (F1GroundTruth::GtJoints, _) => layout_joints(&mut out),
+            (F1GroundTruth::JtaEval, Some(e)) => {
+                for (t, &k) in JTA_22_TO_JTA_14.iter().enumerate() {
+                    let [x, y] = e.keypoints_2d[k];
+                    let q = e.joints_3d[k];
+                    if q[3] > 0.0 && jta_on_screen(x, y, protocol.compat_grouprec_bounds) {
+                        out.push(TypedJoint { joint_type: t, xyz: [q[0], q[1], q[2]] });
+                    }
+                }
+            }
+            // The native JTA reader's conf is LoCO's on-screen test already.
+            (F1GroundTruth::JtaEval, None)
+                if protocol.gt_joints == JointLayout::Jta22 && !protocol.compat_grouprec_bounds =>
+            {
+                layout_joints(&mut out)
+            }
+            (F1GroundTruth::JtaEval, None) => {
+                return Err(input_error(
+                    frame,
+                    format!(
+                        "F1 (f1_ground_truth = jta_eval) needs the JTA-22 evaluation joints of GT \
+                         person {g} (JTA_joints_3d / JTA_joints_2d): attach the frames' \
+                         annotations (Evaluator::add_annotations){}",
+                        if protocol.gt_joints == JointLayout::Jta22 {
+                            " — compat_grouprec_bounds needs their 2D positions"
+                        } else {
+                            ", or set f1_ground_truth = \"gt_joints\" (not the benchmark's joints)"
+                        }
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Whether a JTA joint at pixel `(x, y)` is kept by the F1 ground truth: LoCO's
+/// `0 ≤ int(x) ≤ 1920 and 0 ≤ int(y) ≤ 1080`, or GroupRec's `jta()` as it runs —
+/// `(x < 0) | (x > 1920 | (y < 0) | (y > 1080))` drops a joint only when `x < 0` or
+/// `x > 1920 | bool` (1920, or 1921 when y is off screen).
+fn jta_on_screen(x: f64, y: f64, compat_grouprec_bounds: bool) -> bool {
+    if compat_grouprec_bounds {
+        let y_off = y < 0.0 || y > f64::from(JTA_HEIGHT);
+        let bound = f64::from(JTA_WIDTH | u32::from(y_off));
+        !(x < 0.0 || x > bound)
+    } else {
+        on_screen(x, y)
+    }
+}
+
 fn frame_values(
     frame: &EvalFrame,
     protocol: &ProtocolConfig,
     pairing: &Pairing,
-    finite: &[bool],
-) -> FrameValues {
+    counts: &mut Counts,
+) -> Result<FrameValues, EvalError> {
     let mut out = FrameValues::default();
-    let live: Vec<&PredPerson> =
-        frame.pred.iter().zip(finite).filter(|(_, f)| **f).map(|(p, _)| p).collect();
     let g_count = frame.gt.len();
     // Pairs with distinct GT people (argmin may reuse a prediction, never a GT).
     let pairs = &pairing.pairs;
+    let few = pairs.len() < 2;
+    let zero = protocol.few_matches == FewMatches::Zero;
+    if few && g_count > 0 {
+        counts.frames_few_matches += 1;
+    }
     let wants = |m: MetricKind| protocol.metrics.contains(&m);
     if wants(MetricKind::F1) {
-        let map = jta14_map(protocol.gt_joints).unwrap_or_default();
-        let gt: Vec<TypedJoint> = frame
-            .gt
-            .iter()
-            .flat_map(|p| {
-                let abs = gt_absolute(p, protocol.gt_frame);
-                let map = map.clone();
-                map.into_iter()
-                    .enumerate()
-                    .filter(|&(_, k)| p.joints[k][3] > 0.0)
-                    .map(move |(t, k)| TypedJoint { joint_type: t, xyz: abs[k] })
-            })
-            .collect();
-        let pred: Vec<TypedJoint> = live
+        let gt = f1_ground_truth(frame, protocol)?;
+        // Every prediction, finite or not: a non-finite joint never matches, so it is a false
+        // positive, as in the official code.
+        let pred: Vec<TypedJoint> = frame
+            .pred
             .iter()
             .flat_map(|p| {
                 let abs = pred_absolute(p);
@@ -411,21 +513,34 @@ fn frame_values(
                 .f1
         }));
     }
+    // A frame with fewer than two matches: 0, or undefined (`None`).
+    let degenerate = || if zero { Some(0.0) } else { None };
     let lsp_root_z = |pts: &[[f64; 3]], map: &[usize]| (pts[map[2]][2] + pts[map[3]][2]) / 2.0;
     if wants(MetricKind::Pcod) {
-        let map = lsp_map(protocol.gt_joints).unwrap_or_default();
-        let gt_z: Vec<f64> = pairs
-            .iter()
-            .map(|&(_, g)| lsp_root_z(&gt_absolute(&frame.gt[g], protocol.gt_frame), &map))
-            .collect();
-        let pred_z: Vec<f64> = pairs
-            .iter()
-            .map(|&(p, _)| lsp_root_z(&pred_absolute(&frame.pred[p]), &HALPE_TO_LSP))
-            .collect();
-        out.pcod = metrics::pcod_official(&PcodInput { gt_depths: &gt_z, pred_depths: &pred_z })
-            .and_then(|p| p.percent());
+        out.pcod = if few {
+            degenerate()
+        } else {
+            let map = lsp_map(protocol.gt_joints).unwrap_or_default();
+            let gt_z: Vec<f64> = pairs
+                .iter()
+                .map(|&(_, g)| lsp_root_z(&gt_absolute(&frame.gt[g], protocol.gt_frame), &map))
+                .collect();
+            let pred_z: Vec<f64> = pairs
+                .iter()
+                .map(|&(p, _)| lsp_root_z(&pred_absolute(&frame.pred[p]), &HALPE_TO_LSP))
+                .collect();
+            metrics::pcod_official(&PcodInput { gt_depths: &gt_z, pred_depths: &pred_z })
+                .and_then(|p| p.percent())
+        };
     }
-    let giga = [MetricKind::PaPpds, MetricKind::Ppds, MetricKind::Oks, MetricKind::PcodGigacrowd];
+    let giga = [
+        MetricKind::PaPpds,
+        MetricKind::Ppds,
+        MetricKind::Oks,
+        MetricKind::PcodGigacrowd,
+        MetricKind::Ss,
+        MetricKind::Score,
+    ];
     if giga.iter().any(|&m| wants(m)) && g_count > 0 {
         let torso = torso_map(protocol.gt_joints).unwrap_or([0; 4]);
         let gt_torso: Vec<[f64; 3]> = pairs
@@ -441,33 +556,72 @@ fn frame_values(
             .collect();
         let input = PpdsInput { gt_torso: &gt_torso, pred_torso: &pred_torso, num_gt: g_count };
         if wants(MetricKind::Ppds) {
-            out.ppds = Some(100.0 * metrics::ppds(&input));
+            out.ppds = if few { degenerate() } else { Some(100.0 * metrics::ppds(&input)) };
         }
-        if wants(MetricKind::PaPpds) {
-            out.pa_ppds = Some(100.0 * metrics::pa_ppds(&input).map_or(0.0, |p| p.pa_ppds));
+        if wants(MetricKind::PaPpds) || wants(MetricKind::Ss) {
+            let pa = if few { None } else { metrics::pa_ppds_fit(&input, protocol.pa_fit) };
+            out.pa_ppds = pa.map(|p| 100.0 * p.pa_ppds).or_else(degenerate);
+            out.ss = pa.map(|p| 100.0 * p.scale_score).or_else(degenerate);
         }
         if wants(MetricKind::Oks) {
-            let values: Vec<f64> =
-                pairs.iter().filter_map(|&(p, g)| oks_of(&frame.pred[p], &frame.gt[g])).collect();
-            let mean = if values.is_empty() {
-                0.0
+            // People without keypoints have no OKS: left out of the mean and of its G.
+            let with_kp = frame.gt.iter().filter(|p| p.has_keypoints()).count();
+            let values: Vec<f64> = pairs
+                .iter()
+                .filter_map(|&(p, g)| oks_of(&frame.pred[p], &frame.gt[g], OksVariant::AllJoints))
+                .collect();
+            out.oks = if few && zero {
+                Some(0.0)
+            } else if with_kp == 0 {
+                None
             } else {
-                values.iter().sum::<f64>() / values.len() as f64
+                let mean = if values.is_empty() {
+                    0.0
+                } else {
+                    values.iter().sum::<f64>() / values.len() as f64
+                };
+                Some(100.0 * mean * values.len() as f64 / with_kp as f64)
             };
-            out.oks = Some(100.0 * mean * pairs.len() as f64 / g_count as f64);
         }
         if wants(MetricKind::PcodGigacrowd) {
-            let gz: Vec<f64> = gt_torso.iter().map(|t| t[2]).collect();
-            let pz: Vec<f64> = pred_torso.iter().map(|t| t[2]).collect();
-            out.pcod_gigacrowd =
+            out.pcod_gigacrowd = if few {
+                degenerate()
+            } else {
+                let mut gz = Vec::with_capacity(pairs.len());
+                for (&(_, g), t) in pairs.iter().zip(&gt_torso) {
+                    gz.push(match protocol.pcod_depth {
+                        PcodDepth::Torso => t[2],
+                        PcodDepth::Hvip => frame.gt[g].hvip_3d.map(|h| h[2]).ok_or_else(|| {
+                            input_error(
+                                frame,
+                                format!(
+                                    "PCOD (pcod_depth = hvip) needs the hvip3d of GT person {g}: \
+                                     attach the frames' annotations \
+                                     (Evaluator::add_annotations) or set pcod_depth = \"torso\""
+                                ),
+                            )
+                        })?,
+                    });
+                }
+                let pz: Vec<f64> = pred_torso.iter().map(|t| t[2]).collect();
                 metrics::pcod_gigacrowd(&PcodInput { gt_depths: &gz, pred_depths: &pz }, g_count)
-                    .map(|f| 100.0 * f);
+                    .map(|f| 100.0 * f)
+            };
         }
     }
-    if wants(MetricKind::Rp) {
-        out.rp = Some(metrics::redundancy_penalty(live.len(), g_count));
+    if wants(MetricKind::Rp) || wants(MetricKind::Score) {
+        // Every prediction, finite or not, is in P.
+        out.rp = Some(metrics::redundancy_penalty(frame.pred.len(), g_count));
     }
-    out
+    if wants(MetricKind::Score)
+        && let (Some(pa), Some(ss), Some(pcod), Some(oks), Some(rp)) =
+            (out.pa_ppds, out.ss, out.pcod_gigacrowd, out.oks, out.rp)
+    {
+        out.score = Some(
+            100.0 * metrics::gigacrowd_score(pa / 100.0, ss / 100.0, pcod / 100.0, oks / 100.0, rp),
+        );
+    }
+    Ok(out)
 }
 
 fn evaluate_frame(
@@ -496,6 +650,9 @@ fn evaluate_frame(
     counts.unmatched_gt += pairing.misses.len();
     counts.false_positives += pairing.false_positives;
     counts.shared_predictions += pairing.shared;
+    if protocol.metrics.contains(&MetricKind::Oks) {
+        counts.gt_without_keypoints += frame.gt.iter().filter(|p| !p.has_keypoints()).count();
+    }
     let mut people = Vec::with_capacity(frame.gt.len());
     for g in 0..frame.gt.len() {
         if pairing.excluded.contains(&g) {
@@ -512,7 +669,7 @@ fn evaluate_frame(
         let pred = pairing.pairs.iter().find(|(_, gg)| *gg == g).map(|&(p, _)| &frame.pred[p]);
         people.push(person_values(frame, protocol, g, pred, counts)?);
     }
-    let values = frame_values(frame, protocol, &pairing, &finite);
+    let values = frame_values(frame, protocol, &pairing, counts)?;
     Ok(FrameResult { people, values })
 }
 
@@ -554,6 +711,8 @@ fn metric_label(m: MetricKind) -> (&'static str, &'static str, &'static str, boo
         MetricKind::Oks => ("oks", "OKS", "%", false),
         MetricKind::PcodGigacrowd => ("pcod_gigacrowd", "PCOD", "%", false),
         MetricKind::Rp => ("rp", "RP", "", true),
+        MetricKind::Ss => ("ss", "SS", "%", false),
+        MetricKind::Score => ("score", "Score", "%", false),
     }
 }
 
@@ -628,6 +787,8 @@ fn column(label: &str, results: &[&FrameResult], protocol: &ProtocolConfig) -> C
                     MetricKind::Oks => r.values.oks,
                     MetricKind::PcodGigacrowd => r.values.pcod_gigacrowd,
                     MetricKind::Rp => r.values.rp,
+                    MetricKind::Ss => r.values.ss,
+                    MetricKind::Score => r.values.score,
                     _ => None,
                 };
                 let (v, n) = frame_mean(results.iter().map(|r| pick(r)));
@@ -677,7 +838,9 @@ pub fn evaluate(
     let mut notes = protocol.notes.clone();
     if counts.non_finite_predictions > 0 {
         notes.push(format!(
-            "{} non-finite predictions were left out of every value (listed above)",
+            "{} non-finite predictions (listed above) were left out of the association and \
+             the per-person values; their joints count as false positives in F1 and they \
+             count in RP's P",
             counts.non_finite_predictions
         ));
     }
@@ -694,9 +857,13 @@ pub fn evaluate(
             counts.unmatched_gt, protocol.miss_penalty_mm
         ));
     }
-    if protocol.metrics.iter().any(|m| matches!(m, MetricKind::Pcod | MetricKind::PcodGigacrowd)) {
-        notes
-            .push("PCOD is n/a for frames with fewer than two matched people (not counted)".into());
+    if counts.gt_without_keypoints > 0 {
+        notes.push(format!(
+            "{} ground-truth people without keypoints are left out of OKS (its mean and its G) \
+             and cannot be OKS-associated",
+            counts.gt_without_keypoints
+        ));
     }
-    Ok(Report { protocol: protocol.clone(), run, counts, columns, non_finite, notes })
+    let choices = crate::report::choices(protocol, &counts);
+    Ok(Report { protocol: protocol.clone(), run, counts, columns, non_finite, choices, notes })
 }

@@ -47,6 +47,7 @@ fn gt_person(sample: usize, joints: &[[f64; 3]], cam_t: [f64; 3]) -> GtPerson {
         keypoints_2d: kp.iter().map(|k| [k[0], k[1], 1.0]).collect(),
         bbox: [x0, y0, x1, y1],
         torso: None,
+        ..Default::default()
     }
 }
 
@@ -94,15 +95,21 @@ fn runner_perfect_prediction_is_zero_error_and_full_scores() {
     let jta = ProtocolConfig {
         gt_joints: JointLayout::Halpe26,
         gt_frame: crate::GtFrame::Body,
+        f1_ground_truth: crate::F1GroundTruth::GtJoints,
         ..ProtocolConfig::preset(Preset::Jta)
     };
     let r = run(&frames, &jta);
     for k in ["pck", "f1@0.4", "f1@0.8", "f1@1.2"] {
         assert!(close(r.value(k), 100.0, 1e-9), "{k}: {:?}", r.value(k));
     }
-    // GigaCrowd: PA-PPDS, OKS and PCOD 100 %, RP 0.
-    let r = run(&frames, &ProtocolConfig::preset(Preset::Gigacrowd));
-    for k in ["pa_ppds", "oks", "pcod_gigacrowd"] {
+    // GigaCrowd (torso depth: these people have no hvip3d): PA-PPDS, SS, OKS, PCOD and Score
+    // 100 %, RP 0.
+    let gc = ProtocolConfig {
+        pcod_depth: crate::PcodDepth::Torso,
+        ..ProtocolConfig::preset(Preset::Gigacrowd)
+    };
+    let r = run(&frames, &gc);
+    for k in ["pa_ppds", "ss", "oks", "pcod_gigacrowd", "score"] {
         assert!(close(r.value(k), 100.0, 1e-9), "{k}: {:?}", r.value(k));
     }
     assert_eq!(r.value("rp"), Some(0.0));
@@ -260,6 +267,7 @@ fn runner_jta_missed_person_in_f1_and_pck() {
     let jta = ProtocolConfig {
         gt_joints: JointLayout::Halpe26,
         gt_frame: crate::GtFrame::Body,
+        f1_ground_truth: crate::F1GroundTruth::GtJoints,
         ..ProtocolConfig::preset(Preset::Jta)
     };
     let r = run(&[frame], &jta);
@@ -283,7 +291,8 @@ fn runner_edge_cases_no_people_one_person_nan() {
     assert!(r.table_markdown().contains("n/a"));
     let synth = run(std::slice::from_ref(&empty), &ProtocolConfig::preset(Preset::Synthetic));
     assert_eq!(synth.value("mpjpe_lsp"), None);
-    // One person: PCOD undefined (n/a), PA-PPDS 0 (fewer than two matches), OKS 100.
+    // One person (fewer than two matches): 0 in PCOD, PA-PPDS and OKS by default; with
+    // few_matches = exclude PCOD and PA-PPDS are n/a and OKS is computed (100).
     let j = skeleton(9);
     let one = EvalFrame {
         key: key("s", "1"),
@@ -291,14 +300,22 @@ fn runner_edge_cases_no_people_one_person_nan() {
         pred: vec![pred_person(Some(0), &j, [0.0, 0.0, 5.0])],
     };
     let r = run(std::slice::from_ref(&one), &gc);
-    assert_eq!(r.value("pcod_gigacrowd"), None);
-    assert_eq!(r.value("pa_ppds"), Some(0.0));
+    assert_eq!(
+        (r.value("pcod_gigacrowd"), r.value("pa_ppds"), r.value("oks")),
+        (Some(0.0), Some(0.0), Some(0.0))
+    );
+    let exclude = ProtocolConfig { few_matches: crate::FewMatches::Exclude, ..gc.clone() };
+    let r = run(std::slice::from_ref(&one), &exclude);
+    assert_eq!((r.value("pcod_gigacrowd"), r.value("pa_ppds")), (None, None));
     assert!(close(r.value("oks"), 100.0, 1e-9));
     let official_pcod = ProtocolConfig {
         metrics: vec![MetricKind::Pcod],
         ..ProtocolConfig::preset(Preset::Synthetic)
     };
-    assert_eq!(run(std::slice::from_ref(&one), &official_pcod).value("pcod"), None);
+    assert_eq!(run(std::slice::from_ref(&one), &official_pcod).value("pcod"), Some(0.0));
+    let official_exclude =
+        ProtocolConfig { few_matches: crate::FewMatches::Exclude, ..official_pcod };
+    assert_eq!(run(std::slice::from_ref(&one), &official_exclude).value("pcod"), None);
     // A NaN prediction: reported with its frame, GT person and sample; never averaged in.
     let k = skeleton(10);
     let mut bad = pred_person(Some(1), &k, [1.0, 0.0, 5.0]);
@@ -362,9 +379,11 @@ mod model_side {
     use grouprec_model::Prediction;
     use grouprec_smpl::{BodyModel, Pose, Smpl, SmplInput};
 
+    use grouprec_data::annotation::{FrameAnnotation, Joints3d, Keypoints2d, PersonAnnotation};
+
     use super::close;
     use crate::protocol::{MetricKind, Preset, ProtocolConfig};
-    use crate::{EvalModel, ModelOutput, RunInfo, evaluate_batches};
+    use crate::{EvalModel, Evaluator, ModelOutput, RunInfo, evaluate_batches};
 
     fn sample(frame: &str, chunk: usize, joints: &[Vec<[f32; 3]>]) -> GroupSample {
         GroupSample {
@@ -475,7 +494,8 @@ mod model_side {
         .expect("evaluate");
         assert!(close(r.value("pve"), 20.0 * 3f64.sqrt(), 1e-2), "{:?}", r.value("pve"));
         assert!(close(r.value("mpjpe_lsp"), 0.0, 1e-4));
-        // GigaCrowd through the batches: GT keypoints back in pixels ⇒ OKS 100 %.
+        // GigaCrowd through the batches: GT keypoints back in pixels ⇒ OKS 100 % on frame "a"
+        // (three people); frame "b" has one person, fewer than two matches ⇒ 0 ⇒ mean 50 %.
         let gc = ProtocolConfig {
             metrics: vec![MetricKind::Oks],
             ..ProtocolConfig::preset(Preset::Gigacrowd)
@@ -484,7 +504,7 @@ mod model_side {
             Ok(oracle(b, &smpl, &device, 0.0).into())
         })
         .expect("evaluate");
-        assert!(close(r.value("oks"), 100.0, 1e-6), "{:?}", r.value("oks"));
+        assert!(close(r.value("oks"), 50.0, 1e-6), "{:?}", r.value("oks"));
         assert_eq!(KEYPOINT_NORM, 256.0);
         // The hybrid Panoptic metric needs GT in H36M-17: a Halpe batch is an error, not a panic.
         let err = evaluate_batches(
@@ -496,5 +516,87 @@ mod model_side {
         )
         .expect_err("layout");
         assert!(err.to_string().contains("joints"), "{err}");
+    }
+
+    /// A frame annotation whose people carry JTA-22 evaluation skeletons at the absolute
+    /// positions the oracle predicts (Halpe joint + the batches' cam_t (0, 0, 6)), every joint
+    /// on screen at (500, 500) but those listed in `off`.
+    fn annotated(frame: &str, people: &[Vec<[f32; 3]>], off: &[(usize, usize)]) -> FrameAnnotation {
+        use grouprec_smpl::joints::{HALPE_TO_JTA_14, JTA_22_TO_JTA_14};
+        let person = |(k, j): (usize, &Vec<[f32; 3]>)| {
+            let mut points = vec![[0.0; 4]; 22];
+            for (&h, &e) in HALPE_TO_JTA_14.iter().zip(&JTA_22_TO_JTA_14) {
+                let q = j[h].map(f64::from);
+                points[e] = [q[0], q[1], q[2] + 6.0, 1.0];
+            }
+            let mut kp = vec![[500.0, 500.0, 1.0]; 22];
+            for &(p, e) in off {
+                if p == k {
+                    kp[e] = [-10.0, 500.0, 1.0];
+                }
+            }
+            PersonAnnotation {
+                eval_joints_3d: Some(Joints3d { layout: JointLayout::Jta22, points }),
+                eval_keypoints_2d: Some(Keypoints2d { layout: JointLayout::Jta22, points: kp }),
+                ..Default::default()
+            }
+        };
+        FrameAnnotation {
+            dataset: "synthetic".into(),
+            sequence: "s".into(),
+            frame: frame.into(),
+            people: people.iter().enumerate().map(person).collect(),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn runner_over_batches_takes_the_annotations_evaluation_ground_truth() {
+        let device = grouprec_device::flex();
+        let body = BodyModel::surrogate();
+        let smpl = Smpl::new(&body, &device);
+        let skel = |s: u64| -> Vec<[f32; 3]> {
+            super::skeleton(s).iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect()
+        };
+        let (a, b) = ([skel(1), skel(2), skel(3)], [skel(4)]);
+        // Frame "a": three people in chunks of two (slots 2), frame "b": one person.
+        let samples = [sample("a", 0, &a[..2]), sample("a", 1, &a[2..]), sample("b", 0, &b)];
+        let batches =
+            vec![collate(&samples[..1], 2).expect("b0"), collate(&samples[1..], 2).expect("b1")];
+        let protocol = ProtocolConfig {
+            gt_joints: JointLayout::Halpe26,
+            metrics: vec![MetricKind::F1],
+            ..ProtocolConfig::preset(Preset::Jta)
+        };
+        let evaluate = |annotations: &[FrameAnnotation]| {
+            let mut ev = Evaluator::new(protocol.clone(), &body, &device).expect("evaluator");
+            for batch in &batches {
+                ev.add_batch(batch, &oracle(batch, &smpl, &device, 0.0).into(), &smpl)?;
+            }
+            for f in annotations {
+                ev.add_annotation(f);
+            }
+            ev.finish(RunInfo::default())
+        };
+        // Frame "a": 42 GT joints, all predicted exactly ⇒ 100 %. Frame "b": its head top
+        // (JTA joint 0) is off screen ⇒ GT 13, TP 13, FP 1 ⇒ 26/27. Frame "c": annotated, no
+        // people, in no batch ⇒ both sets empty ⇒ 100 %. Mean (200 + 2600/27)/3.
+        let annotations =
+            [annotated("a", &a, &[]), annotated("b", &b, &[(0, 0)]), annotated("c", &[], &[])];
+        let r = evaluate(&annotations).expect("evaluate");
+        assert_eq!(r.counts.frames, 3);
+        let expected = (200.0 + 2600.0 / 27.0) / 3.0;
+        for t in ["f1@0.4", "f1@0.8", "f1@1.2"] {
+            assert!(close(r.value(t), expected, 1e-9), "{t}: {:?}", r.value(t));
+        }
+        // Without them the Halpe-26 batches cannot give JTA's F1: an error naming the frame.
+        let err = evaluate(&[]).expect_err("no evaluation joints").to_string();
+        assert!(err.contains("synthetic/s/a") && err.contains("add_annotations"), "{err}");
+        // An annotation with fewer people than the batches, or people no batch holds, too.
+        let short = annotated("a", &a[..2], &[]);
+        let err = evaluate(&[short]).expect_err("short").to_string();
+        assert!(err.contains("synthetic/s/a: GT person 2 is person 2"), "{err}");
+        let err = evaluate(&[annotated("d", &b, &[])]).expect_err("no batch").to_string();
+        assert!(err.contains("synthetic/s/d: annotated with 1 people"), "{err}");
     }
 }

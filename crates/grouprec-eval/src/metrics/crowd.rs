@@ -66,22 +66,82 @@ pub struct PaPpds {
     pub scale_score: f64,
 }
 
-/// PA-PPDS: one similarity Procrustes (no reflection) fitted on all matched torso points,
-/// prediction → ground truth, then [`ppds`] on the moved prediction; with the scale score SS.
-/// `None` with fewer than two matches (no scale is defined).
+/// How PA-PPDS fits the similarity's scale (the rotation is the same proper rotation either
+/// way, and PPDS only sees pairwise distances, so PA-PPDS depends on the scale alone).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PaFit {
+    /// The public reproduction's fit (trimesh `procrustes(…, scale=True)`): both centred sets
+    /// are normalised by their RMS spread, so `a = ‖Q − Q̄‖ / ‖P − P̄‖` (the ratio of the two
+    /// spreads). GigaCrowd's own evaluator is not public; this is the only executable
+    /// definition.
+    #[default]
+    RmsRatio,
+    /// The least-squares similarity (Umeyama, as SPIN's PA-MPJPE):
+    /// `a = tr(RK) / ‖P − P̄‖²`, never larger than the RMS ratio.
+    LeastSquares,
+}
+
+impl PaFit {
+    /// The config spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::RmsRatio => "rms_ratio",
+            Self::LeastSquares => "least_squares",
+        }
+    }
+}
+
+/// PA-PPDS with the reproduction's RMS-ratio scale ([`PaFit::RmsRatio`]); see [`pa_ppds_fit`].
 ///
 /// # Panics
 /// If the matched sides differ in length.
 pub fn pa_ppds(input: &PpdsInput<'_>) -> Option<PaPpds> {
-    assert_eq!(input.gt_torso.len(), input.pred_torso.len(), "pa_ppds: sides differ in length");
-    if input.gt_torso.len() < 2 {
+    pa_ppds_fit(input, PaFit::RmsRatio)
+}
+
+/// PA-PPDS: one similarity Procrustes (no reflection) fitted on all matched torso points,
+/// prediction → ground truth, with the scale of `fit`, then [`ppds`] on the moved prediction;
+/// with the scale score SS. `None` with fewer than two matches (no scale is defined). A
+/// degenerate prediction (all torsos at one point) has scale 0 under both fits.
+///
+/// # Panics
+/// If the matched sides differ in length.
+pub fn pa_ppds_fit(input: &PpdsInput<'_>, fit: PaFit) -> Option<PaPpds> {
+    let (gt, pred) = (input.gt_torso, input.pred_torso);
+    assert_eq!(gt.len(), pred.len(), "pa_ppds: sides differ in length");
+    if gt.len() < 2 {
         return None;
     }
-    let t = similarity_transform(input.pred_torso, input.gt_torso);
-    let moved: Vec<[f64; 3]> = input.pred_torso.iter().map(|p| t.apply(*p)).collect();
-    let a = t.scale;
+    let t = similarity_transform(pred, gt);
+    let mean = |pts: &[[f64; 3]]| -> [f64; 3] {
+        let n = pts.len() as f64;
+        std::array::from_fn(|c| pts.iter().map(|p| p[c]).sum::<f64>() / n)
+    };
+    let (mu_p, mu_g) = (mean(pred), mean(gt));
+    let spread = |pts: &[[f64; 3]], mu: [f64; 3]| -> f64 {
+        pts.iter().map(|p| (0..3).map(|c| (p[c] - mu[c]).powi(2)).sum::<f64>()).sum()
+    };
+    let a = match fit {
+        PaFit::LeastSquares => t.scale,
+        PaFit::RmsRatio => {
+            let sp = spread(pred, mu_p);
+            if sp > 0.0 { (spread(gt, mu_g) / sp).sqrt() } else { 0.0 }
+        }
+    };
+    // x ↦ a·R(x − P̄) + Q̄: the least-squares translation for rotation R and scale a.
+    let r = &t.rotation;
+    let moved: Vec<[f64; 3]> = pred
+        .iter()
+        .map(|p| {
+            let d = [p[0] - mu_p[0], p[1] - mu_p[1], p[2] - mu_p[2]];
+            std::array::from_fn(|i| {
+                a * (r[(i, 0)] * d[0] + r[(i, 1)] * d[1] + r[(i, 2)] * d[2]) + mu_g[i]
+            })
+        })
+        .collect();
     Some(PaPpds {
-        pa_ppds: ppds_of(input.gt_torso, &moved, input.num_gt),
+        pa_ppds: ppds_of(gt, &moved, input.num_gt),
         scale: a,
         scale_score: if a <= 1.0 { a } else { 1.0 / (a + 1e-9) },
     })
@@ -95,4 +155,10 @@ pub fn redundancy_penalty(num_pred: usize, num_gt: usize) -> f64 {
         return if num_pred > 0 { 1.0 } else { 0.0 };
     }
     (num_pred as f64 / num_gt as f64 - 1.02).clamp(0.0, 1.0)
+}
+
+/// The reproduction's combined GigaCrowd Score (datasets doc §1.3), every input a fraction:
+/// `0.3·PA-PPDS + 0.2·SS + 0.1·PCOD + 0.4·OKS − 0.5·RP`.
+pub fn gigacrowd_score(pa_ppds: f64, ss: f64, pcod: f64, oks: f64, rp: f64) -> f64 {
+    0.3 * pa_ppds + 0.2 * ss + 0.1 * pcod + 0.4 * oks - 0.5 * rp
 }

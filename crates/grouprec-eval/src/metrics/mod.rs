@@ -16,7 +16,9 @@ mod pck;
 mod pcod;
 
 pub use aggregate::{Aggregate, PerPerson, mean_of_batch_means, per_person_mean};
-pub use crowd::{PaPpds, PpdsInput, pa_ppds, ppds, redundancy_penalty};
+pub use crowd::{
+    PaFit, PaPpds, PpdsInput, gigacrowd_score, pa_ppds, pa_ppds_fit, ppds, redundancy_penalty,
+};
 pub use detection::{
     DetectionCounts, DetectionScores, JTA_THRESHOLDS_M, JointDetection, JointDetectionInput, JtaF1,
     TypedJoint, joint_detection, jta_f1,

@@ -25,9 +25,12 @@ pub enum OksVariant {
     /// visibility > 0, `e_k = d_k² / (2σ_k)² / (area + ε) / 2`; without a labelled joint the
     /// distance is to the ground-truth box enlarged to 3× (`x − w … x + 2w`) over all joints.
     CocoEval,
-    /// The GigaCrowd reproduction (datasets doc §1.3; unofficial): **all** joints count (no
-    /// visibility mask) and the area is floored at ε before the `+ ε`.
+    /// The GigaCrowd reproduction's reported OKS (datasets doc §1.3; unofficial): **all**
+    /// joints count (no visibility mask) and the area is floored at ε before the `+ ε`.
     AllJoints,
+    /// The GigaCrowd reproduction's association OKS: as [`Self::AllJoints`] but the area is
+    /// only floored at ε (no `+ ε`); the reproduction adds ε in the reported value alone.
+    AllJointsMatch,
 }
 
 /// One prediction against one ground truth, in pixels.
@@ -67,8 +70,9 @@ pub fn oks(input: &OksInput<'_>, variant: OksVariant) -> Option<f64> {
     let eps = f64::EPSILON; // numpy's np.spacing(1)
     let e = |d2: f64, s: f64, denom: f64| d2 / (2.0 * s).powi(2) / denom / 2.0;
     match variant {
-        OksVariant::AllJoints => {
-            let denom = area.max(eps) + eps;
+        OksVariant::AllJoints | OksVariant::AllJointsMatch => {
+            let floor = area.max(eps);
+            let denom = if variant == OksVariant::AllJoints { floor + eps } else { floor };
             let sum: f64 = (0..k)
                 .map(|i| {
                     let d2 = (pred[i][0] - gt[i][0]).powi(2) + (pred[i][1] - gt[i][1]).powi(2);

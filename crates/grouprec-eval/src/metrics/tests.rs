@@ -346,9 +346,10 @@ fn coco_oks(offset_px: &[f64; 17], visibility: &[f64; 17], variant: OksVariant) 
 #[test]
 fn oks_worked_examples() {
     let vis = [2.0; 17];
-    // Area 10 000 px², all 17 joints off by 5 px ⇒ 0.87115 (both variants when all visible).
+    // Area 10 000 px², all 17 joints off by 5 px: e_k = 25 / (2σ_k)² / 10 000 / 2, OKS =
+    // mean exp(−e_k) = 0.871154952 (the doc rounds it to 0.87115, 4.95e-6 below).
     let v = coco_oks(&[5.0; 17], &vis, OksVariant::CocoEval).unwrap_or(f64::NAN);
-    assert!(close(v, 0.87115, 5e-6), "{v}");
+    assert!(close(v, 0.871_154_952, 1e-9), "{v}");
     let all = coco_oks(&[5.0; 17], &vis, OksVariant::AllJoints).unwrap_or(f64::NAN);
     assert!(close(all, v, 1e-12));
     // Only the nose off by 2 px ⇒ e = 0.07396, exp(−e) = 0.92870, OKS = 0.99581.
@@ -378,6 +379,52 @@ fn oks_worked_examples() {
     assert_eq!(oks(&boxed, OksVariant::CocoEval), Some(1.0));
     assert_eq!(HALPE_TO_COCO_17.map(|k| HALPE_26[k])[5], "left_shoulder");
     assert_eq!(CROWDPOSE_SIGMAS.len(), 14);
+}
+
+#[test]
+fn oks_association_floors_the_area_and_the_reported_value_adds_eps() {
+    // A zero-area box: the association divides by max(0, ε) = ε, the reported OKS by ε + ε.
+    // Only the nose (σ = 0.026) is off, by d with d² = (2σ)²·2ε, so e = d²/(2σ)²/denom/2 is
+    // 1 for the association and 1/2 reported: OKS = (16 + e⁻¹)/17 and (16 + e^−½)/17.
+    let eps = f64::EPSILON;
+    let d = ((2.0f64 * 0.026).powi(2) * 2.0 * eps).sqrt();
+    let gt = [[0.0, 0.0]; 17];
+    let mut pred = gt;
+    pred[0][0] = d;
+    let input = OksInput {
+        pred: &pred,
+        gt: &gt,
+        visibility: &[0.0; 17],
+        area: 0.0,
+        gt_box: None,
+        sigmas: &COCO_SIGMAS,
+    };
+    let matching = oks(&input, OksVariant::AllJointsMatch).unwrap_or(f64::NAN);
+    let reported = oks(&input, OksVariant::AllJoints).unwrap_or(f64::NAN);
+    assert!(close(matching, (16.0 + (-1.0f64).exp()) / 17.0, 1e-9), "{matching}");
+    assert!(close(reported, (16.0 + (-0.5f64).exp()) / 17.0, 1e-9), "{reported}");
+}
+
+#[test]
+fn pa_ppds_rms_ratio_and_least_squares_on_the_doc_example() {
+    // PPDS sees pairwise distances only, which the similarity scales by a; with d_gt = (1, 2,
+    // √5) and d_pred = (1.2, 1, √2.44) for pairs (01, 02, 12):
+    // RMS ratio a = √(Σ‖Q − Q̄‖² / Σ‖P − P̄‖²) = √((10/3)/(122/75)) = √(125/61) = 1.4314958,
+    // a·√2.44 = √5 ⇒ PA-PPDS = ((2 − 1.2a) + (1 − (2 − a)/2) + 1)/3 = 0.6659843, SS = 1/(a+1e-9).
+    let q = [[0.0, 0.0, 10.0], [1.0, 0.0, 10.0], [0.0, 0.0, 12.0]];
+    let p = [[0.0, 0.0, 10.0], [1.2, 0.0, 10.0], [0.0, 0.0, 11.0]];
+    let input = PpdsInput { gt_torso: &q, pred_torso: &p, num_gt: 3 };
+    let a = (125.0f64 / 61.0).sqrt();
+    let rms = pa_ppds_fit(&input, PaFit::RmsRatio).unwrap_or_else(|| unreachable!());
+    assert!(close(rms.scale, a, 1e-12) && close(rms.scale_score, 1.0 / (a + 1e-9), 1e-12));
+    assert!(close(rms.pa_ppds, (4.0 - 1.2 * a - (2.0 - a) / 2.0) / 3.0, 1e-12), "{rms:?}");
+    assert_eq!(pa_ppds(&input), Some(rms));
+    // Least squares: a = tr(RK)/Σ‖P − P̄‖² = (σ₁ + σ₂)/(122/75) with σ = (1.7181658,
+    // 0.4656128) the singular values of K ⇒ a = 1.3424868 ⇒ PA-PPDS 0.6660267.
+    let ls = pa_ppds_fit(&input, PaFit::LeastSquares).unwrap_or_else(|| unreachable!());
+    assert!(close(ls.scale, 1.342_486_8, 1e-7) && close(ls.pa_ppds, 0.666_026_7, 1e-7), "{ls:?}");
+    // The least-squares scale is never above the RMS ratio (Cauchy–Schwarz).
+    assert!(ls.scale < rms.scale);
 }
 
 #[test]
