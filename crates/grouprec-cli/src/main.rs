@@ -60,7 +60,7 @@ enum Command {
     /// Compare against the golden outputs of the official PyTorch code.
     #[command(after_help = "Examples:\n  \
         grouprec parity\n  \
-        grouprec parity --reference ../shared/fixtures/reference --device ndarray")]
+        grouprec parity --reference tests/fixtures/reference --device ndarray")]
     Parity {
         /// Directory holding `*_golden.safetensors` (and the body-model files they need).
         #[arg(long, default_value_os_t = grouprec_parity::reference_dir())]
