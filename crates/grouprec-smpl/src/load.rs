@@ -60,11 +60,59 @@ fn fortran_to_row_major<T: Copy>(data: &[T], shape: &[usize]) -> Vec<T> {
     out
 }
 
+/// Most bytes one `.npy` stream (a file, or an `.npz` member once inflated) may hold: 4 GiB,
+/// far above any body model or dataset array (SMPL's `posedirs` is 34 MB), so that a hostile
+/// stream cannot make the reader allocate without bound.
+pub const NPY_MAX_BYTES: u64 = 4 << 30;
+
 /// Reads one `.npy` stream (any numeric dtype, either byte order, either memory order) into
-/// a row-major `f64` array.
+/// a row-major `f64` array. The stream may hold at most [`NPY_MAX_BYTES`].
 pub fn read_npy(reader: impl Read, source: &str) -> Result<HostArray, SmplError> {
+    read_npy_capped(reader, source, NPY_MAX_BYTES)
+}
+
+/// [`read_npy`] of a stream of at most `max_bytes`. The stream is read first (its real size
+/// bounds the memory used), then the header's shape is checked against the data that follows
+/// it, so a header declaring more elements than the file holds is an error, not an
+/// allocation.
+fn read_npy_capped(
+    reader: impl Read,
+    source: &str,
+    max_bytes: u64,
+) -> Result<HostArray, SmplError> {
     let format = |reason: String| SmplError::Format { file: source.to_owned(), reason };
-    let npy = npyz::NpyFile::new(reader).map_err(|e| format(format!("bad .npy header: {e}")))?;
+    let mut bytes = Vec::new();
+    reader
+        .take(max_bytes.saturating_add(1))
+        .read_to_end(&mut bytes)
+        .map_err(|e| format(format!("unreadable: {e}")))?;
+    if bytes.len() as u64 > max_bytes {
+        return Err(format(format!(
+            "more than {max_bytes} bytes (its declared size, or the limit of a .npy array)"
+        )));
+    }
+    let data_start =
+        check_npy_header(&bytes).map_err(|reason| format(format!("bad .npy header: {reason}")))?;
+    let npy =
+        npyz::NpyFile::new(&bytes[..]).map_err(|e| format(format!("bad .npy header: {e}")))?;
+    let declared = npy.shape().iter().try_fold(1u64, |n, &d| n.checked_mul(d));
+    let data_bytes = (bytes.len() - data_start) as u64;
+    let item_bytes = npy.dtype().num_bytes().unwrap_or(usize::MAX) as u64;
+    match declared.and_then(|n| n.checked_mul(item_bytes)) {
+        Some(need) if need <= data_bytes => {}
+        _ => {
+            return Err(format(format!(
+                "the header declares shape {:?} of {} ({} bytes of data), but the file holds \
+                 {data_bytes} bytes after it (truncated or corrupt)",
+                npy.shape(),
+                npy.dtype().descr(),
+                declared.map_or_else(
+                    || "too many".to_owned(),
+                    |n| (n as u128 * item_bytes as u128).to_string()
+                ),
+            )));
+        }
+    }
     let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
     let fortran = npy.order() == npyz::Order::Fortran;
     let dtype = npy.dtype();
@@ -92,11 +140,106 @@ pub fn read_npy(reader: impl Read, source: &str) -> Result<HostArray, SmplError>
         }
         _ => return Err(format(format!("unsupported dtype {}", dtype.descr()))),
     };
-    if data.len() != shape.iter().product::<usize>() {
+    // `declared` fits (checked above), so the product cannot overflow.
+    if data.len() as u64 != declared.unwrap_or(0) {
         return Err(format(format!("{} values for shape {shape:?}", data.len())));
     }
     let data = if fortran { fortran_to_row_major(&data, &shape) } else { data };
     Ok(HostArray { shape, data })
+}
+
+/// Validates a `.npy` header before npyz parses it and returns where the data starts. npyz
+/// allocates the header length it reads (up to 4 GiB) before checking it against the file,
+/// and multiplies the shape's dimensions unchecked (a panic in builds with overflow checks).
+/// The header text is accepted only in the plain form numpy writes — `{'descr': '<f8',
+/// 'fortran_order': False, 'shape': (2, 3), }`, decimal dimensions — so npyz reads exactly the
+/// shape checked here.
+fn check_npy_header(bytes: &[u8]) -> Result<usize, String> {
+    let Some(rest) = bytes.strip_prefix(b"\x93NUMPY") else {
+        return Err("no \\x93NUMPY magic (not a .npy file)".to_owned());
+    };
+    let (len, start): (Option<usize>, usize) = match rest.first() {
+        Some(1) => (rest.get(2..4).map(|b| usize::from(u16::from_le_bytes([b[0], b[1]]))), 10),
+        Some(2 | 3) => {
+            (rest.get(2..6).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize), 12)
+        }
+        Some(v) => return Err(format!("unsupported format version {v}")),
+        None => return Err("truncated".to_owned()),
+    };
+    let len = len.ok_or("truncated")?;
+    let text = bytes
+        .get(start..start.saturating_add(len))
+        .ok_or_else(|| format!("header length {len} runs past the end of the file"))?;
+    let text = std::str::from_utf8(text).map_err(|_| "header is not UTF-8".to_owned())?;
+    let mut shape: Option<Vec<u64>> = None;
+    let mut descr = false;
+    let body = text
+        .trim_end()
+        .strip_prefix('{')
+        .and_then(|t| t.strip_suffix('}'))
+        .ok_or("header is not a dict")?;
+    let mut rest = body.trim_start();
+    while !rest.is_empty() {
+        let (key, after) = quoted(rest).ok_or("a key is not a quoted string")?;
+        let after = after.trim_start().strip_prefix(':').ok_or("a key has no value")?;
+        let after = after.trim_start();
+        let after = match key {
+            "descr" => {
+                // A type string; record dtypes (a list) are not numeric arrays.
+                let (_, after) = quoted(after).ok_or("descr is not a type string")?;
+                descr = true;
+                after
+            }
+            "fortran_order" => ["True", "False"]
+                .iter()
+                .find_map(|b| after.strip_prefix(b))
+                .ok_or("fortran_order is not True or False")?,
+            "shape" => {
+                let (dims, after) = after
+                    .strip_prefix('(')
+                    .and_then(|a| a.split_once(')'))
+                    .ok_or("shape is not a tuple")?;
+                let dims = dims
+                    .split(',')
+                    .map(str::trim)
+                    .filter(|d| !d.is_empty())
+                    .map(|d| {
+                        d.bytes()
+                            .all(|b| b.is_ascii_digit())
+                            .then(|| d.parse::<u64>().ok())
+                            .flatten()
+                            .ok_or_else(|| format!("dimension {d:?} is not a 64-bit count"))
+                    })
+                    .collect::<Result<Vec<u64>, String>>()?;
+                if shape.is_some() {
+                    return Err("two shape entries".to_owned());
+                }
+                if dims.iter().try_fold(1u64, |n, &d| n.checked_mul(d)).is_none() {
+                    return Err(format!("shape {dims:?} has more elements than 2^64"));
+                }
+                shape = Some(dims);
+                after
+            }
+            _ => return Err(format!("unexpected entry {key:?}")),
+        };
+        let after = after.trim_start();
+        rest = match after.strip_prefix(',') {
+            Some(next) => next.trim_start(),
+            None if after.is_empty() => after,
+            None => return Err("entries are not separated by commas".to_owned()),
+        };
+    }
+    if shape.is_none() || !descr {
+        return Err("descr (a type string) and shape are required".to_owned());
+    }
+    Ok(start + len)
+}
+
+/// The text of a `'…'` or `"…"` string at the start of `s` (no escapes: numpy writes none)
+/// and what follows it.
+fn quoted(s: &str) -> Option<(&str, &str)> {
+    let quote = s.chars().next().filter(|c| *c == '\'' || *c == '"')?;
+    s[1..].split_once(quote)
 }
 
 /// Reads a `.npy` file.
@@ -280,7 +423,19 @@ fn npz_member<R: Read + Seek>(
             });
         }
     };
-    read_npy(file, &format!("{source}:{member}")).map(Some)
+    // The member's declared uncompressed size bounds what is read (zip checks the CRC of what
+    // it inflates, so a member cannot hold more than it declares), under the absolute cap.
+    let declared = file.size();
+    let source = format!("{source}:{member}");
+    if declared > NPY_MAX_BYTES {
+        return Err(SmplError::Format {
+            file: source,
+            reason: format!(
+                "declares {declared} bytes uncompressed, over the {NPY_MAX_BYTES}-byte limit"
+            ),
+        });
+    }
+    read_npy_capped(file, &source, declared).map(Some)
 }
 
 /// Loads the smplx-style `.npz` layout (stored or deflated members; each member's dtype, shape
@@ -460,8 +615,106 @@ pub fn load_body_model(path: &Path) -> Result<crate::BodyModel, SmplError> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+
+    /// A version-1 `.npy` with `header` (padded as numpy pads it) and `data`.
+    fn npy_bytes(header: &str, data: &[u8]) -> Vec<u8> {
+        let mut text = header.to_owned();
+        while !(10 + text.len() + 1).is_multiple_of(64) {
+            text.push(' ');
+        }
+        text.push('\n');
+        let mut out = b"\x93NUMPY\x01\x00".to_vec();
+        out.extend((text.len() as u16).to_le_bytes());
+        out.extend(text.as_bytes());
+        out.extend(data);
+        out
+    }
+
+    fn npy_error(bytes: &[u8]) -> String {
+        match read_npy(bytes, "x.npy") {
+            Ok(a) => panic!("read {a:?}"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn npy_in_numpy_form_reads_in_either_order() {
+        let data: Vec<u8> =
+            [1.0f64, 2.0, 3.0, 4.0, 5.0, 6.0].iter().flat_map(|v| v.to_le_bytes()).collect();
+        let a = read_npy(
+            &npy_bytes("{'descr': '<f8', 'fortran_order': True, 'shape': (2, 3), }", &data)[..],
+            "x.npy",
+        )
+        .unwrap();
+        assert_eq!(a.shape, [2, 3]);
+        assert_eq!(a.data, [1.0, 3.0, 5.0, 2.0, 4.0, 6.0]);
+        let scalar = read_npy(
+            &npy_bytes(
+                "{\"descr\": \"<f4\", \"shape\": (), \"fortran_order\": False}",
+                &2.5f32.to_le_bytes(),
+            )[..],
+            "x.npy",
+        )
+        .unwrap();
+        assert_eq!((scalar.shape, scalar.data), (vec![], vec![2.5]));
+    }
+
+    /// A 100-byte file whose header declares 8 TB of data is refused before anything is
+    /// allocated, naming the file and both sizes.
+    #[test]
+    fn npy_declaring_more_data_than_it_holds_is_refused() {
+        let bytes = npy_bytes(
+            "{'descr': '<f8', 'fortran_order': False, 'shape': (1000000, 1000000), }",
+            &[0; 16],
+        );
+        let e = npy_error(&bytes);
+        assert!(
+            e.contains("x.npy")
+                && e.contains("8000000000000 bytes")
+                && e.contains("holds 16 bytes"),
+            "{e}"
+        );
+        // One element short.
+        let e = npy_error(&npy_bytes(
+            "{'descr': '<f8', 'fortran_order': False, 'shape': (3,), }",
+            &[0; 16],
+        ));
+        assert!(e.contains("24 bytes") && e.contains("holds 16"), "{e}");
+    }
+
+    #[test]
+    fn npy_header_overflows_and_lies_are_errors_not_panics() {
+        // Dimensions whose product overflows 64 bits (npyz would multiply unchecked).
+        let e = npy_error(&npy_bytes(
+            "{'descr': '<f8', 'fortran_order': False, 'shape': (4294967296, 4294967296), }",
+            &[],
+        ));
+        assert!(e.contains("more elements than 2^64"), "{e}");
+        // A version-2 header length of 4 GiB in a 12-byte file (npyz would allocate it).
+        let e = npy_error(b"\x93NUMPY\x02\x00\xff\xff\xff\xff");
+        assert!(e.contains("header length 4294967295 runs past the end"), "{e}");
+        for (header, reason) in [
+            ("{'descr': '<f8', 'fortran_order': False, 'shape': (-1,), }", "is not a 64-bit count"),
+            (
+                "{'descr': '<f8', 'fortran_order': False, 'shape': (0x10,), }",
+                "is not a 64-bit count",
+            ),
+            (
+                "{'descr': [('a', '<f8')], 'fortran_order': False, 'shape': (1,), }",
+                "not a type string",
+            ),
+            ("{'descr': '<f8', 'shape': (1,), 'shape': (2,)}", "two shape entries"),
+            ("{'descr': '<f8', 'fortran_order': False}", "are required"),
+            ("['descr']", "not a dict"),
+        ] {
+            let e = npy_error(&npy_bytes(header, &[0; 64]));
+            assert!(e.contains(reason), "{header}: {e}");
+        }
+        assert!(npy_error(b"PK\x03\x04").contains("magic"));
+    }
 
     #[test]
     fn fortran_reorder_matches_transpose() {

@@ -144,16 +144,25 @@ fn write_synced(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
     f.sync_all().map_err(io(path))
 }
 
-/// Writes `files` as the directory `dir`, atomically: into `<dir>.tmp`, synced, then renamed
-/// over `dir` (an existing `dir` is moved aside first and removed after).
+/// The test hook of [`write`]: with this variable set to a checkpoint directory's name
+/// (`epoch_0002`, `best`), writing that checkpoint stops the process between the temporary
+/// directory and its rename — what a crash or a kill there leaves behind, on demand, for the
+/// interruption tests. Unset in normal runs.
+pub const INTERRUPT_ENV: &str = "GROUPREC_TEST_INTERRUPT_CHECKPOINT";
+
+/// Exit code of a process stopped by [`INTERRUPT_ENV`].
+pub const INTERRUPT_EXIT_CODE: i32 = 75;
+
+/// Writes `files` as the directory `dir`, atomically: into `.<name>.tmp`, synced, then renamed
+/// over `dir` (an existing `dir` is moved aside to `.<name>.old` first and removed after).
+/// Leftovers of an earlier, interrupted write in the same directory are cleaned up first
+/// ([`clean_interrupted`]).
 pub fn write(dir: &Path, files: &CheckpointFiles) -> Result<(), TrainError> {
     let parent = dir.parent().unwrap_or(Path::new("."));
     fs::create_dir_all(parent).map_err(io(parent))?;
+    clean_interrupted(parent)?;
     let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let tmp = parent.join(format!(".{name}.tmp"));
-    if tmp.exists() {
-        fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
-    }
     fs::create_dir_all(&tmp).map_err(io(&tmp))?;
     write_synced(&tmp.join(MODEL_FILE), &files.model)?;
     write_synced(&tmp.join(OPTIMIZER_FILE), &files.optimizer)?;
@@ -161,6 +170,13 @@ pub fn write(dir: &Path, files: &CheckpointFiles) -> Result<(), TrainError> {
         .map_err(|e| TrainError::Checkpoint { path: dir.to_owned(), message: e.to_string() })?;
     write_synced(&tmp.join(STATE_FILE), state.as_bytes())?;
     write_synced(&tmp.join(CONFIG_FILE), files.config_toml.as_bytes())?;
+    if std::env::var_os(INTERRUPT_ENV).is_some_and(|v| v == name.as_str()) {
+        eprintln!(
+            "error: checkpoint {} interrupted before its rename ({INTERRUPT_ENV})",
+            dir.display()
+        );
+        std::process::exit(INTERRUPT_EXIT_CODE);
+    }
     let old = parent.join(format!(".{name}.old"));
     if dir.exists() {
         if old.exists() {
@@ -175,6 +191,31 @@ pub fn write(dir: &Path, files: &CheckpointFiles) -> Result<(), TrainError> {
     // Make the renames durable.
     if let Ok(d) = fs::File::open(parent) {
         let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+/// Cleans up after [`write`]s of `checkpoints` that were interrupted (a crash, a kill, a full
+/// disk): every `.<name>.tmp` is removed (a checkpoint that never reached its rename), and a
+/// `.<name>.old` is renamed back to `<name>` when `<name>` is missing (the interruption fell
+/// between moving the previous checkpoint aside and renaming the new one in), removed
+/// otherwise. One run writes into an output directory at a time, so every leftover is stale.
+pub fn clean_interrupted(checkpoints: &Path) -> Result<(), TrainError> {
+    let Ok(entries) = fs::read_dir(checkpoints) else { return Ok(()) };
+    for entry in entries.flatten() {
+        let file_name = entry.file_name().to_string_lossy().into_owned();
+        let Some(hidden) = file_name.strip_prefix('.') else { continue };
+        let path = entry.path();
+        if hidden.ends_with(".tmp") && path.is_dir() {
+            fs::remove_dir_all(&path).map_err(io(&path))?;
+        } else if let Some(name) = hidden.strip_suffix(".old").filter(|_| path.is_dir()) {
+            let target = checkpoints.join(name);
+            if target.exists() {
+                fs::remove_dir_all(&path).map_err(io(&path))?;
+            } else {
+                fs::rename(&path, &target).map_err(io(&path))?;
+            }
+        }
     }
     Ok(())
 }
@@ -248,6 +289,15 @@ pub fn prune(output: &Path, keep: usize) -> Result<(), TrainError> {
 
 /// A `--resume` argument: a checkpoint directory, or an output directory (its newest epoch).
 pub fn resolve(path: &Path) -> Result<PathBuf, TrainError> {
+    // Resuming is the next start after an interruption: its leftovers go first.
+    let checkpoints = if path.join(STATE_FILE).is_file() {
+        path.parent().map(Path::to_owned)
+    } else {
+        Some(checkpoints_dir(path))
+    };
+    if let Some(dir) = checkpoints {
+        clean_interrupted(&dir)?;
+    }
     if path.join(STATE_FILE).is_file() {
         return Ok(path.to_owned());
     }
@@ -285,6 +335,36 @@ mod tests {
             },
             config_toml: "[run]\n".into(),
         }
+    }
+
+    #[test]
+    fn leftovers_of_interrupted_writes_are_cleaned_up_on_the_next_start() {
+        let out = std::env::temp_dir().join(format!("grouprec-ckpt-stale-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&out);
+        write(&epoch_dir(&out, 1), &files(1)).expect("write");
+        let dir = checkpoints_dir(&out);
+        // A write of epoch 2 stopped before its rename; `best` moved aside and never replaced;
+        // epoch 1 moved aside while its replacement already landed.
+        fs::create_dir_all(dir.join(".epoch_0002.tmp")).expect("tmp");
+        fs::write(dir.join(".epoch_0002.tmp").join(MODEL_FILE), b"half").expect("half");
+        write(&dir.join("best"), &files(7)).expect("best");
+        fs::rename(dir.join("best"), dir.join(".best.old")).expect("aside");
+        fs::create_dir_all(dir.join(".epoch_0001.old")).expect("old");
+        assert_eq!(resolve(&out).expect("resolve"), epoch_dir(&out, 1));
+        let mut names: Vec<String> = fs::read_dir(&dir)
+            .expect("ls")
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(names, ["best", "epoch_0001"]);
+        assert_eq!(read(&dir.join("best")).expect("best back").model, vec![7; 8]);
+        assert_eq!(read(&epoch_dir(&out, 1)).expect("epoch 1").model, vec![1; 8]);
+        // The next write cleans up too (a fresh run into the same directory).
+        fs::create_dir_all(dir.join(".epoch_0009.tmp")).expect("tmp");
+        write(&epoch_dir(&out, 2), &files(2)).expect("write 2");
+        assert!(!dir.join(".epoch_0009.tmp").exists());
+        let _ = fs::remove_dir_all(&out);
     }
 
     #[test]
