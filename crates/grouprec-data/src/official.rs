@@ -14,7 +14,7 @@
 //! | `gt_box_cliff_features_hr48` (2048) | [`PersonAnnotation::feature`] (optional here: crop-mode files lack it) |
 //! | `gt_center` (2), `gt_patch_scale` | [`PersonAnnotation::crop`] |
 //! | `h36m_joints_3d` (17×3/4, Panoptic) / `halpe_joints_3d` (26×3/4, JTA) | [`PersonAnnotation::joints_3d`]; with 3 columns conf = `[|x + y + z| > 0]` as `create_data` computes it |
-//! | `JTA_joints_3d` / `JTA_joints_2d` (22×3, JTA test) | [`PersonAnnotation::eval_joints_3d`] / [`PersonAnnotation::eval_keypoints_2d`] |
+//! | `JTA_joints_3d` / `JTA_joints_2d` (22×3, JTA test) | [`PersonAnnotation::eval_joints_3d`] (conf `[|x + y + z| > 0]`) / [`PersonAnnotation::eval_keypoints_2d`] (third column as conf): the skeleton the JTA F1 compares, with its on-screen test on the 2D positions, as `eval_utils.jta()` |
 //!
 //! Which 3D key is read follows the official loader, which decides by dataset **name**
 //! ([`OfficialJoints::for_dataset`]: exactly `Panoptic` → `h36m_joints_3d`, exactly `JTA` →

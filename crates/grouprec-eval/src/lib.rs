@@ -36,15 +36,23 @@
 //! **Non-finite predictions are reported, never averaged in.** A person whose prediction (or
 //! ground truth) holds a NaN or an infinity in the *evaluated* joints gets a NaN value, is
 //! listed in [`PerPerson::non_finite`] (or [`metrics::PooledPck::non_finite`], a count for the
-//! JTA and PCOD results), and is left out of every mean; the official code would propagate the
-//! NaN into the batch mean (MPJPE) or count the joints as wrong (PCK).
+//! JTA and PCOD results), and is left out of the association and of every per-person mean; the
+//! official code would propagate the NaN into the batch mean (MPJPE) or count the joints as
+//! wrong (PCK). It stays in the predicted set where the official code keeps it: its joints are
+//! JTA F1 false positives and it is one of RP's predictions.
 //!
 //! **Empty and degenerate inputs are defined results, never a division by zero:** no person ⇒
 //! an empty [`PerPerson`] whose mean is `None`; a pooled PCK without a counted joint ⇒ `None`;
-//! PCOD with fewer than two people ⇒ `None` (not counted); JTA frames follow LoCO's empty-set
-//! rules; a degenerate Procrustes source (all points equal) uses `grouprec-geometry`'s
-//! least-squares answer (scale 0: every point on the target centroid) instead of the official
-//! 0/0.
+//! a frame with fewer than two matched people scores 0 in PCOD and the GigaCrowd scores (the
+//! public reproduction; [`FewMatches::Exclude`] leaves it out instead); JTA frames follow
+//! LoCO's empty-set rules; a degenerate Procrustes source (all points equal) uses
+//! `grouprec-geometry`'s least-squares answer (scale 0: every point on the target centroid)
+//! instead of the official 0/0.
+//!
+//! **Ground truth the batches lack.** The JTA F1 reads each person's JTA-22 evaluation skeleton
+//! and the GigaCrowd PCOD its `hvip3d`; batches carry neither, so
+//! [`Evaluator::add_annotations`] takes them from the dataset's frames (and adds the
+//! annotated frames without people, which F1 averages over).
 //!
 //! **GigaCrowd's official evaluator is not public** (Crowd3D README); PA-PPDS, SS, RP, the
 //! GigaCrowd OKS and the GigaCrowd PCOD here are a local reproduction of the formulas in the

@@ -1,13 +1,15 @@
 //! The protocol runner: frames of predictions and ground truth → [`Report`].
 //!
-//! Per frame: non-finite predictions are set aside and reported; the rest are associated with
-//! the ground-truth people ([`Association`]); every ground-truth person gets one value per
+//! Per frame: non-finite predictions are reported and left out of the association (they stay
+//! in F1's predicted joints and RP's count); the rest are associated with the ground-truth
+//! people ([`Association`]); every ground-truth person gets one value per
 //! per-person metric (its matched prediction's error, or the miss penalty), and every frame one
 //! value per per-frame metric (F1, PCOD, the GigaCrowd scores). Per-person values are then
 //! aggregated per column ([`Aggregation`]): for the official mean of batch means, the
 //! column's samples are taken in test order and cut into batches of `batch_size`, so the
 //! numbers do not depend on how the model was batched, and a sequence column is what its own
-//! test pkl would have given. Per-frame values are averaged over the frames that define them.
+//! test pkl would have given. Per-frame values are averaged over the frames that define them
+//! ([`crate::report::choices`] names every choice in the report).
 
 use std::collections::BTreeSet;
 
@@ -483,10 +485,19 @@ fn frame_values(
     let pairs = &pairing.pairs;
     let few = pairs.len() < 2;
     let zero = protocol.few_matches == FewMatches::Zero;
-    if few && g_count > 0 {
+    let wants = |m: MetricKind| protocol.metrics.contains(&m);
+    let pairwise = [
+        MetricKind::Pcod,
+        MetricKind::PaPpds,
+        MetricKind::Ppds,
+        MetricKind::Oks,
+        MetricKind::PcodGigacrowd,
+        MetricKind::Ss,
+        MetricKind::Score,
+    ];
+    if few && g_count > 0 && pairwise.iter().any(|&m| wants(m)) {
         counts.frames_few_matches += 1;
     }
-    let wants = |m: MetricKind| protocol.metrics.contains(&m);
     if wants(MetricKind::F1) {
         let gt = f1_ground_truth(frame, protocol)?;
         // Every prediction, finite or not: a non-finite joint never matches, so it is a false
@@ -516,7 +527,7 @@ fn frame_values(
     // A frame with fewer than two matches: 0, or undefined (`None`).
     let degenerate = || if zero { Some(0.0) } else { None };
     let lsp_root_z = |pts: &[[f64; 3]], map: &[usize]| (pts[map[2]][2] + pts[map[3]][2]) / 2.0;
-    if wants(MetricKind::Pcod) {
+    if wants(MetricKind::Pcod) && g_count > 0 {
         out.pcod = if few {
             degenerate()
         } else {
