@@ -259,16 +259,23 @@ fn import_is_strict_and_names_keys() {
 
 #[test]
 fn pytorch_checkpoints_are_read_through_the_same_path() {
-    // The official trainer's checkpoint format (`{'model': …}`); it holds a head only, so
-    // every backbone key is reported missing and nothing is unexpected.
+    // The official trainer's checkpoint format (`{'model': …}`), found by the resolver; it
+    // holds a head only, so every backbone key is reported missing before any data is read,
+    // nothing is unexpected (the head's keys lie outside `backbone.`), and the hint says so.
     let mut model = ResnetConfig::resnet18().init(&flex());
-    let source = WeightSource::Pytorch {
-        path: fixture("relation_head_checkpoint.pkl"),
-        top_level_key: Some("model".into()),
-    };
-    let m = mismatch(load_weights(&mut model, source, OFFICIAL_PREFIX).map(|r| r.applied));
-    assert!(m.missing.contains(&"backbone.conv1.weight".to_owned()), "{m}");
-    assert!(m.unexpected.is_empty() && m.wrong_shape.is_empty(), "{m}");
+    let spec = grouprec_io::CheckpointSpec::new(fixture("relation_head_checkpoint.pkl"));
+    let source = WeightSource::resolve(&spec).unwrap();
+    match load_weights(&mut model, source, OFFICIAL_PREFIX) {
+        Err(WeightsError::Checkpoint(grouprec_io::CheckpointError::Mismatch {
+            mismatch, ..
+        })) => {
+            assert!(mismatch.missing.contains(&"backbone.conv1.weight".to_owned()), "{mismatch}");
+            assert!(mismatch.unexpected.is_empty() && mismatch.wrong_shape.is_empty());
+            let cause = mismatch.cause.as_deref().unwrap_or_default();
+            assert!(cause.contains("only part of the model (0 of its"), "{cause}");
+        }
+        other => panic!("expected a key mismatch, got {other:?}"),
+    }
 }
 
 #[test]

@@ -14,8 +14,8 @@ use grouprec_model::{
 use grouprec_parity::formula::{ManifestEntry, formula_state_dict, read_manifest};
 use grouprec_parity::{FULL_MODEL_TOLERANCE, Golden, ParityRow, formula_model, manifest};
 use grouprec_tests::{
-    Entry, assert_keys_match_manifest, devices, entries_of, fixture, reference_dir,
-    serialize_entries,
+    Entry, assert_export_matches_manifest, assert_keys_match_manifest, devices, entries_of,
+    fixture, reference_dir, serialize_entries,
 };
 use safetensors::Dtype;
 
@@ -40,6 +40,20 @@ fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
 
 fn manifest_entries(kind: ModelKind) -> Vec<ManifestEntry> {
     read_manifest(&fixture(manifest(kind).unwrap())).unwrap()
+}
+
+/// Exported entries equal the official manifest: keys, shapes and dtypes.
+fn assert_matches_official_manifest(written: &[Entry], kind: ModelKind) {
+    assert_export_matches_manifest(written, &manifest_entries(kind), &kind.to_string());
+}
+
+#[test]
+fn exports_are_the_official_state_dicts() {
+    let device = flex();
+    for kind in [ModelKind::RelationJoint, ModelKind::Relation] {
+        let bytes = GroupRec::official(kind, &device).to_safetensors_bytes().unwrap();
+        assert_matches_official_manifest(&entries_of(&bytes), kind);
+    }
 }
 
 #[test]
@@ -105,25 +119,22 @@ fn relation_joint_export_then_strict_import_gives_identical_outputs() {
     let reference = joint_outputs(&model, &input);
     let path = dir.join("relation_joint.safetensors");
     model.save_safetensors(&path).unwrap();
-    // The file is the official key set (floats), nothing else.
+    // The file is the official state dict: every key of the manifest with its shape and dtype
+    // (the BatchNorm counters as int64 zeros), nothing else.
     let written = entries_of(&std::fs::read(&path).unwrap());
-    let floats: Vec<String> = {
-        let mut k: Vec<String> = manifest_entries(ModelKind::RelationJoint)
-            .into_iter()
-            .filter(|e| e.dtype == "float32")
-            .map(|e| e.key)
-            .collect();
-        k.sort();
-        k
-    };
-    assert_eq!(written.iter().map(|e| e.0.clone()).collect::<Vec<_>>(), floats);
+    assert_matches_official_manifest(&written, ModelKind::RelationJoint);
+    let floats: Vec<String> = manifest_entries(ModelKind::RelationJoint)
+        .into_iter()
+        .filter(|e| e.dtype == "float32")
+        .map(|e| e.key)
+        .collect();
     assert_eq!(model.to_safetensors_bytes().unwrap().len(), std::fs::read(&path).unwrap().len());
     // A fresh architecture differs until the import.
     let arch = GroupRec::official(ModelKind::RelationJoint, &device);
     assert_ne!(joint_outputs(&arch, &input), reference);
     let (back, report) = arch.import(&path).unwrap();
     assert_eq!(report.applied, floats.len());
-    assert!(report.ignored.is_empty());
+    assert!(report.ignored.iter().all(|k| k.ends_with(".num_batches_tracked")), "{report}");
     assert_eq!(joint_outputs(&back, &input), reference);
     // burnpack round trip too.
     let bpk = dir.join("relation_joint.bpk");
@@ -165,6 +176,8 @@ fn full_import_is_strict_and_names_official_keys() {
     let err = load(&missing).unwrap_err();
     assert!(matches!(err, WeightsError::Missing(_)), "{err}");
     let text = err.to_string();
+    // (In-memory bytes skip the resolver's key check: the strict verdict after the load
+    // still names every key as the file spells it.)
     assert!(
         text.contains("backbone.layer1.0.bn1.weight") && text.contains("cam_head.1.bias"),
         "{text}"
@@ -216,7 +229,7 @@ import json, struct, numpy as np, torch
 b = open({st:?}, 'rb').read(); n = struct.unpack('<Q', b[:8])[0]; h = json.loads(b[8:8 + n])
 sd = {{}}
 for k, v in h.items():
-    if k == '__metadata__': continue
+    if k == '__metadata__' or v['dtype'] != 'F32': continue
     s, e = v['data_offsets']
     sd[k] = torch.from_numpy(np.frombuffer(b[8 + n + s:8 + n + e], dtype=np.float32).reshape(v['shape']).copy())
 for k in list(sd):

@@ -118,6 +118,16 @@ fn relation_head_golden_passes_on_each_cpu_backend() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The key mismatch of a failed import (found by the checkpoint resolver's key check).
+fn mismatch_of(err: &WeightsError) -> &grouprec_io::Mismatch {
+    match err {
+        WeightsError::Checkpoint(grouprec_io::CheckpointError::Mismatch { mismatch, .. }) => {
+            mismatch
+        }
+        other => panic!("expected a key mismatch, got {other}"),
+    }
+}
+
 #[test]
 fn import_is_strict_and_names_the_offending_keys() {
     let (_, device) = devices().into_iter().next().unwrap();
@@ -131,24 +141,30 @@ fn import_is_strict_and_names_the_offending_keys() {
         arch.load_safetensors(&path)
     };
 
+    // Every mismatch is found from the keys before any data is read, named as the file
+    // spells it, with the closest key and the likely cause.
     let missing: Vec<Entry> = base.iter().filter(|e| e.0 != "head.1.bias").cloned().collect();
     let err = try_load("missing.safetensors", &missing).unwrap_err();
-    assert!(matches!(err, WeightsError::Missing(_)), "{err}");
-    assert!(err.to_string().contains("head.fc.bias"), "{err}");
+    assert_eq!(mismatch_of(&err).missing, ["head.1.bias"], "{err}");
+    assert!(err.to_string().contains("head.1.bias (closest in the file: head.0.bias)"), "{err}");
+    assert!(err.to_string().contains("only part of the model (215 of its 216 keys)"), "{err}");
 
     let mut wrong = base.clone();
     let e = wrong.iter_mut().find(|e| e.0 == "shape_head.1.bias").unwrap();
     e.2 = vec![11];
     e.3.extend_from_slice(&0f32.to_le_bytes());
     let err = try_load("shape.safetensors", &wrong).unwrap_err();
-    assert!(matches!(err, WeightsError::Mismatch(_)), "{err}");
-    assert!(err.to_string().contains("shape_head.fc.bias"), "{err}");
+    let w = &mismatch_of(&err).wrong_shape;
+    assert_eq!(
+        (w[0].key.as_str(), &w[0].model, &w[0].file),
+        ("shape_head.1.bias", &vec![10], &vec![11])
+    );
+    assert!(err.to_string().contains("same keys, other sizes"), "{err}");
 
     let mut extra = base.clone();
     extra.push(("past_encoder.bogus.weight".into(), Dtype::F32, vec![1], vec![0; 4]));
     let err = try_load("extra.safetensors", &extra).unwrap_err();
-    assert!(matches!(err, WeightsError::Unexpected(_)), "{err}");
-    assert!(err.to_string().contains("past_encoder.bogus.weight"), "{err}");
+    assert_eq!(mismatch_of(&err).unexpected, ["past_encoder.bogus.weight"], "{err}");
 
     let mut ignored = base.clone();
     ignored.push(("smpl.pose".into(), Dtype::F32, vec![72], vec![0; 288]));

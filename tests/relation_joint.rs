@@ -237,27 +237,29 @@ fn joint_import_is_strict() {
     let mut full = base.clone();
     full.push(("backbone.conv1.weight".into(), Dtype::F32, vec![1], vec![0; 4]));
     let err = try_load("full.safetensors", &full).unwrap_err();
-    assert!(matches!(err, WeightsError::Unexpected(_)), "{err}");
-    assert!(err.to_string().contains("backbone.conv1.weight"), "{err}");
-    // A missing key is named (burn path).
+    assert!(matches!(err, WeightsError::Checkpoint(_)), "{err}");
+    assert!(err.to_string().contains("unexpected: backbone.conv1.weight"), "{err}");
+    // A missing key is named as the file spells it.
     let missing: Vec<Entry> = base.iter().filter(|e| e.0 != "cam_head.1.bias").cloned().collect();
     let err = try_load("missing.safetensors", &missing).unwrap_err();
-    assert!(err.to_string().contains("cam_head.fc.bias"), "{err}");
+    assert!(err.to_string().contains("missing: cam_head.1.bias"), "{err}");
     // A shape_head is an unexpected key for the joint head …
     let mut shape = base.clone();
     shape.push(("shape_head.1.bias".into(), Dtype::F32, vec![10], vec![0; 40]));
     let err = try_load("shape.safetensors", &shape).unwrap_err();
     assert!(err.to_string().contains("shape_head.1.bias"), "{err}");
     // … and the two head kinds cannot take each other's files: the `head` widths differ
-    // (144 vs 42), which is reported before the missing / unexpected `shape_head`.
+    // (144 vs 42) and `shape_head` is on one side only, all reported at once.
     let err = RelationHeadConfig::official()
         .init(&device)
         .load_safetensors(&dir.join("base.safetensors"))
         .unwrap_err();
-    assert!(matches!(err, WeightsError::Mismatch(_)), "{err}");
-    assert!(err.to_string().contains("head.fc.weight"), "{err}");
+    assert!(matches!(err, WeightsError::Checkpoint(_)), "{err}");
+    let text = err.to_string();
+    assert!(text.contains("head.1.weight: model [144, 2051], file [42, 2051]"), "{text}");
+    assert!(text.contains("missing: shape_head.0.bias"), "{text}");
     let err = arch.load_safetensors(&fixture("relation_head_weights.safetensors")).unwrap_err();
-    assert!(err.to_string().contains("head.fc.weight"), "{err}");
+    assert!(err.to_string().contains("head.1.weight: model [42, 2051], file [144, 2051]"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

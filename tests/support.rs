@@ -88,3 +88,30 @@ pub fn assert_keys_match_manifest(
         assert_eq!(&ours[key], shape, "{label}: shape of {key}");
     }
 }
+
+/// Asserts that exported safetensors entries are exactly an official state dict as its key
+/// manifest lists it — every key with its shape and dtype, the BatchNorm counters as int64
+/// zeros — so PyTorch's strict `load_state_dict` accepts the file.
+pub fn assert_export_matches_manifest(
+    written: &[Entry],
+    entries: &[grouprec_parity::formula::ManifestEntry],
+    label: &str,
+) {
+    let dtype = |d: safetensors::Dtype| match d {
+        safetensors::Dtype::F32 => "float32",
+        safetensors::Dtype::I64 => "int64",
+        other => panic!("{label}: unexpected dtype {other:?}"),
+    };
+    let ours: BTreeMap<&str, (&[usize], &str)> =
+        written.iter().map(|e| (e.0.as_str(), (e.2.as_slice(), dtype(e.1)))).collect();
+    let official: BTreeMap<&str, (&[usize], &str)> =
+        entries.iter().map(|e| (e.key.as_str(), (e.shape.as_slice(), e.dtype.as_str()))).collect();
+    let only_ours: Vec<_> = ours.keys().filter(|k| !official.contains_key(*k)).collect();
+    assert!(only_ours.is_empty(), "{label}: exported but not official: {only_ours:?}");
+    for (key, entry) in &official {
+        assert_eq!(ours.get(key), Some(entry), "{label}: `{key}`");
+    }
+    for e in written.iter().filter(|e| e.1 == safetensors::Dtype::I64) {
+        assert_eq!(e.3, [0u8; 8], "{label}: counter `{}` is not zero", e.0);
+    }
+}

@@ -44,6 +44,9 @@ fn yolox_x_paths_are_the_official_keys_and_the_size_is_upstream() {
     // The manifest alone determines the architecture.
     let shapes: BTreeMap<_, _> = entries.iter().map(|e| (e.key.clone(), e.shape.clone())).collect();
     assert_eq!(config_from_shapes(&shapes).unwrap(), YoloxConfig::yolox_x());
+    // The export is the official state dict (counters included) that ByteTrack loads strictly.
+    let exported = grouprec_tests::entries_of(&model.export_safetensors().unwrap());
+    grouprec_tests::assert_export_matches_manifest(&exported, &entries, YOLOX_MANIFEST);
 }
 
 #[test]

@@ -6,13 +6,14 @@
 //! every problem comes back in the [`ApplyResult`] and is reported at once, by official key.
 
 use std::fmt;
-use std::path::PathBuf;
 
 use burn::module::Module;
 use burn::store::{
-    ApplyError, ApplyResult, BurnToPyTorchAdapter, ModuleSnapshot, PyTorchToBurnAdapter,
-    PytorchStore, SafetensorsStore,
+    ApplyError, ApplyResult, BurnToPyTorchAdapter, FloatCastAdapter, KeyRemapper, ModuleAdapter,
+    ModuleSnapshot, ModuleStore, PyTorchToBurnAdapter, PytorchStore, SafetensorsStore,
 };
+use burn::tensor::DType;
+use grouprec_io::{CheckpointError, CheckpointSpec, Expected, Resolved};
 
 /// Prefix of the backbone's keys in a full official `relation` / `relation_joint` state dict.
 pub const OFFICIAL_PREFIX: &str = "backbone.";
@@ -45,33 +46,136 @@ fn remapping(prefix: &str) -> Vec<(String, String)> {
     ]
 }
 
-/// Escapes regex metacharacters (the prefix is literal text, e.g. `backbone.`).
-fn regex_escape(s: &str) -> String {
-    let mut out = String::with_capacity(s.len() * 2);
-    for c in s.chars() {
-        if "\\.+*?()|[]{}^$".contains(c) {
-            out.push('\\');
-        }
-        out.push(c);
-    }
-    out
-}
+use grouprec_io::checkpoint::regex_escape;
+
+/// Key prefixes of the ImageNet classifiers in front of which the backbones stop: torchvision's
+/// ResNet `fc.*`, HRNet-W48-C's `classifier.*`. A backbone-only load drops and reports them.
+pub const CLASSIFIER_PREFIXES: [&str; 2] = ["fc.", "classifier."];
 
 /// Where weights come from. All sources hold PyTorch-layout tensors under official keys.
 #[derive(Debug, Clone)]
 pub enum WeightSource {
-    /// A `.safetensors` file.
-    SafetensorsFile(PathBuf),
-    /// An in-memory safetensors container.
+    /// A checkpoint file found by the one resolver ([`grouprec_io::resolve`]): its container,
+    /// where its state dict sits, and the key renaming (`module.` and other prefixes).
+    Checkpoint(Box<Resolved>),
+    /// An in-memory safetensors container (exports read back, parity formula weights).
     SafetensorsBytes(Vec<u8>),
-    /// A PyTorch checkpoint (`torch.save`, zip or legacy format).
-    Pytorch {
-        /// The file.
-        path: PathBuf,
-        /// Dictionary holding the state dict, e.g. `model` for the official trainer's
-        /// `{'model': …, 'optimizer': …}`; `None` when the file is the state dict itself.
-        top_level_key: Option<String>,
-    },
+}
+
+impl WeightSource {
+    /// Resolves `spec` (see [`grouprec_io::checkpoint`]).
+    pub fn resolve(spec: &CheckpointSpec) -> Result<Self, WeightsError> {
+        Ok(Self::Checkpoint(Box::new(grouprec_io::resolve(spec)?)))
+    }
+
+    /// Where the weights come from, for messages.
+    pub fn name(&self) -> String {
+        match self {
+            Self::Checkpoint(r) => r.path.display().to_string(),
+            Self::SafetensorsBytes(_) => "in-memory safetensors".to_owned(),
+        }
+    }
+
+    /// The resolver's one-line account of the file (container, location, renaming); empty for
+    /// in-memory bytes.
+    pub fn describe(&self) -> String {
+        match self {
+            Self::Checkpoint(r) => r.describe(),
+            Self::SafetensorsBytes(_) => String::new(),
+        }
+    }
+}
+
+/// burn-store settings of a module's import.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StoreSettings {
+    /// Enum variant names are not part of the keys (the backbone enum of a full model).
+    pub skip_enum_variants: bool,
+    /// burn-store's contiguous index renumbering; off where `None` slots keep their indices
+    /// (`transition2.2`).
+    pub contiguous_indices: bool,
+}
+
+impl StoreSettings {
+    /// The backbones', YOLOX's and the full models' settings.
+    pub const OFFICIAL: Self = Self { skip_enum_variants: true, contiguous_indices: false };
+}
+
+/// Applies `source` to `model` (partially: the verdict is the caller's), the resolver's key
+/// renaming first, then `rules` (official key → burn path), PyTorch layouts converted by
+/// burn-store's adapter and every float tensor cast to f32 — burn-store otherwise keeps a
+/// file's precision, and an fp16 checkpoint would leave the model computing in half precision.
+/// A [`WeightSource::Checkpoint`] is first checked for NaN/inf.
+pub fn apply_source<M: Module>(
+    model: &mut M,
+    source: WeightSource,
+    rules: &[(String, String)],
+    settings: StoreSettings,
+) -> Result<ApplyResult, WeightsError> {
+    let (name, renaming) = match &source {
+        WeightSource::Checkpoint(r) => {
+            r.check_finite()?;
+            (source.name(), r.rename_rules())
+        }
+        WeightSource::SafetensorsBytes(_) => (source.name(), Vec::new()),
+    };
+    let remapper = KeyRemapper::from_patterns(
+        renaming.into_iter().chain(rules.iter().cloned()).collect::<Vec<_>>(),
+    )
+    .map_err(|e| WeightsError::Store(format!("{name}: key rules: {e}")))?;
+    let store_error = |e: &dyn fmt::Display| WeightsError::Store(format!("{name}: {e}"));
+    match source {
+        WeightSource::Checkpoint(r) if r.container.is_torch() => {
+            let mut store = PytorchStore::from_file(&r.path)
+                .skip_enum_variants(settings.skip_enum_variants)
+                .map_indices_contiguous(settings.contiguous_indices)
+                .allow_partial(true)
+                .validate(false)
+                .remap(remapper);
+            if let Some(key) = r.top_level_key() {
+                store = store.with_top_level_key(key);
+            }
+            // `PytorchStore::apply_to` fixes its adapter to PyTorchToBurnAdapter alone, so the
+            // renamed tensors are applied here with the f32 cast chained after it.
+            let tensors =
+                store.get_all_tensors().map_err(|e| store_error(&e))?.values().cloned().collect();
+            Ok(model.apply(
+                tensors,
+                None,
+                Some(Box::new(import_adapter())),
+                settings.skip_enum_variants,
+            ))
+        }
+        WeightSource::Checkpoint(r) => {
+            let store = SafetensorsStore::from_file(&r.path);
+            apply_safetensors(model, store, remapper, settings).map_err(|e| store_error(&e))
+        }
+        WeightSource::SafetensorsBytes(bytes) => {
+            let store = SafetensorsStore::from_bytes(Some(bytes));
+            apply_safetensors(model, store, remapper, settings).map_err(|e| store_error(&e))
+        }
+    }
+}
+
+/// PyTorch layouts → burn's, then every float tensor to f32 (the models' precision).
+fn import_adapter() -> impl ModuleAdapter {
+    PyTorchToBurnAdapter.chain(FloatCastAdapter::to(DType::F32))
+}
+
+fn apply_safetensors<M: Module>(
+    model: &mut M,
+    store: SafetensorsStore,
+    remapper: KeyRemapper,
+    settings: StoreSettings,
+) -> Result<ApplyResult, burn::store::SafetensorsStoreError> {
+    let mut store = store
+        .with_from_adapter(import_adapter())
+        .skip_enum_variants(settings.skip_enum_variants)
+        .map_indices_contiguous(settings.contiguous_indices)
+        .allow_partial(true)
+        .validate(false)
+        .remap(remapper);
+    model.load_from(&mut store)
 }
 
 /// What a successful import did.
@@ -83,6 +187,29 @@ pub struct ImportReport {
     pub outside_prefix: usize,
     /// Keys ignored by [`IGNORED_KEY_SUFFIXES`].
     pub ignored: usize,
+    /// Classifier keys dropped by a backbone-only load ([`CLASSIFIER_PREFIXES`]), sorted.
+    pub dropped: Vec<String>,
+    /// The resolver's account of the file ([`WeightSource::describe`]).
+    pub source: String,
+}
+
+impl fmt::Display for ImportReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if !self.source.is_empty() {
+            write!(f, "{}: ", self.source)?;
+        }
+        write!(f, "{} tensors applied", self.applied)?;
+        if self.ignored > 0 {
+            write!(f, ", {} BatchNorm counters ignored", self.ignored)?;
+        }
+        if self.outside_prefix > 0 {
+            write!(f, ", {} keys outside the backbone skipped", self.outside_prefix)?;
+        }
+        if !self.dropped.is_empty() {
+            write!(f, ", classifier dropped ({})", self.dropped.join(", "))?;
+        }
+        Ok(())
+    }
 }
 
 /// A key whose tensor has the wrong shape (PyTorch layout on both sides).
@@ -145,6 +272,10 @@ impl fmt::Display for KeyMismatch {
 /// Why weights could not be imported.
 #[derive(Debug, thiserror::Error)]
 pub enum WeightsError {
+    /// The checkpoint could not be resolved, holds NaN/inf, or its keys do not fit (with the
+    /// closest keys and the likely cause).
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
     /// The source could not be opened or parsed.
     #[error("cannot read weights: {0}")]
     Store(String),
@@ -158,54 +289,48 @@ pub enum WeightsError {
 /// `prefix` is the part of the keys to strip (e.g. [`OFFICIAL_PREFIX`] for a full official
 /// checkpoint, `""` for a backbone-only file). Keys outside a non-empty prefix are ignored;
 /// inside it, every model tensor must be present with the right shape and every key must be
-/// used, except those ending in [`IGNORED_KEY_SUFFIXES`].
+/// used, except those ending in [`IGNORED_KEY_SUFFIXES`]. A checkpoint file's keys are
+/// compared with the model's before any data is read, so a mismatch comes with the closest
+/// keys and its likely cause.
 pub fn load_weights<M: Module>(
     model: &mut M,
     source: WeightSource,
     prefix: &str,
 ) -> Result<ImportReport, WeightsError> {
-    let rules = remapping(prefix);
-    let result = match source {
-        WeightSource::SafetensorsFile(path) => {
-            apply_safetensors(model, SafetensorsStore::from_file(path), &rules)?
-        }
-        WeightSource::SafetensorsBytes(bytes) => {
-            apply_safetensors(model, SafetensorsStore::from_bytes(Some(bytes)), &rules)?
-        }
-        WeightSource::Pytorch { path, top_level_key } => {
-            let mut store = PytorchStore::from_file(path)
-                .skip_enum_variants(true)
-                .map_indices_contiguous(false)
-                .allow_partial(true)
-                .validate(false);
-            if let Some(key) = top_level_key {
-                store = store.with_top_level_key(key);
-            }
-            for (from, to) in &rules {
-                store = store.with_key_remapping(from, to.clone());
-            }
-            // PytorchStore always applies PyTorchToBurnAdapter.
-            model.load_from(&mut store).map_err(|e| WeightsError::Store(e.to_string()))?
-        }
-    };
-    check(result, prefix)
+    load(model, source, prefix, &[])
 }
 
-fn apply_safetensors<M: Module>(
+/// [`load_weights`] for an ImageNet-style checkpoint (torchvision ResNet-50, HRNet-W48-C): its
+/// classifier keys ([`CLASSIFIER_PREFIXES`] after `prefix`) are dropped and reported in
+/// [`ImportReport::dropped`] — the official trainer's `pretrain_dir` start for end-to-end
+/// training.
+pub fn load_pretrained_backbone<M: Module>(
     model: &mut M,
-    store: SafetensorsStore,
-    rules: &[(String, String)],
-) -> Result<ApplyResult, WeightsError> {
-    let mut store = store
-        .with_from_adapter(PyTorchToBurnAdapter)
-        .skip_enum_variants(true)
-        .map_indices_contiguous(false)
-        .allow_partial(true)
-        .validate(false);
-    for (from, to) in rules {
-        store = store.with_key_remapping(from, to.clone());
+    source: WeightSource,
+    prefix: &str,
+) -> Result<ImportReport, WeightsError> {
+    let drop: Vec<String> = CLASSIFIER_PREFIXES.iter().map(|c| format!("{prefix}{c}")).collect();
+    load(model, source, prefix, &drop)
+}
+
+fn load<M: Module>(
+    model: &mut M,
+    source: WeightSource,
+    prefix: &str,
+    drop: &[String],
+) -> Result<ImportReport, WeightsError> {
+    let dropped = |k: &str| drop.iter().any(|d| k.starts_with(d.as_str()));
+    if let WeightSource::Checkpoint(resolved) = &source {
+        let shapes = state_dict_shapes(model, prefix);
+        let ignorable = |k: &str| IGNORED_KEY_SUFFIXES.iter().any(|s| k.ends_with(s)) || dropped(k);
+        let scope = (!prefix.is_empty()).then_some(prefix);
+        resolved.check_keys(&Expected { shapes: &shapes, ignorable: &ignorable, scope })?;
     }
-    model.load_from(&mut store).map_err(|e| WeightsError::Store(e.to_string()))
+    let describe = source.describe();
+    let result = apply_source(model, source, &remapping(prefix), StoreSettings::OFFICIAL)?;
+    let mut report = check(result, prefix, &dropped)?;
+    report.source = describe;
+    Ok(report)
 }
 
 /// Official name of a burn module path: BN `gamma`/`beta` back to `weight`/`bias` (only
@@ -221,21 +346,29 @@ fn official_key(prefix: &str, path: &str) -> String {
     format!("{prefix}{path}")
 }
 
-fn check(result: ApplyResult, prefix: &str) -> Result<ImportReport, WeightsError> {
+fn check(
+    result: ApplyResult,
+    prefix: &str,
+    dropped: &dyn Fn(&str) -> bool,
+) -> Result<ImportReport, WeightsError> {
     let mut report = ImportReport { applied: result.applied.len(), ..Default::default() };
     let mut mismatch = KeyMismatch {
         missing: result.missing.iter().map(|(path, _)| official_key(prefix, path)).collect(),
         ..Default::default()
     };
     for key in &result.unused {
+        let official = format!("{prefix}{key}");
         if !prefix.is_empty() && key.starts_with(OUTSIDE) {
             report.outside_prefix += 1;
         } else if IGNORED_KEY_SUFFIXES.iter().any(|s| key.ends_with(s)) {
             report.ignored += 1;
+        } else if dropped(&official) {
+            report.dropped.push(official);
         } else {
-            mismatch.unexpected.push(format!("{prefix}{key}"));
+            mismatch.unexpected.push(official);
         }
     }
+    report.dropped.sort();
     for error in &result.errors {
         match error {
             ApplyError::ShapeMismatch { path, expected, found } => {
@@ -252,7 +385,9 @@ fn check(result: ApplyResult, prefix: &str) -> Result<ImportReport, WeightsError
 }
 
 /// The model's weights as an official-layout safetensors container: `prefix` + path, BN
-/// `weight`/`bias`, PyTorch shapes (no `num_batches_tracked`). [`load_weights`] reads it back.
+/// `weight`/`bias`, PyTorch shapes, and a zero `num_batches_tracked` (int64 scalar) per
+/// BatchNorm as `state_dict()` has them, so PyTorch's strict `load_state_dict` accepts it.
+/// [`load_weights`] reads it back.
 pub fn export_safetensors<M: Module>(model: &M, prefix: &str) -> Result<Vec<u8>, WeightsError> {
     let mut store = SafetensorsStore::from_bytes(None)
         .with_to_adapter(BurnToPyTorchAdapter)
@@ -262,7 +397,30 @@ pub fn export_safetensors<M: Module>(model: &M, prefix: &str) -> Result<Vec<u8>,
     }
     let store_error = |e: burn::store::SafetensorsStoreError| WeightsError::Store(e.to_string());
     model.save_into(&mut store).map_err(store_error)?;
-    store.get_bytes().map_err(store_error)
+    with_batchnorm_counters(&store.get_bytes().map_err(store_error)?)
+}
+
+/// Adds a zero int64 scalar `<bn>.num_batches_tracked` beside every `<bn>.running_var` of a
+/// safetensors container (burn's BatchNorm keeps no counter; PyTorch's state dict has one per
+/// BatchNorm), keeping the container's metadata.
+pub fn with_batchnorm_counters(bytes: &[u8]) -> Result<Vec<u8>, WeightsError> {
+    use safetensors::tensor::TensorView;
+    let bad = |e: safetensors::SafeTensorError| WeightsError::Store(format!("export: {e}"));
+    let (_, metadata) = safetensors::SafeTensors::read_metadata(bytes).map_err(bad)?;
+    let tensors = safetensors::SafeTensors::deserialize(bytes).map_err(bad)?;
+    let zero = 0i64.to_le_bytes();
+    let mut views: Vec<(String, TensorView<'_>)> = tensors.tensors();
+    let counters: Vec<String> = views
+        .iter()
+        .filter_map(|(k, _)| k.strip_suffix(".running_var"))
+        .map(|bn| format!("{bn}.num_batches_tracked"))
+        .filter(|k| tensors.tensor(k).is_err())
+        .collect();
+    for key in counters {
+        views
+            .push((key, TensorView::new(safetensors::Dtype::I64, Vec::new(), &zero).map_err(bad)?));
+    }
+    safetensors::serialize(views, metadata.metadata().clone()).map_err(bad)
 }
 
 /// The model's state-dict entries as an official checkpoint names them: `prefix` + path, BN

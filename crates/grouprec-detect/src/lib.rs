@@ -45,8 +45,7 @@ pub use grouprec_data::letterbox::Preprocessing;
 pub use model::{CspDarknet, STRIDES, YoloPafpn, Yolox, YoloxConfig, YoloxHead, decode};
 pub use postprocess::{Detection, batched_nms, nms, person_filter, postprocess};
 pub use weights::{
-    CLASSES_KEY, Checkpoint, CheckpointFormat, DetectorKind, STEM_KEY, TOP_LEVEL_KEY,
-    config_from_shapes,
+    CLASSES_KEY, Checkpoint, CheckpointFormat, DetectorKind, STEM_KEY, config_from_shapes,
 };
 
 use std::path::PathBuf;

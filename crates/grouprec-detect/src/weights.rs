@@ -1,18 +1,19 @@
 //! Checkpoints: what a file holds (format, keys and shapes), which model it is (size, classes,
 //! family → preprocessing), strict import and official-key export.
 //!
-//! Import goes through [`grouprec_backbone::load_weights`] with an empty prefix: the module
+//! Files are found by the one checkpoint resolver ([`grouprec_io::resolve`]: safetensors, torch
+//! zip / legacy, the trainers' `{'model': …}` dict, bare state dicts, `module.` prefixes, a
+//! named key). Import goes through [`grouprec_backbone::load_weights`] with an empty prefix: the module
 //! paths are the official keys (`backbone.backbone.stem.conv.conv.weight`, `head.cls_preds.0.bias`),
 //! BatchNorm `weight`/`bias` are burn's `gamma`/`beta` (translated by burn-store's PyTorch
 //! adapters), and every problem is reported at once by official key.
 
 use std::collections::BTreeMap;
-use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
-use burn::store::{ModuleStore, PytorchStore, SafetensorsStore};
 use grouprec_backbone::{WeightSource, export_safetensors, load_weights, state_dict_shapes};
+use grouprec_io::{CheckpointSpec, Resolved};
 
 use crate::{DetectError, Preprocessing, Yolox, YoloxConfig};
 
@@ -20,9 +21,6 @@ use crate::{DetectError, Preprocessing, Yolox, YoloxConfig};
 pub const STEM_KEY: &str = "backbone.backbone.stem.conv.conv.weight";
 /// Key whose output channels give the class count.
 pub const CLASSES_KEY: &str = "head.cls_preds.0.weight";
-/// Dictionary of `torch.save({'model': state_dict, …})` files (YOLOX's and ByteTrack's
-/// trainers write `model`, `optimizer`, `start_epoch`).
-pub const TOP_LEVEL_KEY: &str = "model";
 
 /// Who trained a checkpoint, as far as the file tells: it decides the preprocessing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -78,62 +76,36 @@ pub struct Checkpoint {
     pub path: PathBuf,
     /// Its container.
     pub format: CheckpointFormat,
-    /// Official key → PyTorch shape, every tensor of the state dict.
+    /// Official key → PyTorch shape, every tensor of the state dict (after renaming).
     pub shapes: BTreeMap<String, Vec<usize>>,
+    /// What the resolver found: container, location, prefixes.
+    pub resolved: Resolved,
 }
 
 impl Checkpoint {
-    /// Reads the keys and shapes of a safetensors file, a `torch.save({'model': sd, …})` file
-    /// or a bare `torch.save(sd)` file (format from the content, not the extension).
+    /// Reads the keys and shapes of a checkpoint in any layout the resolver finds (format from
+    /// the content, not the extension).
     pub fn open(path: &Path) -> Result<Self, DetectError> {
-        let bad = |reason: String| DetectError::Checkpoint { path: path.to_owned(), reason };
-        let mut head = [0u8; 9];
-        let n = std::fs::File::open(path)
-            .and_then(|mut f| read_up_to(&mut f, &mut head))
-            .map_err(|e| bad(e.to_string()))?;
-        let head = &head[..n];
-        let (format, shapes) = if is_pytorch(head) {
-            let read = |key: Option<&str>| {
-                let mut store = PytorchStore::from_file(path);
-                if let Some(key) = key {
-                    store = store.with_top_level_key(key);
-                }
-                store.get_all_tensors().map(|t| shapes_of(t.values())).map_err(|e| e.to_string())
-            };
-            match read(Some(TOP_LEVEL_KEY)) {
-                Ok(shapes) => (
-                    CheckpointFormat::Pytorch { top_level_key: Some(TOP_LEVEL_KEY.into()) },
-                    shapes,
-                ),
-                Err(_) => {
-                    (CheckpointFormat::Pytorch { top_level_key: None }, read(None).map_err(bad)?)
-                }
-            }
-        } else if head.len() == 9 && head[8] == b'{' {
-            let mut store = SafetensorsStore::from_file(path);
-            let shapes = store
-                .get_all_tensors()
-                .map(|t| shapes_of(t.values()))
-                .map_err(|e| bad(e.to_string()))?;
-            (CheckpointFormat::Safetensors, shapes)
+        Self::open_spec(&CheckpointSpec::new(path))
+    }
+
+    /// [`Self::open`] with the layout options (`key`, prefixes) of `spec`.
+    pub fn open_spec(spec: &CheckpointSpec) -> Result<Self, DetectError> {
+        let resolved = grouprec_io::resolve(spec).map_err(|e| DetectError::Checkpoint {
+            path: spec.path.clone(),
+            reason: strip_path(&e.to_string(), &spec.path),
+        })?;
+        let format = if resolved.container.is_torch() {
+            CheckpointFormat::Pytorch { top_level_key: resolved.top_level_key().map(str::to_owned) }
         } else {
-            return Err(bad("neither a safetensors file nor a PyTorch checkpoint".into()));
+            CheckpointFormat::Safetensors
         };
-        if shapes.is_empty() {
-            return Err(bad("no tensors".into()));
-        }
-        Ok(Self { path: path.to_owned(), format, shapes })
+        Ok(Self { path: resolved.path.clone(), format, shapes: resolved.shapes(), resolved })
     }
 
     /// The weight source [`Yolox::import`] reads this file through.
     pub fn source(&self) -> WeightSource {
-        match &self.format {
-            CheckpointFormat::Safetensors => WeightSource::SafetensorsFile(self.path.clone()),
-            CheckpointFormat::Pytorch { top_level_key } => WeightSource::Pytorch {
-                path: self.path.clone(),
-                top_level_key: top_level_key.clone(),
-            },
-        }
+        WeightSource::Checkpoint(Box::new(self.resolved.clone()))
     }
 
     /// The model the shapes describe, from [`config_from_shapes`].
@@ -141,6 +113,12 @@ impl Checkpoint {
         config_from_shapes(&self.shapes)
             .map_err(|reason| DetectError::Architecture { path: self.path.clone(), reason })
     }
+}
+
+/// The resolver's messages start with the path, which [`DetectError::Checkpoint`] prints too.
+fn strip_path(message: &str, path: &Path) -> String {
+    let prefix = format!("{}: ", path.display());
+    message.strip_prefix(&prefix).unwrap_or(message).to_owned()
 }
 
 /// The official multipliers that give `base_depth` bottlenecks (`round(3 · depth)`).
@@ -222,32 +200,5 @@ impl Yolox {
 }
 
 fn source_name(source: &WeightSource) -> String {
-    match source {
-        WeightSource::SafetensorsFile(p) => p.display().to_string(),
-        WeightSource::SafetensorsBytes(_) => "in-memory safetensors".into(),
-        WeightSource::Pytorch { path, .. } => path.display().to_string(),
-    }
-}
-
-fn shapes_of<'a>(
-    tensors: impl Iterator<Item = &'a burn::store::burn_pack::Tensor>,
-) -> BTreeMap<String, Vec<usize>> {
-    tensors.map(|t| (t.name.clone(), t.shape.to_vec())).collect()
-}
-
-/// A zip archive (`torch.save` since PyTorch 1.6) or a pickle stream (the legacy format
-/// starts with the pickle protocol opcode).
-fn is_pytorch(head: &[u8]) -> bool {
-    head.starts_with(b"PK\x03\x04") || head.first() == Some(&0x80)
-}
-
-fn read_up_to(f: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
-    let mut n = 0;
-    while n < buf.len() {
-        match f.read(&mut buf[n..])? {
-            0 => break,
-            k => n += k,
-        }
-    }
-    Ok(n)
+    source.name()
 }

@@ -294,7 +294,9 @@ fn is_safetensors(path: &Path, len: u64) -> Result<bool, CheckpointError> {
         return Ok(false);
     }
     File::open(path).and_then(|mut f| f.read_exact(&mut head)).map_err(|e| file_error(path, e))?;
-    let n = u64::from_le_bytes([head[0], head[1], head[2], head[3], head[4], head[5], head[6], head[7]]);
+    let n = u64::from_le_bytes([
+        head[0], head[1], head[2], head[3], head[4], head[5], head[6], head[7],
+    ]);
     Ok(head[8] == b'{' && n >= 2 && n <= len - 8)
 }
 
@@ -340,7 +342,8 @@ fn safetensors_header(
     for (key, value) in raw {
         let e: HeaderEntry =
             serde_json::from_value(value).map_err(|e| bad(format!("`{key}`: {e}")))?;
-        let size = dtype_size(&e.dtype).ok_or_else(|| bad(format!("`{key}`: dtype {}", e.dtype)))?;
+        let size =
+            dtype_size(&e.dtype).ok_or_else(|| bad(format!("`{key}`: dtype {}", e.dtype)))?;
         let bytes = e
             .shape
             .iter()
@@ -385,7 +388,9 @@ fn kind_of(value: &PickleValue) -> String {
         PickleValue::Float(_) => "float".into(),
         PickleValue::String(_) => "str".into(),
         PickleValue::List(_) => "list".into(),
-        PickleValue::Dict(d) if holds_tensors(value) => format!("dict of {} entries with tensors", d.len()),
+        PickleValue::Dict(d) if holds_tensors(value) => {
+            format!("dict of {} entries with tensors", d.len())
+        }
         PickleValue::Dict(d) => format!("dict of {} entries", d.len()),
         PickleValue::Bytes(_) => "bytes".into(),
         PickleValue::Unsupported(t) => t.clone(),
@@ -396,7 +401,10 @@ fn kind_of(value: &PickleValue) -> String {
 fn locate(path: &Path, root: &PickleValue, key: Option<&str>) -> Result<Location, CheckpointError> {
     let none = |reason: String| CheckpointError::NoStateDict { path: path.to_owned(), reason };
     let PickleValue::Dict(dict) = root else {
-        return Err(none(format!("the file holds a {}, not a dictionary of tensors", kind_of(root))));
+        return Err(none(format!(
+            "the file holds a {}, not a dictionary of tensors",
+            kind_of(root)
+        )));
     };
     let listing = || {
         let mut keys: Vec<String> =
@@ -407,7 +415,9 @@ fn locate(path: &Path, root: &PickleValue, key: Option<&str>) -> Result<Location
     };
     if let Some(key) = key {
         return match dict.get(key) {
-            Some(v @ PickleValue::Dict(_)) if holds_tensors(v) => Ok(Location::Named(key.to_owned())),
+            Some(v @ PickleValue::Dict(_)) if holds_tensors(v) => {
+                Ok(Location::Named(key.to_owned()))
+            }
             Some(v) => Err(none(format!("`{key}` holds a {}, not a state dict", kind_of(v)))),
             None => Err(none(format!("no top-level key `{key}`; the file has: {}", listing()))),
         };
@@ -473,7 +483,10 @@ fn rename(
         if let Some(other) = tensors.insert(key.clone(), TensorInfo { shape, dtype, file_key }) {
             return Err(file_error(
                 path,
-                format!("renaming gives two tensors the key `{key}` (one was `{}`)", other.file_key),
+                format!(
+                    "renaming gives two tensors the key `{key}` (one was `{}`)",
+                    other.file_key
+                ),
             ));
         }
     }
@@ -572,7 +585,9 @@ impl fmt::Display for Mismatch {
         if let Some(cause) = &self.cause {
             write!(f, "\n  likely cause: {cause}")?;
         }
-        let more = |n: usize| if n > SHOWN { format!(" … and {} more", n - SHOWN) } else { String::new() };
+        let more = |n: usize| {
+            if n > SHOWN { format!(" … and {} more", n - SHOWN) } else { String::new() }
+        };
         if !self.missing.is_empty() {
             let shown: Vec<String> = self
                 .missing
@@ -759,7 +774,8 @@ impl Resolved {
                 if !matches!(dtype, "F64" | "F32" | "F16" | "BF16") {
                     continue;
                 }
-                let bytes = t.read().map_err(|e| file_error(&self.path, format!("`{key}`: {e}")))?;
+                let bytes =
+                    t.read().map_err(|e| file_error(&self.path, format!("`{key}`: {e}")))?;
                 visit(key, dtype, &bytes)?;
             }
         }
@@ -854,7 +870,8 @@ fn likely_cause(m: &Mismatch, matched: usize) -> Option<String> {
             }
         }
         let best = votes.into_iter().max_by(|a, b| {
-            a.1.cmp(&b.1).then_with(|| (b.0.0.len() + b.0.1.len()).cmp(&(a.0.0.len() + a.0.1.len())))
+            a.1.cmp(&b.1)
+                .then_with(|| (b.0.0.len() + b.0.1.len()).cmp(&(a.0.0.len() + a.0.1.len())))
         });
         if let Some(((file_prefix, model_prefix), n)) = best
             && 2 * n >= m.missing.len().min(m.unexpected.len())

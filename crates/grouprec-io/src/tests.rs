@@ -63,7 +63,10 @@ fn to_f16(values: &[(String, Value)]) -> Vec<(String, Value)> {
                         half_bits(f32::from_le_bytes([c[0], c[1], c[2], c[3]])).to_le_bytes()
                     })
                     .collect();
-                (k.clone(), Value::Tensor(Tensor { dtype: Dtype::F16, shape: t.shape.clone(), data }))
+                (
+                    k.clone(),
+                    Value::Tensor(Tensor { dtype: Dtype::F16, shape: t.shape.clone(), data }),
+                )
             }
             other => (k.clone(), other.clone()),
         })
@@ -87,16 +90,62 @@ fn every_shared_layout_resolves_to_the_same_state_dict() {
     let dir = scratch("layouts");
     let sd = Value::OrderedDict(state_dict(""));
     let dp = Value::OrderedDict(state_dict("module."));
-    let wrap = |k: &str, v: Value| Value::Dict(vec![(k.into(), v), ("epoch".into(), Value::Int(3))]);
+    let wrap =
+        |k: &str, v: Value| Value::Dict(vec![(k.into(), v), ("epoch".into(), Value::Int(3))]);
     let cases: Vec<(&str, Value, TorchFormat, Location, &str)> = vec![
-        ("trainer.pth", Value::Dict(vec![("model".into(), sd.clone()), ("optimizer".into(), Value::Dict(vec![]))]), TorchFormat::Zip, Location::Found("model".into()), "torch zip, state dict under `model`"),
-        ("legacy.pth", wrap("model", sd.clone()), TorchFormat::Legacy, Location::Found("model".into()), "torch legacy, state dict under `model`"),
+        (
+            "trainer.pth",
+            Value::Dict(vec![
+                ("model".into(), sd.clone()),
+                ("optimizer".into(), Value::Dict(vec![])),
+            ]),
+            TorchFormat::Zip,
+            Location::Found("model".into()),
+            "torch zip, state dict under `model`",
+        ),
+        (
+            "legacy.pth",
+            wrap("model", sd.clone()),
+            TorchFormat::Legacy,
+            Location::Found("model".into()),
+            "torch legacy, state dict under `model`",
+        ),
         ("bare.pth", sd.clone(), TorchFormat::Zip, Location::Root, "torch zip, bare state dict"),
-        ("bare_legacy.pth", sd.clone(), TorchFormat::Legacy, Location::Root, "torch legacy, bare state dict"),
-        ("lightning.ckpt", wrap("state_dict", sd.clone()), TorchFormat::Zip, Location::Found("state_dict".into()), "state dict under `state_dict`"),
-        ("tutorial.pt", wrap("model_state_dict", sd.clone()), TorchFormat::Zip, Location::Found("model_state_dict".into()), "state dict under `model_state_dict`"),
-        ("dp.pth", wrap("model", dp), TorchFormat::Zip, Location::Found("model".into()), "DataParallel prefix `module.` stripped from 5 keys"),
-        ("fp16.pth", wrap("model", Value::OrderedDict(to_f16(&state_dict("")))), TorchFormat::Zip, Location::Found("model".into()), "4 F16 tensors converted to f32"),
+        (
+            "bare_legacy.pth",
+            sd.clone(),
+            TorchFormat::Legacy,
+            Location::Root,
+            "torch legacy, bare state dict",
+        ),
+        (
+            "lightning.ckpt",
+            wrap("state_dict", sd.clone()),
+            TorchFormat::Zip,
+            Location::Found("state_dict".into()),
+            "state dict under `state_dict`",
+        ),
+        (
+            "tutorial.pt",
+            wrap("model_state_dict", sd.clone()),
+            TorchFormat::Zip,
+            Location::Found("model_state_dict".into()),
+            "state dict under `model_state_dict`",
+        ),
+        (
+            "dp.pth",
+            wrap("model", dp),
+            TorchFormat::Zip,
+            Location::Found("model".into()),
+            "DataParallel prefix `module.` stripped from 5 keys",
+        ),
+        (
+            "fp16.pth",
+            wrap("model", Value::OrderedDict(to_f16(&state_dict("")))),
+            TorchFormat::Zip,
+            Location::Found("model".into()),
+            "4 F16 tensors converted to f32",
+        ),
     ];
     for (name, value, format, location, line) in cases {
         let path = write(&dir, name, &value, format);
@@ -190,7 +239,8 @@ fn prefixes_are_stripped_and_added_and_the_rules_say_so() {
     );
     assert!(r.describe().contains("prefix `net.` stripped from 5 keys, prefix `backbone.` added"));
 
-    let spec = CheckpointSpec { strip_prefix: Some("module.".into()), ..CheckpointSpec::new(&path) };
+    let spec =
+        CheckpointSpec { strip_prefix: Some("module.".into()), ..CheckpointSpec::new(&path) };
     let e = resolve(&spec).expect_err("no key has it").to_string();
     assert!(e.contains("strip prefix `module.`: no key starts with it"), "{e}");
 }
@@ -248,7 +298,11 @@ fn mismatch_hints_name_the_cause() {
     let sd: Vec<(String, Value)> = state_dict("")
         .into_iter()
         .map(|(k, v)| {
-            if k == "fc.weight" { (k, Value::Tensor(Tensor::f32(vec![8, 2], &[0.0; 16]))) } else { (k, v) }
+            if k == "fc.weight" {
+                (k, Value::Tensor(Tensor::f32(vec![8, 2], &[0.0; 16])))
+            } else {
+                (k, v)
+            }
         })
         .collect();
     let path = write(&dir, "wide.pth", &Value::OrderedDict(sd), TorchFormat::Zip);
@@ -286,8 +340,19 @@ fn scope_skips_keys_outside_it() {
 fn non_finite_tensors_are_refused_by_name() {
     let dir = scratch("nan");
     let mut sd = state_dict("");
-    sd[4] = ("fc.weight".into(), Value::Tensor(Tensor::f32(vec![4, 2], &[0.0, f32::NAN, 1.0, f32::INFINITY, 0.0, 0.0, 0.0, 0.0])));
-    let path = write(&dir, "nan.pth", &Value::Dict(vec![("model".into(), Value::OrderedDict(sd.clone()))]), TorchFormat::Zip);
+    sd[4] = (
+        "fc.weight".into(),
+        Value::Tensor(Tensor::f32(
+            vec![4, 2],
+            &[0.0, f32::NAN, 1.0, f32::INFINITY, 0.0, 0.0, 0.0, 0.0],
+        )),
+    );
+    let path = write(
+        &dir,
+        "nan.pth",
+        &Value::Dict(vec![("model".into(), Value::OrderedDict(sd.clone()))]),
+        TorchFormat::Zip,
+    );
     let e = resolve(&CheckpointSpec::new(&path)).expect("resolve").check_finite().expect_err("NaN");
     assert!(e.to_string().contains("tensor `fc.weight` holds 2 non-finite values"), "{e}");
     // Half precision: 0x7c00 is +inf, 0x7e00 a NaN, 0x3c00 is 1.0.
@@ -296,7 +361,8 @@ fn non_finite_tensors_are_refused_by_name() {
     assert_eq!(count_non_finite("I64", &[0xff; 8]), 0);
     // The same through safetensors.
     let nan = f32::NAN.to_le_bytes();
-    let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![1], &nan).expect("view");
+    let view =
+        safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![1], &nan).expect("view");
     let bytes = safetensors::serialize([("w".to_owned(), view)], None).expect("serialize");
     let st = dir.join("nan.safetensors");
     std::fs::write(&st, bytes).expect("write");
@@ -308,7 +374,8 @@ fn non_finite_tensors_are_refused_by_name() {
 fn safetensors_headers_are_checked_against_the_file() {
     let dir = scratch("st");
     let data = [0u8; 8];
-    let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![2], &data).expect("view");
+    let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![2], &data)
+        .expect("view");
     let bytes = safetensors::serialize([("module.w".to_owned(), view)], None).expect("serialize");
     let good = dir.join("w.safetensors");
     std::fs::write(&good, &bytes).expect("write");
@@ -330,17 +397,31 @@ fn files_that_are_not_checkpoints_are_named_with_the_reason() {
     let dir = scratch("bad");
     let empty = dir.join("empty.pth");
     std::fs::write(&empty, b"").expect("write");
-    assert!(resolve(&CheckpointSpec::new(&empty)).expect_err("empty").to_string().ends_with("empty.pth: empty file"));
+    assert!(
+        resolve(&CheckpointSpec::new(&empty))
+            .expect_err("empty")
+            .to_string()
+            .ends_with("empty.pth: empty file")
+    );
     let e = resolve(&CheckpointSpec::new(&dir)).expect_err("dir").to_string();
     assert!(e.contains("is a directory"), "{e}");
     let text = dir.join("notes.pth");
     std::fs::write(&text, b"these are not weights").expect("write");
     let e = resolve(&CheckpointSpec::new(&text)).expect_err("text").to_string();
-    assert!(e.contains("notes.pth: neither a safetensors file nor a readable torch.save file"), "{e}");
+    assert!(
+        e.contains("notes.pth: neither a safetensors file nor a readable torch.save file"),
+        "{e}"
+    );
     let missing = dir.join("missing.pth");
-    assert!(resolve(&CheckpointSpec::new(&missing)).expect_err("missing").to_string().contains("missing.pth"));
+    assert!(
+        resolve(&CheckpointSpec::new(&missing))
+            .expect_err("missing")
+            .to_string()
+            .contains("missing.pth")
+    );
     // A zip truncated in the middle.
-    let full = crate::torch_save::to_bytes(&Value::OrderedDict(state_dict("")), TorchFormat::Zip).expect("bytes");
+    let full = crate::torch_save::to_bytes(&Value::OrderedDict(state_dict("")), TorchFormat::Zip)
+        .expect("bytes");
     let cut = dir.join("cut.pth");
     std::fs::write(&cut, &full[..full.len() / 2]).expect("write");
     assert!(resolve(&CheckpointSpec::new(&cut)).is_err());
@@ -349,12 +430,14 @@ fn files_that_are_not_checkpoints_are_named_with_the_reason() {
 #[test]
 fn the_spec_is_what_a_config_table_deserialises_into() {
     let spec: CheckpointSpec =
-        toml::from_str("path = \"w.pth\"\nkey = \"ema\"\nadd_prefix = \"backbone.\"").expect("toml");
+        toml::from_str("path = \"w.pth\"\nkey = \"ema\"\nadd_prefix = \"backbone.\"")
+            .expect("toml");
     assert_eq!(spec.path, PathBuf::from("w.pth"));
     assert_eq!(spec.key.as_deref(), Some("ema"));
     assert_eq!(spec.strip_prefix, None);
     assert_eq!(spec.add_prefix.as_deref(), Some("backbone."));
-    let e = toml::from_str::<CheckpointSpec>("path = \"w.pth\"\nprefix = \"x\"").expect_err("unknown");
+    let e =
+        toml::from_str::<CheckpointSpec>("path = \"w.pth\"\nprefix = \"x\"").expect_err("unknown");
     assert!(e.to_string().contains("unknown field `prefix`"), "{e}");
 }
 
@@ -366,7 +449,8 @@ fn atomic_writes_leave_no_temporary_and_keep_the_old_file_on_failure() {
     write_atomic(&path, b"second").expect("overwrite");
     assert_eq!(std::fs::read(&path).expect("read"), b"second");
     assert_eq!(std::fs::read_dir(&dir).expect("list").count(), 1, "no temporary left");
-    let e = write_atomic_with(&path, |_| Err(std::io::Error::other("disk on fire"))).expect_err("fails");
+    let e = write_atomic_with(&path, |_| Err(std::io::Error::other("disk on fire")))
+        .expect_err("fails");
     assert!(e.to_string().contains("out.bin") && e.to_string().contains("disk on fire"), "{e}");
     assert_eq!(std::fs::read(&path).expect("read"), b"second", "previous file intact");
     assert_eq!(std::fs::read_dir(&dir).expect("list").count(), 1, "temporary removed");
@@ -414,10 +498,6 @@ fn pytorch_loads_what_is_written() {
             .arg(&path)
             .output()
             .expect("run python3");
-        assert!(
-            out.status.success(),
-            "{format:?}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        assert!(out.status.success(), "{format:?}: {}", String::from_utf8_lossy(&out.stderr));
     }
 }

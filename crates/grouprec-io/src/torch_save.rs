@@ -83,12 +83,20 @@ pub struct Tensor {
 impl Tensor {
     /// An `f32` tensor.
     pub fn f32(shape: Vec<usize>, values: &[f32]) -> Self {
-        Self { dtype: Dtype::F32, shape, data: values.iter().flat_map(|v| v.to_le_bytes()).collect() }
+        Self {
+            dtype: Dtype::F32,
+            shape,
+            data: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        }
     }
 
     /// An `int64` tensor.
     pub fn i64(shape: Vec<usize>, values: &[i64]) -> Self {
-        Self { dtype: Dtype::I64, shape, data: values.iter().flat_map(|v| v.to_le_bytes()).collect() }
+        Self {
+            dtype: Dtype::I64,
+            shape,
+            data: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        }
     }
 
     fn numel(&self) -> usize {
@@ -337,7 +345,8 @@ fn zip_container(object: &[u8], storages: &[&Tensor]) -> Result<Vec<u8>, TorchSa
     zip.write_all(b"little").map_err(io_error)?;
     for (i, t) in storages.iter().enumerate() {
         // PyTorch aligns every storage record to 64 bytes (mmap-able loads).
-        zip.start_file(format!("archive/data/{i}"), stored.with_alignment(64)).map_err(zip_error)?;
+        zip.start_file(format!("archive/data/{i}"), stored.with_alignment(64))
+            .map_err(zip_error)?;
         zip.write_all(&t.data).map_err(io_error)?;
     }
     zip.start_file("archive/version", stored).map_err(zip_error)?;
@@ -356,7 +365,8 @@ fn legacy_container(object: &[u8], storages: &[&Tensor]) -> Vec<u8> {
     pickle_int(&mut out, LEGACY_PROTOCOL);
     out.push(STOP);
     // 3. sys_info.
-    let mut info = Pickler { out: vec![PROTO, 2], storages: Vec::new(), format: TorchFormat::Legacy };
+    let mut info =
+        Pickler { out: vec![PROTO, 2], storages: Vec::new(), format: TorchFormat::Legacy };
     let sizes = Value::Dict(vec![
         ("short".into(), Value::Int(2)),
         ("int".into(), Value::Int(4)),

@@ -2,7 +2,10 @@
 //!
 //! Import is **strict**: every parameter of the model must be found with the right shape, and
 //! the only file keys allowed to stay unused are [`IGNORED_KEYS`] (and any
-//! `*.num_batches_tracked`). Export writes safetensors with the official key names and
+//! `*.num_batches_tracked`). Files are found by the one checkpoint resolver of `grouprec-io`
+//! (bare state dicts, `model` / `state_dict` / `model_state_dict` wrappers, `module.` and other
+//! prefixes, zip / legacy / safetensors, fp16), whose key check explains a mismatch before
+//! any data is read. Export writes safetensors with the official key names and
 //! PyTorch layouts (Linear `(out, in)`, LayerNorm `weight`/`bias`), so the official model
 //! loads it, and burn's native burnpack record.
 //!
@@ -15,10 +18,13 @@ use std::path::{Path, PathBuf};
 
 use burn::store::{
     ApplyResult, BurnToPyTorchAdapter, BurnpackStore, KeyRemapper, ModuleSnapshot, ModuleStore,
-    PyTorchToBurnAdapter, PytorchStore, SafetensorsStore,
+    SafetensorsStore,
 };
 
-use grouprec_backbone::WeightSource;
+use grouprec_backbone::{
+    StoreSettings, WeightSource, apply_source, load_pretrained_backbone, with_batchnorm_counters,
+};
+use grouprec_io::{CheckpointError, CheckpointSpec, Expected};
 
 use crate::full::GroupRec;
 use crate::head::RelationHead;
@@ -123,18 +129,32 @@ fn remapper(model: &RelationHead, import: bool) -> Result<KeyRemapper, WeightsEr
     KeyRemapper::from_patterns(rules).map_err(|e| WeightsError::Store(e.to_string()))
 }
 
-/// The remapper of a full model: official key ↔ burn path.
-fn full_remapper(model: &GroupRec, import: bool) -> Result<KeyRemapper, WeightsError> {
+/// Prefix of the backbone's keys in a full model's state dict.
+const BACKBONE_PREFIX: &str = grouprec_backbone::OFFICIAL_PREFIX;
+
+/// The rules of a full model: official key ↔ burn path, in application order.
+fn full_rules(model: &GroupRec, import: bool) -> Vec<(String, String)> {
     let head = head_rules(model.head.past_encoder.interaction_hyper.len(), import);
     let full = table_rules(Scope::FullModel, import);
-    let rules: Vec<(String, String)> =
-        if import { head.into_iter().chain(full).collect() } else { full.chain(head).collect() };
-    KeyRemapper::from_patterns(rules).map_err(|e| WeightsError::Store(e.to_string()))
+    if import { head.into_iter().chain(full).collect() } else { full.chain(head).collect() }
+}
+
+/// The remapper of a full model: official key ↔ burn path.
+fn full_remapper(model: &GroupRec, import: bool) -> Result<KeyRemapper, WeightsError> {
+    KeyRemapper::from_patterns(full_rules(model, import))
+        .map_err(|e| WeightsError::Store(e.to_string()))
 }
 
 /// Why weights could not be imported or exported.
 #[derive(Debug, thiserror::Error)]
 pub enum WeightsError {
+    /// The checkpoint could not be resolved, holds NaN/inf, or its keys do not fit (closest
+    /// keys and likely cause in the message).
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    /// A backbone-only import failed.
+    #[error(transparent)]
+    Backbone(#[from] grouprec_backbone::WeightsError),
     /// The file could not be read or written, or is not in the expected format.
     #[error("{path}: {reason}")]
     File {
@@ -168,28 +188,43 @@ pub struct ImportReport {
     /// Number of model tensors set from the file (every parameter of the model).
     pub applied: usize,
     /// File keys left unused because they are allowed to be ([`IGNORED_KEYS`],
-    /// `*.num_batches_tracked`), sorted.
+    /// `*.num_batches_tracked`, a backbone-only load's classifier), sorted.
     pub ignored: Vec<String>,
+    /// The checkpoint resolver's account of the file: container, where the state dict was,
+    /// prefixes stripped or added, precisions converted (empty for burnpack records).
+    pub source: String,
 }
 
 impl std::fmt::Display for ImportReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{} tensors applied, {} keys ignored", self.applied, self.ignored.len())?;
-        if !self.ignored.is_empty() {
-            write!(f, " ({})", self.ignored.join(", "))?;
+        if !self.source.is_empty() {
+            write!(f, "{}; ", self.source)?;
+        }
+        write!(f, "{} tensors applied", self.applied)?;
+        let counters = self.ignored.iter().filter(|k| k.ends_with(IGNORED_SUFFIX)).count();
+        let named: Vec<&str> = self
+            .ignored
+            .iter()
+            .filter(|k| !k.ends_with(IGNORED_SUFFIX))
+            .map(String::as_str)
+            .collect();
+        if counters > 0 {
+            write!(f, ", {counters} BatchNorm counters ignored")?;
+        }
+        if !named.is_empty() {
+            write!(f, ", ignored: {}", named.join(", "))?;
         }
         Ok(())
     }
 }
 
-/// The file formats [`RelationHead::import`] reads, chosen by extension.
+/// How [`RelationHead::import`] / [`GroupRec::import`] read a file, chosen by extension.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum WeightFormat {
-    /// An official checkpoint `torch.save({'model': state_dict, …})`: `.pkl`, `.pth`, `.pt`,
-    /// `.tar` (the `.pkl` name is only a name, spec §8.8).
-    TorchCheckpoint,
-    /// Safetensors with the official key names and PyTorch layouts.
-    Safetensors,
+    /// A checkpoint with the official keys, read through the checkpoint resolver (container
+    /// from the content: torch zip or legacy — `.pkl`, `.pth`, `.pt`, `.tar`, `.ckpt`, `.bin`
+    /// are only names — or safetensors).
+    Checkpoint,
     /// burn's native burnpack record (`.bpk`), burn paths and layouts.
     Burnpack,
 }
@@ -199,17 +234,21 @@ impl WeightFormat {
     pub fn detect(path: &Path) -> Result<Self, WeightsError> {
         let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
         match ext.as_deref() {
-            Some("pkl" | "pth" | "pt" | "tar") => Ok(Self::TorchCheckpoint),
-            Some("safetensors") => Ok(Self::Safetensors),
             Some("bpk") => Ok(Self::Burnpack),
-            _ => Err(file_error(
-                path,
-                "unknown weight format: expected .pkl/.pth/.pt/.tar (torch checkpoint), \
-                 .safetensors (official keys) or .bpk (burnpack)",
-            )),
+            _ => Ok(Self::Checkpoint),
         }
     }
 }
+
+/// The head's key rules (official → burn) as burn-store patterns.
+fn import_rules(model: &RelationHead) -> Vec<(String, String)> {
+    head_rules(model.past_encoder.interaction_hyper.len(), true)
+}
+
+/// Store settings of the head alone (it has no enum and no `None` slots; these are the
+/// stores' defaults, kept as they were before the resolver).
+const HEAD_STORE: StoreSettings =
+    StoreSettings { skip_enum_variants: false, contiguous_indices: true };
 
 /// Turns an [`ApplyResult`] into the strict verdict. `file_names` maps the unused keys (seen
 /// after the import remap, i.e. as burn paths) back to the file's own spelling.
@@ -238,7 +277,7 @@ fn strict(
         return Err(WeightsError::Unexpected(unexpected));
     }
     ignored.sort();
-    Ok(ImportReport { applied: result.applied.len(), ignored })
+    Ok(ImportReport { applied: result.applied.len(), ignored, source: String::new() })
 }
 
 fn file_error(path: &Path, e: impl std::fmt::Display) -> WeightsError {
@@ -250,20 +289,39 @@ impl RelationHead {
     /// what was applied and ignored. Returns a new head; `self` only supplies the architecture.
     pub fn import(&self, path: &Path) -> Result<(Self, ImportReport), WeightsError> {
         match WeightFormat::detect(path)? {
-            WeightFormat::TorchCheckpoint => self.import_pytorch(path, Some("model")),
-            WeightFormat::Safetensors => self.import_safetensors(path),
+            WeightFormat::Checkpoint => self.import_checkpoint(&CheckpointSpec::new(path)),
             WeightFormat::Burnpack => self.import_burnpack(path),
         }
     }
 
-    /// Loads an official checkpoint `torch.save({'model': state_dict, …})` (zip or legacy
-    /// pickle) — e.g. `relation_head_checkpoint.pkl`. Returns a new head; `self` only supplies
-    /// the architecture.
-    pub fn load_checkpoint(&self, path: &Path) -> Result<Self, WeightsError> {
-        self.load_pytorch(path, Some("model"))
+    /// Imports a checkpoint found by the resolver (`spec`: file, state-dict key, prefixes)
+    /// strictly: the keys are checked against the head's official keys first (closest keys and
+    /// the likely cause on a mismatch), tensors with NaN/inf are refused.
+    pub fn import_checkpoint(
+        &self,
+        spec: &CheckpointSpec,
+    ) -> Result<(Self, ImportReport), WeightsError> {
+        let resolved = grouprec_io::resolve(spec)?;
+        let shapes = self.official_shapes()?;
+        resolved.check_keys(&Expected { shapes: &shapes, ignorable: &is_ignored, scope: None })?;
+        let source = WeightSource::Checkpoint(Box::new(resolved));
+        let describe = source.describe();
+        let respell = remapper(self, false)?;
+        let mut model = self.clone();
+        let result = apply_source(&mut model, source, &import_rules(self), HEAD_STORE)?;
+        let mut report = strict(result, Some(&respell))?;
+        report.source = describe;
+        Ok((model, report))
     }
 
-    /// Loads a bare PyTorch state dict (`torch.save(state_dict)`), or one under `top_level_key`.
+    /// Loads an official checkpoint (`torch.save({'model': state_dict, …})`, or any layout the
+    /// resolver finds) — e.g. `relation_head_checkpoint.pkl`. Returns a new head; `self` only
+    /// supplies the architecture.
+    pub fn load_checkpoint(&self, path: &Path) -> Result<Self, WeightsError> {
+        self.import_checkpoint(&CheckpointSpec::new(path)).map(|(m, _)| m)
+    }
+
+    /// Loads a PyTorch state dict under `top_level_key` (`None`: found by the resolver).
     pub fn load_pytorch(
         &self,
         path: &Path,
@@ -278,14 +336,9 @@ impl RelationHead {
         path: &Path,
         top_level_key: Option<&str>,
     ) -> Result<(Self, ImportReport), WeightsError> {
-        let mut store = PytorchStore::from_file(path)
-            .remap(remapper(self, true)?)
-            .validate(false)
-            .allow_partial(true);
-        if let Some(key) = top_level_key {
-            store = store.with_top_level_key(key);
-        }
-        self.apply(path, &mut store, true)
+        let spec =
+            CheckpointSpec { key: top_level_key.map(str::to_owned), ..CheckpointSpec::new(path) };
+        self.import_checkpoint(&spec)
     }
 
     /// Loads safetensors with the official key names and PyTorch layouts.
@@ -295,12 +348,24 @@ impl RelationHead {
 
     /// [`Self::load_safetensors`] with its report.
     pub fn import_safetensors(&self, path: &Path) -> Result<(Self, ImportReport), WeightsError> {
-        let mut store = SafetensorsStore::from_file(path)
-            .with_from_adapter(PyTorchToBurnAdapter)
-            .remap(remapper(self, true)?)
-            .validate(false)
-            .allow_partial(true);
-        self.apply(path, &mut store, true)
+        self.import_checkpoint(&CheckpointSpec::new(path))
+    }
+
+    /// The official keys and PyTorch-layout shapes of every tensor the head loads, sorted.
+    pub fn official_shapes(&self) -> Result<Vec<(String, Vec<usize>)>, WeightsError> {
+        let pairs = remapper(self, false)?.to_regex_pairs();
+        let mut out: Vec<(String, Vec<usize>)> = self
+            .collect(None, Some(Box::new(BurnToPyTorchAdapter)), true)
+            .into_iter()
+            .map(|t| {
+                let key = pairs.iter().fold(t.name.clone(), |k, (re, to)| {
+                    re.replace_all(&k, to.as_str()).into_owned()
+                });
+                (key, t.shape.to_vec())
+            })
+            .collect();
+        out.sort();
+        Ok(out)
     }
 
     /// Writes safetensors with the official key names and PyTorch layouts, atomically
@@ -393,13 +458,7 @@ impl GroupRec {
     /// architecture.
     pub fn import(&self, path: &Path) -> Result<(Self, ImportReport), WeightsError> {
         match WeightFormat::detect(path)? {
-            WeightFormat::TorchCheckpoint => self.import_source(WeightSource::Pytorch {
-                path: path.to_owned(),
-                top_level_key: Some("model".into()),
-            }),
-            WeightFormat::Safetensors => {
-                self.import_source(WeightSource::SafetensorsFile(path.to_owned()))
-            }
+            WeightFormat::Checkpoint => self.import_checkpoint(&CheckpointSpec::new(path)),
             WeightFormat::Burnpack => {
                 let mut store = BurnpackStore::from_file(path).validate(false).allow_partial(true);
                 let mut model = self.clone();
@@ -409,77 +468,91 @@ impl GroupRec {
         }
     }
 
-    /// Imports official-key weights from any [`WeightSource`] (a torch checkpoint with its
-    /// top-level key, a safetensors file or bytes), strictly as [`Self::import`].
+    /// Imports a checkpoint found by the resolver (`spec`: file, state-dict key, prefixes)
+    /// strictly as [`Self::import`], the keys checked against the model's official keys before
+    /// any data is read.
+    pub fn import_checkpoint(
+        &self,
+        spec: &CheckpointSpec,
+    ) -> Result<(Self, ImportReport), WeightsError> {
+        let resolved = grouprec_io::resolve(spec)?;
+        let shapes = self.official_shapes()?;
+        resolved.check_keys(&Expected { shapes: &shapes, ignorable: &is_ignored, scope: None })?;
+        self.import_source(WeightSource::Checkpoint(Box::new(resolved)))
+    }
+
+    /// Backbone-only start (the official trainer's `pretrain_dir`): the backbone's weights from
+    /// `spec` — the `backbone.*` keys of a full checkpoint, or a backbone state dict whose keys
+    /// are the backbone's own (torchvision ResNet-50, HRNet-W48-C ImageNet weights), its
+    /// classifier `fc.*` / `classifier.*` dropped and reported — strictly for every backbone
+    /// tensor; the head keeps its weights.
+    pub fn import_backbone_checkpoint(
+        &self,
+        spec: &CheckpointSpec,
+    ) -> Result<(Self, ImportReport), WeightsError> {
+        let resolved = grouprec_io::resolve(spec)?;
+        let prefix = if resolved.tensors.keys().any(|k| k.starts_with(BACKBONE_PREFIX)) {
+            BACKBONE_PREFIX
+        } else {
+            ""
+        };
+        let mut model = self.clone();
+        let report = load_pretrained_backbone(
+            &mut model.backbone,
+            WeightSource::Checkpoint(Box::new(resolved)),
+            prefix,
+        )?;
+        let mut ignored = report.dropped.clone();
+        ignored.sort();
+        let mut source = report.source.clone();
+        if report.outside_prefix > 0 {
+            source
+                .push_str(&format!(", {} keys outside `backbone.` skipped", report.outside_prefix));
+        }
+        source.push_str(", backbone only");
+        Ok((model, ImportReport { applied: report.applied, ignored, source }))
+    }
+
+    /// Imports official-key weights from any [`WeightSource`] (a resolved checkpoint file or
+    /// safetensors bytes), strictly as [`Self::import`].
     pub fn import_source(
         &self,
         source: WeightSource,
     ) -> Result<(Self, ImportReport), WeightsError> {
-        let (name, import) = (source_name(&source), full_remapper(self, true)?);
+        let describe = source.describe();
         let respell = full_remapper(self, false)?;
         let mut model = self.clone();
-        let failed = |e: &dyn std::fmt::Display| WeightsError::File {
-            path: PathBuf::from(&name),
-            reason: e.to_string(),
-        };
-        let result = match source {
-            WeightSource::Pytorch { path, top_level_key } => {
-                let mut store = full_store!(PytorchStore::from_file(path))
-                    .remap(import)
-                    .validate(false)
-                    .allow_partial(true);
-                if let Some(key) = top_level_key {
-                    store = store.with_top_level_key(key);
-                }
-                model.load_from(&mut store).map_err(|e| failed(&e))?
-            }
-            WeightSource::SafetensorsFile(path) => {
-                let mut store = full_store!(SafetensorsStore::from_file(path))
-                    .with_from_adapter(PyTorchToBurnAdapter)
-                    .remap(import)
-                    .validate(false)
-                    .allow_partial(true);
-                model.load_from(&mut store).map_err(|e| failed(&e))?
-            }
-            WeightSource::SafetensorsBytes(bytes) => {
-                let mut store = full_store!(SafetensorsStore::from_bytes(Some(bytes)))
-                    .with_from_adapter(PyTorchToBurnAdapter)
-                    .remap(import)
-                    .validate(false)
-                    .allow_partial(true);
-                model.load_from(&mut store).map_err(|e| failed(&e))?
-            }
-        };
-        let report = match strict(result, Some(&respell)) {
+        let result =
+            apply_source(&mut model, source, &full_rules(self, true), StoreSettings::OFFICIAL)?;
+        let mut report = match strict(result, Some(&respell)) {
             Err(WeightsError::Missing(keys)) => Err(WeightsError::Missing(
                 keys.iter().map(|k| official_spelling(&respell, k)).collect(),
             )),
             other => other,
         }?;
+        report.source = describe;
         Ok((model, report))
     }
 
     /// The whole model as an official-key, PyTorch-layout safetensors container
-    /// (`backbone.*` + the head's keys), as the official `model.state_dict()` names them
-    /// (no `num_batches_tracked`, no `smpl.*`).
+    /// (`backbone.*` + the head's keys), as the official `model.state_dict()` names them,
+    /// BatchNorm counters included (int64 zeros: burn keeps none), so PyTorch's strict
+    /// `load_state_dict` accepts it. The official SMPL buffers (`smpl.*`) are left out: the
+    /// official loader keeps only the keys its model has, and [`Self::import`] ignores them.
     pub fn to_safetensors_bytes(&self) -> Result<Vec<u8>, WeightsError> {
         let mut store = full_store!(SafetensorsStore::from_bytes(None))
             .with_to_adapter(BurnToPyTorchAdapter)
             .remap(full_remapper(self, false)?)
             .metadata("format", "pt");
         self.save_into(&mut store).map_err(|e| WeightsError::Store(e.to_string()))?;
-        store.get_bytes().map_err(|e| WeightsError::Store(e.to_string()))
+        let bytes = store.get_bytes().map_err(|e| WeightsError::Store(e.to_string()))?;
+        Ok(with_batchnorm_counters(&bytes)?)
     }
 
-    /// Writes [`Self::to_safetensors_bytes`] to `path` atomically (burn-store writes a
-    /// sibling temporary file and renames it).
+    /// Writes [`Self::to_safetensors_bytes`] to `path` atomically.
     pub fn save_safetensors(&self, path: &Path) -> Result<(), WeightsError> {
-        let mut store = full_store!(SafetensorsStore::from_file(path))
-            .with_to_adapter(BurnToPyTorchAdapter)
-            .remap(full_remapper(self, false)?)
-            .metadata("format", "pt")
-            .overwrite(true);
-        self.save_into(&mut store).map_err(|e| file_error(path, e))
+        let bytes = self.to_safetensors_bytes()?;
+        grouprec_io::write_atomic(path, &bytes).map_err(|e| file_error(path, e.source))
     }
 
     /// Writes burn's native burnpack record (burn paths, burn layouts).
@@ -505,14 +578,5 @@ impl GroupRec {
             .collect();
         out.sort();
         Ok(out)
-    }
-}
-
-fn source_name(source: &WeightSource) -> String {
-    match source {
-        WeightSource::SafetensorsFile(p) | WeightSource::Pytorch { path: p, .. } => {
-            p.display().to_string()
-        }
-        WeightSource::SafetensorsBytes(_) => "<safetensors bytes>".to_owned(),
     }
 }
