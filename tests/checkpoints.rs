@@ -25,8 +25,8 @@ fn tiny_config() -> RelationHeadConfig {
 
 /// A tiny head whose weights are all exact in f16 (so an fp16 file imports to the same f32
 /// tensors), and its official-key entries.
-fn tiny_head(device: &Device) -> (RelationHead, Vec<Entry>) {
-    let dir = scratch("base");
+fn tiny_head(device: &Device, test: &str) -> (RelationHead, Vec<Entry>) {
+    let dir = scratch(&format!("{test}-base"));
     let random = tiny_config().init(device);
     let path = dir.join("random.safetensors");
     random.save_safetensors(&path).unwrap();
@@ -83,7 +83,7 @@ fn wrap(key: &str, sd: Value) -> Value {
 fn every_layout_of_the_table_imports_to_identical_tensors() {
     let device = grouprec_device::flex();
     let dir = scratch("layouts");
-    let (reference, entries) = tiny_head(&device);
+    let (reference, entries) = tiny_head(&device, "layouts");
     let arch = tiny_config().init(&device);
     assert_ne!(export(&arch), entries, "a fresh head differs until the import");
     let sd = |prefix: &str, half: bool| state_dict(&entries, prefix, half);
@@ -146,17 +146,21 @@ fn every_layout_of_the_table_imports_to_identical_tensors() {
 }
 
 fn export(head: &RelationHead) -> Vec<Entry> {
-    let dir = scratch("export");
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = scratch(&format!("export-{n}"));
     let path = dir.join("h.safetensors");
     head.save_safetensors(&path).unwrap();
-    entries_of(&std::fs::read(&path).unwrap())
+    let entries = entries_of(&std::fs::read(&path).unwrap());
+    let _ = std::fs::remove_dir_all(&dir);
+    entries
 }
 
 #[test]
 fn named_keys_and_explicit_prefixes() {
     let device = grouprec_device::flex();
     let dir = scratch("named");
-    let (_, entries) = tiny_head(&device);
+    let (_, entries) = tiny_head(&device, "named");
     let arch = tiny_config().init(&device);
     let path = dir.join("ema.pth");
     let value = Value::Dict(vec![
@@ -184,7 +188,7 @@ fn named_keys_and_explicit_prefixes() {
 fn wrong_architecture_and_partial_dicts_get_a_hint() {
     let device = grouprec_device::flex();
     let dir = scratch("hints");
-    let (_, entries) = tiny_head(&device);
+    let (_, entries) = tiny_head(&device, "hints");
     // The official-width head cannot take the tiny one's weights: same keys, other sizes.
     let path = dir.join("tiny.pth");
     save(&path, &wrap("model", state_dict(&entries, "", false)), TorchFormat::Zip).unwrap();

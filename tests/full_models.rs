@@ -376,3 +376,71 @@ fn inputs_that_do_not_fit_the_model_are_errors() {
         .unwrap_err();
     assert!(matches!(err, grouprec_model::ConfigError::WrongHeadKind { .. }), "{err}");
 }
+
+/// Backbone-only start for end-to-end training (the official trainer's `pretrain_dir`): a
+/// torchvision-layout ResNet-50 state dict (bare keys, its `fc.*` classifier included, random
+/// weights, written as `torch.save` does) loads into `backbone.*`, the classifier is dropped
+/// and reported, and the head keeps its weights.
+#[test]
+fn imagenet_backbone_checkpoints_load_into_the_backbone_alone() {
+    use grouprec_io::torch_save::{Dtype as TorchDtype, Tensor as TorchTensor, TorchFormat, Value};
+    let device = flex();
+    let dir = scratch("imagenet");
+    let donor = GroupRec::official(ModelKind::RelationJoint, &device);
+    let backbone = entries_of(&grouprec_backbone::export_safetensors(&donor.backbone, "").unwrap());
+    let mut sd: Vec<(String, Value)> = backbone
+        .iter()
+        .map(|(k, d, s, b)| {
+            let dtype = if *d == Dtype::I64 { TorchDtype::I64 } else { TorchDtype::F32 };
+            (k.clone(), Value::Tensor(TorchTensor { dtype, shape: s.clone(), data: b.clone() }))
+        })
+        .collect();
+    sd.push(("fc.weight".into(), Value::Tensor(TorchTensor::f32(vec![3, 2048], &[0.5; 3 * 2048]))));
+    sd.push(("fc.bias".into(), Value::Tensor(TorchTensor::f32(vec![3], &[0.0; 3]))));
+    let path = dir.join("resnet50-imagenet.pth");
+    grouprec_io::torch_save::save(&path, &Value::OrderedDict(sd), TorchFormat::Zip).unwrap();
+
+    let arch = GroupRec::official(ModelKind::RelationJoint, &device);
+    let spec = grouprec_io::CheckpointSpec::new(&path);
+    let (back, report) = arch.import_backbone_checkpoint(&spec).unwrap();
+    assert_eq!(report.ignored, ["fc.bias", "fc.weight"], "{report}");
+    assert!(
+        report.to_string().contains("bare state dict")
+            && report.to_string().contains("backbone only"),
+        "{report}"
+    );
+    let exported =
+        |m: &GroupRec| entries_of(&grouprec_backbone::export_safetensors(&m.backbone, "").unwrap());
+    assert_eq!(exported(&back), backbone, "backbone = the file's");
+    let head = |m: &GroupRec| {
+        let p = dir.join("head.safetensors");
+        m.head.save_safetensors(&p).unwrap();
+        entries_of(&std::fs::read(&p).unwrap())
+    };
+    assert_eq!(head(&back), head(&arch), "the head keeps its weights");
+    // Strict for the backbone: a missing backbone tensor is an error with the hint.
+    let partial = dir.join("partial.pth");
+    let sd: Vec<(String, Value)> = backbone
+        .iter()
+        .filter(|e| e.0 != "layer4.2.conv3.weight")
+        .map(|(k, _, s, b)| {
+            (
+                k.clone(),
+                Value::Tensor(TorchTensor {
+                    dtype: if b.len() == 8 && s.is_empty() {
+                        TorchDtype::I64
+                    } else {
+                        TorchDtype::F32
+                    },
+                    shape: s.clone(),
+                    data: b.clone(),
+                }),
+            )
+        })
+        .collect();
+    grouprec_io::torch_save::save(&partial, &Value::OrderedDict(sd), TorchFormat::Zip).unwrap();
+    let err =
+        arch.import_backbone_checkpoint(&grouprec_io::CheckpointSpec::new(&partial)).unwrap_err();
+    assert!(err.to_string().contains("missing: layer4.2.conv3.weight"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

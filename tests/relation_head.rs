@@ -319,3 +319,41 @@ fn valid_rows_are_gathered_by_the_mask_not_by_prefix() {
         assert!(err < 1e-4, "row {r}: relative error {err}");
     }
 }
+
+/// Fine-tuning start: `[model.init]` pointing at the official checkpoint gives a trainer whose
+/// network reproduces the golden noise-off outputs (`zero.*`) and whose optimizer has taken no
+/// step; the report line says where the weights came from.
+#[test]
+fn training_init_from_the_official_checkpoint_reproduces_the_zero_outputs() {
+    let (_, device) = devices().into_iter().next().unwrap();
+    let toml = format!(
+        "[run]\nname = \"init\"\nepochs = 1\n[model]\nmodel = \"relation_head\"\n\
+         [model.init]\npath = {:?}\n[data]\nsource = \"synthetic\"\n\
+         [data.synthetic.generator]\nfeature_dim = 2048\n",
+        fixture(CHECKPOINT).display().to_string()
+    );
+    let config =
+        grouprec_train::TrainConfig::from_toml(&toml, std::path::Path::new("init.toml")).unwrap();
+    assert!(config.to_toml().contains("[model.init]"), "the run's config records the weights");
+    let trainer = grouprec_train::Trainer::new(config, &device, 8).unwrap();
+    assert_eq!(trainer.optimizer_steps(), 0);
+    let line = trainer.init_report().unwrap();
+    assert!(line.contains("state dict under `model`; 216 tensors applied"), "{line}");
+    let head = trainer.model().head.valid();
+    let input = golden_input(&device);
+    let raw = head.forward(&input, GumbelNoise::Off, false).unwrap();
+    let zero = decode(&raw, &input, &smpl(&device), head.config.rot6d).unwrap();
+    let golden = Golden::open(&fixture(GOLDEN)).unwrap();
+    for (key, ours) in [
+        ("zero.pred_pose", values(zero.pred_pose)),
+        ("zero.pred_shape", values(zero.pred_shape)),
+        ("zero.pred_cam_t", values(zero.pred_cam_t)),
+        ("zero.pred_verts", values(zero.pred_verts)),
+    ] {
+        let theirs = &golden.get(key).unwrap().data;
+        assert_eq!(ours.len(), theirs.len(), "{key}");
+        let num: f32 = ours.iter().zip(theirs).map(|(a, b)| (a - b) * (a - b)).sum();
+        let den: f32 = theirs.iter().map(|b| b * b).sum();
+        assert!((num / den).sqrt() < 1e-4, "{key}: relative L2 {}", (num / den).sqrt());
+    }
+}

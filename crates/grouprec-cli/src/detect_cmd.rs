@@ -84,6 +84,8 @@ pub struct DetectorArgs {
     /// Detector preprocessing.
     #[arg(long, value_enum, default_value = "auto")]
     pub detector_preprocessing: PreprocessingArg,
+    #[command(flatten)]
+    pub detector_layout: crate::layout::DetectorLayoutArgs,
 }
 
 /// A detector read from its checkpoint.
@@ -109,7 +111,8 @@ impl LoadedDetector {
             },
             input_hw: Some(args.detector_size.0),
         };
-        let (detector, import) = Detector::from_checkpoint(path, options, device)
+        let spec = args.detector_layout.spec(path);
+        let (detector, import) = Detector::from_spec(&spec, options, device)
             .with_context(|| format!("detector weights {}", path.display()))?;
         let loaded = Self { detector, import, weights: Some(path.display().to_string()) };
         eprintln!("read {}: {}", path.display(), loaded.describe());
@@ -146,7 +149,12 @@ impl LoadedDetector {
 
 /// `import-weights --arch yolox_*`: strict import into the size the file has (the flag must
 /// agree), written as official-key safetensors.
-pub fn import_detector(input: &Path, out: &Path, size: YoloxSize) -> anyhow::Result<()> {
+pub fn import_detector(
+    input: &Path,
+    layout: &crate::layout::LayoutArgs,
+    out: &Path,
+    size: YoloxSize,
+) -> anyhow::Result<()> {
     if out.extension().and_then(|e| e.to_str()) != Some("safetensors") {
         bail!(
             "{}: a detector is written as official-key .safetensors (what --detector-weights \
@@ -159,6 +167,11 @@ pub fn import_detector(input: &Path, out: &Path, size: YoloxSize) -> anyhow::Res
         detector_weights: Some(input.to_owned()),
         detector_size: InputSize(grouprec_detect::DEMO_INPUT_HW),
         detector_preprocessing: PreprocessingArg::Auto,
+        detector_layout: crate::layout::DetectorLayoutArgs {
+            detector_key: layout.key.clone(),
+            detector_strip_prefix: layout.strip_prefix.clone(),
+            detector_add_prefix: layout.add_prefix.clone(),
+        },
     };
     let loaded = LoadedDetector::load(&args, &device)?;
     let found = loaded.import.config;
@@ -176,7 +189,7 @@ pub fn import_detector(input: &Path, out: &Path, size: YoloxSize) -> anyhow::Res
     }
     let bytes = loaded.detector.model.export_safetensors()?;
     crate::output::create_parent(out)?;
-    grouprec_smpl::load::write_atomic(out, &bytes)?;
+    grouprec_io::write_atomic(out, &bytes)?;
     println!(
         "wrote {} ({} official keys)",
         out.display(),
@@ -207,19 +220,23 @@ mod tests {
         let input = dir.join("yolox_s_coco.safetensors");
         std::fs::write(&input, small.model.export_safetensors().unwrap()).unwrap();
         let out = dir.join("out.safetensors");
-        import_detector(&input, &out, YoloxSize::S).unwrap();
+        import_detector(&input, &Default::default(), &out, YoloxSize::S).unwrap();
         let written = std::fs::read(&out).unwrap();
         let st = safetensors::SafeTensors::deserialize(&written).unwrap();
         assert_eq!(st.len(), small.model.state_dict_shapes().len());
-        let err = import_detector(&input, &out, YoloxSize::X).unwrap_err().to_string();
+        let err = import_detector(&input, &Default::default(), &out, YoloxSize::X)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("not yolox_x"), "{err}");
-        let err = import_detector(&input, &dir.join("out.bpk"), YoloxSize::S).unwrap_err();
+        let err = import_detector(&input, &Default::default(), &dir.join("out.bpk"), YoloxSize::S)
+            .unwrap_err();
         assert!(err.to_string().contains(".safetensors"), "{err}");
         // The family follows the classes: 80 → Megvii COCO, raw BGR preprocessing.
         let args = DetectorArgs {
             detector_weights: Some(input.clone()),
             detector_size: InputSize([64, 96]),
             detector_preprocessing: PreprocessingArg::Auto,
+            detector_layout: Default::default(),
         };
         let loaded = LoadedDetector::load(&args, &device).unwrap();
         assert_eq!(loaded.detector.preprocessing, Preprocessing::Raw);

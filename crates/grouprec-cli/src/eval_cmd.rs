@@ -31,6 +31,7 @@
 //! preset = "synthetic"
 //! ```
 
+use grouprec_io::CheckpointSpec;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
@@ -61,6 +62,8 @@ pub struct EvalArgs {
     /// model is randomly initialised and the report says so.
     #[arg(long)]
     pub weights: Option<PathBuf>,
+    #[command(flatten)]
+    pub layout: crate::layout::LayoutArgs,
     /// Output directory for report.json and report.md (overrides the config's `output`;
     /// default `output/eval/<protocol>`).
     #[arg(long)]
@@ -312,23 +315,25 @@ pub const CHECKPOINT_WEIGHTS: &str = "model.safetensors";
 /// with a backbone evaluated on features — the head's alone.
 fn load_model(
     config: &ModelConfig,
-    weights: Option<&Path>,
+    weights: Option<&CheckpointSpec>,
     device: &Device,
 ) -> anyhow::Result<(GroupRec, Option<String>)> {
     let model = GroupRec::new(config, device)?;
-    let Some(path) = weights else { return Ok((model, None)) };
+    let Some(spec) = weights else { return Ok((model, None)) };
+    let path = &spec.path;
     let file = if path.is_dir() { path.join(CHECKPOINT_WEIGHTS) } else { path.to_owned() };
     if !file.is_file() {
         bail!("weights {}: no such file", file.display());
     }
+    let spec = CheckpointSpec { path: file.clone(), ..spec.clone() };
     let name = Some(file.display().to_string());
-    match model.import(&file) {
+    match model.import_checkpoint(&spec) {
         Ok((m, report)) => {
             eprintln!("read {}: {report}", file.display());
             Ok((m, name))
         }
         Err(full) if model.backbone.is_some() => {
-            let (head, report) = model.head.import(&file).with_context(|| {
+            let (head, report) = model.head.import_checkpoint(&spec).with_context(|| {
                 format!(
                     "{}: neither the full {} model ({full}) nor its head",
                     file.display(),
@@ -384,7 +389,7 @@ fn describe(config: &ModelConfig) -> String {
 /// Runs the whole evaluation and returns the report (without writing it).
 fn evaluate(
     resolved: &Resolved,
-    weights: Option<&Path>,
+    weights: Option<&CheckpointSpec>,
     device_name: DeviceName,
 ) -> anyhow::Result<Report> {
     let Resolved { config, protocol } = resolved;
@@ -450,6 +455,12 @@ fn evaluate(
         };
     let bar = progress(count as u64);
     let mut evaluator = Evaluator::new(protocol.clone(), &body, &device)?;
+    // Ground truth the batches do not carry (JTA's evaluation skeleton, GigaCrowd's HVIP
+    // depth, annotated frames without people) comes from the dataset's own frames.
+    if let DataSection::Dataset { dataset } = &config.data {
+        let ds = grouprec_data::config::open_dataset(dataset)?;
+        evaluator.add_annotations(&*ds)?;
+    }
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
     for (i, batch) in batches.enumerate() {
         let batch = batch?;
@@ -482,7 +493,8 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         eprintln!("{warning}");
     }
     let device = args.device.or(resolved.config.device).unwrap_or(DeviceName::Cpu);
-    let report = evaluate(&resolved, args.weights.as_deref(), device)?;
+    let weights = args.weights.as_deref().map(|p| args.layout.spec(p));
+    let report = evaluate(&resolved, weights.as_ref(), device)?;
     let dir = args
         .output
         .clone()
@@ -572,9 +584,18 @@ mod tests {
         let device = grouprec_device::flex();
         let model = GroupRec::new(&resolved.config.model, &device).expect("model");
         model.save_safetensors(&dir.join(CHECKPOINT_WEIGHTS)).expect("save");
-        let (_, name) = load_model(&resolved.config.model, Some(&dir), &device).expect("load");
+        let (_, name) =
+            load_model(&resolved.config.model, Some(&CheckpointSpec::new(&dir)), &device)
+                .expect("load");
         assert!(name.is_some_and(|n| n.ends_with(CHECKPOINT_WEIGHTS)));
-        assert!(load_model(&resolved.config.model, Some(&dir.join("nope")), &device).is_err());
+        assert!(
+            load_model(
+                &resolved.config.model,
+                Some(&CheckpointSpec::new(dir.join("nope"))),
+                &device
+            )
+            .is_err()
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -24,9 +24,9 @@ use grouprec_infer::{
     CameraChoice, ImageJob, Intrinsics, PersonBox, Reconstruction, Reconstructor, joint_names,
     scene,
 };
+use grouprec_io::write_atomic;
 use grouprec_model::{GroupRec, HeadKind, ModelConfig, ModelKind};
 use grouprec_smpl::Smpl;
-use grouprec_smpl::load::write_atomic;
 
 use crate::detect_cmd::{DetectorArgs, LoadedDetector};
 
@@ -60,6 +60,8 @@ pub struct InferArgs {
     /// Run with random weights (pipeline checks; the people are meaningless).
     #[arg(long, conflicts_with = "weights")]
     pub random_weights: bool,
+    #[command(flatten)]
+    pub layout: crate::layout::LayoutArgs,
     /// Architecture: relation (HRNet-W48 + SMPL) or relation_joint (ResNet-50, 3D joints).
     #[arg(long, alias = "model", default_value = "relation")]
     pub arch: ModelKind,
@@ -228,7 +230,7 @@ fn load_model(args: &InferArgs, device: &Device) -> anyhow::Result<(GroupRec, Op
         bail!("weights {}: no such file", file.display());
     }
     let (model, report) = model
-        .import(&file)
+        .import_checkpoint(&args.layout.spec(&file))
         .with_context(|| format!("importing {} as {}", file.display(), args.arch))?;
     eprintln!("read {}: {report}", file.display());
     Ok((model, Some(file.display().to_string())))
@@ -502,11 +504,13 @@ mod tests {
             inputs,
             weights: None,
             random_weights: true,
+            layout: Default::default(),
             arch: model,
             detector: DetectorArgs {
                 detector_weights: None,
                 detector_size: crate::detect_cmd::InputSize([800, 1440]),
                 detector_preprocessing: crate::detect_cmd::PreprocessingArg::Auto,
+                detector_layout: Default::default(),
             },
             boxes: Some(boxes),
             min_score: 0.0,

@@ -9,6 +9,7 @@ mod detect_cmd;
 mod eval_cmd;
 mod guards;
 mod infer_cmd;
+mod layout;
 mod model_cmd;
 mod output;
 mod progress;
@@ -144,10 +145,12 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let out = a.output_path(model_cmd::WeightsCommand::Import);
             match a.arch.arch {
                 model_cmd::WeightsModel::Yolox(size) => {
-                    detect_cmd::import_detector(&a.input, &out, size).map(|()| ExitCode::SUCCESS)
+                    detect_cmd::import_detector(&a.input, &a.layout, &out, size)
+                        .map(|()| ExitCode::SUCCESS)
                 }
                 model_cmd::WeightsModel::GroupRec(_) => {
-                    model_cmd::import_weights(&a.input, &out, &a.arch).map(|_| ExitCode::SUCCESS)
+                    model_cmd::import_weights(&a.layout.spec(&a.input), &out, &a.arch)
+                        .map(|_| ExitCode::SUCCESS)
                 }
             }
         }
@@ -155,10 +158,12 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let out = a.output_path(model_cmd::WeightsCommand::Export);
             match a.arch.arch {
                 model_cmd::WeightsModel::Yolox(size) => {
-                    detect_cmd::import_detector(&a.input, &out, size).map(|()| ExitCode::SUCCESS)
+                    detect_cmd::import_detector(&a.input, &a.layout, &out, size)
+                        .map(|()| ExitCode::SUCCESS)
                 }
                 model_cmd::WeightsModel::GroupRec(_) => {
-                    model_cmd::export_weights(&a.input, &out, &a.arch).map(|_| ExitCode::SUCCESS)
+                    model_cmd::export_weights(&a.layout.spec(&a.input), &out, &a.arch)
+                        .map(|_| ExitCode::SUCCESS)
                 }
             }
         }

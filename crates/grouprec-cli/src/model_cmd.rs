@@ -6,12 +6,12 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use burn::module::Module;
 use clap::{Args, Subcommand};
+use grouprec_io::{CheckpointError, CheckpointSpec};
 use grouprec_model::model::{
     BackboneKind, HRNET_W48_PARAMS, OFFICIAL_SMPL_BUFFER_PARAMS, Preset, RESNET50_PARAMS, presets,
 };
 use grouprec_model::{
-    Backbone, GroupRec, ImportReport, ModelConfig, ModelKind, RelationHead, WeightFormat,
-    WeightsError,
+    Backbone, GroupRec, ImportReport, ModelConfig, ModelKind, RelationHead, WeightsError,
 };
 
 #[derive(Debug, Subcommand)]
@@ -338,33 +338,38 @@ impl Loaded {
     }
 }
 
-/// Reads `input` (any [`WeightFormat`]) strictly: into the selected head architecture, or —
-/// when the file holds a full model and the selected model has a backbone — into the full
-/// model (`backbone.*` + head keys).
-pub fn read_weights(input: &Path, arch: &Architecture) -> anyhow::Result<(Loaded, ImportReport)> {
+/// Reads `spec` (any layout the checkpoint resolver finds, or a burnpack) strictly: into the
+/// selected head architecture, or — when the file holds a full model and the selected model
+/// has a backbone — into the full model (`backbone.*` + head keys).
+pub fn read_weights(
+    spec: &CheckpointSpec,
+    arch: &Architecture,
+) -> anyhow::Result<(Loaded, ImportReport)> {
+    let input = spec.path.as_path();
     let device = grouprec_device::flex();
     let config = arch.model_config()?;
-    let format = WeightFormat::detect(input)?;
-    let head_error = match config.relation_head()?.init(&device).import(input) {
+    let head = config.relation_head()?.init(&device);
+    let head_error = match head.import_checkpoint(spec) {
         Ok((head, report)) => return Ok((Loaded::Head(Box::new(head)), report)),
         Err(e) => e,
     };
-    let backbone_keys = match &head_error {
-        WeightsError::Unexpected(keys) => {
-            keys.iter().filter(|k| k.starts_with("backbone.")).count()
+    let unexpected: &[String] = match &head_error {
+        WeightsError::Unexpected(keys) => keys,
+        WeightsError::Checkpoint(CheckpointError::Mismatch { mismatch, .. }) => {
+            &mismatch.unexpected
         }
-        _ => 0,
+        _ => &[],
     };
+    let backbone_keys = unexpected.iter().filter(|k| k.starts_with("backbone.")).count();
     // A full model: official files name `backbone.*` keys; a full burnpack fails the head
     // import in other ways, so the full model is tried whenever the model has a backbone.
     if config.backbone()?.is_some() {
         let full = GroupRec::new(&config, &device)?;
-        match full.import(input) {
+        match full.import_checkpoint(spec) {
             Ok((model, report)) => return Ok((Loaded::Full(Box::new(model)), report)),
             Err(full_error) if backbone_keys > 0 => bail!(
-                "{}: the file holds a full model ({backbone_keys} backbone.* keys) that does not \
+                "the file holds a full model ({backbone_keys} backbone.* keys) that does not \
                  import as the full {} model: {full_error}",
-                input.display(),
                 config.model
             ),
             Err(_) => {}
@@ -377,7 +382,7 @@ pub fn read_weights(input: &Path, arch: &Architecture) -> anyhow::Result<(Loaded
             config.model
         );
     }
-    Err(head_error).with_context(|| format!("importing {} ({format:?})", input.display()))
+    Err(head_error.into())
 }
 
 fn print_report(input: &Path, report: &ImportReport) {
@@ -386,12 +391,12 @@ fn print_report(input: &Path, report: &ImportReport) {
 
 /// `grouprec import-weights IN --output OUT.bpk`: official file → burn's native record.
 pub fn import_weights(
-    input: &Path,
+    spec: &CheckpointSpec,
     out: &Path,
     arch: &Architecture,
 ) -> anyhow::Result<ImportReport> {
-    let (model, report) = read_weights(input, arch)?;
-    print_report(input, &report);
+    let (model, report) = read_weights(spec, arch)?;
+    print_report(&spec.path, &report);
     crate::output::create_parent(out)?;
     model.save_burnpack(out).with_context(|| format!("writing {}", out.display()))?;
     println!(
@@ -406,12 +411,12 @@ pub fn import_weights(
 /// `grouprec export-weights IN --output OUT.safetensors`: `.bpk` (or official file) → safetensors
 /// with the official key names and PyTorch layouts, written atomically.
 pub fn export_weights(
-    input: &Path,
+    spec: &CheckpointSpec,
     out: &Path,
     arch: &Architecture,
 ) -> anyhow::Result<ImportReport> {
-    let (model, report) = read_weights(input, arch)?;
-    print_report(input, &report);
+    let (model, report) = read_weights(spec, arch)?;
+    print_report(&spec.path, &report);
     crate::output::create_parent(out)?;
     model.save_safetensors(out).with_context(|| format!("writing {}", out.display()))?;
     println!(
@@ -435,6 +440,8 @@ pub struct WeightsArgs {
     pub output: Option<PathBuf>,
     #[command(flatten)]
     pub arch: Architecture,
+    #[command(flatten)]
+    pub layout: crate::layout::LayoutArgs,
 }
 
 /// Which of the two weight commands runs (they differ in what they write).
@@ -493,14 +500,22 @@ mod tests {
         assert!(checkpoint.exists(), "fixture {} missing", checkpoint.display());
         let dir = scratch("roundtrip");
         let arch = Architecture::official(ModelKind::RelationHead);
-        let report = import_weights(&checkpoint, &dir.join("head.bpk"), &arch).unwrap();
+        let report =
+            import_weights(&CheckpointSpec::new(&checkpoint), &dir.join("head.bpk"), &arch)
+                .unwrap();
         assert_eq!(report.applied, 216);
         assert_eq!(report.ignored, vec!["smpl.name", "smpl.pose", "smpl.shape"]);
-        export_weights(&dir.join("head.bpk"), &dir.join("head.safetensors"), &arch).unwrap();
+        export_weights(
+            &CheckpointSpec::new(&dir.join("head.bpk")),
+            &dir.join("head.safetensors"),
+            &arch,
+        )
+        .unwrap();
         assert_eq!(entries(&dir.join("head.safetensors")), entries(&official));
         // The joint head rejects the SMPL head's file, naming the file.
         let joint = Architecture::official(ModelKind::RelationJoint);
-        let err = import_weights(&official, &dir.join("joint.bpk"), &joint).unwrap_err();
+        let err = import_weights(&CheckpointSpec::new(&official), &dir.join("joint.bpk"), &joint)
+            .unwrap_err();
         assert!(format!("{err:#}").contains("relation_head_weights.safetensors"), "{err:#}");
         let _ = std::fs::remove_dir_all(&dir);
     }
@@ -525,19 +540,29 @@ mod tests {
         ));
         let broken = dir.join("broken.safetensors");
         std::fs::write(&broken, safetensors::serialize(views, None).unwrap()).unwrap();
-        let err = format!("{:#}", import_weights(&broken, &dir.join("x.bpk"), &joint).unwrap_err());
+        let err = format!(
+            "{:#}",
+            import_weights(&CheckpointSpec::new(&broken), &dir.join("x.bpk"), &joint).unwrap_err()
+        );
         assert!(err.contains("broken.safetensors") && err.contains("1 backbone.* keys"), "{err}");
         assert!(err.contains("backbone.conv1.weight"), "{err}");
         // The head-only file still reads as a head.
-        let report = import_weights(&head_only, &dir.join("x.bpk"), &joint).unwrap();
+        let report =
+            import_weights(&CheckpointSpec::new(&head_only), &dir.join("x.bpk"), &joint).unwrap();
         assert_eq!(report.applied, 212);
         // A real full model: official safetensors → .bpk → official safetensors, identical.
         let model = GroupRec::official(ModelKind::RelationJoint, &device);
         let full = dir.join("full.safetensors");
         model.save_safetensors(&full).unwrap();
-        let report = import_weights(&full, &dir.join("full.bpk"), &joint).unwrap();
+        let report =
+            import_weights(&CheckpointSpec::new(&full), &dir.join("full.bpk"), &joint).unwrap();
         assert_eq!(report.applied, model.official_shapes().unwrap().len());
-        export_weights(&dir.join("full.bpk"), &dir.join("again.safetensors"), &joint).unwrap();
+        export_weights(
+            &CheckpointSpec::new(&dir.join("full.bpk")),
+            &dir.join("again.safetensors"),
+            &joint,
+        )
+        .unwrap();
         assert_eq!(entries(&dir.join("again.safetensors")), entries(&full));
         // The feature-input model has no backbone to put a full SMPL-kind model in (here
         // Table 5's (1,3,5) on ResNet-50, whose head is relation_head's).
@@ -545,7 +570,8 @@ mod tests {
         let smpl_full = dir.join("table5.safetensors");
         table5.save_safetensors(&smpl_full).unwrap();
         let head_arch = Architecture::official(ModelKind::RelationHead);
-        let err = import_weights(&smpl_full, &dir.join("y.bpk"), &head_arch).unwrap_err();
+        let err = import_weights(&CheckpointSpec::new(&smpl_full), &dir.join("y.bpk"), &head_arch)
+            .unwrap_err();
         let err = format!("{err:#}");
         assert!(err.contains("backbone.* keys") && err.contains("no backbone"), "{err}");
         let _ = std::fs::remove_dir_all(&dir);

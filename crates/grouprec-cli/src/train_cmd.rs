@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use grouprec_device::DeviceName;
-use grouprec_smpl::load::write_atomic;
+use grouprec_io::write_atomic;
 use grouprec_train::trainer::{body_model, report_table};
 use grouprec_train::{Overrides, TrainConfig, TrainData, Trainer, checkpoint};
 
@@ -37,8 +37,20 @@ pub struct TrainArgs {
     pub seed: Option<u64>,
     /// Continue from a checkpoint directory, or from the newest checkpoint of an output
     /// directory.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "init")]
     pub resume: Option<PathBuf>,
+    /// Start from these weights (fine-tuning; overrides `[model.init]`): an official
+    /// checkpoint in any layout (`--key`, `--strip-prefix`, `--add-prefix`), official-key
+    /// safetensors, a burnpack, or a training checkpoint / output directory. Every network key
+    /// is imported strictly; optimizer and schedule start fresh (unlike `--resume`).
+    #[arg(long)]
+    pub init: Option<PathBuf>,
+    /// With `--init`: load the backbone alone — ImageNet weights (torchvision ResNet-50,
+    /// HRNet-W48-C; classifier dropped) or a full checkpoint's `backbone.*` (`into = "backbone"`).
+    #[arg(long, requires = "init")]
+    pub init_backbone_only: bool,
+    #[command(flatten)]
+    pub layout: crate::layout::LayoutArgs,
     /// Train an ablation instead of the configured model.
     #[arg(long, value_enum)]
     pub ablation: Option<Ablation>,
@@ -57,6 +69,14 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         seed: args.seed,
         individual: args.ablation == Some(Ablation::Individual),
     })?;
+    if let Some(path) = &args.init {
+        let into = args.init_backbone_only.then(|| "backbone".to_owned());
+        config.model.init = Some(grouprec_io::CheckpointSpec { into, ..args.layout.spec(path) });
+    } else if args.layout != crate::layout::LayoutArgs::default() {
+        anyhow::bail!(
+            "--key / --strip-prefix / --add-prefix describe the --init checkpoint: give --init"
+        );
+    }
     if args.print_config {
         print!("{}", config.to_toml());
         return Ok(());
@@ -92,6 +112,9 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         }
         None => Trainer::new(config.clone(), &device, data.train.len())?,
     };
+    if let Some(report) = trainer.init_report() {
+        eprintln!("initialised from {report}");
+    }
     let report = trainer.fit(&data)?;
     let table = report_table(&config.run.name, &report);
     let wall = started.elapsed().as_secs_f64();

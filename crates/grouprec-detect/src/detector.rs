@@ -118,9 +118,19 @@ impl Detector {
         options: DetectorOptions,
         device: &Device,
     ) -> Result<(Self, DetectorImport), DetectError> {
+        Self::from_spec(&grouprec_io::CheckpointSpec::new(path), options, device)
+    }
+
+    /// [`Self::from_checkpoint`] with the checkpoint resolver's layout options (state-dict
+    /// key, prefixes).
+    pub fn from_spec(
+        spec: &grouprec_io::CheckpointSpec,
+        options: DetectorOptions,
+        device: &Device,
+    ) -> Result<(Self, DetectorImport), DetectError> {
         let input_hw = options.input_hw.unwrap_or(DEMO_INPUT_HW);
         check_input_hw(input_hw)?;
-        let checkpoint = Checkpoint::open(path)?;
+        let checkpoint = Checkpoint::open_spec(spec)?;
         let config = checkpoint.config()?;
         let kind = DetectorKind::from_num_classes(config.num_classes);
         let (model, weights) = Yolox::from_checkpoint(&checkpoint, device)?;

@@ -313,10 +313,8 @@ impl Report {
 }
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), EvalError> {
-    let tmp = path.with_extension("tmp");
-    let io = |source| EvalError::Io { path: path.to_owned(), source };
-    std::fs::write(&tmp, bytes).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    grouprec_io::write_atomic(path, bytes)
+        .map_err(|e| EvalError::Io { path: e.path, source: e.source })
 }
 
 /// The sentences naming every choice `protocol` makes for its metrics (printed as the report's

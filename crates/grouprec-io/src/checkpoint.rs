@@ -45,6 +45,7 @@ pub const DATA_PARALLEL_PREFIX: &str = "module.";
 /// key = "ema"              # optional: the dict holding the state dict
 /// strip_prefix = "net."    # optional: removed from every key that has it
 /// add_prefix = "backbone." # optional: put in front of every key
+/// into = "backbone"        # optional: load only this part of the model
 /// ```
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -62,6 +63,11 @@ pub struct CheckpointSpec {
     /// Put in front of every key (after stripping).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub add_prefix: Option<String>,
+    /// Only this named part of the model is loaded (e.g. `backbone`: ImageNet weights or a
+    /// full checkpoint's backbone, its classifier dropped); the rest keeps its initial values.
+    /// `None` = the whole model, strictly. The resolver records it; the model crates act on it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub into: Option<String>,
 }
 
 impl CheckpointSpec {

@@ -209,6 +209,10 @@ enum BboxInfoDef {
 /// individual = false         # Table 5 "Individual": no graph module
 /// rot6d = "rows_pytorch3d"   # or "columns_spin" (2023 code)
 /// bbox_info = "cliff"        # or "plain" (paper Eq. 5)
+///
+/// [model.init]               # training only: weights to start from (fine-tuning)
+/// path = "relation_joint.pkl"  # any layout the checkpoint resolver reads
+/// into = "backbone"          # optional: ImageNet / full-checkpoint backbone only
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -239,6 +243,11 @@ pub struct ModelConfig {
     pub appearance_dim: usize,
     /// Width of the relational embedding (official 256).
     pub hidden_dim: usize,
+    /// Weights a training run starts from (`[model.init]`: file, state-dict key, prefixes,
+    /// `into = "backbone"` for a backbone-only start), read strictly through the checkpoint
+    /// resolver; the optimizer starts fresh. Training only (`--resume` restores a run instead).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub init: Option<grouprec_io::CheckpointSpec>,
 }
 
 impl Default for ModelConfig {
@@ -254,6 +263,7 @@ impl Default for ModelConfig {
             feature_dim: 2048,
             appearance_dim: 1024,
             hidden_dim: 256,
+            init: None,
         }
     }
 }

@@ -288,10 +288,7 @@ impl RelationHead {
     /// Imports weights strictly from any [`WeightFormat`] (chosen by extension) and reports
     /// what was applied and ignored. Returns a new head; `self` only supplies the architecture.
     pub fn import(&self, path: &Path) -> Result<(Self, ImportReport), WeightsError> {
-        match WeightFormat::detect(path)? {
-            WeightFormat::Checkpoint => self.import_checkpoint(&CheckpointSpec::new(path)),
-            WeightFormat::Burnpack => self.import_burnpack(path),
-        }
+        self.import_checkpoint(&CheckpointSpec::new(path))
     }
 
     /// Imports a checkpoint found by the resolver (`spec`: file, state-dict key, prefixes)
@@ -301,6 +298,9 @@ impl RelationHead {
         &self,
         spec: &CheckpointSpec,
     ) -> Result<(Self, ImportReport), WeightsError> {
+        if WeightFormat::detect(&spec.path)? == WeightFormat::Burnpack {
+            return self.import_burnpack(&spec.path);
+        }
         let resolved = grouprec_io::resolve(spec)?;
         let shapes = self.official_shapes()?;
         resolved.check_keys(&Expected { shapes: &shapes, ignorable: &is_ignored, scope: None })?;
@@ -457,15 +457,7 @@ impl GroupRec {
     /// the keys as the file spells them. Returns a new model; `self` only supplies the
     /// architecture.
     pub fn import(&self, path: &Path) -> Result<(Self, ImportReport), WeightsError> {
-        match WeightFormat::detect(path)? {
-            WeightFormat::Checkpoint => self.import_checkpoint(&CheckpointSpec::new(path)),
-            WeightFormat::Burnpack => {
-                let mut store = BurnpackStore::from_file(path).validate(false).allow_partial(true);
-                let mut model = self.clone();
-                let result = model.load_from(&mut store).map_err(|e| file_error(path, e))?;
-                Ok((model, strict(result, None)?))
-            }
-        }
+        self.import_checkpoint(&CheckpointSpec::new(path))
     }
 
     /// Imports a checkpoint found by the resolver (`spec`: file, state-dict key, prefixes)
@@ -475,6 +467,13 @@ impl GroupRec {
         &self,
         spec: &CheckpointSpec,
     ) -> Result<(Self, ImportReport), WeightsError> {
+        let path = spec.path.as_path();
+        if WeightFormat::detect(path)? == WeightFormat::Burnpack {
+            let mut store = BurnpackStore::from_file(path).validate(false).allow_partial(true);
+            let mut model = self.clone();
+            let result = model.load_from(&mut store).map_err(|e| file_error(path, e))?;
+            return Ok((model, strict(result, None)?));
+        }
         let resolved = grouprec_io::resolve(spec)?;
         let shapes = self.official_shapes()?;
         resolved.check_keys(&Expected { shapes: &shapes, ignorable: &is_ignored, scope: None })?;

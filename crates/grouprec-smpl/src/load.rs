@@ -579,21 +579,8 @@ pub fn save_safetensors(model: &crate::BodyModel, path: &Path) -> Result<(), Smp
 
 /// Writes `bytes` to `path` through a temporary sibling file and a rename, so a crash never
 /// leaves a half-written file under the final name.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), SmplError> {
-    use std::io::Write;
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    result.map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        io_error(path, e)
-    })
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), SmplError> {
+    grouprec_io::write_atomic(path, bytes).map_err(|e| io_error(&e.path, e.source))
 }
 
 /// Loads a body model by file extension: `.pkl`, `.npz` or `.safetensors`.

@@ -69,7 +69,7 @@ fn truncate_to(path: &Path, epochs_done: usize) -> Result<(), TrainError> {
             kept.push('\n');
         }
     }
-    grouprec_smpl::load::write_atomic(path, kept.as_bytes())
+    grouprec_io::write_atomic(path, kept.as_bytes())
         .map_err(|e| TrainError::Checkpoint { path: path.to_owned(), message: e.to_string() })
 }
 

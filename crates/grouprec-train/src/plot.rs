@@ -153,7 +153,7 @@ pub fn write_png(path: &Path, history: &[EpochSummary]) -> Result<(), TrainError
         .ok_or_else(|| bad("plot buffer of the wrong size".into()))?;
     let mut png = std::io::Cursor::new(Vec::new());
     img.write_to(&mut png, image::ImageFormat::Png).map_err(|e| bad(e.to_string()))?;
-    grouprec_smpl::load::write_atomic(path, png.get_ref()).map_err(|e| bad(e.to_string()))
+    grouprec_io::write_atomic(path, png.get_ref()).map_err(|e| bad(e.to_string()))
 }
 
 #[cfg(test)]

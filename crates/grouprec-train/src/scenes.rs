@@ -159,7 +159,7 @@ impl Trainer {
                     .map_err(&bad)?;
             let mut png = std::io::Cursor::new(Vec::new());
             img.write_to(&mut png, image::ImageFormat::Png).map_err(|e| bad(e.to_string()))?;
-            grouprec_smpl::load::write_atomic(&path, png.get_ref())?;
+            grouprec_io::write_atomic(&path, png.get_ref()).map_err(|e| bad(e.to_string()))?;
             drop(bad);
             written.push(path);
         }

@@ -261,6 +261,8 @@ pub struct Trainer {
     history: Vec<EpochSummary>,
     /// Silence the progress display (tests).
     pub quiet: bool,
+    /// What `[model.init]` loaded (see [`Trainer::init_report`]).
+    init_report: Option<String>,
 }
 
 fn schedule_for(config: &TrainConfig, epoch_size: usize) -> Schedule {
@@ -283,12 +285,52 @@ fn schedule_for(config: &TrainConfig, epoch_size: usize) -> Schedule {
 
 impl Trainer {
     /// A fresh run of `config` on the plain device `device` with `epoch_size` training
-    /// samples. Parameters are initialised from `run.seed`.
+    /// samples. Parameters are initialised from `run.seed`, then from `[model.init]` when the
+    /// config names one (fine-tuning: strict import through the checkpoint resolver, optimizer
+    /// and schedule fresh; `into = "backbone"` loads the backbone alone).
     pub fn new(
         config: TrainConfig,
         device: &Device,
         epoch_size: usize,
     ) -> Result<Self, TrainError> {
+        let mut t = Self::fresh(config, device, epoch_size)?;
+        if let Some(spec) = t.config.model.init.clone() {
+            let report = t.init_from(&spec)?;
+            t.init_report = Some(report);
+        }
+        Ok(t)
+    }
+
+    /// What `[model.init]` loaded (the import report line), if anything.
+    pub fn init_report(&self) -> Option<&str> {
+        self.init_report.as_deref()
+    }
+
+    /// Sets the network's weights from `spec` (a checkpoint file in any layout the resolver
+    /// reads, or a training checkpoint / output directory: its newest model), strictly.
+    fn init_from(&mut self, spec: &grouprec_io::CheckpointSpec) -> Result<String, TrainError> {
+        let mut spec = spec.clone();
+        if spec.path.is_dir() {
+            spec.path = checkpoint::resolve(&spec.path)?.join(checkpoint::MODEL_FILE);
+        }
+        let (model, report) = match spec.into.as_deref() {
+            None => self.model.import_checkpoint(&spec)?,
+            Some("backbone") => self.model.import_backbone_checkpoint(&spec)?,
+            Some(other) => {
+                return Err(TrainError::Checkpoint {
+                    path: spec.path.clone(),
+                    message: format!(
+                        "[model.init] into = {other:?}: the only part that loads alone is \"backbone\""
+                    ),
+                });
+            }
+        };
+        self.model = model;
+        Ok(format!("{}: {report}", spec.path.display()))
+    }
+
+    /// [`Self::new`] without `[model.init]` (a resume restores the weights itself).
+    fn fresh(config: TrainConfig, device: &Device, epoch_size: usize) -> Result<Self, TrainError> {
         let body = body_model(&config)?;
         let ad = device.clone().autodiff();
         // burn's initialisers draw from the device generator: seed it from the run's seed.
@@ -317,6 +359,7 @@ impl Trainer {
             best: None,
             history: Vec::new(),
             quiet: false,
+            init_report: None,
             config,
         })
     }
@@ -335,7 +378,7 @@ impl Trainer {
                 ),
             });
         }
-        let mut t = Self::new(config, device, 1)?;
+        let mut t = Self::fresh(config, device, 1)?;
         let model_path = dir.join(checkpoint::MODEL_FILE);
         let (model, _) = t.model.import(&model_path)?;
         t.model = model;
@@ -364,6 +407,11 @@ impl Trainer {
     /// The model being trained.
     pub fn model(&self) -> &GroupRec {
         &self.model
+    }
+
+    /// Optimizer steps taken (0 for a fresh or `[model.init]` run).
+    pub fn optimizer_steps(&self) -> u64 {
+        self.opt.steps()
     }
 
     /// Epochs completed.
