@@ -241,12 +241,52 @@ pub fn read(dir: &Path) -> Result<CheckpointFiles, TrainError> {
     }
     let config_toml =
         String::from_utf8(read(CONFIG_FILE)?).map_err(|e| bad(format!("{CONFIG_FILE}: {e}")))?;
-    Ok(CheckpointFiles {
-        model: read(MODEL_FILE)?,
-        optimizer: read(OPTIMIZER_FILE)?,
-        state,
-        config_toml,
-    })
+    let model = read(MODEL_FILE)?;
+    let optimizer = read(OPTIMIZER_FILE)?;
+    for (name, bytes) in [(MODEL_FILE, &model), (OPTIMIZER_FILE, &optimizer)] {
+        check_tensors(bytes).map_err(|message| bad(format!("{name}: {message}")))?;
+    }
+    Ok(CheckpointFiles { model, optimizer, state, config_toml })
+}
+
+/// Parses safetensors bytes and refuses a float tensor holding NaN or ±inf, naming it: a
+/// resumed run would otherwise train on (or stop at) the first non-finite loss, epochs later,
+/// without saying where it came from.
+fn check_tensors(bytes: &[u8]) -> Result<(), String> {
+    let tensors = safetensors::SafeTensors::deserialize(bytes).map_err(|e| e.to_string())?;
+    let mut names = tensors.names();
+    names.sort();
+    for name in names {
+        let view = tensors.tensor(name).map_err(|e| e.to_string())?;
+        let data = view.data();
+        let bad = match view.dtype() {
+            safetensors::Dtype::F32 => data
+                .chunks_exact(4)
+                .filter(|c| !f32::from_le_bytes([c[0], c[1], c[2], c[3]]).is_finite())
+                .count(),
+            safetensors::Dtype::F64 => data
+                .chunks_exact(8)
+                .filter(|c| {
+                    !f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])
+                        .is_finite()
+                })
+                .count(),
+            // Exponent bits all ones: inf or NaN.
+            safetensors::Dtype::F16 => data
+                .chunks_exact(2)
+                .filter(|c| u16::from_le_bytes([c[0], c[1]]) & 0x7c00 == 0x7c00)
+                .count(),
+            safetensors::Dtype::BF16 => data
+                .chunks_exact(2)
+                .filter(|c| u16::from_le_bytes([c[0], c[1]]) & 0x7f80 == 0x7f80)
+                .count(),
+            _ => 0,
+        };
+        if bad > 0 {
+            return Err(format!("tensor `{name}` holds {bad} non-finite values (NaN or ±inf)"));
+        }
+    }
+    Ok(())
 }
 
 /// `<output>/checkpoints`.
@@ -312,10 +352,31 @@ mod tests {
     use super::*;
     use crate::rng::HostRng;
 
+    /// Safetensors bytes of F32 tensors.
+    fn model_bytes(tensors: &[(&str, &[f32])]) -> Vec<u8> {
+        let raw: Vec<(String, Vec<usize>, Vec<u8>)> = tensors
+            .iter()
+            .map(|(name, v)| {
+                (
+                    (*name).to_owned(),
+                    vec![v.len()],
+                    v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+                )
+            })
+            .collect();
+        let views = raw.iter().map(|(name, shape, bytes)| {
+            let view =
+                safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), bytes)
+                    .expect("view");
+            (name.clone(), view)
+        });
+        safetensors::serialize(views, None).expect("serialize")
+    }
+
     fn files(tag: u8) -> CheckpointFiles {
         CheckpointFiles {
-            model: vec![tag; 8],
-            optimizer: vec![tag + 1; 4],
+            model: model_bytes(&[("w", &[f32::from(tag); 2])]),
+            optimizer: model_bytes(&[("m", &[f32::from(tag) + 1.0])]),
             state: TrainState {
                 format: STATE_FORMAT,
                 epoch: usize::from(tag),
@@ -358,8 +419,8 @@ mod tests {
             .collect();
         names.sort();
         assert_eq!(names, ["best", "epoch_0001"]);
-        assert_eq!(read(&dir.join("best")).expect("best back").model, vec![7; 8]);
-        assert_eq!(read(&epoch_dir(&out, 1)).expect("epoch 1").model, vec![1; 8]);
+        assert_eq!(read(&dir.join("best")).expect("best back").model, files(7).model);
+        assert_eq!(read(&epoch_dir(&out, 1)).expect("epoch 1").model, files(1).model);
         // The next write cleans up too (a fresh run into the same directory).
         fs::create_dir_all(dir.join(".epoch_0009.tmp")).expect("tmp");
         write(&epoch_dir(&out, 2), &files(2)).expect("write 2");
@@ -378,7 +439,7 @@ mod tests {
         write(&best, &files(1)).expect("best");
         write(&best, &files(3)).expect("replace best");
         let back = read(&best).expect("read");
-        assert_eq!(back.model, vec![3; 8]);
+        assert_eq!(back.model, files(3).model);
         assert_eq!(back.state, files(3).state);
         prune(&out, 2).expect("prune");
         let left: Vec<usize> = list_epochs(&out).into_iter().map(|(n, _)| n).collect();
@@ -392,6 +453,16 @@ mod tests {
             .map(|e| e.file_name().to_string_lossy().into_owned())
             .collect();
         assert!(names.iter().all(|n| !n.starts_with('.')), "{names:?}");
+        // a non-finite tensor is refused by name
+        let mut nan = files(5);
+        nan.model = model_bytes(&[("head.bias", &[1.0, f32::NAN]), ("head.weight", &[0.5])]);
+        write(&best, &nan).expect("write nan");
+        let e = read(&best).expect_err("nan").to_string();
+        assert!(e.contains("model.safetensors: tensor `head.bias` holds 1 non-finite"), "{e}");
+        nan.model = model_bytes(&[("w", &[f32::INFINITY, f32::NEG_INFINITY])]);
+        write(&best, &nan).expect("write inf");
+        let e = read(&best).expect_err("inf").to_string();
+        assert!(e.contains("tensor `w` holds 2 non-finite"), "{e}");
         // damaged checkpoints are errors naming the file
         fs::write(best.join(STATE_FILE), b"epoch = [").expect("corrupt");
         let e = read(&best).expect_err("corrupt").to_string();
