@@ -904,6 +904,18 @@ fn likely_cause(m: &Mismatch, matched: usize) -> Option<String> {
             w.key, w.file, w.model
         ));
     }
+    if m.missing.is_empty() {
+        let shapes = if m.wrong_shape.is_empty() {
+            String::new()
+        } else {
+            format!(" and {} keys of other shapes", m.wrong_shape.len())
+        };
+        return Some(format!(
+            "the file has {} keys the model lacks{shapes}: another model kind or configuration \
+             (e.g. the SMPL head's file read as the joint model), or a file with extra parts",
+            m.unexpected.len()
+        ));
+    }
     if m.unexpected.is_empty() {
         return Some(format!(
             "the file holds only part of the model ({matched} of its {} keys): a partial state \

@@ -310,6 +310,14 @@ fn mismatch_hints_name_the_cause() {
     assert!(e.contains("same keys, other sizes"), "{e}");
     assert!(e.contains("fc.weight: model [4, 2], file [8, 2]"), "{e}");
 
+    // Extra keys and other shapes, nothing missing: another kind of the model.
+    let mut sd = state_dict("");
+    sd.push(("shape_head.weight".into(), Value::Tensor(Tensor::f32(vec![1], &[0.0]))));
+    sd[4] = ("fc.weight".into(), Value::Tensor(Tensor::f32(vec![8, 2], &[0.0; 16])));
+    let path = write(&dir, "kind.pth", &Value::OrderedDict(sd), TorchFormat::Zip);
+    let e = expect(&resolve(&CheckpointSpec::new(&path)).expect("resolve"));
+    assert!(e.contains("the file has 1 keys the model lacks and 1 keys of other shapes"), "{e}");
+
     // Another architecture: nothing in common.
     let other = vec![
         ("layer4.0.conv1.weight".to_owned(), Value::Tensor(Tensor::f32(vec![1], &[0.0]))),
