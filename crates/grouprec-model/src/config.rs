@@ -1,9 +1,6 @@
 //! Hyper-parameters of the relation head and the paper's Table 5 ablation presets.
 
-use burn::prelude::*;
 use grouprec_geometry::{BboxInfoMode, Rot6dConvention};
-
-use crate::head::RelationHead;
 
 /// Why a configuration cannot run on a given input.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -63,7 +60,7 @@ impl HeadKind {
     }
 }
 
-/// Configuration of [`RelationHead`] (official `relation_head.__init__`).
+/// Configuration of [`RelationHead`](crate::head::RelationHead) (official `relation_head.__init__`).
 ///
 /// The head input is always `1024 (p) + 1024 (relation) + 3 (bbox_info) = 2051`, as in the
 /// paper's ablations (their parameter counts only match with fixed head sizes). The relation
@@ -236,10 +233,5 @@ impl RelationHeadConfig {
     /// Width of the head input `x_c = [p, relation, bbox_info]`.
     pub fn head_input_dim(&self) -> usize {
         self.appearance_dim + RELATION_SLOTS * self.hidden_dim + 3
-    }
-
-    /// Builds the head with PyTorch-default-like random weights.
-    pub fn init(&self, device: &Device) -> RelationHead {
-        RelationHead::new(self, device)
     }
 }

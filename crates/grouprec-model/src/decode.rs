@@ -8,7 +8,7 @@ use grouprec_geometry::{
 use grouprec_smpl::joints::RELATION_JOINT_HALPE_SLOTS;
 use grouprec_smpl::{Pose, Smpl, SmplInput};
 
-use crate::ConfigError;
+use crate::config::ConfigError;
 use crate::config::{NUM_JOINTS, NUM_REGRESSED_JOINTS};
 use crate::input::{RelationHeadInput, gather_camera};
 use crate::output::{JointHeadOutput, JointPrediction, Prediction, RelationHeadOutput};

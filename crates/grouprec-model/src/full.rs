@@ -12,7 +12,7 @@ use burn::prelude::*;
 use burn::tensor::IndexingUpdateOp;
 use grouprec_backbone::{Hrnet, HrnetConfig, Resnet, ResnetConfig};
 
-use crate::ConfigError;
+use crate::config::ConfigError;
 use crate::head::RelationHead;
 use crate::input::{RelationHeadInput, gather_rows, valid_rows};
 use crate::model::{BackboneKind, ModelConfig, ModelConfigError, ModelKind};

@@ -4,7 +4,7 @@ use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::prelude::*;
 use grouprec_geometry::bbox_info;
 
-use crate::ConfigError;
+use crate::config::ConfigError;
 use crate::config::{HeadKind, NUM_BETAS, RelationHeadConfig};
 use crate::input::{RelationHeadInput, gather_rows};
 use crate::output::{JointHeadOutput, RelationHeadOutput, RelationHeadTrace};
@@ -180,7 +180,7 @@ impl RelationHead {
         input: &RelationHeadInput,
         noise: GumbelNoise<'_>,
         smpl: &grouprec_smpl::Smpl,
-    ) -> Result<crate::Prediction, ConfigError> {
+    ) -> Result<crate::output::Prediction, ConfigError> {
         let raw = self.forward(input, noise, false)?;
         crate::decode::decode(&raw, input, smpl, self.config.rot6d)
     }
@@ -191,7 +191,7 @@ impl RelationHead {
         &self,
         input: &RelationHeadInput,
         noise: GumbelNoise<'_>,
-    ) -> Result<crate::JointPrediction, ConfigError> {
+    ) -> Result<crate::output::JointPrediction, ConfigError> {
         let raw = self.forward_joints(input, noise, false)?;
         crate::decode::decode_joints(&raw, input)
     }
@@ -217,5 +217,12 @@ impl SharedForward {
         } else {
             head.forward(self.x_c.clone())
         }
+    }
+}
+
+impl RelationHeadConfig {
+    /// Builds the head with PyTorch-default-like random weights.
+    pub fn init(&self, device: &Device) -> RelationHead {
+        RelationHead::new(self, device)
     }
 }

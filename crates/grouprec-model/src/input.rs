@@ -3,7 +3,7 @@
 use burn::prelude::*;
 use grouprec_geometry::CameraBatch;
 
-use crate::ConfigError;
+use crate::config::ConfigError;
 
 /// Input of [`crate::RelationHead::forward`]: `B` group samples of `N` padded agent slots.
 ///

@@ -18,7 +18,10 @@
 //! | `gumbel_softmax` / `sample_gumbel` | [`relation::gumbel::gumbel_softmax`], [`GumbelNoise`], [`GumbelRng`] |
 //! | forward hooks (`zero.hook.*` goldens) | [`RelationHeadTrace`] |
 //! | `relation` / `relation_joint` / `relation_head` (full models, `backbone.*` + head keys) | [`GroupRec`] ([`GroupRecInput`], [`GroupRec::import`], [`GroupRec::save_safetensors`]) |
-//! | `torch.load` / `load_state_dict` (strict) | [`RelationHead::load_checkpoint`], [`RelationHead::load_safetensors`] |
+//! | `torch.load` / `load_state_dict` (strict, any shared layout) | [`RelationHead::import_checkpoint`], [`GroupRec::import_checkpoint`], [`GroupRec::import_backbone_checkpoint`] |
+//!
+//! The files form layers, each importing only those before it: `config` → `input` → `mlp` →
+//! `relation` → `output` → `decode` → `head` → `model` → `full` → `weights`.
 #![warn(missing_docs)]
 
 pub mod config;

@@ -54,7 +54,10 @@ impl RelationHeadTrace {
             out.push(("past_encoder.interaction".into(), t.clone()));
         }
         for (i, t) in self.interaction_hyper.iter().enumerate() {
-            out.push((format!("past_encoder.{}", crate::weights::hyper_module_name(i)), t.clone()));
+            out.push((
+                format!("past_encoder.{}", crate::relation::hyper_module_name(i)),
+                t.clone(),
+            ));
         }
         out
     }

@@ -87,11 +87,7 @@ const KEY_TABLE: [(Scope, &str, &str, &str, &str); 7] = [
     (Scope::FullModel, r"^head\.backbone\.", "backbone.", r"^backbone\.", "backbone."),
 ];
 
-/// The official attribute name of the `i`-th hyper module: `interaction_hyper`,
-/// `interaction_hyper2`, `interaction_hyper3`, …
-pub fn hyper_module_name(i: usize) -> String {
-    if i == 0 { "interaction_hyper".to_owned() } else { format!("interaction_hyper{}", i + 1) }
-}
+pub use crate::relation::hyper_module_name;
 
 /// The hyper modules live in one `Vec` field, so `past_encoder.interaction_hyperK.` (official)
 /// ↔ `past_encoder.interaction_hyper.{K-1}.` (burn); one rule pair per module.

@@ -73,19 +73,19 @@ impl GumbelNoise<'_> {
         index: usize,
         shape: [usize; 3],
         device: &Device,
-    ) -> Result<Option<Tensor<3>>, crate::ConfigError> {
+    ) -> Result<Option<Tensor<3>>, crate::config::ConfigError> {
         match self {
             Self::Off => Ok(None),
             Self::Sampled(rng) => Ok(Some(rng.gumbel_tensor(shape, device))),
             Self::Injected(list) => {
                 let g = list.get(index).ok_or_else(|| {
-                    crate::ConfigError::Noise(format!(
+                    crate::config::ConfigError::Noise(format!(
                         "{} noise tensors given, module {index} needs one",
                         list.len()
                     ))
                 })?;
                 if g.dims() != shape {
-                    return Err(crate::ConfigError::Noise(format!(
+                    return Err(crate::config::ConfigError::Noise(format!(
                         "module {index}: noise has shape {:?}, expected {shape:?}",
                         g.dims()
                     )));

@@ -5,7 +5,7 @@ pub mod gumbel;
 
 use burn::prelude::*;
 
-use crate::ConfigError;
+use crate::config::ConfigError;
 use crate::config::{HYPER_EDGE_TYPES, PAIRWISE_EDGE_TYPES, RELATION_SLOTS, RelationHeadConfig};
 use graph::{GraphModule, Incidence};
 use gumbel::GumbelNoise;
@@ -127,4 +127,10 @@ impl PastEncoder {
             interaction_hyper: outputs.into_iter().skip(skip).collect(),
         })
     }
+}
+
+/// The official attribute name of the `i`-th hyper module: `interaction_hyper`,
+/// `interaction_hyper2`, `interaction_hyper3`, … (the key prefix of its weights).
+pub fn hyper_module_name(i: usize) -> String {
+    if i == 0 { "interaction_hyper".to_owned() } else { format!("interaction_hyper{}", i + 1) }
 }
