@@ -64,11 +64,22 @@ fn data(c: &TrainConfig) -> TrainData {
     TrainData::synthetic(c, &body_model(c).expect("body"), &device).expect("data")
 }
 
+/// Held by every test that trains: burn initialises parameters lazily, at their first use,
+/// from a device generator the whole process shares, so a run overlapping another run's first
+/// steps gets other initial weights — the straight and the resumed run of the resume test then
+/// differ from step 0 (observed when the test binary runs its tests in parallel).
+static RUNS: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn run_lock() -> std::sync::MutexGuard<'static, ()> {
+    RUNS.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn fit(
     c: TrainConfig,
     d: &TrainData,
     resume: Option<&Path>,
 ) -> Result<crate::FitReport, TrainError> {
+    let _run = run_lock();
     let device = grouprec_device::flex();
     let mut t = match resume {
         Some(dir) => Trainer::resume(c, dir, &device)?,
@@ -246,6 +257,7 @@ fn official_annotation_files_train_head_only_and_end_to_end() {
         let d = TrainData::from_config(&c, &body, &device).expect("loaders");
         // 4 frames with 3, 0, 10 and 1 people in chunks of ≤ 4: 1 + 0 + 3 + 1 samples.
         assert_eq!(d.train.len(), 5);
+        let _run = run_lock();
         let mut t = Trainer::new(c, &device, d.train.len()).expect("trainer");
         t.quiet = true;
         let before = t.checkpoint_files().expect("files").model;
@@ -283,6 +295,7 @@ fn training_steps_run_on_wgpu() {
     let d = data(&c);
     let (_, mut batches) = d.train.batches(None, c.run.batch_size, c.model.slots);
     let batch = batches.next().expect("a batch").expect("collate");
+    let _run = run_lock();
     let mut t = Trainer::new(c, &device, 2 * batch.batch).expect("trainer");
     t.start_epoch();
     let losses: Vec<f64> = (0..2).map(|_| t.step(&batch).expect("step").total()).collect();

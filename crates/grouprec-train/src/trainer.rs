@@ -334,6 +334,8 @@ impl Trainer {
         let body = body_model(&config)?;
         let ad = device.clone().autodiff();
         // burn's initialisers draw from the device generator: seed it from the run's seed.
+        // (They draw lazily, at a parameter's first use, from a generator the whole process
+        // shares: two runs starting at once in one process interleave their draws.)
         ad.seed(config.run.seed);
         let model = GroupRec::new(&config.model, &ad)?;
         let o = &config.optimizer;
