@@ -6,6 +6,7 @@ mod bench_infer;
 mod bench_train;
 mod data_cmd;
 mod detect_cmd;
+mod error_line;
 mod eval_cmd;
 mod guards;
 mod infer_cmd;
@@ -118,13 +119,33 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    quiet_on_closed_stdout();
     match run(Cli::parse()) {
         Ok(code) => code,
         Err(err) => {
-            eprintln!("error: {err:#}");
+            eprintln!("error: {}", error_line::one_line(&err));
             ExitCode::FAILURE
         }
     }
+}
+
+/// `grouprec model info | head` closes stdout early; `println!` then panics with "failed
+/// printing to stdout: Broken pipe". A reader that stops reading is not an error of ours: exit
+/// quietly (status 0, as a SIGPIPE-killed Unix tool would be silent) instead of a panic trace.
+fn quiet_on_closed_stdout() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let message = info
+            .payload()
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| info.payload().downcast_ref::<&str>().copied())
+            .unwrap_or("");
+        if message.contains("failed printing to stdout") && message.contains("Broken pipe") {
+            std::process::exit(0);
+        }
+        default(info);
+    }));
 }
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
