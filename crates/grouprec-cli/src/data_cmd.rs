@@ -64,6 +64,9 @@ fn stats(path: &Path) -> anyhow::Result<String> {
     let mut out = String::new();
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    if text.trim().is_empty() {
+        bail!("{}: the config file is empty", path.display());
+    }
     let doc: toml::Table =
         toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
     let data = doc.get("data").and_then(toml::Value::as_table);

@@ -165,6 +165,9 @@ fn eval_surrogate_warning(config: &EvalConfig) -> Option<String> {
 fn read_config(path: &Path) -> anyhow::Result<Resolved> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    if text.trim().is_empty() {
+        bail!("{}: the config file is empty", path.display());
+    }
     parse_config(&text).with_context(|| format!("parsing {}", path.display()))
 }
 

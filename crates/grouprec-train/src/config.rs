@@ -416,6 +416,14 @@ impl TrainConfig {
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path)
             .map_err(|source| ConfigError::Io { path: path.to_owned(), source })?;
+        // Every key has a default, so an empty file would start the default run; a config
+        // file with nothing in it is a failed copy or download, not a request for defaults.
+        if text.trim().is_empty() {
+            return Err(ConfigError::Invalid {
+                path: path.to_owned(),
+                message: "the config file is empty (write at least a [run] table)".to_owned(),
+            });
+        }
         Self::from_toml(&text, path)
     }
 
