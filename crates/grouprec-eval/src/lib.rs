@@ -56,7 +56,7 @@
 //!
 //! **GigaCrowd's official evaluator is not public** (Crowd3D README); PA-PPDS, SS, RP, the
 //! GigaCrowd OKS and the GigaCrowd PCOD here are a local reproduction of the formulas in the
-//! datasets doc §1.3, and numbers from them must be labelled unofficial.
+//! a public third-party reproduction, and numbers from them must be labelled unofficial.
 #![warn(missing_docs)]
 
 mod error;

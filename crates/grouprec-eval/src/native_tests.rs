@@ -242,7 +242,7 @@ fn native_gigacrowd_fixture_gives_the_gigacrowd_table() {
     let _ = std::fs::remove_dir_all(&root);
 }
 
-/// The official pkl and the native reader give identical F1 on the same frames (issue 18):
+/// The official pkl and the native reader give identical F1 on the same frames:
 /// both read the JTA-22 evaluation skeleton and apply the same 2D on-screen test.
 #[test]
 fn native_and_pkl_jta_give_identical_f1() {

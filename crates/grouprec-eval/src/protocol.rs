@@ -51,7 +51,7 @@ use crate::metrics::JTA_THRESHOLDS_M;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Preset {
-    /// GroupRec's own Panoptic test (reference spec §7.1, §9.1; datasets doc §1.1 (D)):
+    /// GroupRec's own Panoptic test (the official `eval_utils.py`; the protocol of the published Panoptic numbers):
     /// `MPJPE_H36M_instance` on the hybrid H36M-17 joints of the predicted vertices, GT boxes,
     /// mean of the means of unshuffled batches of 32, per sequence.
     PanopticOfficial,
@@ -228,7 +228,7 @@ pub enum F1GroundTruth {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PcodDepth {
-    /// The z of the GT `hvip3d` (the torso projected onto the ground plane), as datasets doc
+    /// The z of the GT `hvip3d` (the torso projected onto the ground plane), as the public reproduction
     /// §1.3 and the public reproduction compare; a matched person without one is an error.
     #[default]
     Hvip,

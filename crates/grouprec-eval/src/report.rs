@@ -403,7 +403,7 @@ pub fn choices(protocol: &ProtocolConfig, counts: &Counts) -> Vec<String> {
     if has(MetricKind::PcodGigacrowd) {
         out.push(match p.pcod_depth {
             PcodDepth::Hvip => "PCOD depth: GT hvip3d z against the predicted torso z \
-                                (pcod_depth = hvip, datasets doc §1.3)"
+                                (pcod_depth = hvip, as the public reproduction compares)"
                 .to_owned(),
             PcodDepth::Torso => {
                 "PCOD depth: GT torso z against the predicted torso z (pcod_depth = torso)"

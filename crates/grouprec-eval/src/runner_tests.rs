@@ -234,7 +234,7 @@ fn runner_missing_detection_costs_the_miss_penalty() {
         ..ProtocolConfig::preset(Preset::Synthetic)
     };
     let r = run(&[frame], &protocol);
-    // [42.857, 150] ⇒ 96.43 mm (datasets doc §1.1 worked example).
+    // [42.857, 150] ⇒ 96.43 mm (worked example of CRMH's Panoptic protocol).
     assert!(
         close(r.value("mpjpe_lsp"), (600.0 / 14.0 + 150.0) / 2.0, 1e-9),
         "{:?}",

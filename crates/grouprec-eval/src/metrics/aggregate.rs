@@ -56,7 +56,7 @@ pub struct Aggregate {
     pub non_finite: usize,
 }
 
-/// The official test value (`calcul_testloss`, reference spec §7.1): the mean over batches of
+/// The official test value (`calcul_testloss`, the official `loss_func.py`): the mean over batches of
 /// each batch's mean, so a short last batch weighs as much as a full one. Batches without a
 /// finite person are skipped (the official code would produce NaN).
 pub fn mean_of_batch_means(batches: &[PerPerson]) -> Aggregate {

@@ -1,5 +1,5 @@
 //! GigaCrowd's crowd-level scores — PPDS, PA-PPDS with its scale score SS, and the redundancy
-//! penalty RP — as the third-party reproduction in the datasets doc §1.3 defines them.
+//! penalty RP — as the public third-party reproduction defines them.
 //! **GigaCrowd's official evaluator is not public**: these are a local reproduction, and any
 //! number from them is unofficial.
 
@@ -157,7 +157,7 @@ pub fn redundancy_penalty(num_pred: usize, num_gt: usize) -> f64 {
     (num_pred as f64 / num_gt as f64 - 1.02).clamp(0.0, 1.0)
 }
 
-/// The reproduction's combined GigaCrowd Score (datasets doc §1.3), every input a fraction:
+/// The reproduction's combined GigaCrowd Score (the public GigaCrowd reproduction), every input a fraction:
 /// `0.3·PA-PPDS + 0.2·SS + 0.1·PCOD + 0.4·OKS − 0.5·RP`.
 pub fn gigacrowd_score(pa_ppds: f64, ss: f64, pcod: f64, oks: f64, rp: f64) -> f64 {
     0.3 * pa_ppds + 0.2 * ss + 0.1 * pcod + 0.4 * oks - 0.5 * rp

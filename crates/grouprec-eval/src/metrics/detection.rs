@@ -1,5 +1,5 @@
 //! JTA's joint-detection F1 (LoCO `joint_det_metrics`, reused by GroupRec's `f1_score`;
-//! datasets doc §1.2, reference spec §9.2).
+//! the detection-based protocols' definition and the official evaluation code).
 
 /// The JTA thresholds, metres.
 pub const JTA_THRESHOLDS_M: [f64; 3] = [0.4, 0.8, 1.2];

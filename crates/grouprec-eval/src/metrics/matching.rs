@@ -69,7 +69,7 @@ fn spectral_norm(rows: impl Iterator<Item = [f64; 2]>) -> f64 {
     (half_trace + disc).max(0.0).sqrt()
 }
 
-/// BEV's greedy 2D matcher (`match_2d_greedy`, ported from CRMH; datasets doc §1.1 (B)):
+/// BEV's greedy 2D matcher (`match_2d_greedy`, ported from CRMH):
 /// every `(prediction, GT)` pair is scored by the 2-norm of the 2D keypoint difference over the
 /// GT's valid joints; the global minimum is taken repeatedly (first pair in prediction-major
 /// order on ties) and accepted when neither side is assigned and the keypoint-box IoU is at
@@ -118,7 +118,7 @@ pub fn match_greedy_2d(input: &Greedy2dInput<'_>) -> Matching {
     Matching::finish(matches, pred.len(), gt.len())
 }
 
-/// CRMH's association (`PanopticEvalHandler`, datasets doc §1.1 (A)).
+/// CRMH's association (`PanopticEvalHandler`).
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct ArgminMatching {
     /// For each GT person, the prediction it is evaluated against (`None` without predictions).
@@ -168,7 +168,7 @@ pub fn match_argmin_3d(pred: &Poses, gt: &AnnotatedPoses, root: Root) -> ArgminM
     out
 }
 
-/// GigaCrowd's OKS-greedy association (third-party reproduction, datasets doc §1.3;
+/// GigaCrowd's OKS-greedy association (third-party reproduction;
 /// unofficial): `oks[g][p]` is the OKS of prediction `p` against GT `g`; each GT takes its best
 /// prediction (distance `1 − OKS`), GTs are processed by ascending best distance, and a GT is
 /// accepted when its prediction is still free and the distance is below `1 − 1e-6`; a

@@ -132,7 +132,7 @@ impl LspInput<'_> {
     }
 }
 
-/// The official `MPJPE_instance` / `MPJPE` (reference spec §7.1): LSP-14 joints picked from
+/// The official `MPJPE_instance` / `MPJPE` (the official `loss_func.py` / `eval_utils.py`): LSP-14 joints picked from
 /// Halpe-26 with `halpe2lsp`, aligned at the hip midpoint, [`mpjpe`] per person. The official
 /// `MPJPE` is [`PerPerson::mean`] of one batch.
 ///

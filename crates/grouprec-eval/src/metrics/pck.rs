@@ -24,7 +24,7 @@ pub struct PckInput<'a> {
 }
 
 impl<'a> PckInput<'a> {
-    /// The official JTA set-up (reference spec §7.1): Halpe-26 inputs, LSP-14 joints aligned at
+    /// The official JTA set-up (the official `loss_func.py` / `eval_utils.py`): Halpe-26 inputs, LSP-14 joints aligned at
     /// the hip midpoint, 150 mm.
     pub fn official(pred_halpe: &'a Poses, gt_halpe: &'a AnnotatedPoses) -> Self {
         Self {
@@ -75,7 +75,7 @@ pub struct PooledPck {
 
 impl PooledPck {
     /// Adds `joints` visible ground-truth joints of unmatched (missed) people as wrong — the
-    /// MuPoTS-style "all" 3DPCK the datasets doc §1.2 recommends for detection-based protocols
+    /// MuPoTS-style "all" 3DPCK recommended for detection-based protocols
     /// (`self` alone is the "matched-only" variant).
     pub fn with_missed_joints(mut self, joints: usize) -> Self {
         self.counted += joints;

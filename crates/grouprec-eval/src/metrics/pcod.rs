@@ -1,5 +1,5 @@
 //! PCOD, the percentage of correct ordinal depth relations between people, in the two forms the
-//! references give (datasets doc §1.3).
+//! references give (the public GigaCrowd reproduction).
 
 /// GroupRec's "both equal" band: two depths closer than this are an equal relation, metres.
 pub const PCOD_EQUAL_BAND_M: f64 = 0.3;
@@ -71,7 +71,7 @@ pub fn pcod_official(input: &PcodInput<'_>) -> Option<Pcod> {
     })
 }
 
-/// The GigaCrowd-style PCOD (third-party reproduction, datasets doc §1.3; unofficial): over the
+/// The GigaCrowd-style PCOD (third-party reproduction, the public GigaCrowd reproduction; unofficial): over the
 /// matched pairs, correct when `sign(Δz_pred) = sign(Δz_gt)` with both non-zero (ties count
 /// wrong), and the frame value is `fraction × M / max(G, 1)` with `M` matched people and `G`
 /// ground-truth people — returned as that product in [0, 1].

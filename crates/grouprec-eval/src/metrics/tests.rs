@@ -1,4 +1,4 @@
-//! The worked examples of the datasets doc §1 / §5.6 and the analytic edge cases.
+//! Worked examples of the published metric definitions (F1, PCOD, OKS, PPDS, RP, MPJPE) and the analytic edge cases.
 
 use grouprec_smpl::joints::{H36M_17, HALPE_26, HALPE_TO_H36M, HALPE_TO_LSP, LSP_14};
 
