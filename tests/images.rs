@@ -57,7 +57,7 @@ fn ignoring_the_tag_keeps_the_stored_pixels() {
     let plain = golden.iter().find(|g| g.0 == "rgb.jpg").unwrap();
     let stored = read_rgb_with(
         &fixture("images/exif_rot6.jpg"),
-        &ReadOptions { orientation: Orientation::Ignore },
+        &ReadOptions { orientation: Orientation::Ignore, ..Default::default() },
     )
     .unwrap();
     assert_eq!((stored.height(), stored.width()), (300, 400));
@@ -185,7 +185,7 @@ fn encode(format: &str, img: &RgbImage, exif: Option<Vec<u8>>) -> Vec<u8> {
 fn all_eight_exif_orientations_are_applied_as_opencv_does() {
     let src = pattern();
     let apply = ReadOptions::default();
-    let ignore = ReadOptions { orientation: Orientation::Ignore };
+    let ignore = ReadOptions { orientation: Orientation::Ignore, ..Default::default() };
     for format in ["jpeg", "png", "webp"] {
         // The stored pixels (lossless formats: the source itself).
         let stored = decode_rgb(&encode(format, &src, None), &apply).unwrap();

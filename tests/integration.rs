@@ -5,6 +5,7 @@ mod backbones;
 mod checkpoints;
 mod crops;
 mod full_models;
+mod fuzz_replay;
 mod geometry;
 mod images;
 mod losses;

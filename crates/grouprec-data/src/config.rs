@@ -17,6 +17,7 @@
 //! sequences = ["160422_haggling1"] # optional: sequences / scenes to read
 //! cache_dir = "cache/features"   # optional: backbone feature cache to read features from
 //! exif_orientation = true        # apply images' EXIF orientation as cv2.imread (default)
+//! image_max_bytes = 4294967296   # decoder memory limit per image (default 4 GiB)
 //! ```
 //!
 //! Every key but `name`, `format` and `root` has a default; unknown keys are errors. The
@@ -103,6 +104,9 @@ fn default_prefetch() -> usize {
 fn default_exif_orientation() -> bool {
     true
 }
+fn default_image_max_bytes() -> u64 {
+    crate::crops::DECODE_MAX_ALLOC
+}
 
 /// One dataset of a config.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -157,12 +161,20 @@ pub struct DatasetConfig {
     /// module docs for which datasets that concerns).
     #[serde(default = "default_exif_orientation")]
     pub exif_orientation: bool,
+    /// Most bytes the image decoder may allocate for one image (default 4 GiB,
+    /// [`crate::crops::DECODE_MAX_ALLOC`]: a gigapixel Panda image fits; a file whose header
+    /// declares more is refused before decoding).
+    #[serde(default = "default_image_max_bytes")]
+    pub image_max_bytes: u64,
 }
 
 impl DatasetConfig {
-    /// How this dataset's images are decoded (`exif_orientation`).
+    /// How this dataset's images are decoded (`exif_orientation`, `image_max_bytes`).
     pub fn read_options(&self) -> ReadOptions {
-        ReadOptions { orientation: Orientation::from_flag(self.exif_orientation) }
+        ReadOptions {
+            orientation: Orientation::from_flag(self.exif_orientation),
+            max_alloc: self.image_max_bytes,
+        }
     }
 }
 
@@ -352,6 +364,11 @@ mod tests {
                       root = \"c.json\"\nexif_orientation = false\n";
         let stored = DataConfig::from_toml(stored, Path::new("s.toml")).expect("parses");
         assert_eq!(stored.datasets[0].read_options().orientation, Orientation::Ignore);
+        assert_eq!(d.read_options().max_alloc, crate::crops::DECODE_MAX_ALLOC);
+        let capped = "[data]\n[[data.datasets]]\nname = \"c\"\nformat = \"coco\"\n\
+                      root = \"c.json\"\nimage_max_bytes = 1000\n";
+        let capped = DataConfig::from_toml(capped, Path::new("s.toml")).expect("parses");
+        assert_eq!(capped.datasets[0].read_options().max_alloc, 1000);
         assert_eq!(sample_options(d, 8, true).branch, GtBranch::Joints);
         let unknown = "[data]\nslot = 4\n";
         let err = DataConfig::from_toml(unknown, Path::new("y.toml"))

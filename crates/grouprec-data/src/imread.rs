@@ -19,8 +19,9 @@
 //!   clockwise (transpose + flip left-right), 7 transposes across the other diagonal, 8 turns
 //!   90° counter-clockwise (transpose + flip top-bottom); a missing or invalid value is 1
 //!   (none). [`Orientation::Ignore`] keeps the stored pixels (`IMREAD_IGNORE_ORIENTATION`).
-//! - **Limits.** The decoded buffer may not exceed [`DECODE_MAX_ALLOC`] (4 GiB: the gigapixel
-//!   Panda images fit, a hostile header cannot allocate without bound).
+//! - **Limits.** The decoded buffer may not exceed [`ReadOptions::max_alloc`] (default
+//!   [`DECODE_MAX_ALLOC`], 4 GiB: the gigapixel Panda images fit, a hostile header cannot
+//!   allocate without bound; the `image_max_bytes` dataset key sets it).
 //!
 //! Errors name the file: [`DataError::Io`] when it cannot be read, [`DataError::Decode`] when
 //! its bytes are not a readable image (unknown format, truncated or corrupt data, over the
@@ -57,10 +58,19 @@ impl Orientation {
 }
 
 /// Options of [`read_rgb_with`]; the default is exactly `cv2.imread(path)`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct ReadOptions {
     /// Whether the EXIF / TIFF orientation tag is applied.
     pub orientation: Orientation,
+    /// Most bytes the decoder may allocate for one image (the `image_max_bytes` config key);
+    /// default [`DECODE_MAX_ALLOC`].
+    pub max_alloc: u64,
+}
+
+impl Default for ReadOptions {
+    fn default() -> Self {
+        Self { orientation: Orientation::default(), max_alloc: DECODE_MAX_ALLOC }
+    }
 }
 
 /// Reads an image file into RGB8 as `cv2.imread(path)` does (module docs), with `options`.
@@ -76,8 +86,8 @@ pub fn read_rgb_with(path: &Path, options: &ReadOptions) -> Result<RgbImage, Dat
 /// Decodes an image held in memory (format from its content) as [`read_rgb_with`] does.
 pub fn decode_rgb(bytes: &[u8], options: &ReadOptions) -> Result<RgbImage, ImageError> {
     let (img, orientation) = match image::guess_format(bytes) {
-        Ok(ImageFormat::Jpeg) => decode_jpeg(bytes)?,
-        _ => decode_other(bytes)?,
+        Ok(ImageFormat::Jpeg) => decode_jpeg(bytes, options.max_alloc)?,
+        _ => decode_other(bytes, options.max_alloc)?,
     };
     Ok(match options.orientation {
         Orientation::Apply => orient(img, orientation),
@@ -163,7 +173,7 @@ fn cmyk_to_rgb(mut px: Vec<u8>) -> Vec<u8> {
 }
 
 /// JPEG through libjpeg-turbo's decoder, with the EXIF orientation.
-fn decode_jpeg(bytes: &[u8]) -> Result<(RgbImage, ExifOrientation), ImageError> {
+fn decode_jpeg(bytes: &[u8], max_alloc: u64) -> Result<(RgbImage, ExifOrientation), ImageError> {
     use mozjpeg::ColorSpace;
     let ran_out = Rc::new(Cell::new(false));
     let source = JpegSource { data: bytes, pos: 0, ran_out: Rc::clone(&ran_out) };
@@ -178,7 +188,7 @@ fn decode_jpeg(bytes: &[u8]) -> Result<(RgbImage, ExifOrientation), ImageError> 
         let cmyk = matches!(decoder.color_space(), ColorSpace::JCS_CMYK | ColorSpace::JCS_YCCK);
         let (w, h) = decoder.size();
         let channels = if cmyk { 4u64 } else { 3 };
-        if (w as u64) * (h as u64) * channels > DECODE_MAX_ALLOC {
+        if (w as u64) * (h as u64) * channels > max_alloc {
             return Err(over_limit());
         }
         let out = if cmyk { ColorSpace::JCS_CMYK } else { ColorSpace::JCS_RGB };
@@ -208,15 +218,35 @@ fn decode_jpeg(bytes: &[u8]) -> Result<(RgbImage, ExifOrientation), ImageError> 
     Ok((img, orientation))
 }
 
+/// Most decoded bytes one byte of a PNG file can yield: deflate expands at most 1032:1, and
+/// the widest sample conversion (1-bit palette to RGBA8) multiplies by 32. A header declaring
+/// more than this times the file's size cannot be backed by its data, so it is refused before
+/// the decoder allocates its output.
+const PNG_MAX_EXPANSION: u64 = 1032 * 32;
+
 /// Every other format through the `image` crate, with the orientation its decoder reports.
-fn decode_other(bytes: &[u8]) -> Result<(RgbImage, ExifOrientation), ImageError> {
+fn decode_other(bytes: &[u8], max_alloc: u64) -> Result<(RgbImage, ExifOrientation), ImageError> {
     let mut reader =
         ImageReader::new(Cursor::new(bytes)).with_guessed_format().map_err(ImageError::IoError)?;
     let mut limits = Limits::default();
-    limits.max_alloc = Some(DECODE_MAX_ALLOC);
+    limits.max_alloc = Some(max_alloc);
     reader.limits(limits.clone());
+    let png = reader.format() == Some(ImageFormat::Png);
     let mut decoder = reader.into_decoder()?;
     let orientation = decoder.orientation()?;
+    if png && decoder.total_bytes() > (bytes.len() as u64).saturating_mul(PNG_MAX_EXPANSION) {
+        return Err(ImageError::Decoding(DecodingError::new(
+            ImageFormatHint::Exact(ImageFormat::Png),
+            format!(
+                "the header declares {} × {} pixels ({} bytes decoded), more than {} bytes of \
+                 PNG data can hold (truncated or corrupt)",
+                decoder.dimensions().0,
+                decoder.dimensions().1,
+                decoder.total_bytes(),
+                bytes.len()
+            ),
+        )));
+    }
     limits.reserve(decoder.total_bytes())?;
     decoder.set_limits(limits)?;
     Ok((to_rgb8(DynamicImage::from_decoder(decoder)?)?, orientation))

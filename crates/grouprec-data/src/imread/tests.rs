@@ -53,3 +53,48 @@ fn options_default_to_opencv() {
     assert_eq!(Orientation::from_flag(false), Orientation::Ignore);
     assert_eq!(Orientation::from_flag(true), Orientation::Apply);
 }
+
+/// A PNG of `width × height` RGB8 holding only its header chunk and an empty IDAT.
+fn png_header_only(width: u32, height: u32) -> Vec<u8> {
+    fn crc(bytes: &[u8]) -> u32 {
+        let mut c = 0xffff_ffffu32;
+        for &b in bytes {
+            c ^= u32::from(b);
+            for _ in 0..8 {
+                c = if c & 1 != 0 { 0xedb8_8320 ^ (c >> 1) } else { c >> 1 };
+            }
+        }
+        !c
+    }
+    let mut out = b"\x89PNG\r\n\x1a\n".to_vec();
+    for (kind, data) in [
+        (
+            &b"IHDR"[..],
+            [&width.to_be_bytes()[..], &height.to_be_bytes(), &[8, 2, 0, 0, 0]].concat(),
+        ),
+        (b"IDAT", vec![0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01]),
+        (b"IEND", vec![]),
+    ] {
+        out.extend((data.len() as u32).to_be_bytes());
+        let body = [kind, &data].concat();
+        out.extend(&body);
+        out.extend(crc(&body).to_be_bytes());
+    }
+    out
+}
+
+/// A 70-byte PNG declaring 60 000 × 60 000 pixels (10.8 GB decoded) is refused from its size
+/// before the decoder allocates, however high the limit; one within reach of its data is only
+/// refused by the limit (`image_max_bytes`).
+#[test]
+fn declared_sizes_are_checked_against_the_file_and_the_limit() {
+    let bomb = png_header_only(60_000, 60_000);
+    let options = ReadOptions { max_alloc: u64::MAX, ..Default::default() };
+    let e = decode_rgb(&bomb, &options).expect_err("bomb").to_string();
+    assert!(e.contains("60000 × 60000") && e.contains("more than"), "{e}");
+    let small = png_header_only(64, 48);
+    let limited = ReadOptions { max_alloc: 1000, ..Default::default() };
+    let e = decode_rgb(&small, &limited).expect_err("limit");
+    assert!(matches!(e, ImageError::Limits(_)), "{e}");
+    assert_eq!(ReadOptions::default().max_alloc, DECODE_MAX_ALLOC);
+}
