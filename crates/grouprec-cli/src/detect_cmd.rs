@@ -190,10 +190,12 @@ pub fn import_detector(
     let bytes = loaded.detector.model.export_safetensors()?;
     crate::output::create_parent(out)?;
     grouprec_io::write_atomic(out, &bytes)?;
+    let shapes = loaded.detector.model.state_dict_shapes();
+    let counters = shapes.iter().filter(|(k, _)| k.ends_with(".running_var")).count();
     println!(
-        "wrote {} ({} official keys)",
+        "wrote {} ({} official keys, {counters} of them BatchNorm counters)",
         out.display(),
-        loaded.detector.model.state_dict_shapes().len()
+        shapes.len() + counters
     );
     Ok(())
 }
@@ -223,7 +225,11 @@ mod tests {
         import_detector(&input, &Default::default(), &out, YoloxSize::S).unwrap();
         let written = std::fs::read(&out).unwrap();
         let st = safetensors::SafeTensors::deserialize(&written).unwrap();
-        assert_eq!(st.len(), small.model.state_dict_shapes().len());
+        // Every state-dict entry plus one `num_batches_tracked` per BatchNorm.
+        let shapes = small.model.state_dict_shapes();
+        let counters = shapes.iter().filter(|(k, _)| k.ends_with(".running_var")).count();
+        assert_eq!(st.len(), shapes.len() + counters);
+        assert_eq!(counters, 74);
         let err = import_detector(&input, &Default::default(), &out, YoloxSize::X)
             .unwrap_err()
             .to_string();

@@ -326,7 +326,12 @@ impl Loaded {
     fn official_key_count(&self) -> Result<usize, WeightsError> {
         match self {
             Self::Head(h) => Ok(grouprec_model::weights::official_keys(h)?.len()),
-            Self::Full(m) => Ok(m.official_shapes()?.len()),
+            // The parameters and buffers, plus the BatchNorm counters the export adds.
+            Self::Full(m) => {
+                let shapes = m.official_shapes()?;
+                let counters = shapes.iter().filter(|(k, _)| k.ends_with(".running_var")).count();
+                Ok(shapes.len() + counters)
+            }
         }
     }
 
