@@ -220,7 +220,9 @@ fn compact_frames(
                 ))
             }
         };
-        let frame = int(0, 1.0, f64::from(u32::MAX))? as u32;
+        // Every frame number up to the largest becomes a frame, so the largest is bounded: a
+        // JTA sequence has 900 (found by fuzzing: one row numbered 4e9 made 4e9 frames).
+        let frame = int(0, 1.0, f64::from(MAX_FRAME))? as u32;
         let id = int(1, -(2f64.powi(53)), 2f64.powi(53))? as i64;
         let joint = int(2, 0.0, (JTA_JOINTS - 1) as f64)? as usize;
         let occ = int(8, 0.0, 1.0)? as u8;
@@ -256,6 +258,9 @@ fn compact_frames(
         })
         .collect())
 }
+
+/// Largest frame number a JTA row may carry: 100 × the 900 frames of a JTA sequence.
+const MAX_FRAME: u32 = 90_000;
 
 const COLUMNS: [&str; 10] = [
     "frame",
