@@ -214,7 +214,10 @@ fn check_npy_header(bytes: &[u8]) -> Result<usize, String> {
                 if shape.is_some() {
                     return Err("two shape entries".to_owned());
                 }
-                if dims.iter().try_fold(1u64, |n, &d| n.checked_mul(d)).is_none() {
+                // Zero dimensions skipped: npyz's strides multiply the others even when one
+                // dimension is 0 (found by fuzzing: `(0, 12318143054024161508, 2)`).
+                let nonzero = dims.iter().filter(|&&d| d != 0);
+                if nonzero.copied().try_fold(1u64, u64::checked_mul).is_none() {
                     return Err(format!("shape {dims:?} has more elements than 2^64"));
                 }
                 shape = Some(dims);
@@ -677,6 +680,12 @@ mod tests {
         // Dimensions whose product overflows 64 bits (npyz would multiply unchecked).
         let e = npy_error(&npy_bytes(
             "{'descr': '<f8', 'fortran_order': False, 'shape': (4294967296, 4294967296), }",
+            &[],
+        ));
+        assert!(e.contains("more elements than 2^64"), "{e}");
+        // ... even when another dimension is 0 (npyz's strides multiply them all).
+        let e = npy_error(&npy_bytes(
+            "{'descr': '>u2', 'fortran_order': False, 'shape': (0, 12318143054024161508, 2), }",
             &[],
         ));
         assert!(e.contains("more elements than 2^64"), "{e}");
