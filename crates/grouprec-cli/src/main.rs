@@ -107,7 +107,7 @@ enum Command {
     Eval(eval_cmd::EvalArgs),
     /// Reconstruct the people of photos: JSON, smplx npz, OBJ + GLB meshes, overlay and
     /// side-view pictures per image.
-    Infer(infer_cmd::InferArgs),
+    Infer(Box<infer_cmd::InferArgs>),
     /// Dataset tools: statistics of the configured datasets, the backbone feature cache.
     Data {
         #[command(subcommand)]

@@ -511,7 +511,7 @@ mod tests {
         assert_eq!(report.applied, 216);
         assert_eq!(report.ignored, vec!["smpl.name", "smpl.pose", "smpl.shape"]);
         export_weights(
-            &CheckpointSpec::new(&dir.join("head.bpk")),
+            &CheckpointSpec::new(dir.join("head.bpk")),
             &dir.join("head.safetensors"),
             &arch,
         )
@@ -563,7 +563,7 @@ mod tests {
             import_weights(&CheckpointSpec::new(&full), &dir.join("full.bpk"), &joint).unwrap();
         assert_eq!(report.applied, model.official_shapes().unwrap().len());
         export_weights(
-            &CheckpointSpec::new(&dir.join("full.bpk")),
+            &CheckpointSpec::new(dir.join("full.bpk")),
             &dir.join("again.safetensors"),
             &joint,
         )
