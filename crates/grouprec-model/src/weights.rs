@@ -349,19 +349,7 @@ impl RelationHead {
 
     /// The official keys and PyTorch-layout shapes of every tensor the head loads, sorted.
     pub fn official_shapes(&self) -> Result<Vec<(String, Vec<usize>)>, WeightsError> {
-        let pairs = remapper(self, false)?.to_regex_pairs();
-        let mut out: Vec<(String, Vec<usize>)> = self
-            .collect(None, Some(Box::new(BurnToPyTorchAdapter)), true)
-            .into_iter()
-            .map(|t| {
-                let key = pairs.iter().fold(t.name.clone(), |k, (re, to)| {
-                    re.replace_all(&k, to.as_str()).into_owned()
-                });
-                (key, t.shape.to_vec())
-            })
-            .collect();
-        out.sort();
-        Ok(out)
+        Ok(shapes_under(self, &remapper(self, false)?))
     }
 
     /// Writes safetensors with the official key names and PyTorch layouts, atomically
@@ -429,6 +417,24 @@ macro_rules! full_store {
     ($store:expr) => {
         $store.skip_enum_variants(true).map_indices_contiguous(false)
     };
+}
+
+/// Every tensor of `model` as `export` (burn path → official key) names it, with its PyTorch
+/// shape, sorted by key; no data is serialised.
+fn shapes_under<M: ModuleSnapshot>(model: &M, export: &KeyRemapper) -> Vec<(String, Vec<usize>)> {
+    let pairs = export.to_regex_pairs();
+    let mut out: Vec<(String, Vec<usize>)> = model
+        .collect(None, Some(Box::new(BurnToPyTorchAdapter)), true)
+        .into_iter()
+        .map(|t| {
+            let key = pairs
+                .iter()
+                .fold(t.name.clone(), |k, (re, to)| re.replace_all(&k, to.as_str()).into_owned());
+            (key, t.shape.to_vec())
+        })
+        .collect();
+    out.sort();
+    out
 }
 
 /// A burn path in a "missing" report, spelled as the official checkpoint spells it.
@@ -559,19 +565,6 @@ impl GroupRec {
     /// The official keys and PyTorch-layout shapes of every tensor [`Self::save_safetensors`]
     /// writes, sorted by key (computed without serialising any data).
     pub fn official_shapes(&self) -> Result<Vec<(String, Vec<usize>)>, WeightsError> {
-        let remapper = full_remapper(self, false)?;
-        let pairs = remapper.to_regex_pairs();
-        let mut out: Vec<(String, Vec<usize>)> = self
-            .collect(None, Some(Box::new(BurnToPyTorchAdapter)), true)
-            .into_iter()
-            .map(|t| {
-                let key = pairs.iter().fold(t.name.clone(), |k, (re, to)| {
-                    re.replace_all(&k, to.as_str()).into_owned()
-                });
-                (key, t.shape.to_vec())
-            })
-            .collect();
-        out.sort();
-        Ok(out)
+        Ok(shapes_under(self, &full_remapper(self, false)?))
     }
 }
