@@ -33,6 +33,60 @@ pub enum ConfigError {
     },
 }
 
+/// Which people reason with whom (`[model] relation`).
+///
+/// | mode | a sample is | each person's graph | for ≤ `slots` people |
+/// |---|---|---|---|
+/// | [`Chunks`](Self::Chunks) (official) | `slots` people in detection order | its chunk, padded to `slots` | the official output |
+/// | [`Neighbourhoods`](Self::Neighbourhoods) | a whole image, any number of people | its `slots` nearest people (box centres in body heights, depth by box size), padded to `slots` | the official output |
+///
+/// In the neighbourhood mode the graph modules are computed only on the edges that reach each
+/// person (`relation::sparse`), so memory and time grow linearly with the crowd.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum RelationMode {
+    /// Official: the input's `N` slots are one graph (the loader cut the crowd into chunks).
+    #[default]
+    Chunks,
+    /// Whole crowd: every person reasons over its own neighbourhood of `slots` people.
+    Neighbourhoods,
+}
+
+impl RelationMode {
+    /// Config name (`chunks`, `neighbourhoods`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Chunks => "chunks",
+            Self::Neighbourhoods => "neighbourhoods",
+        }
+    }
+
+    /// Whether a sample is a whole image rather than a chunk of `slots` people.
+    pub fn whole_frames(self) -> bool {
+        self == Self::Neighbourhoods
+    }
+}
+
+impl std::fmt::Display for RelationMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for RelationMode {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "chunks" => Ok(Self::Chunks),
+            "neighbourhoods" | "neighborhoods" => Ok(Self::Neighbourhoods),
+            other => Err(format!("unknown relation mode {other:?} (chunks | neighbourhoods)")),
+        }
+    }
+}
+
 /// What the heads after the relational reasoning regress (official model classes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum HeadKind {
@@ -93,6 +147,11 @@ pub struct RelationHeadConfig {
     pub layer_norm_eps: f64,
     /// SMPL parameters (`relation_head`, `relation`) or 14 joints (`relation_joint`).
     pub head_kind: HeadKind,
+    /// Chunks (official) or whole-crowd neighbourhoods.
+    pub relation: RelationMode,
+    /// Graph slots: the padded chunk size of [`RelationMode::Chunks`] (checked against the
+    /// input's `N`), the neighbourhood size k of [`RelationMode::Neighbourhoods`] (8).
+    pub slots: usize,
 }
 
 impl Default for RelationHeadConfig {
@@ -109,6 +168,8 @@ impl Default for RelationHeadConfig {
             tau: 0.5,
             layer_norm_eps: 1e-5,
             head_kind: HeadKind::Smpl,
+            relation: RelationMode::Chunks,
+            slots: 8,
         }
     }
 }
@@ -156,6 +217,13 @@ impl RelationHeadConfig {
     /// Same configuration with another box-descriptor normalisation.
     pub fn with_bbox_info(mut self, mode: BboxInfoMode) -> Self {
         self.bbox_info = mode;
+        self
+    }
+
+    /// Same configuration with another relation mode and slot count.
+    pub fn with_relation(mut self, mode: RelationMode, slots: usize) -> Self {
+        self.relation = mode;
+        self.slots = slots;
         self
     }
 

@@ -35,7 +35,7 @@ pub mod output;
 pub mod relation;
 pub mod weights;
 
-pub use config::{ConfigError, HeadKind, RelationHeadConfig};
+pub use config::{ConfigError, HeadKind, RelationHeadConfig, RelationMode};
 pub use full::{Appearance, Backbone, GroupRec, GroupRecForward, GroupRecInput};
 pub use head::RelationHead;
 pub use input::RelationHeadInput;

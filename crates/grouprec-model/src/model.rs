@@ -20,7 +20,7 @@
 use grouprec_geometry::{BboxInfoMode, Rot6dConvention};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{HeadKind, RelationHeadConfig};
+use crate::config::{HeadKind, RelationHeadConfig, RelationMode};
 
 /// ResNet-50 without fc (counted by the official constructors).
 pub const RESNET50_PARAMS: usize = 23_508_032;
@@ -205,7 +205,8 @@ enum BboxInfoDef {
 /// ```toml
 /// model = "relation_joint"   # relation_head | relation | relation_joint
 /// scales = [1, 3, 5]         # paper notation: 1 = the pairwise module, K > 1 = top-K hyper
-/// slots = 8                  # agent slots N per group sample
+/// slots = 8                  # agent slots N per group sample (neighbourhood size k)
+/// relation = "chunks"        # or "neighbourhoods": whole crowds, each person's k nearest
 /// individual = false         # Table 5 "Individual": no graph module
 /// rot6d = "rows_pytorch3d"   # or "columns_spin" (2023 code)
 /// bbox_info = "cliff"        # or "plain" (paper Eq. 5)
@@ -222,8 +223,12 @@ pub struct ModelConfig {
     /// Graph scales in the paper's notation (Table 5): `1` is the dense pairwise module
     /// `MS_HGNN_oridinary`, every other K a top-K hyper module, built in the listed order.
     pub scales: Vec<usize>,
-    /// Agent slots N per group sample (8 in every official loader; top-K needs K ≤ N).
+    /// Agent slots N per group sample (8 in every official loader; top-K needs K ≤ N); in
+    /// the neighbourhood mode, the neighbourhood size k.
     pub slots: usize,
+    /// Official chunks of `slots` people, or whole-crowd neighbourhoods
+    /// ([`RelationMode`]); the neighbourhood mode makes a sample a whole image.
+    pub relation: RelationMode,
     /// Table 5 "Individual": projections and heads only (`scales` must then be empty).
     pub individual: bool,
     /// How the 6D output is read (SMPL kind only).
@@ -256,6 +261,7 @@ impl Default for ModelConfig {
             model: ModelKind::RelationHead,
             scales: vec![1, 3, 5],
             slots: 8,
+            relation: RelationMode::Chunks,
             individual: false,
             rot6d: Rot6dConvention::RowsPytorch3d,
             bbox_info: BboxInfoMode::Cliff,
@@ -332,7 +338,8 @@ impl ModelConfig {
         .with_pairwise(!self.individual && self.scales.contains(&1))
         .with_hyper_scales(hyper)
         .with_rot6d(self.rot6d)
-        .with_bbox_info(self.bbox_info))
+        .with_bbox_info(self.bbox_info)
+        .with_relation(self.relation, self.slots))
     }
 
     /// The named preset's configuration (see [`presets`]).
