@@ -232,3 +232,62 @@ fn default_outputs_share_one_root() {
         other => panic!("{other:?}"),
     }
 }
+
+#[test]
+fn commands_that_decode_images_take_image_max_bytes() {
+    // `data stats` counts annotations and decodes no image, so it has no decoder limit
+    let decoders = ["train", "eval", "infer", "data cache-features"];
+    let mut all = Vec::new();
+    leaves(&Cli::command(), Vec::new(), &mut all);
+    for (path, cmd) in &all {
+        let name = path.join(" ");
+        assert_eq!(
+            long_flags(cmd).iter().any(|f| f == "image-max-bytes"),
+            decoders.contains(&name.as_str()),
+            "`grouprec {name}`: --image-max-bytes where (and only where) it decodes images"
+        );
+    }
+    let gib8 = 8u64 << 30;
+    for line in [
+        "grouprec train --config c.toml",
+        "grouprec eval --config c.toml",
+        "grouprec infer a.jpg --random-weights --boxes b.json",
+        "grouprec data cache-features --config c.toml",
+        "grouprec cache-features --config c.toml",
+    ] {
+        let limit = |command: Command| match command {
+            Command::Train(a) => a.image_limit,
+            Command::Eval(a) => a.image_limit,
+            Command::Infer(a) => a.image_limit,
+            Command::Data { command: DataCommand::CacheFeatures(a) }
+            | Command::CacheFeatures(a) => a.image_limit,
+            other => panic!("{line}: {other:?}"),
+        };
+        assert_eq!(limit(parse(line)).image_max_bytes, None, "{line}");
+        let given = limit(parse(&format!("{line} --image-max-bytes {gib8}")));
+        assert_eq!(given.image_max_bytes, Some(gib8), "{line}");
+        assert_eq!(given.read_options().max_alloc, gib8);
+        // a byte count: not zero (no image would decode), not negative, no unit suffix
+        for bad in ["0", "-1", "4GiB", "1.5e9"] {
+            rejects(&format!("{line} --image-max-bytes {bad}"));
+        }
+    }
+    // without the flag the datasets keep their own key; with it every dataset takes the flag's
+    let mut data = grouprec_data::config::DataConfig::from_toml(
+        "[[data.datasets]]\nname = \"a\"\nformat = \"coco\"\nroot = \"a.json\"\n\
+         [[data.datasets]]\nname = \"b\"\nformat = \"coco\"\nroot = \"b.json\"\nimage_max_bytes = 1000\n",
+        Path::new("data.toml"),
+    )
+    .unwrap();
+    let keys = |d: &grouprec_data::config::DataConfig| -> Vec<u64> {
+        d.datasets.iter().map(|d| d.image_max_bytes).collect()
+    };
+    crate::data_cmd::ImageLimitArgs::default().apply(&mut data.datasets);
+    assert_eq!(keys(&data), [grouprec_data::crops::DECODE_MAX_ALLOC, 1000]);
+    assert_eq!(
+        crate::data_cmd::ImageLimitArgs::default().read_options(),
+        grouprec_data::imread::ReadOptions::default()
+    );
+    crate::data_cmd::ImageLimitArgs { image_max_bytes: Some(gib8) }.apply(&mut data.datasets);
+    assert_eq!(keys(&data), [gib8, gib8]);
+}

@@ -7,9 +7,10 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
 use grouprec_data::annotation::{FrameAnnotation, PersonAnnotation, Split};
-use grouprec_data::config::{DataConfig, DatasetFormat, open_dataset};
+use grouprec_data::config::{DataConfig, DatasetConfig, DatasetFormat, open_dataset};
 use grouprec_data::features::{CacheJob, CacheProgress, backbone_extractor, write_feature_cache};
 use grouprec_data::groups::CropStyle;
+use grouprec_data::imread::ReadOptions;
 use grouprec_data::stats::dataset_stats;
 use grouprec_model::full::GroupRec;
 use grouprec_model::model::{ModelConfig, ModelKind};
@@ -45,6 +46,41 @@ pub struct CacheFeaturesArgs {
     /// `[features] cache_dir`, else `output/features`.
     #[arg(long)]
     pub output: Option<PathBuf>,
+    #[command(flatten)]
+    pub image_limit: ImageLimitArgs,
+}
+
+/// `--image-max-bytes`, on the commands that decode images (`train`, `eval`, `infer`,
+/// `data cache-features`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Args)]
+pub struct ImageLimitArgs {
+    /// Most bytes the image decoder may allocate for one image (a dataset image, replacing
+    /// every dataset's `image_max_bytes` key; a photo of `infer`). Default 4294967296 = 4 GiB,
+    /// enough for a gigapixel panorama; an image whose header declares more is refused before
+    /// decoding.
+    #[arg(long, value_name = "BYTES", value_parser = clap::value_parser!(u64).range(1..))]
+    pub image_max_bytes: Option<u64>,
+}
+
+impl ImageLimitArgs {
+    /// Sets the flag's limit, when given, on each of `datasets`.
+    pub fn apply<'a>(&self, datasets: impl IntoIterator<Item = &'a mut DatasetConfig>) {
+        if let Some(limit) = self.image_max_bytes {
+            for d in datasets {
+                d.image_max_bytes = limit;
+            }
+        }
+    }
+
+    /// The decoding options of an image outside any dataset (`infer`'s photos): `cv2.imread`
+    /// with the flag's limit.
+    pub fn read_options(&self) -> ReadOptions {
+        let mut options = ReadOptions::default();
+        if let Some(limit) = self.image_max_bytes {
+            options.max_alloc = limit;
+        }
+        options
+    }
 }
 
 pub fn run(command: DataCommand) -> anyhow::Result<()> {
@@ -224,7 +260,7 @@ fn read_features_config(path: &Path) -> anyhow::Result<FeaturesConfig> {
 /// reads them), else `[features] cache_dir`, else `output/features`.
 fn cache_root(
     output: Option<&Path>,
-    dataset: &grouprec_data::config::DatasetConfig,
+    dataset: &DatasetConfig,
     features: &FeaturesConfig,
 ) -> PathBuf {
     output
@@ -235,7 +271,8 @@ fn cache_root(
 }
 
 pub fn cache_features(args: &CacheFeaturesArgs) -> anyhow::Result<()> {
-    let data = DataConfig::from_file(&args.config)?;
+    let mut data = DataConfig::from_file(&args.config)?;
+    args.image_limit.apply(&mut data.datasets);
     let features = read_features_config(&args.config)?;
     let crop = match features.model {
         ModelKind::Relation => CropStyle::Cliff,

@@ -71,6 +71,8 @@ pub struct EvalArgs {
     /// Device (cpu, ndarray, flex, wgpu); overrides the config's `device`.
     #[arg(long)]
     pub device: Option<DeviceName>,
+    #[command(flatten)]
+    pub image_limit: crate::data_cmd::ImageLimitArgs,
 }
 
 /// Gumbel noise as the config writes it.
@@ -491,7 +493,10 @@ fn progress(len: u64) -> indicatif::ProgressBar {
 }
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
-    let resolved = read_config(&args.config)?;
+    let mut resolved = read_config(&args.config)?;
+    if let DataSection::Dataset { dataset } = &mut resolved.config.data {
+        args.image_limit.apply([dataset]);
+    }
     if let Some(warning) = eval_surrogate_warning(&resolved.config) {
         eprintln!("{warning}");
     }

@@ -15,8 +15,9 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use burn::prelude::*;
 use clap::{Args, ValueEnum};
-use grouprec_data::crops::{RgbImage, read_rgb};
+use grouprec_data::crops::RgbImage;
 use grouprec_data::detections::parse_detections;
+use grouprec_data::imread::read_rgb_with;
 use grouprec_device::DeviceName;
 use grouprec_infer::export::{ResultContext, image_result, joints_npz, smplx_npz};
 use grouprec_infer::schema::{CameraInfo, DetectorInfo, ImageInfo, ModelInfo};
@@ -105,6 +106,8 @@ pub struct InferArgs {
     /// Skip the PNG pictures (overlay, side view, skeleton).
     #[arg(long)]
     pub no_pictures: bool,
+    #[command(flatten)]
+    pub image_limit: crate::data_cmd::ImageLimitArgs,
 }
 
 /// Where boxes come from.
@@ -379,6 +382,7 @@ pub fn infer(args: &InferArgs) -> anyhow::Result<InferSummary> {
     let stems = unique_stems(&images);
     std::fs::create_dir_all(&args.output)
         .with_context(|| format!("creating {}", args.output.display()))?;
+    let read = args.image_limit.read_options();
     let bar = progress(images.len() as u64);
     let mut summary = InferSummary::default();
     let indices: Vec<usize> = (0..images.len()).collect();
@@ -389,7 +393,7 @@ pub fn infer(args: &InferArgs) -> anyhow::Result<InferSummary> {
         for &i in batch {
             let path = &images[i];
             let prepared = (|| -> anyhow::Result<_> {
-                let image = read_rgb(path)?;
+                let image = read_rgb_with(path, &read)?;
                 let boxes = source.boxes(path, &image)?;
                 let cam = camera.resolve(image.width(), image.height())?;
                 Ok((image, boxes, cam))
@@ -524,6 +528,7 @@ mod tests {
             batch_images: 2,
             gumbel_seed: None,
             no_pictures: false,
+            image_limit: Default::default(),
         }
     }
 

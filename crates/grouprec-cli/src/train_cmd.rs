@@ -54,6 +54,8 @@ pub struct TrainArgs {
     /// Train an ablation instead of the configured model.
     #[arg(long, value_enum)]
     pub ablation: Option<Ablation>,
+    #[command(flatten)]
+    pub image_limit: crate::data_cmd::ImageLimitArgs,
     /// Print the effective config (every default filled in) and exit.
     #[arg(long)]
     pub print_config: bool,
@@ -69,6 +71,10 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         seed: args.seed,
         individual: args.ablation == Some(Ablation::Individual),
     })?;
+    let data = &mut config.data;
+    args.image_limit.apply(
+        [&mut data.train, &mut data.val, &mut data.test].into_iter().flat_map(|d| &mut d.datasets),
+    );
     if let Some(path) = &args.init {
         let into = args.init_backbone_only.then(|| "backbone".to_owned());
         config.model.init = Some(grouprec_io::CheckpointSpec { into, ..args.layout.spec(path) });

@@ -520,3 +520,50 @@ fn infer_inputs() {
     assert_fails(&out, &["afile"]);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `--image-max-bytes`: a photo over the flag's limit is refused naming the file (the default
+/// 4 GiB would decode it), and `train` hands the limit to every dataset of every split.
+#[test]
+fn image_max_bytes_flag() {
+    let dir = scratch("image-max-bytes");
+    std::fs::copy(fixture("crop_source.png"), dir.join("photo.png")).unwrap();
+    std::fs::write(
+        dir.join("boxes.json"),
+        br#"[{"image_id": "photo.png", "bbox": [1, 2, 20, 30], "score": 0.9, "category_id": 1}]"#,
+    )
+    .unwrap();
+    let infer = ["infer", "photo.png", "--random-weights", "--boxes", "boxes.json"];
+    let out =
+        run_in(&dir, &[&infer[..], &["--output", "out", "--image-max-bytes", "1000"]].concat());
+    assert_fails(&out, &["photo.png", "limit"]);
+    assert!(tree(&dir.join("out")).is_empty(), "{:?}", tree(&dir.join("out")));
+    let dataset = |split: &str, extra: &str| {
+        format!(
+            "[[data.{split}.datasets]]\nname = \"{split}\"\nformat = \"coco\"\n\
+             root = \"{split}.json\"\n{extra}"
+        )
+    };
+    let config = format!(
+        "[run]\nmode = \"end_to_end\"\n[model]\nmodel = \"relation_joint\"\n[data]\nsource = \"datasets\"\n{}{}{}",
+        dataset("train", "image_max_bytes = 1000\n"),
+        dataset("val", ""),
+        dataset("test", "")
+    );
+    std::fs::write(dir.join("train.toml"), config).unwrap();
+    let print = |extra: &[&str]| {
+        let out =
+            run_in(&dir, &[&["train", "--config", "train.toml", "--print-config"], extra].concat());
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let text = String::from_utf8(out.stdout).unwrap();
+        let mut limits: Vec<String> = text
+            .lines()
+            .filter_map(|l| l.strip_prefix("image_max_bytes = "))
+            .map(|v| v.replace('_', ""))
+            .collect();
+        limits.sort();
+        limits
+    };
+    assert_eq!(print(&[]), ["1000", "4294967296", "4294967296"]);
+    assert_eq!(print(&["--image-max-bytes", "8589934592"]), ["8589934592"; 3]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
