@@ -17,4 +17,5 @@ mod smpl_golden;
 mod smpl_grad;
 mod smpl_loaders;
 mod wgpu_smoke;
+mod whole_crowd;
 mod yolox;

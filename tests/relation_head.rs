@@ -110,8 +110,13 @@ fn relation_head_golden_passes_on_each_cpu_backend() {
     for (name, device) in devices() {
         let report = grouprec_parity::run(&dir, &device).unwrap();
         println!("{name}:\n{report}");
-        // 8 outputs × {noisy, zero} + 3 heads + 3 graph modules + project, project1, past_encoder.
-        assert_eq!(report.rows.len(), 25, "{name}");
+        // 8 outputs × {noisy, zero} + 3 heads + 3 graph modules + project, project1,
+        // past_encoder; then the same but project and project1 through the whole-crowd path.
+        assert_eq!(report.rows.len(), 25 + 23, "{name}");
+        assert!(
+            report.rows.iter().any(|r| r.golden == "relation_head_golden[neighbourhoods]"
+                && r.key == "noisy.pred_verts")
+        );
         assert!(report.rows.iter().any(|r| r.key == "zero.hook.past_encoder.interaction_hyper2"));
         assert!(report.all_pass(), "{name}: failures {:?}", report.failures());
     }

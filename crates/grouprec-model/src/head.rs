@@ -5,11 +5,12 @@ use burn::prelude::*;
 use grouprec_geometry::bbox_info;
 
 use crate::config::ConfigError;
-use crate::config::{HeadKind, NUM_BETAS, RelationHeadConfig};
+use crate::config::{HeadKind, NUM_BETAS, RelationHeadConfig, RelationMode};
 use crate::input::{RelationHeadInput, gather_rows};
 use crate::output::{JointHeadOutput, RelationHeadOutput, RelationHeadTrace};
 use crate::relation::PastEncoder;
 use crate::relation::gumbel::GumbelNoise;
+use crate::relation::sparse::Crowd;
 
 /// PyTorch `nn.Sequential(LayerNorm, Linear)` (keys `.0.` / `.1.`, renamed in `weights.rs`).
 #[derive(Module, Debug)]
@@ -148,14 +149,34 @@ impl RelationHead {
     ) -> Result<SharedForward, ConfigError> {
         input.check()?;
         let [b, n] = input.batch_slots();
-        self.config.check_slots(n)?;
+        let mode = self.config.relation;
+        self.config.check_slots(match mode {
+            RelationMode::Chunks => n,
+            RelationMode::Neighbourhoods => self.config.slots,
+        })?;
         let valid = input.valid_host();
         let rows = crate::input::valid_rows(&valid);
         let q = input.features.clone().reshape([b * n, self.config.feature_dim]);
         let bbox = bbox_info(&input.camera(), self.config.bbox_info); // [B·N, 3]
         let v = self.project.forward(Tensor::cat(vec![q.clone(), bbox.clone()], 1));
         let p = self.project1.forward(q);
-        let enc = self.past_encoder.forward(v.clone(), &valid, [b, n], &mut noise)?;
+        let enc = match mode {
+            RelationMode::Chunks => {
+                self.past_encoder.forward(v.clone(), &valid, [b, n], &mut noise)?
+            }
+            RelationMode::Neighbourhoods => {
+                let host = |t: Tensor<2>| t.into_data().iter::<f32>().collect::<Vec<f32>>();
+                let center = host(input.center.clone().reshape([b * n, 2]));
+                let scale = host(input.scale.clone());
+                let crowd = Crowd::new(&valid, &center, &scale, [b, n]);
+                self.past_encoder.forward_neighbourhoods(
+                    v.clone(),
+                    &crowd,
+                    self.config.slots,
+                    &mut noise,
+                )?
+            }
+        };
         let x_c = Tensor::cat(
             vec![
                 gather_rows(p.clone(), &rows),

@@ -3,16 +3,24 @@
 //! (`zero.*`, plus every `zero.hook.*` intermediate).
 //!
 //! B, N and the valid mask are read from the golden's `input.*` tensors, never assumed.
+//!
+//! The same golden is checked a second time through the whole-crowd code path
+//! (`relation_head_golden[neighbourhoods]`: [`RelationMode::Neighbourhoods`] with k = N, the
+//! recorded noise mapped onto the sparse edges), which must give the official output for
+//! crowds of at most k people. Its graph-module intermediates are compared on the valid rows
+//! only (the sparse path computes no padding rows).
 
 use std::path::Path;
 
 use burn::prelude::*;
 use grouprec_model::decode::decode;
-use grouprec_model::{GumbelNoise, Prediction, RelationHeadConfig, RelationHeadInput};
+use grouprec_model::{
+    GumbelNoise, Prediction, RelationHead, RelationHeadConfig, RelationHeadInput, RelationMode,
+};
 use grouprec_smpl::load::{load_pkl, load_regressor_npy};
 use grouprec_smpl::{BodyModel, Smpl};
 
-use crate::{Golden, ParityError, ParityRow, side_file};
+use crate::{Golden, GoldenTensor, ParityError, ParityRow, side_file};
 
 /// Tolerance (relative L2) of relation-head outputs and intermediates.
 pub const RELATION_HEAD_TOLERANCE: f64 = 1e-4;
@@ -52,12 +60,12 @@ pub(crate) fn golden_noise(
 
 fn prediction_rows(
     golden: &Golden,
+    name: &str,
     prefix: &str,
     p: Prediction,
 ) -> Result<Vec<ParityRow>, ParityError> {
     let tol = RELATION_HEAD_TOLERANCE;
     let g = |k: &str| golden.get(&format!("{prefix}.{k}"));
-    let name = golden.name.as_str();
     let key = |k: &str| format!("{prefix}.{k}");
     Ok(vec![
         ParityRow::compare(name, key("pred_pose"), p.pred_pose, g("pred_pose")?, tol),
@@ -90,18 +98,51 @@ pub(crate) fn check(
     let halpe = load_regressor_npy(&side_file(dir, "J_regressor_halpe.npy"), data.num_vertices)?;
     let smpl = Smpl::new(&BodyModel { data, halpe: Some(halpe), h36m: None }, device);
     let input = golden_input(golden, device)?;
+    let mut rows = check_head(golden, &golden.name, &head, &input, &smpl, None, device)?;
+    // The whole-crowd path with neighbourhoods of k = N slots.
+    let [_, n] = input.batch_slots();
+    let mut sparse = head.clone();
+    sparse.config = sparse.config.clone().with_relation(RelationMode::Neighbourhoods, n);
+    let valid = input.valid_rows();
+    let name = format!("{}[neighbourhoods]", golden.name);
+    rows.extend(check_head(golden, &name, &sparse, &input, &smpl, Some(&valid), device)?);
+    Ok(rows)
+}
+
+/// Rows `rows` (of the flattened leading axes) of a golden tensor whose last axis is `width`.
+fn golden_rows(t: &GoldenTensor, rows: &[usize]) -> GoldenTensor {
+    let width = t.shape.last().copied().unwrap_or(1);
+    GoldenTensor {
+        shape: vec![rows.len(), width],
+        data: rows
+            .iter()
+            .flat_map(|&r| t.data[r * width..(r + 1) * width].iter().copied())
+            .collect(),
+    }
+}
+
+/// Every output and intermediate of `head` on `input` against the golden, under `name`.
+/// `valid_only`: compare the per-slot intermediates on these rows only.
+fn check_head(
+    golden: &Golden,
+    name: &str,
+    head: &RelationHead,
+    input: &RelationHeadInput,
+    smpl: &Smpl,
+    valid_only: Option<&[usize]>,
+    device: &Device,
+) -> Result<Vec<ParityRow>, ParityError> {
     let convention = head.config.rot6d;
     let tol = RELATION_HEAD_TOLERANCE;
-    let name = golden.name.as_str();
 
     let noise = GumbelNoise::Injected(golden_noise(golden, device)?);
-    let raw = head.forward(&input, noise, false).map_err(|e| model_error(golden, e))?;
-    let noisy = decode(&raw, &input, &smpl, convention).map_err(|e| model_error(golden, e))?;
-    let mut rows = prediction_rows(golden, "noisy", noisy)?;
+    let raw = head.forward(input, noise, false).map_err(|e| model_error(golden, e))?;
+    let noisy = decode(&raw, input, smpl, convention).map_err(|e| model_error(golden, e))?;
+    let mut rows = prediction_rows(golden, name, "noisy", noisy)?;
 
-    let raw = head.forward(&input, GumbelNoise::Off, true).map_err(|e| model_error(golden, e))?;
-    let zero = decode(&raw, &input, &smpl, convention).map_err(|e| model_error(golden, e))?;
-    rows.extend(prediction_rows(golden, "zero", zero)?);
+    let raw = head.forward(input, GumbelNoise::Off, true).map_err(|e| model_error(golden, e))?;
+    let zero = decode(&raw, input, smpl, convention).map_err(|e| model_error(golden, e))?;
+    rows.extend(prediction_rows(golden, name, "zero", zero)?);
     let hook = |k: &str| golden.get(&format!("zero.hook.{k}"));
     let hook_key = |k: &str| format!("zero.hook.{k}");
     rows.push(ParityRow::compare(name, hook_key("head"), raw.pose6d, hook("head")?, tol));
@@ -114,23 +155,43 @@ pub(crate) fn check(
     ));
     rows.push(ParityRow::compare(name, hook_key("cam_head"), raw.cam, hook("cam_head")?, tol));
     let trace = raw.trace.ok_or_else(|| model_error(golden, "no trace returned"))?;
+    // Per-slot intermediates, all slots or the valid rows.
+    let slot_row = |key: &str, ours: Tensor<2>| -> Result<ParityRow, ParityError> {
+        let reference = hook(key)?;
+        Ok(match valid_only {
+            None => ParityRow::compare(name, hook_key(key), ours, reference, tol),
+            Some(rows) => {
+                let idx: Vec<i32> = rows.iter().map(|&r| r as i32).collect();
+                let ours = ours.select(0, Tensor::<1, Int>::from_ints(idx.as_slice(), device));
+                ParityRow::compare(name, hook_key(key), ours, &golden_rows(reference, rows), tol)
+            }
+        })
+    };
     for (module, t) in trace.graph_hooks() {
-        rows.push(ParityRow::compare(name, hook_key(&module), t, hook(&module)?, tol));
+        rows.push(match valid_only {
+            None => ParityRow::compare(name, hook_key(&module), t, hook(&module)?, tol),
+            Some(_) => {
+                let [b, n, d] = t.dims();
+                slot_row(&module, t.reshape([b * n, d]))?
+            }
+        });
     }
-    rows.push(ParityRow::compare(name, hook_key("project"), trace.project, hook("project")?, tol));
-    rows.push(ParityRow::compare(
-        name,
-        hook_key("project1"),
-        trace.project1,
-        hook("project1")?,
-        tol,
-    ));
-    rows.push(ParityRow::compare(
-        name,
-        hook_key("past_encoder"),
-        trace.past_encoder,
-        hook("past_encoder")?,
-        tol,
-    ));
+    if valid_only.is_none() {
+        rows.push(ParityRow::compare(
+            name,
+            hook_key("project"),
+            trace.project,
+            hook("project")?,
+            tol,
+        ));
+        rows.push(ParityRow::compare(
+            name,
+            hook_key("project1"),
+            trace.project1,
+            hook("project1")?,
+            tol,
+        ));
+    }
+    rows.push(slot_row("past_encoder", trace.past_encoder)?);
     Ok(rows)
 }

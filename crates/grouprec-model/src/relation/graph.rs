@@ -181,6 +181,76 @@ impl GraphModule {
     }
 }
 
+impl GraphModule {
+    /// The same node → edge → node pass on explicit edge lists over a flat node list (the
+    /// whole-crowd mode, [`super::sparse`]): each edge's members and weights are gathered
+    /// instead of multiplying by a dense incidence, and each node sums the messages of the
+    /// edges listed for it. With the edges of a padded sample and `divisor = N`, this is
+    /// [`Self::forward`] on that sample.
+    ///
+    /// # Shapes
+    /// - `h`: `[P, D]` node features; `noise`: `[E, T]`
+    /// - returns `[P, D]`
+    pub fn forward_edges(
+        &self,
+        h: Tensor<2>,
+        edges: &super::sparse::EdgeTensors,
+        noise: Option<Tensor<2>>,
+        tau: f64,
+        divisor: usize,
+    ) -> Tensor<2> {
+        let [p, d] = h.dims();
+        let (e, m) = (edges.edges, edges.width);
+        let mut x = h.clone();
+        for mlp in &self.node2edge_start_mlp {
+            x = mlp.forward(x);
+        }
+        let [_, c] = x.dims();
+        let w = edges.weights.clone(); // [E, M, 1]
+        let xm = x.select(0, edges.members.clone()).reshape([e, m, c]);
+        let s = (xm.clone() * w.clone()).sum_dim(1); // [E, 1, c]
+        let pairs = Tensor::cat(vec![xm.clone(), s.expand([e, m, c])], 2);
+        let mut a = pairs;
+        for mlp in &self.attention_mlp {
+            a = mlp.forward(a);
+        }
+        let u = (a * w.clone() * xm).sum_dim(1).reshape([e, c]);
+        let z = self.nmp_mlp_start.init_mlp.forward(u);
+        let logits = self.nmp_mlp_start.mlp_distribution.forward(z.clone());
+        let types = logits.dims()[1];
+        let dist = gumbel_softmax(
+            logits.reshape([1, e, types]),
+            noise.map(|g| g.reshape([1, e, types])),
+            tau,
+        )
+        .reshape([e, types]);
+        let factor = sigmoid(self.nmp_mlp_start.mlp_factor.forward(z)); // [E, 1]
+        let edge = dist * factor; // [E, T]
+        let members = (h.clone().select(0, edges.members.clone()).reshape([e, m, d]) * w)
+            .sum_dim(1)
+            .reshape([e, d]);
+        let mut message: Option<Tensor<2>> = None;
+        if let Some(agg) = self.edge_aggregation_list.first() {
+            for (t, mlp) in agg.agg_mlp.iter().enumerate() {
+                let term = edge.clone().narrow(1, t, 1) * mlp.forward(members.clone());
+                message = Some(match message {
+                    Some(m) => m + term,
+                    None => term,
+                });
+            }
+        }
+        let message = message.unwrap_or_else(|| members.zeros_like());
+        let received = message.select(0, edges.edge.clone()) * edges.coefficient.clone();
+        let node = Tensor::<2>::zeros([p, d], &h.device()).select_assign(
+            0,
+            edges.receiver.clone(),
+            received,
+            IndexingUpdateOp::Add,
+        );
+        self.nmp_mlp_end.forward(Tensor::cat(vec![node, h], 1) / divisor as f64)
+    }
+}
+
 /// The pair mask `M[b, i, k] = v_i·v_k`.
 ///
 /// # Shapes

@@ -2,13 +2,16 @@
 
 pub mod graph;
 pub mod gumbel;
+pub mod sparse;
 
 use burn::prelude::*;
 
 use crate::config::ConfigError;
 use crate::config::{HYPER_EDGE_TYPES, PAIRWISE_EDGE_TYPES, RELATION_SLOTS, RelationHeadConfig};
+use burn::tensor::IndexingUpdateOp;
 use graph::{GraphModule, Incidence};
 use gumbel::GumbelNoise;
+use sparse::{Crowd, EdgeTensors};
 
 /// The official `PastEncoder`: masked node features, then the pairwise and hyper modules run
 /// in parallel on the same `V`, concatenated with `V`.
@@ -126,6 +129,125 @@ impl PastEncoder {
             interaction,
             interaction_hyper: outputs.into_iter().skip(skip).collect(),
         })
+    }
+}
+
+impl PastEncoder {
+    /// The whole-crowd relational reasoning ([`crate::RelationMode::Neighbourhoods`]): each
+    /// person over its neighbourhood of `k` slots, on edge lists ([`sparse`]). For images
+    /// with at most `k` people this is [`Self::forward`] on the image padded to `k` slots.
+    ///
+    /// Recorded noise ([`GumbelNoise::Injected`]) has the official shapes over `k` slots and
+    /// needs every image to have at most `k` people; sampled noise draws one sample per edge.
+    ///
+    /// # Shapes
+    /// - `v`: `[B·N, D]` projected features; `crowd`: the valid people of the `(B, N)` input
+    /// - returns a relation feature of `[B·N, 4·D]`, zero on padding rows
+    pub fn forward_neighbourhoods(
+        &self,
+        v: Tensor<2>,
+        crowd: &Crowd,
+        k: usize,
+        noise: &mut GumbelNoise<'_>,
+    ) -> Result<PastEncoderOutput, ConfigError> {
+        let device = v.device();
+        let d = self.hidden_dim;
+        let (b, n) = (crowd.images, crowd.slots);
+        for m in self.modules() {
+            if let Incidence::TopK(top) = m.incidence {
+                if top == 0 {
+                    return Err(ConfigError::ZeroScale);
+                }
+                if top > k {
+                    return Err(ConfigError::ScaleTooLarge { k: top, slots: k });
+                }
+            }
+        }
+        let count = self.modules().count();
+        if let GumbelNoise::Injected(list) = noise
+            && list.len() != count
+        {
+            return Err(ConfigError::Noise(format!(
+                "{} noise tensors given for {count} graph modules",
+                list.len()
+            )));
+        }
+        let scatter = |t: Tensor<2>, rows: &Tensor<1, Int>| {
+            let [_, w] = t.dims();
+            Tensor::<2>::zeros([b * n, w], &device).select_assign(
+                0,
+                rows.clone(),
+                t,
+                IndexingUpdateOp::Add,
+            )
+        };
+        if crowd.people.is_empty() {
+            let zeros = |w: usize| Tensor::<2>::zeros([b * n, w], &device);
+            return Ok(PastEncoderOutput {
+                relation: zeros(RELATION_SLOTS * d),
+                interaction: self.interaction.as_ref().map(|_| zeros(d).reshape([b, n, d])),
+                interaction_hyper: self
+                    .interaction_hyper
+                    .iter()
+                    .map(|_| zeros(d).reshape([b, n, d]))
+                    .collect(),
+            });
+        }
+        let rows: Vec<i32> = crowd.people.iter().map(|p| p.row as i32).collect();
+        let rows = Tensor::<1, Int>::from_ints(rows.as_slice(), &device);
+        let h = v.select(0, rows.clone()); // [P, D]
+        let graphs = sparse::neighbourhoods(crowd, k)?;
+        let noisy = !matches!(noise, GumbelNoise::Off);
+        let affinity = if self.interaction_hyper.is_empty() {
+            Vec::new()
+        } else {
+            sparse::affinities(&h, &graphs)
+        };
+        let mut outputs = Vec::new();
+        for (index, m) in self.modules().enumerate() {
+            let list = match m.incidence {
+                Incidence::Pairwise => sparse::pairwise_edges(&graphs, noisy),
+                Incidence::TopK(top) => sparse::topk_edges(&graphs, &affinity, top, noisy),
+            };
+            let Some(edges) = EdgeTensors::new(&list, &device) else {
+                return Err(ConfigError::Input("a graph module found no edge".into()));
+            };
+            let g = match noise {
+                GumbelNoise::Injected(_) => {
+                    let shape = sparse::official_noise_shape(m.incidence, b, k);
+                    match noise.next(index, shape, &device)? {
+                        Some(t) => Some(sparse::map_official_noise(t, &list)?),
+                        None => None,
+                    }
+                }
+                _ => {
+                    let t = m.edge_types();
+                    noise
+                        .next(index, [1, edges.edges, t], &device)?
+                        .map(|g| g.reshape([edges.edges, t]))
+                }
+            };
+            outputs.push(m.forward_edges(h.clone(), &edges, g, self.tau, k));
+        }
+        // The same four slots as the dense path.
+        let mut slots = vec![h.clone()];
+        for o in &outputs {
+            if slots.len() < RELATION_SLOTS {
+                slots.push(o.clone());
+            } else if let Some(last) = slots.pop() {
+                slots.push(last + o.clone());
+            }
+        }
+        while slots.len() < RELATION_SLOTS {
+            slots.push(h.zeros_like());
+        }
+        let relation = scatter(Tensor::cat(slots, 1), &rows);
+        let mut graph_outputs = outputs.into_iter().map(|o| scatter(o, &rows).reshape([b, n, d]));
+        let interaction = match self.interaction {
+            Some(_) => graph_outputs.next(),
+            None => None,
+        };
+        Ok(PastEncoderOutput { relation, interaction, interaction_hyper: graph_outputs.collect() })
     }
 }
 
