@@ -308,7 +308,8 @@ pub fn open_dataset(config: &DatasetConfig) -> Result<Arc<dyn Dataset>, DataErro
     })
 }
 
-/// The sample options a configured dataset implies.
+/// The sample options a configured dataset implies (chunks of `slots`; a loader with
+/// `whole_frames` sets [`SampleOptions::whole_frames`] itself).
 pub fn sample_options(config: &DatasetConfig, slots: usize, features: bool) -> SampleOptions {
     let branch = config.gt.unwrap_or(match config.format {
         DatasetFormat::OfficialPkl => match config.official_joints.resolve(&config.name) {
@@ -317,7 +318,14 @@ pub fn sample_options(config: &DatasetConfig, slots: usize, features: bool) -> S
         },
         _ => GtBranch::Auto,
     });
-    SampleOptions { slots, branch, crop: config.crop, features, image: config.read_options() }
+    SampleOptions {
+        slots,
+        whole_frames: false,
+        branch,
+        crop: config.crop,
+        features,
+        image: config.read_options(),
+    }
 }
 
 /// A loader source for a configured dataset: the dataset (with features from its

@@ -1,7 +1,9 @@
 //! Frames → group samples, exactly as `Relation_Feature_Data.create_data`.
 //!
 //! A frame's people are taken in order and cut into chunks of at most `slots` people (frames
-//! with no people give no sample). Per person:
+//! with no people give no sample); with [`SampleOptions::whole_frames`] (the whole-crowd
+//! relation mode, `[model] relation = "neighbourhoods"`) a frame with people is one sample
+//! holding all of them. Per person:
 //!
 //! - **SMPL branch** (every dataset except Panoptic and JTA): pose (72) and betas (10) as
 //!   stored (no augmentation: rot 0, no flip); GT joints = the 26 Halpe joints of
@@ -64,8 +66,11 @@ pub enum CropStyle {
 /// Options of [`build_samples`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SampleOptions {
-    /// People per sample `N` (official 8).
+    /// People per sample `N` (official 8); unused with `whole_frames`.
     pub slots: usize,
+    /// One sample per frame with all its people (the whole-crowd relation mode) instead of
+    /// chunks of `slots` (official, default `false`).
+    pub whole_frames: bool,
     /// Ground-truth branch.
     pub branch: GtBranch,
     /// Crop window of people without a stored one.
@@ -81,6 +86,7 @@ impl Default for SampleOptions {
     fn default() -> Self {
         Self {
             slots: 8,
+            whole_frames: false,
             branch: GtBranch::Smpl,
             crop: CropStyle::Cliff,
             features: true,
@@ -167,13 +173,27 @@ pub fn num_chunks(people: usize, slots: usize) -> usize {
     people.div_ceil(slots.max(1))
 }
 
-/// All group samples of a frame, chunked in order (empty for a frame with no people).
+impl SampleOptions {
+    /// People in one sample of a frame of `people` people: `slots`, or all of them for
+    /// whole frames.
+    pub fn chunk_size(&self, people: usize) -> usize {
+        if self.whole_frames { people.max(1) } else { self.slots.max(1) }
+    }
+
+    /// Samples a frame of `people` people gives (0 without people; 1 for whole frames).
+    pub fn num_samples(&self, people: usize) -> usize {
+        num_chunks(people, self.chunk_size(people))
+    }
+}
+
+/// All group samples of a frame, chunked in order, or the whole frame as one sample
+/// ([`SampleOptions::whole_frames`]); empty for a frame with no people.
 pub fn build_samples(
     frame: &FrameAnnotation,
     options: &SampleOptions,
     body: Option<&dyn SmplJoints>,
 ) -> Result<Vec<GroupSample>, DataError> {
-    (0..num_chunks(frame.people.len(), options.slots))
+    (0..options.num_samples(frame.people.len()))
         .map(|c| build_chunk(frame, options, body, c))
         .collect()
 }
@@ -218,15 +238,15 @@ fn frame_branch(frame: &FrameAnnotation, branch: GtBranch) -> Result<FrameBranch
     }
 }
 
-/// Sample `chunk` of a frame (people `chunk·N .. (chunk+1)·N`). Only that chunk's people go
-/// through SMPL.
+/// Sample `chunk` of a frame (people `chunk·N .. (chunk+1)·N`; with whole frames chunk 0 is
+/// every person). Only that chunk's people go through SMPL.
 pub fn build_chunk(
     frame: &FrameAnnotation,
     options: &SampleOptions,
     body: Option<&dyn SmplJoints>,
     chunk: usize,
 ) -> Result<GroupSample, DataError> {
-    let slots = options.slots.max(1);
+    let slots = options.chunk_size(frame.people.len());
     let start = chunk * slots;
     let people = frame.people.get(start..(start + slots).min(frame.people.len())).unwrap_or(&[]);
     if people.is_empty() {
@@ -309,6 +329,7 @@ pub fn build_chunk(
             sequence: frame.sequence.clone(),
             frame: frame.frame.clone(),
             chunk,
+            first: start,
         },
         image: frame.image.clone(),
         img_w: w as f32,

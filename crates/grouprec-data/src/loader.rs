@@ -28,9 +28,9 @@ use std::thread::JoinHandle;
 use crate::DataError;
 use crate::annotation::Dataset;
 use crate::crops::{cliff_crop, spin_crop};
-use crate::groups::{SampleOptions, SmplJoints, build_chunk, num_chunks};
+use crate::groups::{SampleOptions, SmplJoints, build_chunk};
 use crate::imread::read_rgb_with;
-use crate::sample::{Batch, BatchCrops, collate};
+use crate::sample::{Batch, BatchCrops, Padding, collate_padded};
 
 /// A source of random 64-bit words (the trainer's RNG, a seeded generator, or any closure).
 pub trait RandomSource {
@@ -67,7 +67,8 @@ pub fn shuffle<T>(items: &mut [T], rng: &mut dyn RandomSource) {
     }
 }
 
-/// One sample: chunk `chunk` of frame `frame` of source `source`.
+/// One sample: chunk `chunk` of frame `frame` of source `source` (the whole frame, chunk 0,
+/// with [`LoaderOptions::whole_frames`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct SampleRef {
     /// Index into the loader's sources.
@@ -110,8 +111,11 @@ pub enum CropMode {
 pub struct LoaderOptions {
     /// Samples per batch `B` (official 32).
     pub batch_size: usize,
-    /// People per sample `N` (official 8).
+    /// People per sample `N` (official 8); with `whole_frames`, unused for cutting.
     pub slots: usize,
+    /// A sample is a whole frame with all its people and a batch pads to its largest frame
+    /// (the whole-crowd relation mode); default `false` = chunks of `slots` (official).
+    pub whole_frames: bool,
     /// Shuffle each epoch (official training: true).
     pub shuffle: bool,
     /// Drop a last, smaller batch.
@@ -131,6 +135,7 @@ impl Default for LoaderOptions {
         Self {
             batch_size: 32,
             slots: 8,
+            whole_frames: false,
             shuffle: true,
             drop_last: false,
             epoch_size: None,
@@ -183,12 +188,20 @@ impl Loader {
                 s.dataset.name()
             )));
         }
+        let sources: Vec<Source> = sources
+            .into_iter()
+            .map(|mut s| {
+                s.sample.slots = options.slots;
+                s.sample.whole_frames = options.whole_frames;
+                s
+            })
+            .collect();
         let mut index = Vec::with_capacity(sources.len());
         for (si, s) in sources.iter().enumerate() {
             let mut refs = Vec::new();
             for fi in 0..s.dataset.len() {
                 let people = s.dataset.frame(fi)?.people.len();
-                refs.extend((0..num_chunks(people, options.slots)).map(|chunk| SampleRef {
+                refs.extend((0..s.sample.num_samples(people)).map(|chunk| SampleRef {
                     source: si,
                     frame: fi,
                     chunk,
@@ -196,13 +209,6 @@ impl Loader {
             }
             index.push(refs);
         }
-        let sources = sources
-            .into_iter()
-            .map(|mut s| {
-                s.sample.slots = options.slots;
-                s
-            })
-            .collect();
         Ok(Self { shared: Arc::new(Shared { sources, options, body }), index })
     }
 
@@ -277,28 +283,72 @@ impl Loader {
 
     /// The batches of `plan`, built on the worker threads, in plan order.
     pub fn batches(&self, plan: Vec<SampleRef>) -> Batches {
-        let b = self.shared.options.batch_size;
-        let total = self.num_batches(plan.len());
+        let b = self.shared.options.batch_size.max(1);
+        let bounds = (0..self.num_batches(plan.len()))
+            .map(|k| (k * b, ((k + 1) * b).min(plan.len())))
+            .collect();
+        self.batches_in(plan, bounds)
+    }
+
+    /// The batches of `plan` cut into exactly `parts` batches of near-equal size (the first
+    /// `len % parts` one sample larger; fewer when the plan has fewer samples) instead of
+    /// `batch_size` each — equal optimizer steps for runs whose samples differ in size.
+    pub fn batches_split(&self, plan: Vec<SampleRef>, parts: usize) -> Batches {
+        let bounds = split_bounds(plan.len(), parts);
+        self.batches_in(plan, bounds)
+    }
+
+    fn batches_in(&self, plan: Vec<SampleRef>, bounds: Vec<(usize, usize)>) -> Batches {
+        let total = bounds.len();
         let plan = Arc::new(plan);
+        let bounds = Arc::new(bounds);
         let workers = self.shared.options.workers.min(total);
         let mut receivers = Vec::with_capacity(workers);
         let mut handles = Vec::with_capacity(workers);
         for w in 0..workers {
             let (tx, rx): (SyncSender<Result<Batch, DataError>>, Receiver<_>) =
                 sync_channel(self.shared.options.prefetch.max(1));
-            let (shared, plan) = (Arc::clone(&self.shared), Arc::clone(&plan));
+            let (shared, plan, bounds) =
+                (Arc::clone(&self.shared), Arc::clone(&plan), Arc::clone(&bounds));
             handles.push(std::thread::spawn(move || {
                 for k in (w..total).step_by(workers) {
-                    let refs = &plan[k * b..((k + 1) * b).min(plan.len())];
-                    if tx.send(build_batch(&shared, refs)).is_err() {
+                    let (a, z) = bounds[k];
+                    if tx.send(build_batch(&shared, &plan[a..z])).is_err() {
                         return; // the consumer is gone
                     }
                 }
             }));
             receivers.push(rx);
         }
-        Batches { shared: Arc::clone(&self.shared), plan, receivers, handles, next: 0, total }
+        Batches {
+            shared: Arc::clone(&self.shared),
+            plan,
+            bounds,
+            receivers,
+            handles,
+            next: 0,
+            total,
+        }
     }
+}
+
+/// `len` items cut into `parts` consecutive ranges of near-equal size (the first `len % parts`
+/// one larger), as `(start, end)`; `min(parts, len)` ranges, none for `parts = 0`.
+pub fn split_bounds(len: usize, parts: usize) -> Vec<(usize, usize)> {
+    let parts = parts.min(len);
+    if parts == 0 {
+        return Vec::new();
+    }
+    let (q, r) = (len / parts, len % parts);
+    let mut start = 0;
+    (0..parts)
+        .map(|k| {
+            let end = start + q + usize::from(k < r);
+            let range = (start, end);
+            start = end;
+            range
+        })
+        .collect()
 }
 
 /// Largest-remainder split of `total` draws by `weights` (datasets without samples get none).
@@ -339,14 +389,15 @@ fn build_batch(shared: &Shared, refs: &[SampleRef]) -> Result<Batch, DataError> 
         let frame = source.dataset.frame(r.frame)?;
         samples.push(build_chunk(&frame, &source.sample, shared.body.as_deref(), r.chunk)?);
     }
-    let mut batch = collate(&samples, opts.slots)?;
+    let mut batch = collate_padded(&samples, Padding::for_samples(opts.whole_frames, opts.slots))?;
+    let slots = batch.slots;
     let (rows, cols) = match opts.crops {
         CropMode::None => return Ok(batch),
         CropMode::Cliff => (crate::crops::CliffCrop::ROWS, crate::crops::CliffCrop::COLS),
         CropMode::Spin => (crate::crops::SpinCrop::SIZE, crate::crops::SpinCrop::SIZE),
     };
     let per = 3 * rows * cols;
-    let mut data = vec![0.0f32; samples.len() * opts.slots * per];
+    let mut data = vec![0.0f32; samples.len() * slots * per];
     for ((si, s), r) in samples.iter().enumerate().zip(refs) {
         let path = s.image.as_deref().ok_or_else(|| {
             DataError::Batch(format!(
@@ -362,7 +413,7 @@ fn build_batch(shared: &Shared, refs: &[SampleRef]) -> Result<Batch, DataError> 
                 CropMode::Spin => spin_crop(&img, bbox)?,
                 _ => cliff_crop(&img, bbox)?,
             };
-            let o = (si * opts.slots + k) * per;
+            let o = (si * slots + k) * per;
             data[o..o + per].copy_from_slice(&crop.data);
         }
     }
@@ -375,6 +426,7 @@ fn build_batch(shared: &Shared, refs: &[SampleRef]) -> Result<Batch, DataError> 
 pub struct Batches {
     shared: Arc<Shared>,
     plan: Arc<Vec<SampleRef>>,
+    bounds: Arc<Vec<(usize, usize)>>,
     receivers: Vec<Receiver<Result<Batch, DataError>>>,
     handles: Vec<JoinHandle<()>>,
     next: usize,
@@ -403,9 +455,8 @@ impl Iterator for Batches {
         let k = self.next;
         self.next += 1;
         if self.receivers.is_empty() {
-            let b = self.shared.options.batch_size;
-            let refs = &self.plan[k * b..((k + 1) * b).min(self.plan.len())];
-            return Some(build_batch(&self.shared, refs));
+            let (a, z) = self.bounds[k];
+            return Some(build_batch(&self.shared, &self.plan[a..z]));
         }
         let rx = &self.receivers[k % self.receivers.len()];
         Some(rx.recv().unwrap_or_else(|_| {

@@ -33,8 +33,14 @@ pub struct SampleSource {
     pub sequence: String,
     /// Frame id.
     pub frame: String,
-    /// Chunk index within the frame (frames with more than N people are split).
+    /// Chunk index within the frame (frames with more than N people are split; always 0 for
+    /// a whole-frame sample).
     pub chunk: usize,
+    /// Index in the frame (its annotation's person order) of the sample's first person: a
+    /// chunk of `N` people starts at `chunk · N`, a whole-frame sample at 0. Person `k` of the
+    /// sample is person `first + k` of the frame.
+    #[serde(default)]
+    pub first: usize,
 }
 
 /// One person's model input and ground truth, as the official loader builds it.
@@ -186,6 +192,41 @@ fn check_len(
             source.dataset, source.sequence, source.frame, source.chunk
         )))
     }
+}
+
+/// How wide [`collate_padded`] makes a batch's people axis `N`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Padding {
+    /// A fixed `N` (the official chunks: 8); a sample with more people is an error.
+    Slots(usize),
+    /// The largest sample of the batch (whole frames of any size; at least 1).
+    Largest,
+}
+
+impl Padding {
+    /// Whole frames (`true`: [`Padding::Largest`]) or chunks of `slots` people.
+    pub fn for_samples(whole_frames: bool, slots: usize) -> Self {
+        if whole_frames { Self::Largest } else { Self::Slots(slots) }
+    }
+
+    /// The `N` of a batch of `samples`.
+    pub fn slots(self, samples: &[GroupSample]) -> usize {
+        match self {
+            Self::Slots(n) => n,
+            Self::Largest => samples.iter().map(|s| s.people.len()).max().unwrap_or(0).max(1),
+        }
+    }
+}
+
+/// [`collate`] with `N` from `padding`: [`Padding::Largest`] pads every sample to the batch's
+/// largest (whole frames: `Batch::slots` is then that sample's number of people).
+pub fn collate_padded(samples: &[GroupSample], padding: Padding) -> Result<Batch, DataError> {
+    collate(samples, padding.slots(samples))
+}
+
+/// Whole-frame samples padded to the largest of the batch ([`Padding::Largest`]).
+pub fn collate_to_largest(samples: &[GroupSample]) -> Result<Batch, DataError> {
+    collate_padded(samples, Padding::Largest)
 }
 
 /// Pads samples (each with 1..=`slots` people) into one batch.
@@ -446,6 +487,36 @@ mod tests {
         assert_eq!(b.img_h[4], 0.0);
         assert_eq!(&b.gt_torso[4..8], &[2.0, 0.0, 7.0, 1.0]);
         assert_eq!(&b.gt_torso[0..4], &[0.0; 4]);
+    }
+
+    #[test]
+    fn whole_frames_pad_to_the_largest_sample_and_keep_each_persons_place() {
+        let frames = [
+            sample((0..3).map(|k| person(k as f32)).collect()),
+            sample((0..11).map(|k| person(10.0 + k as f32)).collect()),
+            sample(vec![person(30.0)]),
+        ];
+        let b = collate_to_largest(&frames).expect("collate");
+        assert_eq!((b.batch, b.slots), (3, 11));
+        assert_eq!(b.num_people(), 15);
+        let valid: Vec<usize> = b.valid_rows();
+        let want: Vec<usize> = (0..3).chain(11..22).chain([22]).collect();
+        assert_eq!(valid, want);
+        // row r = sample r / N, person r % N of that sample
+        for &r in &valid {
+            let (s, k) = (r / b.slots, r % b.slots);
+            assert_eq!(b.features[r * 4], frames[s].people[k].feature[0], "row {r}");
+        }
+        assert_eq!(b.focal[3], 1.0, "padding");
+        let head = b.head_input(&Device::flex());
+        assert_eq!(head.features.dims(), [3, 11, 4]);
+        // one person alone, and the fixed padding of the chunks
+        let one = collate_to_largest(&frames[2..]).expect("one");
+        assert_eq!((one.slots, one.valid.clone()), (1, vec![1.0]));
+        assert_eq!(Padding::for_samples(false, 8).slots(&frames), 8);
+        assert_eq!(Padding::Largest.slots(&[]), 1);
+        let err = collate_padded(&frames, Padding::Slots(8)).expect_err("11 > 8");
+        assert!(err.to_string().contains("11 people"), "{err}");
     }
 
     #[test]

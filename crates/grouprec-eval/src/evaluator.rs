@@ -264,8 +264,10 @@ impl Evaluator {
             let frame = &mut self.frames[slot];
             frame.pred.push(PredPerson { gt_index: Some(frame.gt.len()), ..pred });
             frame.gt.push(gt);
-            // Valid people come first in each sample, in the chunk's order.
-            self.person_index[slot].push(Some(source.chunk * batch.slots + r % batch.slots));
+            // Valid people come first in each sample, in the frame's order from the sample's
+            // first person (a chunk's `chunk · N`, a whole frame's 0), whatever `N` the batch
+            // was padded to.
+            self.person_index[slot].push(Some(source.first + r % batch.slots));
         }
         self.next_sample += batch.batch;
         Ok(())

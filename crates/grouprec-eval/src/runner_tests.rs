@@ -385,6 +385,7 @@ mod model_side {
     use crate::protocol::{MetricKind, Preset, ProtocolConfig};
     use crate::{EvalModel, Evaluator, ModelOutput, RunInfo, evaluate_batches};
 
+    /// Chunk `chunk` of a frame cut into chunks of two people (a whole frame: chunk 0).
     fn sample(frame: &str, chunk: usize, joints: &[Vec<[f32; 3]>]) -> GroupSample {
         GroupSample {
             source: SampleSource {
@@ -392,6 +393,7 @@ mod model_side {
                 sequence: "s".into(),
                 frame: frame.into(),
                 chunk,
+                first: chunk * 2,
             },
             image: None,
             img_w: 1920.0,
@@ -598,5 +600,46 @@ mod model_side {
         assert!(err.contains("synthetic/s/a: GT person 2 is person 2"), "{err}");
         let err = evaluate(&[annotated("d", &b, &[])]).expect_err("no batch").to_string();
         assert!(err.contains("synthetic/s/d: annotated with 1 people"), "{err}");
+    }
+
+    #[test]
+    fn whole_frame_batches_map_every_person_to_its_annotation() {
+        let device = grouprec_device::flex();
+        let body = BodyModel::surrogate();
+        let smpl = Smpl::new(&body, &device);
+        let skel = |s: u64| -> Vec<[f32; 3]> {
+            super::skeleton(s).iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect()
+        };
+        let a: Vec<Vec<[f32; 3]>> = (1..=11).map(skel).collect();
+        let b = [skel(20)];
+        // Frame "a" (11 people) whole and frame "b" (1 person) in one batch padded to 11.
+        let batch =
+            grouprec_data::sample::collate_to_largest(&[sample("a", 0, &a), sample("b", 0, &b)])
+                .expect("collate");
+        assert_eq!((batch.batch, batch.slots), (2, 11));
+        let protocol = ProtocolConfig {
+            gt_joints: JointLayout::Halpe26,
+            metrics: vec![MetricKind::F1],
+            ..ProtocolConfig::preset(Preset::Jta)
+        };
+        let evaluate = |annotations: &[FrameAnnotation]| {
+            let mut ev = Evaluator::new(protocol.clone(), &body, &device).expect("evaluator");
+            ev.add_batch(&batch, &oracle(&batch, &smpl, &device, 0.0).into(), &smpl)?;
+            for f in annotations {
+                ev.add_annotation(f);
+            }
+            ev.finish(RunInfo::default())
+        };
+        // Exact predictions, every person's evaluation skeleton its own: 100 % in frame "a";
+        // frame "b" as in the chunked test (head top off screen) ⇒ 26/27.
+        let r =
+            evaluate(&[annotated("a", &a, &[]), annotated("b", &b, &[(0, 0)])]).expect("evaluate");
+        let expected = (100.0 + 2600.0 / 27.0) / 2.0;
+        assert!(close(r.value("f1@0.4"), expected, 1e-9), "{:?}", r.value("f1@0.4"));
+        // An annotation of 10 people cannot hold the 11th person of the whole frame.
+        let err = evaluate(&[annotated("a", &a[..10], &[]), annotated("b", &b, &[(0, 0)])])
+            .expect_err("short")
+            .to_string();
+        assert!(err.contains("GT person 10 is person 10"), "{err}");
     }
 }

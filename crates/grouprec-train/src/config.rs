@@ -84,8 +84,14 @@ pub struct RunConfig {
     pub seed: u64,
     /// Epochs to train. Default 20.
     pub epochs: usize,
-    /// Samples (≤ N-person chunks) per batch. Default 32 (official).
+    /// Samples (≤ N-person chunks, or whole frames in the `[model] relation =
+    /// "neighbourhoods"` mode) per batch. Default 32 (official).
     pub batch_size: usize,
+    /// Cut every training epoch into exactly this many batches of near-equal size instead of
+    /// `batch_size` samples each (validation and test keep `batch_size`); the schedule then
+    /// counts these steps. For comparing runs whose samples differ in size — chunks of 8
+    /// people against whole crowds — at the same number of optimizer steps. Default unset.
+    pub steps_per_epoch: Option<usize>,
     /// Device: `cpu`, `ndarray`, `flex` or `wgpu`. Default `cpu`.
     pub device: String,
     /// Default `head_only`.
@@ -116,6 +122,7 @@ impl Default for RunConfig {
             seed: 7,
             epochs: 20,
             batch_size: 32,
+            steps_per_epoch: None,
             device: "cpu".into(),
             mode: TrainMode::HeadOnly,
             noise: NoiseMode::Sampled,
@@ -483,6 +490,11 @@ impl TrainConfig {
         if self.run.batch_size == 0 {
             return bad("[run] batch_size must be ≥ 1".into());
         }
+        if self.run.steps_per_epoch == Some(0) {
+            return bad(
+                "[run] steps_per_epoch must be ≥ 1 (omit it for batches of batch_size)".into()
+            );
+        }
         if self.run.body_model.is_none() && (self.run.halpe.is_some() || self.run.h36m.is_some()) {
             return bad("[run] halpe / h36m need [run] body_model: they are added to that file \
                  (the bundled surrogate has its own regressors)"
@@ -543,10 +555,21 @@ impl TrainConfig {
                     ("val", &self.data.val),
                     ("test", &self.data.test),
                 ] {
+                    // Chunks: the loader's chunk size is the model's graph size. Whole
+                    // frames (neighbourhoods): the loader does not cut, the model's `slots`
+                    // is the neighbourhood size — a different `[data] slots` would mean
+                    // nothing, so it is refused too.
                     if !d.datasets.is_empty() && d.slots != self.model.slots {
                         return bad(format!(
-                            "[data.{name}] slots = {} but [model] slots = {}",
-                            d.slots, self.model.slots
+                            "[data.{name}] slots = {} but [model] slots = {} ({})",
+                            d.slots,
+                            self.model.slots,
+                            if self.model.relation.whole_frames() {
+                                "relation = \"neighbourhoods\": samples are whole frames and \
+                                 slots is the neighbourhood size; leave [data] slots at it"
+                            } else {
+                                "the loader's chunks are the model's graphs"
+                            }
                         ));
                     }
                 }
@@ -646,6 +669,42 @@ mod tests {
             .expect_err("bad device");
         assert!(e.to_string().contains("gpu0"));
         assert_eq!(c, before, "a failed override leaves the config unchanged");
+    }
+
+    #[test]
+    fn the_relation_mode_round_trips_and_keeps_the_slot_check() {
+        let c = parse(&format!(
+            "{SMALL}[run]\nsteps_per_epoch = 7\n[model]\nrelation = \"neighbourhoods\"\n"
+        ));
+        // [model] twice is a TOML error: write the table once
+        assert!(c.is_err());
+        let text = "[run]\nsteps_per_epoch = 7\n[model]\nfeature_dim = 64\n\
+                    relation = \"neighbourhoods\"\n[data.synthetic.generator]\nfeature_dim = 64\n";
+        let c = parse(text).expect("neighbourhoods");
+        assert_eq!(c.model.relation, grouprec_model::RelationMode::Neighbourhoods);
+        assert_eq!(c.run.steps_per_epoch, Some(7));
+        let back = TrainConfig::from_toml(&c.to_toml(), Path::new("x")).expect("round trip");
+        assert_eq!(back, c);
+        assert!(c.to_toml().contains("relation = \"neighbourhoods\""), "{}", c.to_toml());
+        let default = parse(SMALL).expect("default");
+        assert_eq!(default.model.relation, grouprec_model::RelationMode::Chunks);
+        assert!(TrainConfig::from_toml(&default.to_toml(), Path::new("x")).is_ok());
+        let e = parse(&text.replace("\"neighbourhoods\"", "\"clusters\"")).expect_err("bad mode");
+        assert!(e.to_string().contains("clusters"), "{e}");
+        let e = parse(&text.replace("= 7", "= 0")).expect_err("zero steps").to_string();
+        assert!(e.contains("steps_per_epoch"), "{e}");
+        // [data] slots must still be [model] slots in both modes (datasets)
+        let datasets = |relation: &str| {
+            format!(
+                "[model]\nrelation = \"{relation}\"\n[data]\nsource = \"datasets\"\n\
+                 [data.train]\nslots = 4\n[[data.train.datasets]]\nname = \"a\"\n\
+                 format = \"coco\"\nroot = \"a.json\"\n"
+            )
+        };
+        for relation in ["chunks", "neighbourhoods"] {
+            let e = parse(&datasets(relation)).expect_err("slots").to_string();
+            assert!(e.contains("[data.train] slots = 4 but [model] slots = 8"), "{e}");
+        }
     }
 
     #[test]

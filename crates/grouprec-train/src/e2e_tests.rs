@@ -293,7 +293,7 @@ fn training_steps_run_on_wgpu() {
     let mut c = config(&out, 1);
     c.apply(&Overrides { individual: true, ..Default::default() }).expect("individual");
     let d = data(&c);
-    let (_, mut batches) = d.train.batches(None, c.run.batch_size, c.model.slots);
+    let (_, mut batches) = d.train.batches(None, c.run.batch_size, crate::trainer::padding(&c));
     let batch = batches.next().expect("a batch").expect("collate");
     let _run = run_lock();
     let mut t = Trainer::new(c, &device, 2 * batch.batch).expect("trainer");
@@ -302,5 +302,36 @@ fn training_steps_run_on_wgpu() {
     eprintln!("wgpu losses {losses:?}");
     assert!(losses.iter().all(|l| l.is_finite()), "{losses:?}");
     assert!(losses[1] < losses[0], "loss did not fall on wgpu: {losses:?}");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// The whole-crowd relation mode (`[model] relation = "neighbourhoods"`): every sample is a
+/// whole scene (more people than the 4 slots, listed left to right), batches pad to their
+/// largest scene, `steps_per_epoch` fixes the optimizer steps, and the loss falls.
+#[test]
+fn whole_crowd_training_lowers_the_loss() {
+    use crate::synthetic::PersonOrder;
+    let out = out_dir("neighbourhoods");
+    let mut c = config(&out, 4);
+    c.model.relation = grouprec_model::RelationMode::Neighbourhoods;
+    c.run.steps_per_epoch = Some(2);
+    c.run.scene_pictures = 1;
+    let g = &mut c.data.synthetic.generator;
+    (g.people, g.group_size, g.order) = (Some((5, 9)), (2, 4), PersonOrder::Boxes);
+    c.validate(Path::new("tiny.toml")).expect("valid");
+    let d = data(&c);
+    let crate::trainer::SampleSet::Memory(train) = &d.train else { panic!("synthetic") };
+    assert_eq!(train.len(), 4, "one sample per scene");
+    assert!(train.iter().all(|s| s.source.chunk == 0 && (5..=9).contains(&s.people.len())));
+    let (n, mut batches) = d.train.batches(None, 3, crate::trainer::padding(&c));
+    let first = batches.next().expect("batch").expect("collate");
+    assert_eq!(n, 2);
+    assert_eq!(first.slots, train[..3].iter().map(|s| s.people.len()).max().expect("3"));
+    let r = fit(c, &d, None).expect("whole-crowd run");
+    let totals: Vec<f64> = r.history.iter().map(|e| e.total()).collect();
+    eprintln!("whole-crowd epoch losses {totals:?}");
+    assert!(r.history.iter().all(|e| e.steps == 2), "steps_per_epoch");
+    assert!(totals[3] < totals[0], "loss did not fall: {totals:?}");
+    assert!(r.test_last.and_then(|t| t.mpjpe).is_some_and(f64::is_finite));
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -38,7 +38,7 @@ pub use config::{ConfigError, Overrides, TrainConfig};
 pub use rng::{HostRng, HostRngState};
 pub use schedule::{CyclicLrWithRestarts, ScheduleConfig, ScheduleError, StepParams};
 pub use synthetic::{
-    CrowdGenerator, SyntheticConfig, SyntheticError, SyntheticPerson, SyntheticScene,
+    CrowdGenerator, PersonOrder, SyntheticConfig, SyntheticError, SyntheticPerson, SyntheticScene,
 };
 pub use trainer::{FitReport, TrainData, Trainer};
 

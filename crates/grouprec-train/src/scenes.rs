@@ -118,8 +118,7 @@ impl Trainer {
         let model = self.model().valid();
         let device = self.eval_device();
         let smpl = &self.eval_body().smpl;
-        let slots = self.config().model.slots;
-        let (_, mut batches) = samples.batches(None, count, slots);
+        let (_, mut batches) = samples.batches(None, count, self.padding());
         let Some(batch) = batches.next().transpose()? else { return Ok(Vec::new()) };
         let pred = model.predict(&batch.model_input(device), GumbelNoise::Off, smpl)?;
         let targets = batch.targets(device, smpl);

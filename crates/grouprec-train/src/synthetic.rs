@@ -103,6 +103,19 @@ impl CanonicalPose {
     }
 }
 
+/// The order a scene lists its people in (what a detector would hand the model).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PersonOrder {
+    /// Group by group, as generated (chunks of 8 then mostly hold one group).
+    #[default]
+    Generation,
+    /// By box position, left to right (box left edge, then top edge): the order a detector's
+    /// raster of anchors lists people in, blind to groups — chunks of 8 consecutive people
+    /// then cut groups and mix people of different groups and depths.
+    Boxes,
+}
+
 /// Settings of the generator (defaults in [`SyntheticConfig::default`]; in a config file
 /// every key is optional and unknown keys are errors).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -114,10 +127,18 @@ pub struct SyntheticConfig {
     pub image_h: u32,
     /// Focal length in pixels; `None` = the image diagonal.
     pub focal: Option<f64>,
-    /// Groups per scene, inclusive range.
+    /// Groups per scene, inclusive range (unused when `people` is set).
     pub groups: (usize, usize),
     /// People per group, inclusive range.
     pub group_size: (usize, usize),
+    /// People per scene, inclusive range (large crowds): when set, a scene draws its total
+    /// and fills it with groups of `group_size` people (the last ones adjusted so every group
+    /// stays in the range), each spread over `group_spread · √(size / 4)` (at least
+    /// `group_spread`) so that big groups fit; people who find no free spot are retried
+    /// farther out rather than dropped. Default unset (`groups` decides).
+    pub people: Option<(usize, usize)>,
+    /// The order of a scene's people (default `generation`; `boxes` = left to right).
+    pub order: PersonOrder,
     /// Depth range of people (z, metres).
     pub depth: (f64, f64),
     /// The ground plane `y = ground_y` (camera height above the ground, metres).
@@ -154,6 +175,8 @@ impl Default for SyntheticConfig {
             focal: None,
             groups: (1, 4),
             group_size: (1, 5),
+            people: None,
+            order: PersonOrder::Generation,
             depth: (4.0, 15.0),
             ground_y: 1.6,
             group_spread: 0.9,
@@ -217,7 +240,7 @@ pub struct SyntheticPerson {
 /// One synthetic image.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SyntheticScene {
-    /// The people, in generation order (group by group).
+    /// The people, in the generator's [`PersonOrder`] (default: group by group).
     pub people: Vec<SyntheticPerson>,
     /// Image width (pixels).
     pub image_w: u32,
@@ -394,6 +417,16 @@ impl CrowdGenerator {
         if !ok {
             return Err(SyntheticError::Config(format!("{config:?}")));
         }
+        if let Some((lo, hi)) = config.people {
+            let (g0, g1) = config.group_size;
+            if lo > hi || lo < g0 || g1 + 1 < 2 * g0 {
+                return Err(SyntheticError::Config(format!(
+                    "people = [{lo}, {hi}] with group_size = [{g0}, {g1}]: need people[0] ≤ \
+                     people[1], people[0] ≥ group_size[0] and group_size[1] ≥ 2·group_size[0] − 1 \
+                     (so that every total splits into groups of the range)"
+                )));
+            }
+        }
         let encoder = FeatureEncoder::new(config.feature_dim, config.encoder_seed);
         Ok(Self { config, smpl: Smpl::new(model, device), encoder, device: device.clone() })
     }
@@ -419,7 +452,16 @@ impl CrowdGenerator {
         let c = &self.config;
         let f = self.focal();
         let half_w = f64::from(c.image_w) / 2.0;
-        let n_groups = rng.range_usize(c.groups.0, c.groups.1);
+        // Large crowds plan their group sizes first; otherwise the group count is drawn here
+        // and each size inside the loop (the draw order the demo's scenes depend on).
+        let planned = c.people.map(|(lo, hi)| {
+            let total = rng.range_usize(lo, hi);
+            group_sizes(total, c.group_size, rng)
+        });
+        let n_groups = match &planned {
+            Some(sizes) => sizes.len(),
+            None => rng.range_usize(c.groups.0, c.groups.1),
+        };
         let mut out: Vec<Placement> = Vec::new();
         for group in 0..n_groups {
             let canonical = CanonicalPose::ALL[rng.below(CanonicalPose::ALL.len() as u64) as usize];
@@ -429,19 +471,30 @@ impl CrowdGenerator {
             let zc = rng.range_f64(c.depth.0 + margin, c.depth.1 - margin);
             let x_half = 0.7 * zc * half_w / f;
             let xc = rng.range_f64(-x_half, x_half);
-            let size = rng.range_usize(c.group_size.0, c.group_size.1);
+            let (size, spread, tries) = match &planned {
+                Some(sizes) => {
+                    let size = sizes[group];
+                    (size, c.group_spread * (size as f64 / 4.0).max(1.0).sqrt(), 400)
+                }
+                None => (rng.range_usize(c.group_size.0, c.group_size.1), c.group_spread, 30),
+            };
             for _ in 0..size {
-                // Rejection-sample a free spot near the group centre.
+                // Rejection-sample a free spot near the group centre (large crowds widen the
+                // search by 1 % per failed try after the first 30).
                 let mut spot = None;
-                for _ in 0..30 {
-                    let x = xc + rng.normal() * c.group_spread;
-                    let z = (zc + rng.normal() * c.group_spread).clamp(c.depth.0, c.depth.1);
+                let mut sigma = spread;
+                for t in 0..tries {
+                    let x = xc + rng.normal() * sigma;
+                    let z = (zc + rng.normal() * sigma).clamp(c.depth.0, c.depth.1);
                     let free = out.iter().all(|p| {
                         ((p.x - x).powi(2) + (p.z - z).powi(2)).sqrt() >= c.min_separation
                     });
                     if free {
                         spot = Some((x, z));
                         break;
+                    }
+                    if t >= 30 {
+                        sigma *= 1.01;
                     }
                 }
                 let Some((x, z)) = spot else { continue };
@@ -631,13 +684,37 @@ impl CrowdGenerator {
                 feature_clean: clean,
             });
         }
+        if c.order == PersonOrder::Boxes {
+            // After every random draw, so the order changes nothing else in the scene.
+            people.sort_by(|a, b| {
+                a.bbox[0].total_cmp(&b.bbox[0]).then(a.bbox[1].total_cmp(&b.bbox[1]))
+            });
+        }
         SyntheticScene { people, image_w: c.image_w, image_h: c.image_h, focal: f as f32 }
     }
 }
 
+/// `total` people split into groups of `lo..=hi` (each size drawn, the last ones adjusted so
+/// that no group falls out of the range; needs `total ≥ lo` and `hi ≥ 2·lo − 1`).
+fn group_sizes(total: usize, (lo, hi): (usize, usize), rng: &mut HostRng) -> Vec<usize> {
+    let mut sizes = Vec::new();
+    let mut left = total;
+    while left > 0 {
+        let mut size = rng.range_usize(lo, hi).min(left);
+        let rest = left - size;
+        if rest > 0 && rest < lo {
+            // the remainder alone would be too small: take it all, or leave exactly `lo`
+            size = if left <= hi { left } else { left - lo };
+        }
+        sizes.push(size);
+        left -= size;
+    }
+    sizes
+}
+
 impl SyntheticScene {
-    /// The scene as official-format group samples: chunks of at most `slots` people, in
-    /// generation order, with SMPL ground truth (pose, betas, body-frame Halpe joints with
+    /// The scene as official-format group samples: chunks of at most `slots` people, in the
+    /// scene's order (`slots` ≥ the people: the whole scene as one sample), with SMPL ground truth (pose, betas, body-frame Halpe joints with
     /// conf 1), keypoints normalised as `create_data` does, and the **exact** translation as
     /// `cam_t` (the official loader estimates it; here it is known).
     pub fn to_samples(&self, slots: usize, dataset: &str, frame: &str) -> Vec<GroupSample> {
@@ -650,6 +727,7 @@ impl SyntheticScene {
                     sequence: String::new(),
                     frame: frame.to_owned(),
                     chunk,
+                    first: chunk * slots.max(1),
                 },
                 image: None,
                 img_w: self.image_w as f32,

@@ -12,8 +12,9 @@ use burn::prelude::*;
 use grouprec_data::DataError;
 use grouprec_data::config::{DataConfig, open_source};
 use grouprec_data::groups::{SmplHalpe, SmplJoints};
+use grouprec_data::loader::split_bounds;
 use grouprec_data::loader::{CropMode, Loader, LoaderOptions};
-use grouprec_data::sample::{Batch, GroupSample, collate};
+use grouprec_data::sample::{Batch, GroupSample, Padding, collate_padded};
 use grouprec_losses::{LossWeights, compute};
 use grouprec_model::BackboneKind;
 use grouprec_model::GumbelNoise;
@@ -72,27 +73,55 @@ impl SampleSet {
         }
     }
 
-    /// One epoch's batches, shuffled by `rng` when given, in order otherwise.
+    /// One epoch's batches of `batch_size` samples, shuffled by `rng` when given, in order
+    /// otherwise, padded as `padding` says (a loader pads as its options say).
     pub fn batches(
         &self,
         rng: Option<&mut HostRng>,
         batch_size: usize,
-        slots: usize,
+        padding: Padding,
     ) -> BatchIter<'_> {
+        self.cut(rng, Cut::Size(batch_size), padding)
+    }
+
+    /// One epoch cut into exactly `parts` batches of near-equal size (fewer only when there
+    /// are fewer samples): `[run] steps_per_epoch`, equal optimizer steps for runs whose
+    /// samples differ in size (chunks of 8 people vs whole crowds).
+    pub fn batches_split(
+        &self,
+        rng: Option<&mut HostRng>,
+        parts: usize,
+        padding: Padding,
+    ) -> BatchIter<'_> {
+        self.cut(rng, Cut::Parts(parts), padding)
+    }
+
+    fn cut(&self, rng: Option<&mut HostRng>, cut: Cut, padding: Padding) -> BatchIter<'_> {
         match self {
             Self::Memory(v) => {
-                let order: Vec<Vec<usize>> = match rng {
-                    Some(r) => r.epoch_batches(v.len(), batch_size),
-                    None => (0..v.len())
+                let order: Vec<Vec<usize>> = match (rng, cut) {
+                    (Some(r), Cut::Size(b)) => r.epoch_batches(v.len(), b),
+                    (Some(r), Cut::Parts(p)) => {
+                        let perm = r.permutation(v.len());
+                        split_bounds(perm.len(), p)
+                            .into_iter()
+                            .map(|(a, z)| perm[a..z].to_vec())
+                            .collect()
+                    }
+                    (None, Cut::Size(b)) => (0..v.len())
                         .collect::<Vec<_>>()
-                        .chunks(batch_size.max(1))
+                        .chunks(b.max(1))
                         .map(<[usize]>::to_vec)
+                        .collect(),
+                    (None, Cut::Parts(p)) => split_bounds(v.len(), p)
+                        .into_iter()
+                        .map(|(a, z)| (a..z).collect())
                         .collect(),
                 };
                 let n = order.len();
                 let it = order.into_iter().map(move |idx| {
                     let samples: Vec<GroupSample> = idx.iter().map(|&k| v[k].clone()).collect();
-                    collate(&samples, slots)
+                    collate_padded(&samples, padding)
                 });
                 (n, Box::new(it))
             }
@@ -101,11 +130,25 @@ impl SampleSet {
                     Some(r) => l.plan_epoch(r),
                     None => l.plan_epoch(&mut grouprec_data::loader::SplitMix64(0)),
                 };
-                let n = l.num_batches(plan.len());
-                (n, Box::new(l.batches(plan)))
+                match cut {
+                    Cut::Size(_) => (l.num_batches(plan.len()), Box::new(l.batches(plan))),
+                    Cut::Parts(p) => {
+                        let n = split_bounds(plan.len(), p).len();
+                        (n, Box::new(l.batches_split(plan, p)))
+                    }
+                }
             }
         }
     }
+}
+
+/// How an epoch is cut into batches.
+#[derive(Debug, Clone, Copy)]
+enum Cut {
+    /// `batch_size` samples each (the official loader; a loader uses its own batch size).
+    Size(usize),
+    /// Exactly this many batches.
+    Parts(usize),
 }
 
 /// The samples of a run.
@@ -148,6 +191,7 @@ impl TrainData {
                     let options = LoaderOptions {
                         batch_size: config.run.batch_size,
                         slots: d.slots,
+                        whole_frames: config.model.relation.whole_frames(),
                         shuffle,
                         drop_last: false,
                         epoch_size: None,
@@ -166,19 +210,24 @@ impl TrainData {
         }
     }
 
-    /// The synthetic splits of `config` (generated from `data.synthetic.seed` on `device`).
+    /// The synthetic splits of `config` (generated from `data.synthetic.seed` on `device`):
+    /// chunks of `[model] slots` people, or whole scenes in the whole-crowd relation mode.
     pub fn synthetic(
         config: &TrainConfig,
         body: &BodyModel,
         device: &Device,
     ) -> Result<Self, TrainError> {
         let slots = config.model.slots;
+        let whole = config.model.relation.whole_frames();
         let [train, val, test] = synthetic_scenes(config, body, device)?.map(|(name, scenes)| {
             SampleSet::Memory(
                 scenes
                     .iter()
                     .enumerate()
-                    .flat_map(|(i, sc)| sc.to_samples(slots, name, &i.to_string()))
+                    .flat_map(|(i, sc)| {
+                        let per = if whole { sc.people.len().max(1) } else { slots };
+                        sc.to_samples(per, name, &i.to_string())
+                    })
                     .collect(),
             )
         });
@@ -267,13 +316,20 @@ pub struct Trainer {
 
 fn schedule_for(config: &TrainConfig, epoch_size: usize) -> Schedule {
     let o = &config.optimizer;
+    // `[run] steps_per_epoch`: the schedule counts batches, one per "sample" (its weight-decay
+    // normalisation √(batch_size / (epoch_size · period)) is then √(1 / (steps · period)), as
+    // with `batch_size` when `epoch_size / batch_size` = steps).
+    let (batch_size, epoch_size) = match config.run.steps_per_epoch {
+        Some(steps) => (1, steps.min(epoch_size).max(1)),
+        None => (config.run.batch_size, epoch_size.max(1)),
+    };
     match config.schedule.kind {
         ScheduleKind::Sgdr => Schedule::Sgdr(CyclicLrWithRestarts::new(ScheduleConfig {
             base_lr: o.lr,
             base_weight_decay: o.weight_decay,
             min_lr: config.schedule.min_lr,
-            batch_size: config.run.batch_size,
-            epoch_size: epoch_size.max(1),
+            batch_size,
+            epoch_size,
             restart_period: config.schedule.restart_period,
             t_mult: config.schedule.t_mult,
         })),
@@ -489,11 +545,16 @@ impl Trainer {
         &self.eval_body
     }
 
+    /// How in-memory batches pad their people: to `[model] slots` (chunks), or to the
+    /// batch's largest frame (the whole-crowd relation mode).
+    pub fn padding(&self) -> Padding {
+        padding(&self.config)
+    }
+
     /// Validation / test numbers of the current weights on `samples` (in order).
     pub fn evaluate(&self, samples: &SampleSet) -> Result<EvalSummary, TrainError> {
         let model = self.model.valid();
-        let (_, batches) =
-            samples.batches(None, self.config.run.batch_size, self.config.model.slots);
+        let (_, batches) = samples.batches(None, self.config.run.batch_size, self.padding());
         evaluate(&model, &self.eval_body, batches, &self.eval_device)
     }
 
@@ -523,11 +584,14 @@ impl Trainer {
         let mut log = RunLog::open(&output, resumed)?;
         let epochs = self.config.run.epochs;
         let bs = self.config.run.batch_size;
-        let slots = self.config.model.slots;
+        let padding = self.padding();
         while self.epoch < epochs {
             let started = Instant::now();
             let first = self.start_epoch();
-            let (steps, batches) = data.train.batches(Some(&mut self.rng), bs, slots);
+            let (steps, batches) = match self.config.run.steps_per_epoch {
+                Some(parts) => data.train.batches_split(Some(&mut self.rng), parts, padding),
+                None => data.train.batches(Some(&mut self.rng), bs, padding),
+            };
             let progress = Progress::new(
                 format!("epoch {}/{epochs}", self.epoch + 1),
                 steps,
@@ -597,7 +661,7 @@ impl Trainer {
             (Some(_), false) if best_dir.is_dir() => {
                 let (m, _) = self.model.import(&best_dir.join(checkpoint::MODEL_FILE))?;
                 let model = m.valid();
-                let (_, batches) = data.test.batches(None, bs, slots);
+                let (_, batches) = data.test.batches(None, bs, padding);
                 Some(evaluate(&model, &self.eval_body, batches, &self.eval_device)?)
             }
             _ => None,
@@ -617,6 +681,11 @@ impl Trainer {
             output,
         })
     }
+}
+
+/// [`Trainer::padding`] of a config.
+pub fn padding(config: &TrainConfig) -> Padding {
+    Padding::for_samples(config.model.relation.whole_frames(), config.model.slots)
 }
 
 fn mm(v: Option<f64>) -> String {

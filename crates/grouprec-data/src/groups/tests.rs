@@ -125,6 +125,32 @@ fn frames_are_chunked_in_order_and_empty_frames_give_nothing() {
 }
 
 #[test]
+fn whole_frames_give_one_sample_with_every_person_in_order() {
+    let joints: Vec<[f64; 3]> = (0..26).map(|j| grid_joint(j, 0.0)).collect();
+    let people: Vec<_> = (0..19)
+        .map(|i| projected_person(&i.to_string(), [0.0, 0.0, 5.0], i as f64, &joints))
+        .collect();
+    let whole = SampleOptions { whole_frames: true, ..Default::default() };
+    let samples = build_samples(&frame(people.clone()), &whole, Some(&GridBody)).expect("samples");
+    assert_eq!(samples.len(), 1);
+    let s = &samples[0];
+    assert_eq!((s.people.len(), s.source.chunk, s.source.first), (19, 0, 0));
+    for (k, p) in s.people.iter().enumerate() {
+        assert_eq!(p.joints_3d[0][0], grid_joint(0, k as f64)[0] as f32, "person {k}");
+    }
+    // the chunks record where they start in the frame
+    let chunks = build_samples(&frame(people.clone()), &SampleOptions::default(), Some(&GridBody))
+        .expect("chunks");
+    assert_eq!(chunks.iter().map(|s| s.source.first).collect::<Vec<_>>(), [0, 8, 16]);
+    assert_eq!((whole.num_samples(0), whole.num_samples(1), whole.num_samples(300)), (0, 1, 1));
+    assert!(build_samples(&frame(vec![]), &whole, None).expect("empty").is_empty());
+    let one = build_samples(&frame(people[..1].to_vec()), &whole, Some(&GridBody)).expect("one");
+    assert_eq!(one.len(), 1);
+    assert_eq!(one[0].people.len(), 1);
+    assert!(build_chunk(&frame(people), &whole, Some(&GridBody), 1).is_err());
+}
+
+#[test]
 fn joint_branch_takes_the_dataset_joints_and_zeros_the_smpl_fields() {
     let mut p = projected_person("0", [0.0, 0.0, 5.0], 0.0, &vec![[0.0, 0.0, 0.0]; 26]);
     p.joints_3d = Some(Joints3d {

@@ -175,3 +175,40 @@ fn crop_batches_hold_cliff_crops_of_each_box_and_zero_padding() {
         Loader::new(vec![source(dataset("a", &[1], None), None)], opts, None).expect("loader");
     assert!(loader.batch(loader.samples(0)).is_err());
 }
+
+#[test]
+fn whole_frame_loaders_give_one_sample_per_frame_padded_to_the_batchs_largest() {
+    let sources = vec![source(dataset("a", &[0, 3, 10, 1, 4], None), None)];
+    let opts = LoaderOptions { whole_frames: true, shuffle: false, ..options(2, 8, 0) };
+    let loader = Loader::new(sources.clone(), opts, None).expect("loader");
+    let refs: Vec<(usize, usize)> = loader.samples(0).iter().map(|r| (r.frame, r.chunk)).collect();
+    assert_eq!(refs, [(1, 0), (2, 0), (3, 0), (4, 0)], "the empty frame gives no sample");
+    let batches: Vec<Batch> =
+        loader.batches(loader.plan_seeded(0, 0)).collect::<Result<_, _>>().expect("batches");
+    assert_eq!(batches.iter().map(|b| (b.batch, b.slots)).collect::<Vec<_>>(), [(2, 10), (2, 4)]);
+    assert_eq!(batches[0].num_people(), 13);
+    // person k of a frame sits in slot k: feature = its id
+    assert_eq!(batches[0].features[(10 + 9) * 3], 9.0);
+    assert_eq!(batches[1].valid, [1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0]);
+    // threads give the same batches
+    let threaded =
+        Loader::new(sources, LoaderOptions { workers: 2, ..opts }, None).expect("loader");
+    let again: Vec<Batch> =
+        threaded.batches(threaded.plan_seeded(0, 0)).collect::<Result<_, _>>().expect("threaded");
+    assert_eq!(again, batches);
+}
+
+#[test]
+fn split_plans_give_exactly_the_asked_number_of_batches() {
+    assert_eq!(split_bounds(10, 4), [(0, 3), (3, 6), (6, 8), (8, 10)]);
+    assert_eq!(split_bounds(3, 5), [(0, 1), (1, 2), (2, 3)]);
+    assert!(split_bounds(4, 0).is_empty());
+    let loader =
+        Loader::new(vec![source(dataset("a", &[2; 10], None), None)], options(32, 8, 2), None)
+            .expect("loader");
+    let batches: Vec<Batch> = loader
+        .batches_split(loader.plan_seeded(1, 0), 4)
+        .collect::<Result<_, _>>()
+        .expect("batches");
+    assert_eq!(batches.iter().map(|b| b.batch).collect::<Vec<_>>(), [3, 3, 2, 2]);
+}

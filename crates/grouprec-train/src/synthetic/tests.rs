@@ -253,3 +253,85 @@ fn scene_statistics_are_plausible() {
     // a 1.7 m person at 4–15 m with f ≈ 2203 px is ≈ 250–950 px tall
     assert!(heights.iter().all(|&h| (100.0..1300.0).contains(&h)));
 }
+
+/// The large-crowd preset of `configs/large_crowd_*.toml` at a small feature width.
+fn large_crowd() -> SyntheticConfig {
+    SyntheticConfig {
+        people: Some((20, 300)),
+        group_size: (2, 40),
+        order: PersonOrder::Boxes,
+        depth: (4.0, 40.0),
+        feature_dim: 16,
+        ..SyntheticConfig::default()
+    }
+}
+
+#[test]
+fn large_crowds_hold_20_to_300_people_in_groups_of_2_to_40_listed_left_to_right() {
+    let g = CrowdGenerator::surrogate(large_crowd(), &device()).expect("generator");
+    let mut cut = 0;
+    let mut chunks = 0;
+    for (i, s) in scenes(&g, 3, 4).iter().enumerate() {
+        let n = s.people.len();
+        assert!((20..=300).contains(&n), "scene {i}: {n} people");
+        let groups = s.people.iter().map(|p| p.group).max().expect("people") + 1;
+        for k in 0..groups {
+            let members: Vec<&SyntheticPerson> = s.people.iter().filter(|p| p.group == k).collect();
+            assert!((2..=40).contains(&members.len()), "scene {i} group {k}: {}", members.len());
+            // a group shares its pose and (up to the yaw noise) its orientation
+            let canon = members[0].canonical;
+            assert!(members.iter().all(|p| p.canonical == canon));
+            let yaw = members[0].yaw;
+            assert!(members.iter().all(|p| (p.yaw - yaw).abs() < 2.0), "scene {i} group {k}");
+        }
+        assert!(
+            s.people.windows(2).all(|w| w[0].bbox[0] <= w[1].bbox[0]),
+            "scene {i}: not left to right"
+        );
+        // chunks of 8 in this order cut groups: most chunks hold people of several groups
+        for c in s.people.chunks(8) {
+            let mut ids: Vec<usize> = c.iter().map(|p| p.group).collect();
+            ids.sort_unstable();
+            ids.dedup();
+            chunks += 1;
+            cut += usize::from(ids.len() > 1);
+        }
+        // the whole scene is one sample
+        let whole = s.to_samples(n, "t", "0");
+        assert_eq!((whole.len(), whole[0].people.len(), whole[0].source.first), (1, n, 0));
+        let eight = s.to_samples(8, "t", "0");
+        assert_eq!(eight.last().map(|c| c.source.first), Some((n - 1) / 8 * 8));
+    }
+    assert!(cut * 2 > chunks, "{cut} of {chunks} chunks mix groups");
+    // the order only reorders: generation order gives the same people
+    let gen_order = CrowdGenerator::surrogate(
+        SyntheticConfig { order: PersonOrder::Generation, ..large_crowd() },
+        &device(),
+    )
+    .expect("generator");
+    let (a, b) = (&scenes(&g, 3, 1)[0], &scenes(&gen_order, 3, 1)[0]);
+    let key = |p: &SyntheticPerson| (p.translation.map(f32::to_bits), p.group);
+    let mut ka: Vec<_> = a.people.iter().map(key).collect();
+    let kb: Vec<_> = b.people.iter().map(key).collect();
+    assert!(b.people.windows(2).all(|w| w[0].group <= w[1].group), "generation: group by group");
+    ka.sort_unstable();
+    let mut kb_sorted = kb.clone();
+    kb_sorted.sort_unstable();
+    assert_eq!(ka, kb_sorted);
+}
+
+#[test]
+fn group_sizes_stay_in_range_and_sum_to_the_total() {
+    let mut rng = HostRng::seeded(11);
+    for total in [2, 3, 20, 41, 42, 79, 300] {
+        for _ in 0..20 {
+            let sizes = group_sizes(total, (2, 40), &mut rng);
+            assert_eq!(sizes.iter().sum::<usize>(), total);
+            assert!(sizes.iter().all(|s| (2..=40).contains(s)), "{total}: {sizes:?}");
+        }
+    }
+    let bad = SyntheticConfig { people: Some((1, 5)), group_size: (2, 4), ..large_crowd() };
+    assert!(CrowdGenerator::surrogate(bad, &device()).is_err());
+    let bad = SyntheticConfig { people: Some((10, 20)), group_size: (5, 6), ..large_crowd() };
+    assert!(CrowdGenerator::surrogate(bad, &device()).is_err());
+}
