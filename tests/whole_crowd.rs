@@ -210,3 +210,41 @@ fn recorded_noise_needs_official_chunks_and_sampled_noise_runs_on_any_crowd() {
     assert_eq!(values.len(), 12 * 144);
     assert!(values.iter().all(|v| v.is_finite()));
 }
+
+#[test]
+fn gradients_through_the_edge_lists_match_finite_differences() {
+    let (_, base) = devices().into_iter().next().unwrap();
+    let crowd = people(12, 2048, 31);
+    let mut rng = SplitMix64(32);
+    let direction: Vec<f32> = (0..12 * 2048).map(|_| uniform(&mut rng) - 0.5).collect();
+    let weights: Vec<f32> = (0..12 * 157).map(|_| uniform(&mut rng) - 0.5).collect();
+    // Σ weights · [pose6d | betas | cam] of every person.
+    let objective = |head: &RelationHead, x: &RelationHeadInput, device: &Device| {
+        let raw = head.forward(x, GumbelNoise::Off, false).unwrap();
+        let out = Tensor::cat(vec![raw.pose6d, raw.betas, raw.cam], 1);
+        (out * Tensor::<1>::from_floats(weights.as_slice(), device).reshape([12, 157])).sum()
+    };
+
+    let device = base.clone().autodiff();
+    let head = official_head(RelationMode::Neighbourhoods, &device);
+    let mut x = input(std::slice::from_ref(&crowd), 12, &device);
+    x.features = x.features.require_grad();
+    let grads = objective(&head, &x, &device).backward();
+    let g: Vec<f32> = x.features.grad(&grads).unwrap().into_data().iter::<f32>().collect();
+    let analytic: f64 = g.iter().zip(&direction).map(|(a, b)| f64::from(*a) * f64::from(*b)).sum();
+
+    let plain = official_head(RelationMode::Neighbourhoods, &base);
+    let at = |t: f32| {
+        let mut x = input(std::slice::from_ref(&crowd), 12, &base);
+        let d = Tensor::<1>::from_floats(direction.as_slice(), &base).reshape([1, 12, 2048]);
+        x.features = x.features + d * t;
+        f64::from(objective(&plain, &x, &base).into_scalar::<f32>())
+    };
+    // A small step: the top-K incidence is piecewise constant in the features, and a large
+    // step can cross one of its switches (here 1e-2 does).
+    let eps = 1e-3;
+    let numeric = (at(eps) - at(-eps)) / (2.0 * f64::from(eps));
+    let error = (analytic - numeric).abs() / numeric.abs().max(1e-6);
+    assert!(analytic.abs() > 1e-3, "no gradient reached the features: {analytic}");
+    assert!(error < 1e-2, "directional derivative {analytic} vs finite difference {numeric}");
+}

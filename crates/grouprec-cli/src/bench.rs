@@ -10,6 +10,8 @@ use grouprec_smpl::{Pose, Smpl, SmplInput};
 
 #[path = "bench_crops.rs"]
 pub(crate) mod bench_crops;
+#[path = "bench_crowd.rs"]
+pub(crate) mod bench_crowd;
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
@@ -18,6 +20,13 @@ pub enum BenchCommand {
         grouprec bench crops\n  \
         grouprec bench crops --boxes 64 --threads 2")]
     Crops(bench_crops::CropsArgs),
+    /// One relational pass over a crowd of N people (head + SMPL decode, features given):
+    /// time and peak memory of the whole-crowd neighbourhood mode and of the official chunks
+    /// of 8, per N, each row in its own process.
+    #[command(after_help = "Examples:\n  \
+        grouprec bench crowd\n  \
+        grouprec bench crowd --sizes 8,1000 --iters 5")]
+    Crowd(bench_crowd::CrowdArgs),
     /// SMPL forward (betas + axis-angle → vertices + Halpe joints), meshes per second.
     #[command(after_help = "Examples:\n  \
         grouprec bench smpl\n  \
@@ -268,6 +277,7 @@ fn torch_row(batch: usize, iters: usize) -> Result<String, String> {
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
         BenchCommand::Crops(args) => bench_crops::run(&args)?,
+        BenchCommand::Crowd(args) => bench_crowd::run(&args)?,
         BenchCommand::Detect(args) => crate::bench_infer::run_detect(&args)?,
         BenchCommand::Infer(args) => crate::bench_infer::run_infer(&args)?,
         BenchCommand::Train { iters, devices } => crate::bench_train::run(iters, &devices)?,

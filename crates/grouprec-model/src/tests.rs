@@ -313,3 +313,44 @@ fn heads_refuse_the_other_kind_of_forward() {
     assert_eq!(out.rows, vec![0, 1]);
     assert!(out.trace.is_some());
 }
+
+#[test]
+fn factored_edge_aggregation_equals_the_per_edge_messages() {
+    use crate::relation::graph::{GraphModule, Incidence};
+    use crate::relation::sparse::{
+        Crowd, CrowdPerson, EdgeTensors, affinities, neighbourhoods, pairwise_edges, topk_edges,
+    };
+    use burn::tensor::Distribution;
+    let device = device();
+    let people: Vec<CrowdPerson> = (0..20)
+        .map(|i| CrowdPerson {
+            row: i,
+            image: 0,
+            slot: i,
+            center: [(i * 37 % 11) as f32 * 30.0, (i * 17 % 7) as f32 * 40.0],
+            side: 50.0 + i as f32,
+        })
+        .collect();
+    let crowd = Crowd { images: 1, slots: 20, people };
+    let graphs = neighbourhoods(&crowd, 8).unwrap();
+    let h = Tensor::<2>::random([20, 32], Distribution::Normal(0.0, 1.0), &device);
+    for (incidence, types) in [(Incidence::Pairwise, 6), (Incidence::TopK(5), 10)] {
+        let list = match incidence {
+            Incidence::Pairwise => pairwise_edges(&graphs, false),
+            Incidence::TopK(k) => topk_edges(&graphs, &affinities(&h, &graphs), k, false),
+        };
+        let edges = EdgeTensors::new(&list, &device).unwrap();
+        let m = GraphModule::new(32, types, incidence, &device);
+        let edge =
+            Tensor::<2>::random([edges.edges, types], Distribution::Uniform(0.0, 1.0), &device);
+        let direct = m.aggregate_per_edge(&h, &edges, edge.clone(), edges.weights.clone());
+        let factored = m.aggregate_factored(&h, &edges, edge).unwrap();
+        let (a, b): (Vec<f32>, Vec<f32>) = (
+            direct.into_data().iter::<f32>().collect(),
+            factored.into_data().iter::<f32>().collect(),
+        );
+        let num: f32 = a.iter().zip(&b).map(|(x, y)| (x - y) * (x - y)).sum();
+        let den: f32 = a.iter().map(|x| x * x).sum();
+        assert!((num / den).sqrt() < 1e-5, "{incidence:?}: {}", (num / den).sqrt());
+    }
+}

@@ -5,7 +5,7 @@
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::IndexingUpdateOp;
-use burn::tensor::activation::sigmoid;
+use burn::tensor::activation::{relu, sigmoid};
 
 use super::gumbel::gumbel_softmax;
 use crate::mlp::{Mlp, MlpConfig};
@@ -199,7 +199,6 @@ impl GraphModule {
         tau: f64,
         divisor: usize,
     ) -> Tensor<2> {
-        let [p, d] = h.dims();
         let (e, m) = (edges.edges, edges.width);
         let mut x = h.clone();
         for mlp in &self.node2edge_start_mlp {
@@ -226,6 +225,29 @@ impl GraphModule {
         .reshape([e, types]);
         let factor = sigmoid(self.nmp_mlp_start.mlp_factor.forward(z)); // [E, 1]
         let edge = dist * factor; // [E, T]
+        let node = match self.aggregate_factored(&h, edges, edge.clone()) {
+            Some(node) => node,
+            None => self.aggregate_per_edge(&h, edges, edge, w),
+        };
+        self.nmp_mlp_end.forward(Tensor::cat(vec![node, h], 1) / divisor as f64)
+    }
+}
+
+impl GraphModule {
+    /// `Σ_e coef·message_e` per node, each message `Σ_t edge_t · mlp_t(Σ_m w_m h_m)` computed
+    /// per edge.
+    ///
+    /// # Shapes
+    /// - `h`: `[P, D]`; `edge`: `[E, T]`; `w`: `[E, M, 1]`; returns `[P, D]`
+    pub(crate) fn aggregate_per_edge(
+        &self,
+        h: &Tensor<2>,
+        edges: &super::sparse::EdgeTensors,
+        edge: Tensor<2>,
+        w: Tensor<3>,
+    ) -> Tensor<2> {
+        let [p, d] = h.dims();
+        let (e, m) = (edges.edges, edges.width);
         let members = (h.clone().select(0, edges.members.clone()).reshape([e, m, d]) * w)
             .sum_dim(1)
             .reshape([e, d]);
@@ -241,13 +263,67 @@ impl GraphModule {
         }
         let message = message.unwrap_or_else(|| members.zeros_like());
         let received = message.select(0, edges.edge.clone()) * edges.coefficient.clone();
-        let node = Tensor::<2>::zeros([p, d], &h.device()).select_assign(
+        Tensor::<2>::zeros([p, d], &h.device()).select_assign(
             0,
             edges.receiver.clone(),
             received,
             IndexingUpdateOp::Add,
-        );
-        self.nmp_mlp_end.forward(Tensor::cat(vec![node, h], 1) / divisor as f64)
+        )
+    }
+
+    /// The same sum with each type's two-layer MLP split around it: the first layer is linear
+    /// in the members, so it runs once per node and is summed per edge; the second is linear
+    /// in the messages, so it runs once per node after the edge-to-node sum. Exact up to
+    /// rounding, and it moves the `E × T` MLP evaluations (most of the work: every person
+    /// has ~10–25 edges) to `P × T`. `None` for MLPs of other depths.
+    ///
+    /// # Shapes
+    /// - `h`: `[P, D]`; `edge`: `[E, T]`; returns `[P, D]`
+    pub(crate) fn aggregate_factored(
+        &self,
+        h: &Tensor<2>,
+        edges: &super::sparse::EdgeTensors,
+        edge: Tensor<2>,
+    ) -> Option<Tensor<2>> {
+        let agg = self.edge_aggregation_list.first()?;
+        if agg.agg_mlp.is_empty() || agg.agg_mlp.iter().any(|m| m.layers.len() != 2) {
+            return None;
+        }
+        let [p, _] = h.dims();
+        let e = edges.edges;
+        let device = h.device();
+        let types = agg.agg_mlp.len();
+        let first: Vec<&Linear> = agg.agg_mlp.iter().map(|m| &m.layers[0]).collect();
+        let second: Vec<&Linear> = agg.agg_mlp.iter().map(|m| &m.layers[1]).collect();
+        let hidden = first[0].weight.dims()[1];
+        let bias = |l: &Linear, width: usize| {
+            l.bias.as_ref().map_or_else(|| Tensor::zeros([width], &device), |b| b.val())
+        };
+        // Layer 1 of every type at once: [P, T·H], summed over each edge's members.
+        let w1 = Tensor::cat(first.iter().map(|l| l.weight.val()).collect(), 1);
+        let b1 = Tensor::cat(first.iter().map(|l| bias(l, hidden)).collect(), 0);
+        let projected = h.clone().matmul(w1);
+        let mut z = b1.reshape([1, types * hidden]).expand([e, types * hidden]);
+        for (idx, weight) in edges.slot_members.iter().zip(&edges.slot_weights) {
+            z = z + projected.clone().select(0, idx.clone()) * weight.clone();
+        }
+        let scaled = (relu(z).reshape([e, types, hidden]) * edge.clone().reshape([e, types, 1]))
+            .reshape([e, types * hidden]);
+        let to_nodes = |t: Tensor<2>| {
+            let [_, width] = t.dims();
+            let received = t.select(0, edges.edge.clone()) * edges.coefficient.clone();
+            Tensor::<2>::zeros([p, width], &device).select_assign(
+                0,
+                edges.receiver.clone(),
+                received,
+                IndexingUpdateOp::Add,
+            )
+        };
+        // Layer 2 after the sum: Σ_t W2_t (Σ_e c·edge_t·relu_t) + Σ_t b2_t (Σ_e c·edge_t).
+        let w2 = Tensor::cat(second.iter().map(|l| l.weight.val()).collect(), 0);
+        let d = second[0].weight.dims()[1];
+        let b2 = Tensor::stack(second.iter().map(|l| bias(l, d)).collect(), 0); // [T, D]
+        Some(to_nodes(scaled).matmul(w2) + to_nodes(edge).matmul(b2))
     }
 }
 

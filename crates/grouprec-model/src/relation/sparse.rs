@@ -103,11 +103,14 @@ impl Crowd {
 /// The neighbour distance from `c` to `i`: box-centre distance in units of `c`'s box side,
 /// plus the log ratio of the box sides (see the module docs).
 pub fn box_distance(c: &CrowdPerson, i: &CrowdPerson) -> f64 {
+    measured(c, f64::from(c.side).ln(), i, f64::from(i.side).ln())
+}
+
+/// [`box_distance`] with the log box sides given (computed once per person).
+fn measured(c: &CrowdPerson, ln_side_c: f64, i: &CrowdPerson, ln_side_i: f64) -> f64 {
     let dx = f64::from(i.center[0]) - f64::from(c.center[0]);
     let dy = f64::from(i.center[1]) - f64::from(c.center[1]);
-    let side_c = f64::from(c.side);
-    let side_i = f64::from(i.side);
-    dx.hypot(dy) / side_c + (side_i / side_c).ln().abs()
+    dx.hypot(dy) / f64::from(c.side) + (ln_side_i - ln_side_c).abs()
 }
 
 /// One graph of `k` slots.
@@ -132,6 +135,7 @@ pub struct Neighbourhood {
 /// finite) in an image that needs the neighbour rule.
 pub fn neighbourhoods(crowd: &Crowd, k: usize) -> Result<Vec<Neighbourhood>, ConfigError> {
     let mut out = Vec::new();
+    let ln_side: Vec<f64> = crowd.people.iter().map(|p| f64::from(p.side).ln()).collect();
     for (image, members) in crowd.by_image().into_iter().enumerate() {
         if members.is_empty() {
             continue;
@@ -150,13 +154,16 @@ pub fn neighbourhoods(crowd: &Crowd, k: usize) -> Result<Vec<Neighbourhood>, Con
                 )));
             }
         }
+        let mut ranked: Vec<(f64, usize)> = Vec::with_capacity(members.len());
         for &c in &members {
             let centre = &crowd.people[c];
-            let mut ranked: Vec<(f64, usize)> = members
-                .iter()
-                .filter(|&&i| i != c)
-                .map(|&i| (box_distance(centre, &crowd.people[i]), i))
-                .collect();
+            ranked.clear();
+            ranked.extend(
+                members
+                    .iter()
+                    .filter(|&&i| i != c)
+                    .map(|&i| (measured(centre, ln_side[c], &crowd.people[i], ln_side[i]), i)),
+            );
             let by_content = |a: &(f64, usize), b: &(f64, usize)| {
                 let (pa, pb) = (&crowd.people[a.1], &crowd.people[b.1]);
                 a.0.total_cmp(&b.0)
@@ -408,6 +415,10 @@ pub struct EdgeTensors {
     pub edge: Tensor<1, Int>,
     /// `[R, 1]` coefficients.
     pub coefficient: Tensor<2>,
+    /// Per member slot `m`: the `[E]` persons in that slot.
+    pub slot_members: Vec<Tensor<1, Int>>,
+    /// Per member slot `m`: the `[E, 1]` weights of that slot.
+    pub slot_weights: Vec<Tensor<2>>,
 }
 
 impl EdgeTensors {
@@ -430,6 +441,15 @@ impl EdgeTensors {
                 device,
             )
             .reshape([r, 1]),
+            slot_members: (0..m)
+                .map(|s| ints((0..e).map(|i| list.members[i * m + s] as i32).collect()))
+                .collect(),
+            slot_weights: (0..m)
+                .map(|s| {
+                    let w: Vec<f32> = (0..e).map(|i| list.weights[i * m + s]).collect();
+                    Tensor::<1>::from_floats(w.as_slice(), device).reshape([e, 1])
+                })
+                .collect(),
         })
     }
 }
