@@ -16,6 +16,7 @@
 //!
 //! [model]                   # grouprec_model::ModelConfig (defaults: relation_head, (1,3,5), N = 8)
 //! model = "relation_head"
+//! relation = "chunks"       # default (official); "neighbourhoods" = whole frames (--relation)
 //!
 //! [data]                    # where the split comes from
 //! source = "synthetic"      # synthetic | dataset
@@ -41,13 +42,13 @@ use std::sync::Arc;
 
 use grouprec_data::DataError;
 use grouprec_data::loader::{CropMode, Loader, LoaderOptions};
-use grouprec_data::sample::{Batch, GroupSample, collate};
+use grouprec_data::sample::{Batch, GroupSample, Padding, collate_padded};
 use grouprec_device::DeviceName;
 use grouprec_eval::{
     EvalError, Evaluator, ModelOutput, NoiseSetting, ProtocolConfig, Report, RunInfo,
 };
 use grouprec_model::BackboneKind;
-use grouprec_model::{GroupRec, GumbelNoise, GumbelRng, HeadKind, ModelConfig};
+use grouprec_model::{GroupRec, GumbelNoise, GumbelRng, HeadKind, ModelConfig, RelationMode};
 use grouprec_smpl::{BodyModel, Smpl};
 use grouprec_train::{CrowdGenerator, HostRng, SyntheticConfig};
 use serde::Deserialize;
@@ -71,6 +72,11 @@ pub struct EvalArgs {
     /// Device (cpu, ndarray, flex, wgpu); overrides the config's `device`.
     #[arg(long)]
     pub device: Option<DeviceName>,
+    /// Relation mode, overriding the config's `[model] relation`: `chunks` (official: samples
+    /// of 8 people in the file's order) or `neighbourhoods` (whole frames, each person
+    /// reasoning over its 8 nearest).
+    #[arg(long, value_name = "MODE")]
+    pub relation: Option<RelationMode>,
     #[command(flatten)]
     pub image_limit: crate::data_cmd::ImageLimitArgs,
 }
@@ -207,7 +213,8 @@ fn synthetic_config(
 }
 
 /// The synthetic split as group samples: one frame per scene, chunks of ≤ `slots` people
-/// (`SyntheticScene::to_samples`), scenes without people skipped (a sample needs one).
+/// (`SyntheticScene::to_samples`) or the whole scene in the neighbourhood mode, scenes
+/// without people skipped (a sample needs one).
 fn synthetic_samples(
     name: &str,
     scenes: usize,
@@ -219,25 +226,29 @@ fn synthetic_samples(
 ) -> anyhow::Result<Vec<GroupSample>> {
     let config = synthetic_config(generator, model.feature_dim)?;
     let slots = model.slots;
+    let whole = model.relation.whole_frames();
     let generator = CrowdGenerator::new(config, body, device)?;
     let mut rng = HostRng::seeded(seed);
     let mut out = Vec::new();
     for s in 0..scenes {
         let scene = generator.scene(&mut rng);
-        out.extend(scene.to_samples(slots, name, &format!("{s:06}")));
+        let per = if whole { scene.people.len().max(1) } else { slots };
+        out.extend(scene.to_samples(per, name, &format!("{s:06}")));
     }
     Ok(out)
 }
 
-/// Every group sample of a configured dataset, frames in the reader's order, with backbone
-/// features (from the file or its `cache_dir`) — the input of `relation_head`.
+/// Every group sample of a configured dataset (chunks of `slots`, or whole frames), frames in
+/// the reader's order, with backbone features (from the file or its `cache_dir`) — the input
+/// of `relation_head`.
 fn dataset_samples(
     config: &grouprec_data::config::DatasetConfig,
-    slots: usize,
+    (slots, whole_frames): (usize, bool),
     body: &BodyModel,
     device: &Device,
 ) -> anyhow::Result<Vec<GroupSample>> {
-    let source = grouprec_data::config::open_source(config, slots, true)?;
+    let mut source = grouprec_data::config::open_source(config, slots, true)?;
+    source.sample.whole_frames = whole_frames;
     // The SMPL branch needs Halpe joints of the GT bodies; joint datasets do not.
     let smpl = body
         .halpe
@@ -257,7 +268,7 @@ fn dataset_samples(
 /// for ResNet-50) for a model with a backbone, in the reader's order.
 fn dataset_crop_loader(
     config: &grouprec_data::config::DatasetConfig,
-    slots: usize,
+    (slots, whole_frames): (usize, bool),
     batch_size: usize,
     backbone: BackboneKind,
     body: &BodyModel,
@@ -271,6 +282,7 @@ fn dataset_crop_loader(
     let options = LoaderOptions {
         batch_size,
         slots,
+        whole_frames,
         shuffle: false,
         crops: match backbone {
             BackboneKind::HrnetW48 => CropMode::Cliff,
@@ -388,7 +400,13 @@ fn describe(config: &ModelConfig) -> String {
     } else {
         config.scales.iter().map(ToString::to_string).collect::<Vec<_>>().join(",")
     };
-    format!("{} (scales {scales}, N = {})", config.model, config.slots)
+    let relation = match config.relation {
+        RelationMode::Chunks => format!("chunks of {}", config.slots),
+        RelationMode::Neighbourhoods => {
+            format!("whole frames, neighbourhoods of {}", config.slots)
+        }
+    };
+    format!("{} (scales {scales}, N = {}; {relation})", config.model, config.slots)
 }
 
 /// Runs the whole evaluation and returns the report (without writing it).
@@ -402,6 +420,7 @@ fn evaluate(
     let (body, body_name) = load_body(config.body_model.as_ref())?;
     let smpl = Smpl::new(&body, &device);
     let slots = config.model.slots;
+    let grouping = (slots, config.model.relation.whole_frames());
     let batch_size = config.batch_size.unwrap_or(protocol.batch_size);
     let mut crop_loader = None;
     let (samples, dataset) = match &config.data {
@@ -423,11 +442,11 @@ fn evaluate(
             match config.model.backbone()? {
                 Some(backbone) => {
                     crop_loader = Some(dataset_crop_loader(
-                        dataset, slots, batch_size, backbone, &body, &device,
+                        dataset, grouping, batch_size, backbone, &body, &device,
                     )?);
                     Vec::new()
                 }
-                None => dataset_samples(dataset, slots, &body, &device)?,
+                None => dataset_samples(dataset, grouping, &body, &device)?,
             },
             format!(
                 "{} ({:?}, {}, {})",
@@ -454,8 +473,12 @@ fn evaluate(
                 (loader.num_batches(plan.len()), Box::new(loader.batches(plan)))
             }
             None => {
+                let padding = Padding::for_samples(grouping.1, slots);
                 let chunks: Vec<&[GroupSample]> = samples.chunks(batch_size).collect();
-                (chunks.len(), Box::new(chunks.into_iter().map(|c| collate(c, slots))))
+                (
+                    chunks.len(),
+                    Box::new(chunks.into_iter().map(move |c| collate_padded(c, padding))),
+                )
             }
         };
     let bar = progress(count as u64);
@@ -494,6 +517,9 @@ fn progress(len: u64) -> indicatif::ProgressBar {
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let mut resolved = read_config(&args.config)?;
+    if let Some(mode) = args.relation {
+        resolved.config.model.relation = mode;
+    }
     if let DataSection::Dataset { dataset } = &mut resolved.config.data {
         args.image_limit.apply([dataset]);
     }
@@ -527,10 +553,21 @@ mod tests {
             include_str!("../../../configs/eval/panoptic.toml"),
             include_str!("../../../configs/eval/jta.toml"),
             include_str!("../../../configs/eval/gigacrowd.toml"),
+            include_str!("../../../configs/eval/gigacrowd_whole_crowd.toml"),
             include_str!("../../../configs/eval/demo.toml"),
         ] {
             parse_config(text).expect("config parses");
         }
+        // the two GigaCrowd configs differ in the relation mode (and the output) only
+        let mode = |text: &str| parse_config(text).expect("parses").config.model.relation;
+        assert_eq!(
+            mode(include_str!("../../../configs/eval/gigacrowd.toml")),
+            RelationMode::Chunks
+        );
+        assert_eq!(
+            mode(include_str!("../../../configs/eval/gigacrowd_whole_crowd.toml")),
+            RelationMode::Neighbourhoods
+        );
         let err = parse_config(&format!("{SYNTHETIC}\nbogus = 1\n")).expect_err("unknown key");
         assert!(format!("{err:#}").contains("bogus"), "{err:#}");
         let err = parse_config(
@@ -586,6 +623,21 @@ mod tests {
             assert!(report.value(k).is_some_and(f64::is_finite), "{k}");
         }
         assert!(report.to_markdown().contains("RANDOM INITIALISATION"));
+        // The whole-crowd mode (as --relation neighbourhoods sets it): one sample per scene,
+        // the same people scored, the mode named in the report.
+        let mut whole = resolved.clone();
+        whole.config.model.relation = RelationMode::Neighbourhoods;
+        let w = evaluate(&whole, None, DeviceName::Flex).expect("evaluate whole frames");
+        assert_eq!(
+            (w.counts.gt_people, w.counts.matched),
+            (report.counts.gt_people, report.counts.gt_people)
+        );
+        assert!(w.value("mpjpe_lsp").is_some_and(f64::is_finite));
+        assert!(
+            w.to_markdown().contains("whole frames, neighbourhoods of 8"),
+            "{}",
+            w.to_markdown()
+        );
         // A training checkpoint directory: its model.safetensors is read strictly.
         let dir = std::env::temp_dir().join(format!("grouprec-eval-ckpt-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("dir");

@@ -26,7 +26,7 @@ use grouprec_infer::{
     scene,
 };
 use grouprec_io::write_atomic;
-use grouprec_model::{GroupRec, HeadKind, ModelConfig, ModelKind};
+use grouprec_model::{GroupRec, HeadKind, ModelConfig, ModelKind, RelationMode};
 use grouprec_smpl::Smpl;
 
 use crate::detect_cmd::{DetectorArgs, LoadedDetector};
@@ -66,6 +66,11 @@ pub struct InferArgs {
     /// Architecture: relation (HRNet-W48 + SMPL) or relation_joint (ResNet-50, 3D joints).
     #[arg(long, alias = "model", default_value = "relation")]
     pub arch: ModelKind,
+    /// Who reasons with whom: `chunks` (official: samples of 8 people in detection order;
+    /// people of different samples never interact) or `neighbourhoods` (the whole crowd of an
+    /// image at once, each person over its 8 nearest boxes; the same output for ≤ 8 people).
+    #[arg(long, value_name = "MODE", default_value = "chunks")]
+    pub relation: RelationMode,
     #[command(flatten)]
     pub detector: DetectorArgs,
     /// A detections file (COCO results JSON: image_id = file name, bbox = [x, y, w, h],
@@ -214,7 +219,7 @@ pub fn unique_stems(images: &[PathBuf]) -> Vec<String> {
 }
 
 fn load_model(args: &InferArgs, device: &Device) -> anyhow::Result<(GroupRec, Option<String>)> {
-    let config = ModelConfig::official(args.arch);
+    let config = ModelConfig { relation: args.relation, ..ModelConfig::official(args.arch) };
     let model = GroupRec::new(&config, device)?;
     if model.backbone.is_none() {
         bail!(
@@ -373,7 +378,15 @@ pub fn infer(args: &InferArgs) -> anyhow::Result<InferSummary> {
         kind: args.arch.to_string(),
         weights,
         body_model: (head == HeadKind::Smpl).then(|| body_name.clone()),
-        relation: format!("chunks of {} in detection order (official)", model.config.slots),
+        relation: match model.config.relation {
+            RelationMode::Chunks => {
+                format!("chunks of {} in detection order (official)", model.config.slots)
+            }
+            RelationMode::Neighbourhoods => format!(
+                "neighbourhoods: the whole crowd in one sample, each person over its {} nearest",
+                model.config.slots
+            ),
+        },
         gumbel_noise: args
             .gumbel_seed
             .map_or_else(|| "off".into(), |s| format!("sampled, seed {s}")),
@@ -510,6 +523,7 @@ mod tests {
             random_weights: true,
             layout: Default::default(),
             arch: model,
+            relation: RelationMode::Chunks,
             detector: DetectorArgs {
                 detector_weights: None,
                 detector_size: crate::detect_cmd::InputSize([800, 1440]),

@@ -102,7 +102,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         if config.model.individual {
             "individual (no graph)".to_owned()
         } else {
-            format!("scales {:?}", config.model.scales)
+            format!("scales {:?}, relation {}", config.model.scales, config.model.relation)
         },
         grouprec_model::full::GroupRec::new(&config.model, &device)?.head_params(),
         data.train.len(),

@@ -7,11 +7,19 @@
 //! the official loader pads. People of different samples never interact. Samples of several
 //! images share forward passes (up to [`Reconstructor::samples_per_forward`]); the result does
 //! not depend on that grouping, since samples are independent.
+//!
+//! With the whole-crowd relation mode (`model.config.relation = Neighbourhoods`) an image is
+//! one sample holding all its people: the backbone runs over the crops in pieces of at most
+//! `samples_per_forward × slots` crops (the memory bound of the chunked path), then the
+//! relation head reasons over the whole crowd at once (each person over its `slots` nearest).
 
 use burn::prelude::*;
 use grouprec_data::crops::{Crop, RgbImage, cliff_crop, spin_crop};
 use grouprec_model::full::{Appearance, GroupRecInput};
-use grouprec_model::{BackboneKind, GroupRec, GumbelNoise, GumbelRng, HeadKind};
+use grouprec_model::{
+    BackboneKind, GroupRec, GumbelNoise, GumbelRng, HeadKind, JointPrediction, Prediction,
+    RelationHeadInput,
+};
 use grouprec_smpl::Smpl;
 use grouprec_smpl::joints::{HALPE_26, RELATION_JOINT_HALPE_SLOTS};
 
@@ -154,6 +162,7 @@ impl Reconstructor<'_> {
     /// Reconstructs the people of every job.
     pub fn reconstruct(&self, jobs: &[ImageJob<'_>]) -> Result<Vec<Reconstruction>, InferError> {
         let backbone = self.backbone()?;
+        let whole = self.model.config.relation.whole_frames();
         let slots = self.model.config.slots;
         let mut out: Vec<Reconstruction> = vec![Reconstruction::default(); jobs.len()];
         // Crops and slots of everyone, in job then detection order.
@@ -167,7 +176,11 @@ impl Reconstructor<'_> {
                 };
                 match crop {
                     Ok(crop) => {
-                        let group = GroupSlot { sample: placed / slots, slot: placed % slots };
+                        let group = if whole {
+                            GroupSlot { sample: 0, slot: placed }
+                        } else {
+                            GroupSlot { sample: placed / slots, slot: placed % slots }
+                        };
                         pending.push(Pending { job: j, bbox: *b, crop, group });
                         placed += 1;
                     }
@@ -176,7 +189,7 @@ impl Reconstructor<'_> {
                     }
                 }
             }
-            out[j].samples = placed.div_ceil(slots);
+            out[j].samples = if whole { usize::from(placed > 0) } else { placed.div_ceil(slots) };
         }
         // Samples as runs of `pending` (a sample never spans two images).
         let mut samples: Vec<std::ops::Range<usize>> = Vec::new();
@@ -191,6 +204,17 @@ impl Reconstructor<'_> {
             }
         }
         let mut rng = self.noise_seed.map(GumbelRng::seeded);
+        if whole {
+            // One image at a time: its whole crowd in one head pass.
+            for range in &samples {
+                let outputs = self.forward_whole(&pending[range.clone()], jobs, rng.as_mut())?;
+                for (row, p) in pending[range.clone()].iter().enumerate() {
+                    let camera = jobs[p.job].camera;
+                    out[p.job].people.push(person(p, &outputs, row, camera));
+                }
+            }
+            return Ok(out);
+        }
         for chunk in samples.chunks(self.samples_per_forward.max(1)) {
             let outputs = self.forward(chunk, &pending, jobs, slots, rng.as_mut())?;
             let mut row = 0;
@@ -264,41 +288,107 @@ impl Reconstructor<'_> {
         let model_error = |e: grouprec_model::ConfigError| InferError::Model(e.to_string());
         match self.model.head.config.head_kind {
             HeadKind::Smpl => {
-                let p = self.model.predict(&input, noise, self.smpl).map_err(model_error)?;
-                let [_, nv, _] = p.pred_verts.dims();
-                let [_, nj, _] = p.pred_joints.dims();
-                let [_, nb] = p.pred_shape.dims();
-                Ok(Outputs {
-                    pose: Some(host(p.pred_pose)),
-                    betas: Some(host(p.pred_shape)),
-                    cam_t: host(p.pred_cam_t),
-                    joints: host3(p.pred_joints),
-                    verts: Some(host3(p.pred_verts)),
-                    num_joints: nj,
-                    num_verts: nv,
-                    num_betas: nb,
-                })
+                Ok(smpl_outputs(self.model.predict(&input, noise, self.smpl).map_err(model_error)?))
             }
             HeadKind::Joints => {
-                let p = self.model.predict_joints(&input, noise).map_err(model_error)?;
-                // Only the regressed slots carry joints; the others are exact zeros.
-                let joints = p.pred_joints.narrow(
-                    1,
-                    RELATION_JOINT_HALPE_SLOTS.start,
-                    RELATION_JOINT_HALPE_SLOTS.len(),
-                );
-                Ok(Outputs {
-                    pose: None,
-                    betas: None,
-                    cam_t: host(p.pred_cam_t),
-                    joints: host3(joints),
-                    verts: None,
-                    num_joints: RELATION_JOINT_HALPE_SLOTS.len(),
-                    num_verts: 0,
-                    num_betas: 0,
-                })
+                Ok(joint_outputs(self.model.predict_joints(&input, noise).map_err(model_error)?))
             }
         }
+    }
+
+    /// The whole crowd of one image (`people`, all of one job, in detection order): the
+    /// backbone over the crops in pieces, then one relation-head pass over `[1, n]`.
+    fn forward_whole(
+        &self,
+        people: &[Pending],
+        jobs: &[ImageJob<'_>],
+        rng: Option<&mut GumbelRng>,
+    ) -> Result<Outputs, InferError> {
+        let backbone = self.model.backbone.as_ref().ok_or_else(|| {
+            InferError::Model(format!("model {} has no image backbone", self.model.kind()))
+        })?;
+        let d = &self.device;
+        let n = people.len();
+        let (rows, cols) = (people[0].crop.rows, people[0].crop.cols);
+        let crop_len = 3 * rows * cols;
+        let piece = (self.samples_per_forward.max(1) * self.model.config.slots.max(1)).max(1);
+        let mut features = Vec::with_capacity(n.div_ceil(piece));
+        for group in people.chunks(piece) {
+            let mut crops = Vec::with_capacity(group.len() * crop_len);
+            for p in group {
+                crops.extend_from_slice(&p.crop.data);
+            }
+            let x =
+                Tensor::<1>::from_floats(crops.as_slice(), d).reshape([group.len(), 3, rows, cols]);
+            features.push(backbone.forward(x));
+        }
+        let features = Tensor::cat(features, 0);
+        let dim = features.dims()[1];
+        let camera = jobs[people[0].job].camera;
+        let [w, h] = camera.model_image_size();
+        let column = |f: &dyn Fn(&Pending) -> f32| -> Tensor<2> {
+            let v: Vec<f32> = people.iter().map(f).collect();
+            Tensor::<1>::from_floats(v.as_slice(), d).reshape([1, n])
+        };
+        let centers: Vec<f32> = people
+            .iter()
+            .flat_map(|p| [p.crop.center[0] as f32, p.crop.center[1] as f32])
+            .collect();
+        let input = RelationHeadInput {
+            features: features.reshape([1, n, dim]),
+            valid: column(&|_| 1.0),
+            center: Tensor::<1>::from_floats(centers.as_slice(), d).reshape([1, n, 2]),
+            scale: column(&|p| p.crop.scale as f32),
+            img_h: column(&|_| h as f32),
+            img_w: column(&|_| w as f32),
+            focal: column(&|_| camera.focal as f32),
+        };
+        let noise = match rng {
+            Some(r) => GumbelNoise::Sampled(r),
+            None => GumbelNoise::Off,
+        };
+        let model_error = |e: grouprec_model::ConfigError| InferError::Model(e.to_string());
+        let head = &self.model.head;
+        match head.config.head_kind {
+            HeadKind::Smpl => {
+                Ok(smpl_outputs(head.predict(&input, noise, self.smpl).map_err(model_error)?))
+            }
+            HeadKind::Joints => {
+                Ok(joint_outputs(head.predict_joints(&input, noise).map_err(model_error)?))
+            }
+        }
+    }
+}
+
+fn smpl_outputs(p: Prediction) -> Outputs {
+    let [_, nv, _] = p.pred_verts.dims();
+    let [_, nj, _] = p.pred_joints.dims();
+    let [_, nb] = p.pred_shape.dims();
+    Outputs {
+        pose: Some(host(p.pred_pose)),
+        betas: Some(host(p.pred_shape)),
+        cam_t: host(p.pred_cam_t),
+        joints: host3(p.pred_joints),
+        verts: Some(host3(p.pred_verts)),
+        num_joints: nj,
+        num_verts: nv,
+        num_betas: nb,
+    }
+}
+
+fn joint_outputs(p: JointPrediction) -> Outputs {
+    // Only the regressed slots carry joints; the others are exact zeros.
+    let joints =
+        p.pred_joints.narrow(1, RELATION_JOINT_HALPE_SLOTS.start, RELATION_JOINT_HALPE_SLOTS.len());
+    Outputs {
+        pose: None,
+        betas: None,
+        cam_t: host(p.pred_cam_t),
+        joints: host3(joints),
+        verts: None,
+        num_joints: RELATION_JOINT_HALPE_SLOTS.len(),
+        num_verts: 0,
+        num_betas: 0,
     }
 }
 

@@ -36,7 +36,8 @@ fn flex() -> Device {
     grouprec_device::flex()
 }
 
-/// The input the official loader builds for people `range` of `boxes`, one sample.
+/// The input the official loader builds for `boxes`, one sample of 8 slots (of all of them
+/// when there are more: the whole-crowd mode's one sample per image).
 fn official_input(
     img: &RgbImage,
     boxes: &[PersonBox],
@@ -44,7 +45,7 @@ fn official_input(
     kind: ModelKind,
     device: &Device,
 ) -> GroupRecInput {
-    let n = 8;
+    let n = boxes.len().max(8);
     let crops: Vec<_> = boxes
         .iter()
         .map(|b| match kind {
@@ -267,4 +268,35 @@ fn a_person_with_a_non_finite_value_is_not_finite() {
     let mut bad = person;
     bad.keypoints_2d[0][0] = f32::NAN;
     assert!(!bad.is_finite());
+}
+
+#[test]
+fn the_whole_crowd_mode_reasons_over_every_person_of_an_image_in_one_sample() {
+    let device = flex();
+    let mut config = grouprec_model::ModelConfig::official(ModelKind::RelationJoint);
+    config.relation = grouprec_model::RelationMode::Neighbourhoods;
+    let model = GroupRec::new(&config, &device).unwrap();
+    let smpl = Smpl::new(&BodyModel::surrogate(), &device);
+    let img = photo();
+    let camera = CameraChoice::Diagonal.resolve(640, 480).unwrap();
+    let given = boxes(10);
+    // one sample per forward: the backbone runs over the 10 crops in pieces of 8
+    let r = reconstructor(&model, &smpl, 1);
+    let rec = r.reconstruct(&[ImageJob { image: &img, boxes: &given, camera }]).unwrap().remove(0);
+    assert_eq!((rec.people.len(), rec.samples), (10, 1));
+    for (i, p) in rec.people.iter().enumerate() {
+        assert_eq!((p.group.sample, p.group.slot, p.bbox), (0, i, given[i].bbox));
+    }
+    // the model over the whole crowd as one [1, 10] input
+    let input = official_input(&img, &given, camera, ModelKind::RelationJoint, &device);
+    let pred = model.predict_joints(&input, GumbelNoise::Off).unwrap();
+    let cam_t = host2(pred.pred_cam_t);
+    for (i, p) in rec.people.iter().enumerate() {
+        for a in 0..3 {
+            assert!(close(p.translation[a], cam_t[3 * i + a], 1e-4), "person {i}: {p:?}");
+        }
+    }
+    // an image without people gives no sample
+    let none = r.reconstruct(&[ImageJob { image: &img, boxes: &[], camera }]).unwrap().remove(0);
+    assert_eq!((none.people.len(), none.samples), (0, 0));
 }

@@ -335,3 +335,54 @@ fn group_sizes_stay_in_range_and_sum_to_the_total() {
     let bad = SyntheticConfig { people: Some((10, 20)), group_size: (5, 6), ..large_crowd() };
     assert!(CrowdGenerator::surrogate(bad, &device()).is_err());
 }
+
+/// Whether the large crowds' groups are what the two relation modes see: the share of a
+/// person's graph-mates that belong to its own group, for the official chunks of 8 in box
+/// order and for the whole-crowd neighbourhoods (the model's own neighbour rule, k = 8).
+/// `cargo test -p grouprec-train neighbourhoods_hold_more -- --nocapture` prints the numbers.
+#[test]
+fn neighbourhoods_hold_more_group_mates_than_chunks_of_8() {
+    use grouprec_model::relation::sparse::{Crowd, neighbourhoods};
+    let g = CrowdGenerator::surrogate(large_crowd(), &device()).expect("generator");
+    let (mut chunk_same, mut chunk_all, mut nb_same, mut nb_all) = (0usize, 0usize, 0, 0);
+    let mut chance = 0.0;
+    let mut people = 0usize;
+    for s in scenes(&g, 1, 3) {
+        let n = s.people.len();
+        for c in s.people.chunks(8) {
+            for p in c {
+                chunk_same += c.iter().filter(|q| q.group == p.group).count() - 1;
+                chunk_all += c.len() - 1;
+            }
+        }
+        let valid = vec![1.0f32; n];
+        let center: Vec<f32> = s.people.iter().flat_map(|p| p.center).collect();
+        let scale: Vec<f32> = s.people.iter().map(|p| p.scale).collect();
+        let crowd = Crowd::new(&valid, &center, &scale, [1, n]);
+        for nb in neighbourhoods(&crowd, 8).expect("neighbourhoods") {
+            let members: Vec<usize> = nb.slots.iter().flatten().copied().collect();
+            let centre = nb.slots[nb.centres[0]].expect("centre");
+            let group = s.people[crowd.people[centre].slot].group;
+            nb_same += members
+                .iter()
+                .filter(|&&m| m != centre && s.people[crowd.people[m].slot].group == group)
+                .count();
+            nb_all += members.len() - 1;
+        }
+        for p in &s.people {
+            let mates = s.people.iter().filter(|q| q.group == p.group).count() - 1;
+            chance += mates as f64 / (n - 1) as f64;
+        }
+        people += n;
+    }
+    let chunk = chunk_same as f64 / chunk_all as f64;
+    let nb = nb_same as f64 / nb_all as f64;
+    eprintln!(
+        "group purity over {people} people: chunks of 8 in box order {:.1} %, neighbourhoods \
+         (k = 8) {:.1} %, a random other person {:.1} %",
+        100.0 * chunk,
+        100.0 * nb,
+        100.0 * chance / people as f64
+    );
+    assert!(nb > chunk, "neighbourhoods {nb:.3} vs chunks {chunk:.3}");
+}
