@@ -160,9 +160,10 @@ pub fn run(args: &CrowdArgs) -> anyhow::Result<()> {
         "one relational pass (relation head + SMPL decode, surrogate body model, random \
          weights, features given, no Gumbel noise) on {}, {} timed passes after 1 warm-up, \
          each row in its own process; memory = peak resident set of that process (and its \
-         increase over the level before the first pass)",
+         increase over the level before the first pass); CPU GEMM kernels {}",
         args.device.resolved().as_str(),
-        args.iters
+        args.iters,
+        grouprec_device::cpu_gemm_kernels()
     );
     println!();
     println!(

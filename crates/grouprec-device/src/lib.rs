@@ -9,6 +9,26 @@ use std::fmt;
 use std::str::FromStr;
 
 use burn::prelude::Device;
+// Only named to enable its AVX-512 kernels (feature `avx512`); the CPU backend calls it.
+#[cfg(feature = "avx512")]
+use gemm as _;
+
+/// The SIMD width of the GEMM kernels the CPU backend (flex) runs on this machine: `AVX-512`
+/// when the build has the `avx512` feature and the CPU has AVX-512F, else `AVX2` / `scalar`
+/// as the CPU allows (gemm chooses at run time).
+pub fn cpu_gemm_kernels() -> &'static str {
+    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+    {
+        if cfg!(feature = "avx512") && std::arch::is_x86_feature_detected!("avx512f") {
+            return "AVX-512";
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            return "AVX2";
+        }
+    }
+    "scalar"
+}
 
 /// A device name as written in config files and on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
