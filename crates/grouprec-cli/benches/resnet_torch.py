@@ -3,8 +3,9 @@ print PyTorch and burn in one run: torchvision's `resnet50()` when torchvision i
 else the same architecture re-typed below (torchvision's Bottleneck layout, stride on the 3x3).
 
 Usage: python3 resnet_torch.py BATCH ITERS THREADS
-Prints one line: `torch <ms per batch> <crops per second> <torch version> <source>`.
+Prints one line: `torch <ms per batch> <crops per second> <torch version> <source> <peak RSS MiB>`.
 """
+import resource
 import sys
 import time
 
@@ -80,7 +81,8 @@ def main():
         for _ in range(iters):
             model(x).sum().item()
         secs = (time.perf_counter() - start) / max(iters, 1)
-    print(f"torch {secs * 1e3:.2f} {batch / secs:.1f} {torch.__version__} {source}")
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    print(f"torch {secs * 1e3:.2f} {batch / secs:.1f} {torch.__version__} {source} {rss:.1f}")
 
 
 if __name__ == "__main__":

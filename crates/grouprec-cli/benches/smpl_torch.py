@@ -2,8 +2,9 @@
 same tensor operations) so `grouprec bench smpl --torch` can print PyTorch and burn in one run.
 
 Usage: python3 smpl_torch.py NPZ HALPE_NPY BATCH ITERS THREADS
-Prints one line: `torch <ms per batch> <meshes per second> <torch version>`.
+Prints one line: `torch <ms per batch> <meshes per second> <torch version> <peak RSS MiB>`.
 """
+import resource
 import sys
 import time
 
@@ -90,7 +91,8 @@ def main():
         for _ in range(iters):
             model(betas, thetas, trans)
         secs = (time.perf_counter() - start) / iters
-    print(f"torch {secs * 1e3:.3f} {batch / secs:.1f} {torch.__version__}")
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    print(f"torch {secs * 1e3:.3f} {batch / secs:.1f} {torch.__version__} {rss:.1f}")
 
 
 if __name__ == "__main__":

@@ -3,8 +3,9 @@ the same architecture as the Rust detector (CSPDarknet + PAFPN + decoupled head,
 1e-3), random weights, fp32, eval mode, no conv-BN fusion, decode as `decode_in_inference`.
 
 usage: yolox_torch.py DEPTH WIDTH CLASSES H W ITERS THREADS
-prints: torch <ms per image> <images/s> <torch version>
+prints: torch <ms per image> <images/s> <torch version> <peak RSS MiB>
 """
+import resource
 import sys
 import time
 
@@ -169,7 +170,8 @@ def main():
         for _ in range(iters):
             head(backbone(x))
         sec = (time.perf_counter() - start) / max(iters, 1)
-    print(f"torch {sec * 1e3:.1f} {1.0 / sec:.3f} {torch.__version__}")
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    print(f"torch {sec * 1e3:.1f} {1.0 / sec:.3f} {torch.__version__} {rss:.1f}")
 
 
 if __name__ == "__main__":

@@ -8,13 +8,25 @@ use clap::Subcommand;
 use grouprec_device::DeviceName;
 use grouprec_smpl::{Pose, Smpl, SmplInput};
 
+#[path = "bench_all.rs"]
+pub(crate) mod bench_all;
 #[path = "bench_crops.rs"]
 pub(crate) mod bench_crops;
 #[path = "bench_crowd.rs"]
 pub(crate) mod bench_crowd;
+#[path = "bench_flops.rs"]
+pub(crate) mod bench_flops;
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
+    /// Every CPU workload of the performance table (HRNet-W48, ResNet-50, YOLOX-X at two
+    /// sizes, head training step, SMPL, relation head + decode) in one table: throughput,
+    /// the PyTorch side with `--torch` and the ratio, GFLOP/s against the FP32 peak, peak
+    /// memory; every row and side in its own process.
+    #[command(after_help = "Examples:\n  \
+        grouprec bench all --torch\n  \
+        grouprec bench all --torch --rows smpl,head --iters 5")]
+    All(bench_all::AllArgs),
     /// CLIFF crops per second: 32 boxes from a 1920×1080 image, one thread and several.
     #[command(after_help = "Examples:\n  \
         grouprec bench crops\n  \
@@ -122,7 +134,7 @@ fn torch_resnet_row(iters: usize) -> Result<String, String> {
     let stdout = String::from_utf8_lossy(&output.stdout);
     let fields: Vec<&str> = stdout.split_whitespace().collect();
     match fields[..] {
-        ["torch", ms, rate, version, source] => Ok(format!(
+        ["torch", ms, rate, version, source, ..] => Ok(format!(
             "| torch {version} (2 threads, {source}) | ResNet-50 224×224, batch {CROP_BATCH} | \
              {ms:>10} | {rate:>10} crops/s |"
         )),
@@ -169,8 +181,9 @@ fn bench_model(
     let name = body_model.map_or("surrogate (bundled)".to_owned(), |p| p.display().to_string());
     println!(
         "model parts, {iters} timed iterations after 1 warm-up, random weights; body model {name} \
-         ({} vertices)",
-        body.data.num_vertices
+         ({} vertices); CPU GEMM kernels {}",
+        body.data.num_vertices,
+        grouprec_device::cpu_gemm_kernels()
     );
     println!();
     println!("| device | part | ms / iteration | throughput |");
@@ -263,7 +276,7 @@ fn torch_row(batch: usize, iters: usize) -> Result<String, String> {
     let stdout = String::from_utf8_lossy(&output.stdout);
     let fields: Vec<&str> = stdout.split_whitespace().collect();
     match fields[..] {
-        ["torch", ms, rate, version] => {
+        ["torch", ms, rate, version, ..] => {
             Ok(format!("| torch {version} (2 threads) | {ms:>10} | {rate:>10} |"))
         }
         _ => Err(String::from_utf8_lossy(&output.stderr)
@@ -276,6 +289,7 @@ fn torch_row(batch: usize, iters: usize) -> Result<String, String> {
 
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
+        BenchCommand::All(args) => bench_all::run(&args)?,
         BenchCommand::Crops(args) => bench_crops::run(&args)?,
         BenchCommand::Crowd(args) => bench_crowd::run(&args)?,
         BenchCommand::Detect(args) => crate::bench_infer::run_detect(&args)?,

@@ -114,7 +114,7 @@ fn torch_row(args: &InferBenchArgs, size: InputSize) -> Result<String, String> {
     let output = output.map_err(|e| format!("python3: {e}"))?;
     let stdout = String::from_utf8_lossy(&output.stdout);
     match stdout.split_whitespace().collect::<Vec<_>>()[..] {
-        ["torch", ms, rate, version] => Ok(format!(
+        ["torch", ms, rate, version, ..] => Ok(format!(
             "| torch {version} (2 threads) {} network {h}×{w} | {ms:>10} | {rate:>10} images/s |",
             args.yolox.name()
         )),

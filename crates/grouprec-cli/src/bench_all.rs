@@ -1,0 +1,771 @@
+//! `grouprec bench all [--torch]`: every CPU workload of the performance table in one run and
+//! one Markdown table — PyTorch and grouprec side by side, the ratio of their throughputs,
+//! achieved GFLOP/s of the convolutional rows against the machine's FP32 peak, and the peak
+//! resident memory of each side.
+//!
+//! Every row and side runs in its own process, so no peak carries over: the grouprec side
+//! re-invokes this executable with the hidden `--row KEY` (peak = `VmHWM` of
+//! `/proc/self/status`), the PyTorch side runs the row's script from `benches/` (peak =
+//! `ru_maxrss`). PyTorch runs twice, before and after the grouprec rows, to bracket the
+//! machine's drift; both figures are printed and the ratio takes the faster one.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::Context;
+use burn::prelude::*;
+use burn::tensor::Distribution;
+use clap::{Args, ValueEnum};
+use grouprec_detect::{Detector, YoloxConfig};
+use grouprec_device::DeviceName;
+use grouprec_model::model::BackboneKind;
+use grouprec_model::{Backbone, GumbelNoise, GumbelRng, RelationHeadConfig, RelationHeadInput};
+use grouprec_smpl::{BodyModel, Pose, Smpl, SmplInput};
+
+use super::bench_flops;
+
+/// Arguments of `bench all`.
+#[derive(Debug, Args)]
+pub struct AllArgs {
+    /// Also run the PyTorch side of every row (needs `python3` with torch; 2 threads), twice:
+    /// before and after the grouprec rows. The ratio uses the faster PyTorch run.
+    #[arg(long)]
+    pub torch: bool,
+    /// Timed iterations per row and side (after one warm-up iteration).
+    #[arg(long, default_value_t = 3)]
+    pub iters: usize,
+    /// Device of the grouprec side.
+    #[arg(long, default_value = "cpu")]
+    pub device: DeviceName,
+    /// Rows to run, comma-separated (default: all, in table order).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub rows: Vec<Row>,
+    /// Internal: run one grouprec row in this process and print `seconds peak_MiB`.
+    #[arg(long, hide = true, value_enum)]
+    pub row: Option<Row>,
+}
+
+/// One workload of the table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Row {
+    /// HRNet-W48-C on 256×192 crops, batch 8.
+    #[value(name = "hrnet")]
+    Hrnet,
+    /// ResNet-50 on 224×224 crops, batch 8.
+    #[value(name = "resnet50")]
+    Resnet50,
+    /// YOLOX-X network at 800×1440.
+    #[value(name = "yolox-800x1440")]
+    YoloxLarge,
+    /// YOLOX-X network at 384×640.
+    #[value(name = "yolox-384x640")]
+    YoloxSmall,
+    /// Head-only training step, 32 samples × 8 people, AdamW.
+    #[value(name = "train")]
+    Train,
+    /// SMPL forward, batch 64.
+    #[value(name = "smpl")]
+    Smpl,
+    /// Relation head + SMPL decode, 32 samples × 8 people.
+    #[value(name = "head")]
+    Head,
+}
+
+/// Crops per backbone batch; samples and people of the head rows; SMPL batch.
+const CROP_BATCH: usize = 8;
+const SAMPLES: usize = 32;
+const PEOPLE: usize = 8;
+const SMPL_BATCH: usize = 64;
+/// Threads of the PyTorch side.
+const TORCH_THREADS: usize = 2;
+
+impl Row {
+    /// Every row, in table order.
+    pub const ALL: [Row; 7] = [
+        Row::Hrnet,
+        Row::Resnet50,
+        Row::YoloxLarge,
+        Row::YoloxSmall,
+        Row::Train,
+        Row::Smpl,
+        Row::Head,
+    ];
+
+    /// The `--rows` / `--row` name.
+    pub fn key(self) -> &'static str {
+        match self {
+            Row::Hrnet => "hrnet",
+            Row::Resnet50 => "resnet50",
+            Row::YoloxLarge => "yolox-800x1440",
+            Row::YoloxSmall => "yolox-384x640",
+            Row::Train => "train",
+            Row::Smpl => "smpl",
+            Row::Head => "head",
+        }
+    }
+
+    /// The table's first column.
+    pub fn workload(self) -> &'static str {
+        match self {
+            Row::Hrnet => "HRNet-W48 256×192, batch 8",
+            Row::Resnet50 => "ResNet-50 224×224, batch 8",
+            Row::YoloxLarge => "YOLOX-X 800×1440 (network)",
+            Row::YoloxSmall => "YOLOX-X 384×640 (network)",
+            Row::Train => "head training step, 32 × 8 people, AdamW",
+            Row::Smpl => "SMPL forward, batch 64",
+            Row::Head => "relation head + SMPL decode, 32 × 8",
+        }
+    }
+
+    /// Throughput unit.
+    pub fn unit(self) -> &'static str {
+        match self {
+            Row::Hrnet | Row::Resnet50 => "crops/s",
+            Row::YoloxLarge | Row::YoloxSmall => "images/s",
+            Row::Train => "samples/s",
+            Row::Smpl => "meshes/s",
+            Row::Head => "people/s",
+        }
+    }
+
+    /// Units of work per timed iteration.
+    pub fn items(self) -> usize {
+        match self {
+            Row::Hrnet | Row::Resnet50 => CROP_BATCH,
+            Row::YoloxLarge | Row::YoloxSmall => 1,
+            Row::Train => SAMPLES,
+            Row::Smpl => SMPL_BATCH,
+            Row::Head => SAMPLES * PEOPLE,
+        }
+    }
+
+    /// Input size of the convolutional rows.
+    fn input_hw(self) -> Option<[usize; 2]> {
+        match self {
+            Row::Hrnet => Some(BackboneKind::HrnetW48.input_hw()),
+            Row::Resnet50 => Some(BackboneKind::Resnet50.input_hw()),
+            Row::YoloxLarge => Some([800, 1440]),
+            Row::YoloxSmall => Some([384, 640]),
+            Row::Train | Row::Smpl | Row::Head => None,
+        }
+    }
+
+    /// Multiply-accumulates of convolutions and linears per timed iteration (convolutional
+    /// rows only), from the layer shapes ([`bench_flops`]).
+    pub fn macs(self) -> Option<u64> {
+        let hw = self.input_hw()?;
+        let per_image = match self {
+            Row::Hrnet => bench_flops::hrnet(&bench_flops::HrnetShape::W48, hw).macs(),
+            Row::Resnet50 => bench_flops::resnet50(hw).macs(),
+            _ => bench_flops::yolox(&YoloxConfig::yolox_x(), hw).macs(),
+        };
+        Some(per_image * self.items() as u64)
+    }
+}
+
+/// One side's measurement of one row.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurement {
+    /// Mean seconds per timed iteration.
+    pub secs: f64,
+    /// Peak resident set of the process, MiB.
+    pub peak_mib: f64,
+}
+
+impl Measurement {
+    fn rate(&self, row: Row) -> f64 {
+        row.items() as f64 / self.secs
+    }
+}
+
+/// The PyTorch side of a row: not run (why), or its two runs.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TorchSide {
+    /// No PyTorch cell: the reason.
+    NotRun(String),
+    /// Before and after the grouprec rows.
+    Runs([Result<Measurement, String>; 2]),
+}
+
+/// Everything measured for one row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RowResult {
+    /// The workload.
+    pub row: Row,
+    /// The grouprec side, or why it failed.
+    pub rust: Result<Measurement, String>,
+    /// The PyTorch side.
+    pub torch: TorchSide,
+}
+
+/// The FP32 peak of this machine: cores × FMA units × SIMD lanes × 2 × clock.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CpuPeak {
+    /// Cores this process may run on (physical cores, at most the available CPUs).
+    pub cores: usize,
+    /// FMA units per core (2: both FMA ports of a server core; not readable from `lscpu`).
+    pub fma_units: usize,
+    /// f32 lanes per vector (AVX-512: 16, AVX2: 8, else SSE: 4).
+    pub lanes: usize,
+    /// The widest vector extension in the CPU flags.
+    pub simd: &'static str,
+    /// Clock in GHz.
+    pub ghz: f64,
+    /// Where the clock came from.
+    pub clock_source: String,
+}
+
+impl CpuPeak {
+    /// Peak GFLOP/s (an FMA counts as 2 FLOPs).
+    pub fn gflops(&self) -> f64 {
+        (self.cores * self.fma_units * self.lanes * 2) as f64 * self.ghz
+    }
+
+    /// The formula with the numbers used.
+    pub fn describe(&self) -> String {
+        format!(
+            "{} cores × {} FMA units × {} lanes ({}) × 2 × {:.2} GHz ({}) = {:.1} GFLOP/s",
+            self.cores,
+            self.fma_units,
+            self.lanes,
+            self.simd,
+            self.ghz,
+            self.clock_source,
+            self.gflops()
+        )
+    }
+}
+
+/// The `key: value` field of `lscpu` (or `/proc/cpuinfo`) output.
+fn field<'a>(text: &'a str, key: &str) -> Option<&'a str> {
+    text.lines().find_map(|line| {
+        let (k, v) = line.split_once(':')?;
+        (k.trim() == key).then_some(v.trim())
+    })
+}
+
+/// The FP32 peak from `lscpu` output (clock: `CPU max MHz`, else `CPU MHz`, else
+/// `/proc/cpuinfo`'s `cpu MHz`, else half of `BogoMIPS`), with `available` CPUs usable.
+pub fn cpu_peak(lscpu: &str, cpuinfo: &str, available: usize) -> CpuPeak {
+    let num = |text: &str, key: &str| field(text, key).and_then(|v| v.parse::<f64>().ok());
+    let physical = match (num(lscpu, "Core(s) per socket"), num(lscpu, "Socket(s)")) {
+        (Some(c), Some(s)) => (c * s) as usize,
+        _ => available,
+    };
+    let flags = field(lscpu, "Flags").or_else(|| field(cpuinfo, "flags")).unwrap_or("");
+    let has = |f: &str| flags.split_whitespace().any(|x| x == f);
+    let (lanes, simd) = if has("avx512f") {
+        (16, "AVX-512")
+    } else if has("avx2") {
+        (8, "AVX2")
+    } else {
+        (4, "SSE")
+    };
+    let (mhz, clock_source) = if let Some(m) = num(lscpu, "CPU max MHz") {
+        (m, "lscpu CPU max MHz".to_owned())
+    } else if let Some(m) = num(lscpu, "CPU MHz") {
+        (m, "lscpu CPU MHz".to_owned())
+    } else if let Some(m) = num(cpuinfo, "cpu MHz") {
+        (m, "lscpu shows no MHz; /proc/cpuinfo cpu MHz".to_owned())
+    } else if let Some(b) = num(lscpu, "BogoMIPS") {
+        (b / 2.0, "lscpu BogoMIPS / 2".to_owned())
+    } else {
+        (f64::NAN, "clock unknown".to_owned())
+    };
+    CpuPeak {
+        cores: physical.clamp(1, available.max(1)),
+        fma_units: 2,
+        lanes,
+        simd,
+        ghz: mhz / 1e3,
+        clock_source,
+    }
+}
+
+fn this_machine_peak() -> CpuPeak {
+    let lscpu = Command::new("lscpu")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).into_owned())
+        .unwrap_or_default();
+    let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let available = std::thread::available_parallelism().map_or(1, |n| n.get());
+    cpu_peak(&lscpu, &cpuinfo, available)
+}
+
+/// A throughput with as many decimals as it needs.
+fn rate(v: f64) -> String {
+    if !v.is_finite() {
+        "—".to_owned()
+    } else if v < 10.0 {
+        format!("{v:.2}")
+    } else if v < 100.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.0}")
+    }
+}
+
+/// A failure message fit for one table cell (`|` escaped as Markdown tables want it).
+fn cell_text(why: &str) -> String {
+    why.replace('|', "\\|").replace('\n', " ")
+}
+
+/// The table: header, then one line per row. Pure: the same results give the same text.
+pub fn table(results: &[RowResult], backend: &str, peak_gflops: f64) -> String {
+    let mut out = format!(
+        "| workload | PyTorch | grouprec ({backend}) | ratio (grouprec/PyTorch throughput) | \
+         GFLOP/s (conv rows) | peak RSS MiB (each side) |\n|---|---:|---:|---:|---:|---:|\n"
+    );
+    for r in results {
+        let row = r.row;
+        let (torch_cell, best, torch_ok): (String, Option<f64>, Vec<Measurement>) = match &r.torch {
+            TorchSide::NotRun(why) => (format!("not run: {}", cell_text(why)), None, Vec::new()),
+            TorchSide::Runs(runs) => {
+                let parts: Vec<String> = runs
+                    .iter()
+                    .map(|m| match m {
+                        Ok(m) => rate(m.rate(row)),
+                        Err(e) => format!("failed ({})", cell_text(e)),
+                    })
+                    .collect();
+                let ok: Vec<Measurement> =
+                    runs.iter().filter_map(|m| m.as_ref().ok()).copied().collect();
+                let best = ok.iter().map(|m| m.rate(row)).reduce(f64::max);
+                (format!("{} {}", parts.join(" / "), row.unit()), best, ok)
+            }
+        };
+        let rust_cell = match &r.rust {
+            Ok(m) => format!("{} {}", rate(m.rate(row)), row.unit()),
+            Err(e) => format!("failed: {}", cell_text(e)),
+        };
+        let ratio = match (&r.rust, best) {
+            (Ok(m), Some(b)) => format!("**{:.2}×**", m.rate(row) / b),
+            _ => "—".to_owned(),
+        };
+        let gflops = match row.macs() {
+            Some(macs) => {
+                let g = |m: &Measurement| 2.0 * macs as f64 / m.secs / 1e9;
+                let pct = |v: f64| 100.0 * v / peak_gflops;
+                let mut parts = Vec::new();
+                if let Ok(m) = &r.rust {
+                    parts.push(format!("grouprec {:.1} ({:.1} %)", g(m), pct(g(m))));
+                }
+                if let Some(best) = torch_ok.iter().map(g).reduce(f64::max) {
+                    parts.push(format!("PyTorch {best:.1} ({:.1} %)", pct(best)));
+                }
+                if parts.is_empty() { "—".to_owned() } else { parts.join(" · ") }
+            }
+            None => "—".to_owned(),
+        };
+        let mut rss = Vec::new();
+        if let Ok(m) = &r.rust {
+            rss.push(format!("grouprec {:.0}", m.peak_mib));
+        }
+        if !torch_ok.is_empty() {
+            let v: Vec<String> = torch_ok.iter().map(|m| format!("{:.0}", m.peak_mib)).collect();
+            rss.push(format!("PyTorch {}", v.join(" / ")));
+        }
+        let rss = if rss.is_empty() { "—".to_owned() } else { rss.join(" · ") };
+        out.push_str(&format!(
+            "| {} | {torch_cell} | {rust_cell} | {ratio} | {gflops} | {rss} |\n",
+            row.workload()
+        ));
+    }
+    out
+}
+
+/// Peak resident set of this process in MiB (`VmHWM`).
+fn peak_rss_mib() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .unwrap_or_default()
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.split_whitespace().next()?.parse::<f64>().ok())
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+/// The SMPL-sized synthetic body model of the reference fixtures with the Halpe regressor,
+/// the body of the SMPL, head and training rows on both sides.
+fn reference_body() -> anyhow::Result<(PathBuf, PathBuf, BodyModel)> {
+    let dir = grouprec_parity::reference_dir();
+    let (pkl, halpe) = (dir.join("smpl_synthetic.pkl"), dir.join("J_regressor_halpe.npy"));
+    let mut body = crate::smpl_cmd::body_model(Some(&pkl))
+        .with_context(|| format!("reference body model {}", pkl.display()))?;
+    body.halpe = Some(grouprec_smpl::load::load_regressor_npy(&halpe, body.data.num_vertices)?);
+    Ok((pkl, halpe, body))
+}
+
+/// The head input of the head row: every slot a person (as `bench model`).
+fn head_input(device: &Device) -> RelationHeadInput {
+    let (b, n) = (SAMPLES, PEOPLE);
+    let ones = Tensor::<2>::ones([b, n], device);
+    RelationHeadInput {
+        features: Tensor::random([b, n, 2048], Distribution::Uniform(0.0, 2.0), device),
+        valid: ones.clone(),
+        center: Tensor::random([b, n, 2], Distribution::Uniform(300.0, 900.0), device),
+        scale: Tensor::random([b, n], Distribution::Uniform(0.5, 2.0), device),
+        img_h: ones.clone() * 1080.0,
+        img_w: ones.clone() * 1920.0,
+        focal: ones * 2202.9,
+    }
+}
+
+/// Runs one grouprec row here; prints `seconds_per_iteration peak_MiB`.
+fn run_row(row: Row, iters: usize, device_name: DeviceName) -> anyhow::Result<()> {
+    let device = grouprec_device::device(device_name)?;
+    let secs = match row {
+        Row::Hrnet | Row::Resnet50 => {
+            let kind =
+                if row == Row::Hrnet { BackboneKind::HrnetW48 } else { BackboneKind::Resnet50 };
+            let backbone = Backbone::new(kind, &device);
+            let [h, w] = kind.input_hw();
+            let crops =
+                Tensor::<4>::random([CROP_BATCH, 3, h, w], Distribution::Normal(0.0, 1.0), &device);
+            super::time_it(iters, || {
+                let _: f32 = backbone.forward(crops.clone()).sum().into_scalar();
+            })
+        }
+        Row::YoloxLarge | Row::YoloxSmall => {
+            let det = Detector::random(&YoloxConfig::yolox_x(), &device);
+            let [h, w] = row.input_hw().unwrap_or([800, 1440]);
+            let x = Tensor::<4>::random([1, 3, h, w], Distribution::Normal(0.0, 1.0), &device);
+            super::time_it(iters, || {
+                let _: Vec<f32> = det.model.forward(x.clone()).into_data().iter::<f32>().collect();
+            })
+        }
+        Row::Train => {
+            let (pkl, halpe, _) = reference_body()?;
+            crate::bench_train::step_seconds(iters, device_name, Some((pkl, halpe)))?
+        }
+        Row::Smpl => {
+            let (_, _, body) = reference_body()?;
+            let smpl = Smpl::new(&body, &device);
+            let betas = Tensor::<2>::random(
+                [SMPL_BATCH, smpl.num_betas()],
+                Distribution::Normal(0.0, 1.0),
+                &device,
+            );
+            let pose =
+                Tensor::<2>::random([SMPL_BATCH, 72], Distribution::Normal(0.0, 0.3), &device);
+            super::time_it(iters, || {
+                let out = smpl.forward(SmplInput {
+                    betas: betas.clone(),
+                    pose: Pose::AxisAngle(pose.clone()),
+                    translation: None,
+                });
+                let mut total = out.vertices.sum();
+                if let Some(h) = out.halpe {
+                    total = total + h.sum();
+                }
+                let _: f32 = total.into_scalar();
+            })
+        }
+        Row::Head => {
+            let (_, _, body) = reference_body()?;
+            let head = RelationHeadConfig::official().init(&device);
+            let smpl = Smpl::new(&body, &device);
+            let input = head_input(&device);
+            let mut rng = GumbelRng::seeded(0);
+            let mut failure = None;
+            let secs = super::time_it(iters, || {
+                match head.predict(&input, GumbelNoise::Sampled(&mut rng), &smpl) {
+                    Ok(p) => {
+                        let _: f32 = (p.pred_verts.sum() + p.pred_keypoints_2d.sum()).into_scalar();
+                    }
+                    Err(e) => failure = Some(e),
+                }
+            });
+            if let Some(e) = failure {
+                anyhow::bail!("relation head: {e}");
+            }
+            secs
+        }
+    };
+    println!("{secs} {}", peak_rss_mib());
+    Ok(())
+}
+
+/// Parses `seconds peak` (grouprec) or `torch ms rate version … peak` (PyTorch) output.
+fn parse_line(stdout: &str, torch: bool) -> Option<(Measurement, Option<String>)> {
+    let fields: Vec<&str> = stdout.split_whitespace().collect();
+    if torch {
+        match fields[..] {
+            ["torch", ms, _, version, .., peak] => Some((
+                Measurement { secs: ms.parse::<f64>().ok()? / 1e3, peak_mib: peak.parse().ok()? },
+                Some(version.to_owned()),
+            )),
+            _ => None,
+        }
+    } else {
+        match fields[..] {
+            [secs, peak] => {
+                Some((Measurement { secs: secs.parse().ok()?, peak_mib: peak.parse().ok()? }, None))
+            }
+            _ => None,
+        }
+    }
+}
+
+/// The last line of a failed process's stderr (or its status).
+fn failure(output: &std::process::Output) -> String {
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    stderr
+        .lines()
+        .rev()
+        .find(|l| !l.trim().is_empty())
+        .map_or_else(|| format!("exit status {}", output.status), |l| l.trim().to_owned())
+}
+
+/// The grouprec side of `row` in a fresh process.
+fn rust_subprocess(row: Row, iters: usize, device: DeviceName) -> Result<Measurement, String> {
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let output = Command::new(exe)
+        .args(["bench", "all", "--row", row.key(), "--iters", &iters.to_string()])
+        .args(["--device", device.as_str()])
+        .output()
+        .map_err(|e| e.to_string())?;
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    match (output.status.success(), parse_line(&stdout, false)) {
+        (true, Some((m, _))) => Ok(m),
+        _ => Err(failure(&output)),
+    }
+}
+
+/// The PyTorch scripts, written next to each other (the head script imports the SMPL one).
+const SCRIPTS: [(&str, &str); 5] = [
+    ("hrnet_torch.py", include_str!("../benches/hrnet_torch.py")),
+    ("resnet_torch.py", include_str!("../benches/resnet_torch.py")),
+    ("yolox_torch.py", include_str!("../benches/yolox_torch.py")),
+    ("smpl_torch.py", include_str!("../benches/smpl_torch.py")),
+    ("relation_head_torch.py", include_str!("../benches/relation_head_torch.py")),
+];
+
+/// The PyTorch script of `row` and its arguments.
+fn torch_command(row: Row, iters: usize, dir: &Path) -> (PathBuf, Vec<String>) {
+    let reference = grouprec_parity::reference_dir();
+    let refs = |name: &str| reference.join(name).display().to_string();
+    let it = iters.to_string();
+    let threads = TORCH_THREADS.to_string();
+    let (script, args): (&str, Vec<String>) = match row {
+        Row::Hrnet => ("hrnet_torch.py", vec![CROP_BATCH.to_string(), it, threads]),
+        Row::Resnet50 => ("resnet_torch.py", vec![CROP_BATCH.to_string(), it, threads]),
+        Row::YoloxLarge | Row::YoloxSmall => {
+            let c = YoloxConfig::yolox_x();
+            let [h, w] = row.input_hw().unwrap_or([800, 1440]);
+            let v = [c.depth.to_string(), c.width.to_string(), c.num_classes.to_string()];
+            (
+                "yolox_torch.py",
+                [v.to_vec(), vec![h.to_string(), w.to_string(), it, threads]].concat(),
+            )
+        }
+        Row::Smpl => (
+            "smpl_torch.py",
+            vec![
+                refs("smpl_synthetic.npz"),
+                refs("J_regressor_halpe.npy"),
+                SMPL_BATCH.to_string(),
+                it,
+                threads,
+            ],
+        ),
+        Row::Train | Row::Head => (
+            "relation_head_torch.py",
+            vec![
+                (if row == Row::Train { "train" } else { "infer" }).to_owned(),
+                reference.display().to_string(),
+                SAMPLES.to_string(),
+                PEOPLE.to_string(),
+                it,
+                threads,
+            ],
+        ),
+    };
+    (dir.join(script), args)
+}
+
+/// The PyTorch side of `row` in a fresh process; the torch version with it.
+fn torch_subprocess(row: Row, iters: usize, dir: &Path) -> Result<(Measurement, String), String> {
+    let (script, args) = torch_command(row, iters, dir);
+    let output = Command::new("python3")
+        .arg(&script)
+        .args(&args)
+        .output()
+        .map_err(|e| format!("python3: {e}"))?;
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    match (output.status.success(), parse_line(&stdout, true)) {
+        (true, Some((m, v))) => Ok((m, v.unwrap_or_default())),
+        _ => Err(failure(&output)),
+    }
+}
+
+/// Whether `python3 -c "import torch"` works; why not otherwise.
+fn torch_available() -> Result<(), String> {
+    let output = Command::new("python3")
+        .args(["-c", "import torch"])
+        .output()
+        .map_err(|e| format!("python3: {e}"))?;
+    if output.status.success() { Ok(()) } else { Err(failure(&output)) }
+}
+
+/// Writes the scripts to a fresh temporary directory.
+fn write_scripts() -> Result<PathBuf, String> {
+    let dir = std::env::temp_dir().join(format!("grouprec-bench-all-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    for (name, text) in SCRIPTS {
+        std::fs::write(dir.join(name), text).map_err(|e| e.to_string())?;
+    }
+    Ok(dir)
+}
+
+/// One PyTorch pass over `rows`.
+fn torch_pass(
+    rows: &[Row],
+    iters: usize,
+    dir: &Path,
+    pass: usize,
+    version: &mut Option<String>,
+) -> Vec<Result<Measurement, String>> {
+    rows.iter()
+        .map(|&row| {
+            eprintln!("bench all: {} — PyTorch, run {pass} of 2", row.key());
+            torch_subprocess(row, iters, dir).map(|(m, v)| {
+                version.get_or_insert(v);
+                m
+            })
+        })
+        .collect()
+}
+
+/// `grouprec bench all`.
+pub fn run(args: &AllArgs) -> anyhow::Result<()> {
+    if let Some(row) = args.row {
+        return run_row(row, args.iters, args.device);
+    }
+    let rows: Vec<Row> = if args.rows.is_empty() { Row::ALL.to_vec() } else { args.rows.clone() };
+    let peak = this_machine_peak();
+    let torch: Result<PathBuf, String> = if args.torch {
+        torch_available().and_then(|()| write_scripts())
+    } else {
+        Err("no --torch".to_owned())
+    };
+    let mut version = None;
+    let before = match &torch {
+        Ok(dir) => torch_pass(&rows, args.iters, dir, 1, &mut version),
+        Err(_) => Vec::new(),
+    };
+    let rust: Vec<Result<Measurement, String>> = rows
+        .iter()
+        .map(|&row| {
+            eprintln!("bench all: {} — grouprec", row.key());
+            rust_subprocess(row, args.iters, args.device)
+        })
+        .collect();
+    let after = match &torch {
+        Ok(dir) => torch_pass(&rows, args.iters, dir, 2, &mut version),
+        Err(_) => Vec::new(),
+    };
+    if let Ok(dir) = &torch {
+        let _ = std::fs::remove_dir_all(dir);
+    }
+    let results: Vec<RowResult> = rows
+        .iter()
+        .enumerate()
+        .map(|(i, &row)| RowResult {
+            row,
+            rust: rust[i].clone(),
+            torch: match &torch {
+                Ok(_) => TorchSide::Runs([before[i].clone(), after[i].clone()]),
+                Err(why) => TorchSide::NotRun(why.clone()),
+            },
+        })
+        .collect();
+    let backend = args.device.resolved().as_str();
+    println!(
+        "bench all: {} timed iterations per row and side after 1 warm-up; random weights; every \
+         row and side in its own process (peak RSS = VmHWM / ru_maxrss of that process)",
+        args.iters
+    );
+    match (&torch, &version) {
+        (Ok(_), v) => println!(
+            "PyTorch {} ({TORCH_THREADS} threads), run before and after the grouprec rows: \
+             both throughputs shown, the ratio uses the faster",
+            v.as_deref().unwrap_or("(no run succeeded)")
+        ),
+        (Err(why), _) => println!("PyTorch: not run: {why}"),
+    }
+    println!("FP32 peak: {}", peak.describe());
+    let flops: Vec<String> = rows
+        .iter()
+        .filter_map(|r| r.macs().map(|m| format!("{} {:.1}", r.key(), 2.0 * m as f64 / 1e9)))
+        .collect();
+    if !flops.is_empty() {
+        println!(
+            "GFLOP per iteration (2 × MACs of the convolutions, from the layer shapes): {}",
+            flops.join(", ")
+        );
+    }
+    println!(
+        "SMPL, head and training rows: the SMPL-sized synthetic body model of the reference \
+         fixtures (6890 vertices, Halpe regressor) on both sides"
+    );
+    println!();
+    print!("{}", table(&results, backend, peak.gflops()));
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LSCPU: &str = "Architecture:            x86_64\nCPU(s):                  2\n\
+        Model name:              Intel(R) Xeon(R) Processor\nThread(s) per core:      1\n\
+        Core(s) per socket:      2\nSocket(s):               1\nBogoMIPS:                5200.00\n\
+        Flags:                   fpu sse sse2 avx fma avx2 avx512f avx512dq\n";
+
+    #[test]
+    fn peak_from_lscpu_falls_back_to_cpuinfo_for_the_clock() {
+        let p = cpu_peak(LSCPU, "processor\t: 0\ncpu MHz\t\t: 2600.000\n", 2);
+        assert_eq!((p.cores, p.fma_units, p.lanes, p.simd), (2, 2, 16, "AVX-512"));
+        assert!((p.gflops() - 332.8).abs() < 1e-9, "{}", p.describe());
+        assert!(p.clock_source.contains("/proc/cpuinfo"));
+        // no cpuinfo: half the BogoMIPS; an AVX2-only machine: 8 lanes
+        let p = cpu_peak(&LSCPU.replace(" avx512f avx512dq", ""), "", 2);
+        assert_eq!((p.lanes, p.ghz), (8, 2.6));
+        // lscpu's own clock wins; the process may use fewer CPUs than there are cores
+        let p = cpu_peak(&format!("{LSCPU}CPU max MHz:             3500.0000\n"), "", 1);
+        assert_eq!((p.cores, p.ghz), (1, 3.5));
+        assert_eq!(p.clock_source, "lscpu CPU max MHz");
+    }
+
+    #[test]
+    fn output_lines_parse() {
+        let (m, v) =
+            parse_line("torch 250.00 32.00 2.15.0+cpu 812.5\n", true).unwrap_or_else(|| {
+                panic!("torch line");
+            });
+        assert_eq!((m.secs, m.peak_mib, v.as_deref()), (0.25, 812.5, Some("2.15.0+cpu")));
+        // resnet_torch.py has one more field (its source) before the peak
+        let (m, _) = parse_line("torch 500 16 2.15 re-typed 900.0", true).unwrap_or_else(|| {
+            panic!("resnet line");
+        });
+        assert_eq!((m.secs, m.peak_mib), (0.5, 900.0));
+        let (m, _) = parse_line("0.125 640.25\n", false).unwrap_or_else(|| panic!("row line"));
+        assert_eq!((m.secs, m.peak_mib), (0.125, 640.25));
+        assert!(parse_line("golden check FAILED", true).is_none());
+        assert!(parse_line("0.1", false).is_none());
+    }
+
+    #[test]
+    fn every_row_has_a_script_and_conv_rows_have_flops() {
+        let dir = Path::new("/tmp/scripts");
+        for row in Row::ALL {
+            let (script, args) = torch_command(row, 2, dir);
+            let name = script.file_name().and_then(|n| n.to_str()).unwrap_or("");
+            assert!(SCRIPTS.iter().any(|(s, _)| *s == name), "{row:?}: {name}");
+            assert!(args.contains(&"2".to_owned()), "{row:?}: {args:?}");
+            assert_eq!(row.macs().is_some(), row.input_hw().is_some(), "{row:?}");
+        }
+        // 8 crops of 4.09 GMAC
+        assert_eq!(Row::Resnet50.macs(), Some(8 * 4_087_136_256));
+    }
+}
