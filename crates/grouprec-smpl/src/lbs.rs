@@ -104,23 +104,19 @@ pub fn lbs(model: &LbsTensors, betas: Tensor<2>, rotmats: Tensor<4>) -> LbsOutpu
     let affine = Tensor::cat(vec![rot_global, t_rest], 3).reshape([n, nj, 12]); // [n, 24, 12]
 
     // 6. Skinning: T_v = Σ_j w_vj A_j as one [12, 24] × [24, V] product per body, giving
-    // [n, 12, V]: each of the 12 affine entries is a contiguous row over the vertices. Then
-    // v_c = T_c0·x + T_c1·y + T_c2·z + T_c3 row by row. This keeps every intermediate at
-    // [n, 1, V] — the per-vertex [n, V, 3, 4] layout moved ~80 MB per batch of 64 through
-    // fresh allocations and strided broadcasts, which dominated the forward pass.
+    // [n, 12, V]: each of the 12 affine entries is a contiguous row over the vertices, so
+    // v_c = Σ_k T_ck · [x, y, z, 1]_k runs along contiguous vertex rows — the per-vertex
+    // [n, V, 3, 4] layout moved ~80 MB per batch of 64 through fresh allocations and strided
+    // broadcasts, which dominated the forward pass.
     let per_vertex = affine.swap_dims(1, 2).matmul(model.weights_t.clone().reshape([1, nj, nv])); // [n, 12, V]
-    let entry = |c: usize, k: usize| per_vertex.clone().narrow(1, 4 * c + k, 1); // [n, 1, V]
-    let coord = |k: usize| v_posed.clone().narrow(1, k, 1); // [n, 1, V]
-    let (x, y, z) = (coord(0), coord(1), coord(2));
-    let rows: Vec<Tensor<3>> = (0..3)
-        .map(|c| {
-            entry(c, 0) * x.clone()
-                + entry(c, 1) * y.clone()
-                + entry(c, 2) * z.clone()
-                + entry(c, 3)
-        })
-        .collect();
-    let vertices = Tensor::cat(rows, 1); // [n, 3, V]
+    // The 12 rows are taken as one broadcast product and a sum over k, not as 12 slices:
+    // autodiff's backward of every slice allocates a zeroed gradient of the whole sliced
+    // tensor ([n, 12, V], 85 MB at 256 bodies) — 15 of them per skinning were a third of
+    // a training step (`perf`: page clearing and copies under `float_slice` backward).
+    let homogeneous = Tensor::cat(vec![v_posed, Tensor::<3>::ones([n, 1, nv], &device)], 1); // [n, 4, V]
+    let vertices = (per_vertex.reshape([n, 3, 4, nv]) * homogeneous.reshape([n, 1, 4, nv]))
+        .sum_dim(2)
+        .reshape([n, 3, nv]); // [n, 3, V]
 
     LbsOutput { vertices, kinematic_joints: posed_joints.reshape([n, nj, 3]) }
 }
