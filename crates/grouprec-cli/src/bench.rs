@@ -147,6 +147,33 @@ fn torch_resnet_row(iters: usize) -> Result<String, String> {
 }
 
 /// Mean seconds per call of `step` over `iters` calls, after one warm-up call.
+/// Random SMPL inputs for a benchmark batch: betas ~ N(0, 1), axis-angle pose ~ N(0, 0.3).
+pub(crate) fn smpl_inputs(smpl: &Smpl, batch: usize, device: &Device) -> (Tensor<2>, Tensor<2>) {
+    let betas = Tensor::<2>::random(
+        [batch, smpl.num_betas()],
+        burn::tensor::Distribution::Normal(0.0, 1.0),
+        device,
+    );
+    let pose =
+        Tensor::<2>::random([batch, 72], burn::tensor::Distribution::Normal(0.0, 0.3), device);
+    (betas, pose)
+}
+
+/// One timed SMPL forward (vertices and, when the model has it, the Halpe regressor).
+pub(crate) fn smpl_forward_once(smpl: &Smpl, betas: &Tensor<2>, pose: &Tensor<2>) {
+    let out = smpl.forward(SmplInput {
+        betas: betas.clone(),
+        pose: Pose::AxisAngle(pose.clone()),
+        translation: None,
+    });
+    // Reading a scalar back forces the (possibly lazy) computation to finish.
+    let mut total = out.vertices.sum();
+    if let Some(h) = out.halpe {
+        total = total + h.sum();
+    }
+    let _: f32 = total.into_scalar();
+}
+
 fn time_it(iters: usize, mut step: impl FnMut()) -> f64 {
     step();
     let start = Instant::now();
@@ -325,29 +352,8 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
             for name in devices {
                 let device = grouprec_device::device(name)?;
                 let smpl = Smpl::new(&body, &device);
-                let betas = Tensor::<2>::random(
-                    [batch, smpl.num_betas()],
-                    burn::tensor::Distribution::Normal(0.0, 1.0),
-                    &device,
-                );
-                let pose = Tensor::<2>::random(
-                    [batch, 72],
-                    burn::tensor::Distribution::Normal(0.0, 0.3),
-                    &device,
-                );
-                let step = || {
-                    let out = smpl.forward(SmplInput {
-                        betas: betas.clone(),
-                        pose: Pose::AxisAngle(pose.clone()),
-                        translation: None,
-                    });
-                    // Reading a scalar back forces the (possibly lazy) computation to finish.
-                    let mut total = out.vertices.sum();
-                    if let Some(h) = out.halpe {
-                        total = total + h.sum();
-                    }
-                    let _: f32 = total.into_scalar();
-                };
+                let (betas, pose) = smpl_inputs(&smpl, batch, &device);
+                let step = || smpl_forward_once(&smpl, &betas, &pose);
                 for _ in 0..3 {
                     step();
                 }

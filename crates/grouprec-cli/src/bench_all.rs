@@ -20,7 +20,7 @@ use grouprec_detect::{Detector, YoloxConfig};
 use grouprec_device::DeviceName;
 use grouprec_model::model::BackboneKind;
 use grouprec_model::{Backbone, GumbelNoise, GumbelRng, RelationHeadConfig, RelationHeadInput};
-use grouprec_smpl::{BodyModel, Pose, Smpl, SmplInput};
+use grouprec_smpl::{BodyModel, Smpl};
 
 use super::bench_flops;
 
@@ -440,25 +440,8 @@ fn run_row(row: Row, iters: usize, device_name: DeviceName) -> anyhow::Result<()
         Row::Smpl => {
             let (_, _, body) = reference_body()?;
             let smpl = Smpl::new(&body, &device);
-            let betas = Tensor::<2>::random(
-                [SMPL_BATCH, smpl.num_betas()],
-                Distribution::Normal(0.0, 1.0),
-                &device,
-            );
-            let pose =
-                Tensor::<2>::random([SMPL_BATCH, 72], Distribution::Normal(0.0, 0.3), &device);
-            super::time_it(iters, || {
-                let out = smpl.forward(SmplInput {
-                    betas: betas.clone(),
-                    pose: Pose::AxisAngle(pose.clone()),
-                    translation: None,
-                });
-                let mut total = out.vertices.sum();
-                if let Some(h) = out.halpe {
-                    total = total + h.sum();
-                }
-                let _: f32 = total.into_scalar();
-            })
+            let (betas, pose) = super::smpl_inputs(&smpl, SMPL_BATCH, &device);
+            super::time_it(iters, || super::smpl_forward_once(&smpl, &betas, &pose))
         }
         Row::Head => {
             let (_, _, body) = reference_body()?;
