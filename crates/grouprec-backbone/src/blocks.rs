@@ -11,6 +11,7 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
+use grouprec_conv::conv2d;
 
 /// PyTorch's BatchNorm2d default; the official configs never change it.
 pub(crate) const BN_EPS: f64 = 1e-5;
@@ -51,7 +52,7 @@ pub(crate) fn conv1x1_bn(channels: [usize; 2], stride: usize, device: &Device) -
 
 /// Conv then BN (eval mode on a non-autodiff device: running statistics).
 pub(crate) fn conv_bn(layer: &ConvBn, x: Tensor<4>) -> Tensor<4> {
-    layer.1.forward(layer.0.forward(x))
+    layer.1.forward(conv2d(&layer.0, x))
 }
 
 /// Bottleneck residual block (expansion 4) with the stride on the 3×3 conv, as in torchvision
@@ -99,9 +100,9 @@ impl Bottleneck {
     /// - `x`: `[batch, inplanes, h, w]` → `[batch, 4·planes, h/stride, w/stride]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let residual = shortcut(self.downsample.as_ref(), x.clone());
-        let y = relu(self.bn1.forward(self.conv1.forward(x)));
-        let y = relu(self.bn2.forward(self.conv2.forward(y)));
-        let y = self.bn3.forward(self.conv3.forward(y));
+        let y = relu(self.bn1.forward(conv2d(&self.conv1, x)));
+        let y = relu(self.bn2.forward(conv2d(&self.conv2, y)));
+        let y = self.bn3.forward(conv2d(&self.conv3, y));
         relu(y + residual)
     }
 }
@@ -148,8 +149,8 @@ impl BasicBlock {
     /// - `x`: `[batch, inplanes, h, w]` → `[batch, planes, h/stride, w/stride]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let residual = shortcut(self.downsample.as_ref(), x.clone());
-        let y = relu(self.bn1.forward(self.conv1.forward(x)));
-        let y = self.bn2.forward(self.conv2.forward(y));
+        let y = relu(self.bn1.forward(conv2d(&self.conv1, x)));
+        let y = self.bn2.forward(conv2d(&self.conv2, y));
         relu(y + residual)
     }
 }

@@ -12,6 +12,7 @@ use burn::nn::BatchNorm;
 use burn::nn::conv::Conv2d;
 use burn::prelude::*;
 use burn::tensor::activation::relu;
+use grouprec_conv::conv2d;
 
 use crate::blocks::{
     BOTTLENECK_EXPANSION, BasicBlock, Bottleneck, ConvBn, bn, conv, conv_bn, conv1x1_bn,
@@ -295,8 +296,8 @@ impl Hrnet {
     /// - `x`: `[batch, 3, h, w]` (256×192 for `relation`; h, w divisible by 32)
     /// - output: `[batch, out_channels]` (2048)
     pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
-        let x = relu(self.bn1.forward(self.conv1.forward(x)));
-        let x = relu(self.bn2.forward(self.conv2.forward(x)));
+        let x = relu(self.bn1.forward(conv2d(&self.conv1, x)));
+        let x = relu(self.bn2.forward(conv2d(&self.conv2, x)));
         let x = self.layer1.iter().fold(x, |x, block| block.forward(x));
         let mut ys = vec![x];
         for (transition, stage) in [

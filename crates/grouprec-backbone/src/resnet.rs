@@ -151,7 +151,7 @@ impl Resnet {
     /// - output: `[batch, 2048]` (ResNet-50; with a fixed window that does not cover the whole
     ///   map, `[batch, 2048·h'·w']` as PyTorch's `view(b, -1)` gives)
     pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
-        let x = relu(self.bn1.forward(self.conv1.forward(x)));
+        let x = relu(self.bn1.forward(grouprec_conv::conv2d(&self.conv1, x)));
         let x = self.maxpool.forward(x);
         let x = [&self.layer1, &self.layer2, &self.layer3, &self.layer4]
             .into_iter()

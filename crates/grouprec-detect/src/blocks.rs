@@ -49,7 +49,7 @@ impl BaseConv {
     /// # Shapes
     /// - `x`: `[batch, cin, h, w]` → `[batch, cout, ⌈h / stride⌉, ⌈w / stride⌉]` (odd kernels)
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        silu(self.bn.forward(self.conv.forward(x)))
+        silu(self.bn.forward(grouprec_conv::conv2d(&self.conv, x)))
     }
 }
 
