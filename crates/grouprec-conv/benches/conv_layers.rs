@@ -24,36 +24,37 @@ fn time_ms(iters: usize, mut f: impl FnMut()) -> f64 {
 
 fn main() {
     let device = grouprec_device::flex();
-    // (label, batch, channels, height, width)
+    // (label, batch, channels in, channels out, height, width)
     let layers = [
-        ("HRNet branch 1", 8, 48, 64, 48),
-        ("HRNet branch 2", 8, 96, 32, 24),
-        ("HRNet branch 3", 8, 192, 16, 12),
-        ("HRNet branch 4", 8, 384, 8, 6),
-        ("ResNet layer1", 8, 64, 56, 56),
-        ("ResNet layer2", 8, 128, 28, 28),
-        ("ResNet layer3", 8, 256, 14, 14),
-        ("ResNet layer4", 8, 512, 7, 7),
-        ("YOLOX dark2 800×1440", 1, 80, 200, 360),
-        ("YOLOX head 800×1440", 1, 320, 100, 180),
-        ("YOLOX dark5 800×1440", 1, 640, 25, 45),
+        ("YOLOX stem 800×1440", 1, 12, 80, 400, 720),
+        ("HRNet branch 1", 8, 48, 48, 64, 48),
+        ("HRNet branch 2", 8, 96, 96, 32, 24),
+        ("HRNet branch 3", 8, 192, 192, 16, 12),
+        ("HRNet branch 4", 8, 384, 384, 8, 6),
+        ("ResNet layer1", 8, 64, 64, 56, 56),
+        ("ResNet layer2", 8, 128, 128, 28, 28),
+        ("ResNet layer3", 8, 256, 256, 14, 14),
+        ("ResNet layer4", 8, 512, 512, 7, 7),
+        ("YOLOX dark2 800×1440", 1, 80, 80, 200, 360),
+        ("YOLOX head 800×1440", 1, 320, 320, 100, 180),
+        ("YOLOX dark5 800×1440", 1, 640, 640, 25, 45),
     ];
     println!(
-        "| layer | N×C×H×W (C→C) | burn ms | winograd ms | speed-up | GFLOP/s burn · winograd |"
+        "| layer | N×C×H×W → K | burn ms | winograd ms | speed-up | GFLOP/s burn · winograd |"
     );
     println!("|---|---|---:|---:|---:|---|");
     // `cargo bench -p grouprec-conv -- HRNet`: only the layers whose label contains it.
     let filter: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with('-')).collect();
-    for (label, n, c, h, w) in layers {
+    for (label, n, c, k, h, w) in layers {
         if !filter.is_empty() && !filter.iter().any(|f| label.contains(f.as_str())) {
             continue;
         }
-        let conv = Conv2dConfig::new([c, c], [3, 3])
+        let conv = Conv2dConfig::new([c, k], [3, 3])
             .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
             .with_bias(false)
             .init(&device);
         let x = Tensor::<4>::random([n, c, h, w], burn::tensor::Distribution::Default, &device);
-        let flops = 2.0 * (c * c * 9 * n * h * w) as f64;
+        let flops = 2.0 * (k * c * 9 * n * h * w) as f64;
         let iters = ((2e10 / flops) as usize).clamp(3, 50);
         // CONV_BENCH_ONLY=winograd: skip burn's side (for profiling the kernel alone).
         let burn_ms = if std::env::var("CONV_BENCH_ONLY").is_ok_and(|v| v == "winograd") {
@@ -67,7 +68,7 @@ fn main() {
             let _ = grouprec_conv::conv2d(&conv, x.clone()).into_data();
         });
         println!(
-            "| {label} | {n}×{c}×{h}×{w} | {burn_ms:.2} | {wino_ms:.2} | {:.2}× | {:.1} · {:.1} |",
+            "| {label} | {n}×{c}×{h}×{w} → {k} | {burn_ms:.2} | {wino_ms:.2} | {:.2}× | {:.1} · {:.1} |",
             burn_ms / wino_ms,
             flops / burn_ms / 1e6,
             flops / wino_ms / 1e6

@@ -203,8 +203,9 @@ fn transform_input_channel(input: &[f32], shape: &Conv3x3Shape, c: usize, v_c: &
                     if nl == L && x0 >= 0 && x_last <= w {
                         // The L tiles' windows overlap into one run of 4·L + 2 pixels: a
                         // fixed-size copy lets the gathers below compile without checks.
-                        let mut run = [0.0f32; RUN];
-                        run.copy_from_slice(&row[x0 as usize..][..RUN]);
+                        let run: &[f32; RUN] = row[x0 as usize..][..RUN]
+                            .try_into()
+                            .expect("a slice of RUN elements is a [f32; RUN]");
                         for (s, d_rs) in d_r.iter_mut().enumerate() {
                             *d_rs = lanes(|l| run[l * M + s]);
                         }
