@@ -1,7 +1,8 @@
-//! `cargo bench -p grouprec-conv`: the 3×3 stride-1 layers of HRNet-W48, ResNet-50 and
-//! YOLOX-X, timed through burn's `Conv2d::forward` (im2col + GEMM in burn-flex) and through
-//! `grouprec_conv::conv2d` (Winograd F(4×4, 3×3)), on the flex device, with the direct
-//! convolution's GFLOP/s (2·K·C·9·outputs per layer, whatever the algorithm) for both.
+//! `cargo bench -p grouprec-conv [-- LABEL…]`: the 3×3 stride-1 and the strided layers of
+//! HRNet-W48, ResNet-50 and YOLOX-X, timed through burn's `Conv2d::forward` (burn-flex) and
+//! through `grouprec_conv::conv2d` (Winograd F(4×4, 3×3) / im2col + GEMM), on the flex
+//! device, with the direct convolution's GFLOP/s (2·K·C·kh·kw·outputs, whatever the
+//! algorithm) for both.
 #![allow(clippy::unwrap_used)]
 
 use std::time::Instant;
@@ -24,37 +25,46 @@ fn time_ms(iters: usize, mut f: impl FnMut()) -> f64 {
 
 fn main() {
     let device = grouprec_device::flex();
-    // (label, batch, channels in, channels out, height, width)
+    // (label, batch, channels in, channels out, height, width, kernel, stride)
     let layers = [
-        ("YOLOX stem 800×1440", 1, 12, 80, 400, 720),
-        ("HRNet branch 1", 8, 48, 48, 64, 48),
-        ("HRNet branch 2", 8, 96, 96, 32, 24),
-        ("HRNet branch 3", 8, 192, 192, 16, 12),
-        ("HRNet branch 4", 8, 384, 384, 8, 6),
-        ("ResNet layer1", 8, 64, 64, 56, 56),
-        ("ResNet layer2", 8, 128, 128, 28, 28),
-        ("ResNet layer3", 8, 256, 256, 14, 14),
-        ("ResNet layer4", 8, 512, 512, 7, 7),
-        ("YOLOX dark2 800×1440", 1, 80, 80, 200, 360),
-        ("YOLOX head 800×1440", 1, 320, 320, 100, 180),
-        ("YOLOX dark5 800×1440", 1, 640, 640, 25, 45),
+        ("YOLOX stem 800×1440", 1, 12, 80, 400, 720, 3, 1),
+        ("HRNet branch 1", 8, 48, 48, 64, 48, 3, 1),
+        ("HRNet branch 2", 8, 96, 96, 32, 24, 3, 1),
+        ("HRNet branch 3", 8, 192, 192, 16, 12, 3, 1),
+        ("HRNet branch 4", 8, 384, 384, 8, 6, 3, 1),
+        ("ResNet layer1", 8, 64, 64, 56, 56, 3, 1),
+        ("ResNet layer2", 8, 128, 128, 28, 28, 3, 1),
+        ("ResNet layer3", 8, 256, 256, 14, 14, 3, 1),
+        ("ResNet layer4", 8, 512, 512, 7, 7, 3, 1),
+        ("YOLOX dark2 800×1440", 1, 80, 80, 200, 360, 3, 1),
+        ("YOLOX head 800×1440", 1, 320, 320, 100, 180, 3, 1),
+        ("YOLOX dark5 800×1440", 1, 640, 640, 25, 45, 3, 1),
+        ("HRNet stem conv2 s2", 8, 64, 64, 128, 96, 3, 2),
+        ("HRNet fuse down s2", 8, 48, 96, 64, 48, 3, 2),
+        ("ResNet stem 7×7 s2", 8, 3, 64, 224, 224, 7, 2),
+        ("ResNet layer2.0 3×3 s2", 8, 128, 128, 56, 56, 3, 2),
+        ("ResNet downsample 1×1 s2", 8, 256, 512, 56, 56, 1, 2),
+        ("YOLOX dark3 s2 800×1440", 1, 160, 320, 200, 360, 3, 2),
     ];
     println!(
-        "| layer | N×C×H×W → K | burn ms | winograd ms | speed-up | GFLOP/s burn · winograd |"
+        "| layer | N×C×H×W → K | burn ms | grouprec-conv ms | speed-up | GFLOP/s burn · grouprec-conv |"
     );
     println!("|---|---|---:|---:|---:|---|");
     // `cargo bench -p grouprec-conv -- HRNet`: only the layers whose label contains it.
     let filter: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with('-')).collect();
-    for (label, n, c, k, h, w) in layers {
+    for (label, n, c, k, h, w, kernel, stride) in layers {
         if !filter.is_empty() && !filter.iter().any(|f| label.contains(f.as_str())) {
             continue;
         }
-        let conv = Conv2dConfig::new([c, k], [3, 3])
-            .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+        let pad = kernel / 2;
+        let conv = Conv2dConfig::new([c, k], [kernel, kernel])
+            .with_stride([stride, stride])
+            .with_padding(PaddingConfig2d::Explicit(pad, pad, pad, pad))
             .with_bias(false)
             .init(&device);
         let x = Tensor::<4>::random([n, c, h, w], burn::tensor::Distribution::Default, &device);
-        let flops = 2.0 * (k * c * 9 * n * h * w) as f64;
+        let (ho, wo) = ((h + 2 * pad - kernel) / stride + 1, (w + 2 * pad - kernel) / stride + 1);
+        let flops = 2.0 * (k * c * kernel * kernel * n * ho * wo) as f64;
         let iters = ((2e10 / flops) as usize).clamp(3, 50);
         // CONV_BENCH_ONLY=winograd: skip burn's side (for profiling the kernel alone).
         let burn_ms = if std::env::var("CONV_BENCH_ONLY").is_ok_and(|v| v == "winograd") {

@@ -18,7 +18,8 @@
 
 use rayon::prelude::*;
 
-use crate::sgemm::{View, matmul};
+use crate::scratch::{INPUT, PRODUCTS, WEIGHTS, with_scratch};
+use crate::sgemm::{Threads, View, matmul};
 
 /// Output tile side.
 const M: usize = 4;
@@ -151,29 +152,6 @@ fn transform_weights(weight: &[f32], c_in: usize, u: &mut [f32]) {
             }
         }
     });
-}
-
-/// Reusable scratch memory of the calling thread: every buffer the kernel uses is fully
-/// overwritten before it is read, so a reused one needs no zeroing — what a fresh `vec!`
-/// would cost in page faults and memset on every layer.
-fn with_scratch<R>(
-    key: &'static std::thread::LocalKey<std::cell::RefCell<Vec<f32>>>,
-    len: usize,
-    f: impl FnOnce(&mut [f32]) -> R,
-) -> R {
-    let mut buf = key.with(|b| std::mem::take(&mut *b.borrow_mut()));
-    if buf.len() < len {
-        buf.resize(len, 0.0);
-    }
-    let result = f(&mut buf[..len]);
-    key.with(|b| *b.borrow_mut() = buf);
-    result
-}
-
-thread_local! {
-    static WEIGHTS: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
-    static INPUT: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
-    static PRODUCTS: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// `V = Bᵀ d B` of every tile of input channel `c` in every image, into `v_c` (`[36][T]`),
@@ -356,6 +334,7 @@ fn products(u: &[f32], v: &[f32], bias: Option<&[f32]>, shape: &Conv3x3Shape, ou
                         View { rows: kn, cols: c_in, row_stride: XI * c_in },
                         &v[xi * t_all + t0..],
                         View { rows: c_in, cols: tn, row_stride: XI * t_all },
+                        Threads::One,
                     );
                 }
                 for kl in 0..kn {
