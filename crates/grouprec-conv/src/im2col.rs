@@ -9,7 +9,7 @@
 use rayon::prelude::*;
 
 use crate::scratch::{COLUMNS, with_scratch};
-use crate::sgemm::{Threads, View, matmul};
+use crate::sgemm::{View, matmul};
 
 /// Shape, stride and padding of one ungrouped, undilated convolution.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -82,7 +82,7 @@ fn columns(
 }
 
 /// One convolution of NCHW f32 data as im2col + GEMM, images split over threads (or, for
-/// fewer images than threads, each GEMM over the thread pool).
+/// fewer images than threads, each image's output channels).
 ///
 /// # Shapes
 /// - `input`: `[batch, channels_in, height, width]`
@@ -135,7 +135,6 @@ pub fn conv_gemm(
                     View { rows: ks.len(), cols: taps, row_stride: taps },
                     cols,
                     View { rows: taps, cols: width, row_stride: width },
-                    Threads::One,
                 );
             }
         });

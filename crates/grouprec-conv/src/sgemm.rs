@@ -27,16 +27,7 @@ impl View {
     }
 }
 
-/// How many threads one product may use.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Threads {
-    /// The calling thread only (callers that parallelise above the product).
-    One,
-    /// The rayon pool (one large product, nothing to split above it).
-    Pool,
-}
-
-/// `dst = lhs · rhs` (overwriting `dst`).
+/// `dst = lhs · rhs` (overwriting `dst`), single-threaded: callers parallelise above it.
 ///
 /// # Panics
 /// When the shapes do not chain (`lhs.cols != rhs.rows`, `dst` not `lhs.rows × rhs.cols`) or
@@ -48,7 +39,6 @@ pub(crate) fn matmul(
     lhs_view: View,
     rhs: &[f32],
     rhs_view: View,
-    threads: Threads,
 ) {
     assert_eq!(lhs_view.cols, rhs_view.rows, "matmul: inner dimensions differ");
     assert_eq!(dst_view.rows, lhs_view.rows, "matmul: dst rows ≠ lhs rows");
@@ -93,10 +83,7 @@ pub(crate) fn matmul(
             false,
             false,
             false,
-            match threads {
-                Threads::One => gemm::Parallelism::None,
-                Threads::Pool => gemm::Parallelism::Rayon(0),
-            },
+            gemm::Parallelism::None,
         );
     }
 }
@@ -112,7 +99,7 @@ mod tests {
         let rhs = [1.0, 0.5, 9.0, 9.0, 9.0, -1.0, 2.0, 9.0, 9.0, 9.0, 0.0, 3.0];
         let mut dst = [7.0f32; 4];
         let v = |rows, cols, row_stride| View { rows, cols, row_stride };
-        matmul(&mut dst, v(2, 2, 2), &lhs, v(2, 3, 4), &rhs, v(3, 2, 5), Threads::One);
+        matmul(&mut dst, v(2, 2, 2), &lhs, v(2, 3, 4), &rhs, v(3, 2, 5));
         // [1 2 3]·[[1 .5][-1 2][0 3]] = [-1, 13.5]; [4 5 6]·… = [-1, 30]
         assert_eq!(dst, [-1.0, 13.5, -1.0, 30.0]);
     }
@@ -121,7 +108,7 @@ mod tests {
     fn empty_inner_dimension_clears_dst() {
         let mut dst = [7.0f32; 4];
         let v = |rows, cols, row_stride| View { rows, cols, row_stride };
-        matmul(&mut dst, v(2, 2, 2), &[], v(2, 0, 0), &[], v(0, 2, 2), Threads::Pool);
+        matmul(&mut dst, v(2, 2, 2), &[], v(2, 0, 0), &[], v(0, 2, 2));
         assert_eq!(dst, [0.0; 4]);
     }
 
@@ -130,6 +117,6 @@ mod tests {
     fn a_view_past_its_slice_is_refused() {
         let mut dst = [0.0f32; 4];
         let v = |rows, cols, row_stride| View { rows, cols, row_stride };
-        matmul(&mut dst, v(2, 2, 2), &[0.0; 6], v(2, 3, 3), &[0.0; 6], v(3, 2, 3), Threads::One);
+        matmul(&mut dst, v(2, 2, 2), &[0.0; 6], v(2, 3, 3), &[0.0; 6], v(3, 2, 3));
     }
 }

@@ -19,7 +19,7 @@
 use rayon::prelude::*;
 
 use crate::scratch::{INPUT, PRODUCTS, WEIGHTS, with_scratch};
-use crate::sgemm::{Threads, View, matmul};
+use crate::sgemm::{View, matmul};
 
 /// Output tile side.
 const M: usize = 4;
@@ -235,13 +235,13 @@ struct Task {
 /// (each GEMM then has all output channels as rows, the shape its 16-row register tiles
 /// like), else by output channels. Returns each task with the output planes it owns,
 /// indexed `(n − n0)·kn + (k − k0)`.
-fn split<'a>(
-    out: &'a mut [f32],
+fn split(
+    out: &mut [f32],
     batch: usize,
     k_out: usize,
     plane: usize,
     threads: usize,
-) -> Vec<(Task, Vec<&'a mut [f32]>)> {
+) -> Vec<(Task, Vec<&mut [f32]>)> {
     if batch >= threads {
         let per_task = batch.div_ceil(threads);
         out.chunks_mut(per_task * k_out * plane)
@@ -334,7 +334,6 @@ fn products(u: &[f32], v: &[f32], bias: Option<&[f32]>, shape: &Conv3x3Shape, ou
                         View { rows: kn, cols: c_in, row_stride: XI * c_in },
                         &v[xi * t_all + t0..],
                         View { rows: c_in, cols: tn, row_stride: XI * t_all },
-                        Threads::One,
                     );
                 }
                 for kl in 0..kn {
@@ -396,10 +395,9 @@ impl OutputGeometry {
             }
             let row = at(tmp_r);
             let out_row = &mut plane[y * self.w_out..][..self.w_out];
-            for l in 0..nl {
-                let x0 = (j0 + l) * M;
-                let cols = M.min(self.w_out - x0);
-                for (s, dst) in out_row[x0..x0 + cols].iter_mut().enumerate() {
+            // Lane l's 4 columns (fewer at the right edge of the image).
+            for (l, out_tile) in out_row[j0 * M..].chunks_mut(M).take(nl).enumerate() {
+                for (s, dst) in out_tile.iter_mut().enumerate() {
                     *dst = row[s][l] + b;
                 }
             }
