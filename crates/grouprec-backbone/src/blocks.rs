@@ -11,7 +11,7 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
-use grouprec_conv::conv2d;
+use grouprec_conv::{Activation, conv_bn_act};
 
 /// PyTorch's BatchNorm2d default; the official configs never change it.
 pub(crate) const BN_EPS: f64 = 1e-5;
@@ -52,7 +52,12 @@ pub(crate) fn conv1x1_bn(channels: [usize; 2], stride: usize, device: &Device) -
 
 /// Conv then BN (eval mode on a non-autodiff device: running statistics).
 pub(crate) fn conv_bn(layer: &ConvBn, x: Tensor<4>) -> Tensor<4> {
-    layer.1.forward(conv2d(&layer.0, x))
+    conv_bn_act(&layer.0, &layer.1, Activation::Identity, x)
+}
+
+/// Conv, BN, ReLU: `nn.Sequential(conv, bn, nn.ReLU())`.
+pub(crate) fn conv_bn_relu(layer: &ConvBn, x: Tensor<4>) -> Tensor<4> {
+    conv_bn_act(&layer.0, &layer.1, Activation::Relu, x)
 }
 
 /// Bottleneck residual block (expansion 4) with the stride on the 3×3 conv, as in torchvision
@@ -100,9 +105,9 @@ impl Bottleneck {
     /// - `x`: `[batch, inplanes, h, w]` → `[batch, 4·planes, h/stride, w/stride]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let residual = shortcut(self.downsample.as_ref(), x.clone());
-        let y = relu(self.bn1.forward(conv2d(&self.conv1, x)));
-        let y = relu(self.bn2.forward(conv2d(&self.conv2, y)));
-        let y = self.bn3.forward(conv2d(&self.conv3, y));
+        let y = conv_bn_act(&self.conv1, &self.bn1, Activation::Relu, x);
+        let y = conv_bn_act(&self.conv2, &self.bn2, Activation::Relu, y);
+        let y = conv_bn_act(&self.conv3, &self.bn3, Activation::Identity, y);
         relu(y + residual)
     }
 }
@@ -149,8 +154,8 @@ impl BasicBlock {
     /// - `x`: `[batch, inplanes, h, w]` → `[batch, planes, h/stride, w/stride]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let residual = shortcut(self.downsample.as_ref(), x.clone());
-        let y = relu(self.bn1.forward(conv2d(&self.conv1, x)));
-        let y = self.bn2.forward(conv2d(&self.conv2, y));
+        let y = conv_bn_act(&self.conv1, &self.bn1, Activation::Relu, x);
+        let y = conv_bn_act(&self.conv2, &self.bn2, Activation::Identity, y);
         relu(y + residual)
     }
 }

@@ -12,11 +12,11 @@ use burn::nn::BatchNorm;
 use burn::nn::conv::Conv2d;
 use burn::prelude::*;
 use burn::tensor::activation::relu;
-use grouprec_conv::conv2d;
+use grouprec_conv::{Activation, conv_bn_act};
 
 use crate::blocks::{
-    BOTTLENECK_EXPANSION, BasicBlock, Bottleneck, ConvBn, bn, conv, conv_bn, conv1x1_bn,
-    conv3x3_bn, global_avg_pool,
+    BOTTLENECK_EXPANSION, BasicBlock, Bottleneck, ConvBn, bn, conv, conv_bn, conv_bn_relu,
+    conv1x1_bn, conv3x3_bn, global_avg_pool,
 };
 
 /// Channels of the stem and of `layer1`'s bottleneck planes (fixed in `cls_hrnet.py`).
@@ -117,8 +117,8 @@ pub enum Transition {
 impl Transition {
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         match self {
-            Self::Adapt(layer) => relu(conv_bn(layer, x)),
-            Self::New(chain) => chain.iter().fold(x, |x, layer| relu(conv_bn(layer, x))),
+            Self::Adapt(layer) => conv_bn_relu(layer, x),
+            Self::New(chain) => chain.iter().fold(x, |x, layer| conv_bn_relu(layer, x)),
         }
     }
 }
@@ -165,8 +165,7 @@ impl Fuse {
             Self::Down(chain) => {
                 let n = chain.len();
                 chain.iter().enumerate().fold(x, |x, (k, layer)| {
-                    let y = conv_bn(layer, x);
-                    if k + 1 < n { relu(y) } else { y }
+                    if k + 1 < n { conv_bn_relu(layer, x) } else { conv_bn(layer, x) }
                 })
             }
         }
@@ -296,8 +295,8 @@ impl Hrnet {
     /// - `x`: `[batch, 3, h, w]` (256×192 for `relation`; h, w divisible by 32)
     /// - output: `[batch, out_channels]` (2048)
     pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
-        let x = relu(self.bn1.forward(conv2d(&self.conv1, x)));
-        let x = relu(self.bn2.forward(conv2d(&self.conv2, x)));
+        let x = conv_bn_act(&self.conv1, &self.bn1, Activation::Relu, x);
+        let x = conv_bn_act(&self.conv2, &self.bn2, Activation::Relu, x);
         let x = self.layer1.iter().fold(x, |x, block| block.forward(x));
         let mut ys = vec![x];
         for (transition, stage) in [
@@ -323,8 +322,8 @@ impl Hrnet {
         for ((incre, down), x) in self.incre_modules[1..].iter().zip(&self.downsamp_modules).zip(ys)
         {
             let x = incre.iter().fold(x, |x, b| b.forward(x));
-            y = x + relu(conv_bn(down, y));
+            y = x + conv_bn_relu(down, y);
         }
-        global_avg_pool(relu(conv_bn(&self.final_layer, y)))
+        global_avg_pool(conv_bn_relu(&self.final_layer, y))
     }
 }

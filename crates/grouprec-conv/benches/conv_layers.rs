@@ -2,14 +2,16 @@
 //! HRNet-W48, ResNet-50 and YOLOX-X, timed through burn's `Conv2d::forward` (burn-flex) and
 //! through `grouprec_conv::conv2d` (Winograd F(4×4, 3×3) / im2col + GEMM), on the flex
 //! device, with the direct convolution's GFLOP/s (2·K·C·kh·kw·outputs, whatever the
-//! algorithm) for both.
+//! algorithm) for both; then the whole conv → BatchNorm → activation unit (ReLU, SiLU for
+//! YOLOX) as burn's three operations and as `grouprec_conv::conv_bn_act`.
 #![allow(clippy::unwrap_used)]
 
 use std::time::Instant;
 
-use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2dConfig;
+use burn::nn::{BatchNormConfig, PaddingConfig2d};
 use burn::prelude::*;
+use grouprec_conv::Activation;
 
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
@@ -45,11 +47,14 @@ fn main() {
         ("ResNet layer2.0 3×3 s2", 8, 128, 128, 56, 56, 3, 2),
         ("ResNet downsample 1×1 s2", 8, 256, 512, 56, 56, 1, 2),
         ("YOLOX dark3 s2 800×1440", 1, 160, 320, 200, 360, 3, 2),
+        // 1×1 stride 1: burn's conv on both sides of conv2d; the host GEMM under conv_bn_act.
+        ("ResNet layer1 1×1", 8, 64, 256, 56, 56, 1, 1),
+        ("YOLOX CSP 1×1 800×1440", 1, 320, 160, 100, 180, 1, 1),
     ];
     println!(
-        "| layer | N×C×H×W → K | burn ms | grouprec-conv ms | speed-up | GFLOP/s burn · grouprec-conv |"
+        "| layer | N×C×H×W → K | burn ms | grouprec-conv ms | speed-up | GFLOP/s burn · grouprec-conv | + BN + act: burn ms | conv_bn_act ms | speed-up |"
     );
-    println!("|---|---|---:|---:|---:|---|");
+    println!("|---|---|---:|---:|---:|---|---:|---:|---:|");
     // `cargo bench -p grouprec-conv -- HRNet`: only the layers whose label contains it.
     let filter: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with('-')).collect();
     for (label, n, c, k, h, w, kernel, stride) in layers {
@@ -77,11 +82,26 @@ fn main() {
         let wino_ms = time_ms(iters, || {
             let _ = grouprec_conv::conv2d(&conv, x.clone()).into_data();
         });
+        let bn = BatchNormConfig::new(k).init(&device);
+        let activation =
+            if label.starts_with("YOLOX") { Activation::Silu } else { Activation::Relu };
+        let burn_unit_ms = time_ms(iters, || {
+            let y = bn.forward(conv.forward(x.clone()));
+            let y = match activation {
+                Activation::Silu => burn::tensor::activation::silu(y),
+                _ => burn::tensor::activation::relu(y),
+            };
+            let _ = y.into_data();
+        });
+        let fused_ms = time_ms(iters, || {
+            let _ = grouprec_conv::conv_bn_act(&conv, &bn, activation, x.clone()).into_data();
+        });
         println!(
-            "| {label} | {n}×{c}×{h}×{w} → {k} | {burn_ms:.2} | {wino_ms:.2} | {:.2}× | {:.1} · {:.1} |",
+            "| {label} | {n}×{c}×{h}×{w} → {k} | {burn_ms:.2} | {wino_ms:.2} | {:.2}× | {:.1} · {:.1} | {burn_unit_ms:.2} | {fused_ms:.2} | {:.2}× |",
             burn_ms / wino_ms,
             flops / burn_ms / 1e6,
-            flops / wino_ms / 1e6
+            flops / wino_ms / 1e6,
+            burn_unit_ms / fused_ms,
         );
     }
 }

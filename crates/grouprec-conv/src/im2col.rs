@@ -8,6 +8,7 @@
 
 use rayon::prelude::*;
 
+use crate::epilogue::Epilogue;
 use crate::scratch::{COLUMNS, with_scratch};
 use crate::sgemm::{View, matmul};
 
@@ -87,8 +88,11 @@ fn columns(
 /// # Shapes
 /// - `input`: `[batch, channels_in, height, width]`
 /// - `weight`: `[channels_out, channels_in, kh, kw]`
-/// - `bias`: `[channels_out]`
+/// - `epilogue`: bias, BatchNorm and activation per output channel (`[channels_out]`)
 /// - returns `[batch, channels_out, height_out, width_out]`
+///
+/// A 1×1, stride-1, unpadded kernel multiplies the input planes in place (its column
+/// matrix is the image itself).
 ///
 /// # Panics
 /// When a slice's length disagrees with `shape` (a caller bug: [`crate::conv2d`] derives
@@ -96,7 +100,7 @@ fn columns(
 pub fn conv_gemm(
     input: &[f32],
     weight: &[f32],
-    bias: Option<&[f32]>,
+    epilogue: &Epilogue,
     shape: &ConvShape,
 ) -> Vec<f32> {
     let ConvShape {
@@ -109,8 +113,8 @@ pub fn conv_gemm(
     } = *shape;
     assert_eq!(input.len(), batch * c_in * h * w, "conv_gemm: input length");
     assert_eq!(weight.len(), k_out * c_in * kh * kw, "conv_gemm: weight length");
-    if let Some(b) = bias {
-        assert_eq!(b.len(), k_out, "conv_gemm: bias length");
+    if let Some(k) = epilogue.channels() {
+        assert_eq!(k, k_out, "conv_gemm: epilogue channels");
     }
     let [ho, wo] = shape.size_out();
     let plane = ho * wo;
@@ -119,30 +123,39 @@ pub fn conv_gemm(
         return out;
     }
     let taps = c_in * kh * kw;
-    // Output rows per GEMM: a column block of about 1 MiB, built and consumed in cache.
+    let pointwise = shape.kernel == [1, 1] && shape.stride == [1, 1] && shape.padding == [0; 4];
+    // Output rows per GEMM: a column block of about 1 MiB, built and consumed in cache (for
+    // a pointwise kernel, the output block the epilogue then passes over).
     let block_rows = ((1 << 18) / (taps * wo).max(1)).clamp(1, ho);
     // Output channels `ks` of image `n` into `out_k` (those channels' planes).
     let channels = |n: usize, ks: std::ops::Range<usize>, out_k: &mut [f32]| {
-        with_scratch(&COLUMNS, taps * block_rows * wo, |cols| {
+        let scratch = if pointwise { 0 } else { taps * block_rows * wo };
+        with_scratch(&COLUMNS, scratch, |cols| {
             for y0 in (0..ho).step_by(block_rows) {
                 let rows = y0..(y0 + block_rows).min(ho);
                 let width = rows.len() * wo;
-                columns(input, shape, n, rows, &mut cols[..taps * width]);
+                let (rhs, rhs_view) = if pointwise {
+                    let image = &input[n * c_in * plane..][..c_in * plane];
+                    (&image[y0 * wo..], View { rows: taps, cols: width, row_stride: plane })
+                } else {
+                    columns(input, shape, n, rows, &mut cols[..taps * width]);
+                    (&cols[..], View { rows: taps, cols: width, row_stride: width })
+                };
                 matmul(
                     &mut out_k[y0 * wo..],
                     View { rows: ks.len(), cols: width, row_stride: plane },
                     &weight[ks.start * taps..],
                     View { rows: ks.len(), cols: taps, row_stride: taps },
-                    cols,
-                    View { rows: taps, cols: width, row_stride: width },
+                    rhs,
+                    rhs_view,
                 );
+                if !epilogue.is_identity() {
+                    for (i, k) in ks.clone().enumerate() {
+                        epilogue.apply(k, &mut out_k[i * plane + y0 * wo..][..width]);
+                    }
+                }
             }
         });
-        if let Some(b) = bias {
-            for (dst, &bk) in out_k.chunks_mut(plane).zip(&b[ks]) {
-                dst.iter_mut().for_each(|v| *v += bk);
-            }
-        }
     };
     let threads = rayon::current_num_threads();
     if batch >= threads {

@@ -1,7 +1,9 @@
-//! Inference convolution kernels: [`conv2d`] computes what burn's `Conv2d::forward` computes
-//! — for tensors without gradient on a host CPU device through Winograd F(4×4, 3×3) (3×3,
-//! stride 1) or one im2col + GEMM per image (strided kernels), through burn unchanged for
-//! everything else (autodiff, wgpu, 1×1, grouped, dilated).
+//! Inference convolution kernels: [`conv2d`] computes what burn's `Conv2d::forward` computes,
+//! and [`conv_bn_act`] what `activation(bn.forward(conv.forward(x)))` computes — for tensors
+//! without gradient on a host CPU device through Winograd F(4×4, 3×3) (3×3, stride 1) or
+//! im2col + GEMM per image (strided kernels; 1×1 as a plain GEMM), with bias, BatchNorm and
+//! activation folded into the output as it is written; through burn unchanged for everything
+//! else (autodiff, wgpu, grouped, dilated).
 //!
 //! Why outside burn: burn-flex lowers every 3×3 convolution to im2col + GEMM, 9 multiplies
 //! per weight and output; Winograd F(4×4, 3×3) needs 2.25 (36 per 16 outputs instead of 144)
@@ -9,10 +11,11 @@
 //! Benchmarks). Gradients do not flow through it: a tensor on an autodiff device always
 //! takes burn's path, so training is unchanged.
 //!
-//! `GROUPREC_CONV=burn` (or `=winograd`) in the environment turns the host kernels (or the
-//! strided one) off for the whole process: see [`kernels`].
+//! `GROUPREC_CONV=burn|winograd|unfused` in the environment turns the levers off one by one
+//! for the whole process (see [`kernels`]).
 #![warn(missing_docs)]
 
+mod epilogue;
 mod im2col;
 mod scratch;
 mod sgemm;
@@ -23,32 +26,38 @@ mod tests;
 
 use std::sync::OnceLock;
 
-use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
+use burn::nn::{BatchNorm, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::{DType, TensorData};
 
+pub use epilogue::{Activation, BatchNormParams, Epilogue};
 pub use im2col::{ConvShape, conv_gemm};
 pub use winograd::{Conv3x3Shape, conv3x3};
 
-/// Which implementation [`conv2d`] runs for a layer and an input, and why.
+/// Which implementation [`conv2d`] / [`conv_bn_act`] runs for a layer and an input, and why.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Route {
     /// Winograd F(4×4, 3×3) on the host (3×3, stride 1).
     Winograd,
-    /// One im2col + GEMM per image on the host (strided kernels).
-    StridedGemm,
+    /// im2col + GEMM per image on the host (strided kernels; under [`conv_bn_act`] also
+    /// 1×1 stride 1, as a plain GEMM on the input planes).
+    Gemm,
     /// burn's own `conv2d`, for the reason given.
     Burn(&'static str),
 }
 
-/// Which host kernels `GROUPREC_CONV` leaves on (read once per process): unset → both,
-/// `winograd` → Winograd only (strided layers on burn), `burn` → none. For A/B timing of
-/// each lever and for bisecting a numeric difference.
+/// Which host kernels `GROUPREC_CONV` leaves on (read once per process), one lever more at
+/// each step: `burn` → none; `winograd` → Winograd only; `unfused` → Winograd and the GEMM
+/// for strided kernels, BatchNorm and activation as burn's separate passes; unset → all of it,
+/// BatchNorm and activation folded into the convolution's output. For A/B timing of each
+/// lever and for bisecting a numeric difference.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kernels {
-    /// Winograd and the strided GEMM (the default).
+    /// Every kernel, BatchNorm and activation fused (the default).
     All,
+    /// Winograd and the strided GEMM; BatchNorm and activation unfused.
+    Unfused,
     /// Winograd only.
     WinogradOnly,
     /// burn's `conv2d` for every layer.
@@ -61,6 +70,7 @@ pub fn kernels() -> Kernels {
     *KERNELS.get_or_init(|| match std::env::var("GROUPREC_CONV").as_deref().map(str::trim) {
         Ok("burn") => Kernels::BurnOnly,
         Ok("winograd") => Kernels::WinogradOnly,
+        Ok("unfused") => Kernels::Unfused,
         _ => Kernels::All,
     })
 }
@@ -69,8 +79,24 @@ pub fn kernels() -> Kernels {
 /// to pay for the transforms (burn-flex has its own small-channel kernel below 16).
 pub const MIN_CHANNELS: usize = 8;
 
-/// Decides the implementation for `conv` applied to `x`.
+/// Decides the implementation of [`conv2d`] for `conv` applied to `x`.
 pub fn route(conv: &Conv2d, x: &Tensor<4>) -> Route {
+    route_with(conv, x, false)
+}
+
+/// Decides the implementation of [`conv_bn_act`] for `conv` applied to `x`: as [`route`],
+/// and 1×1 stride-1 kernels on the host GEMM too, where the epilogue saves burn's passes.
+pub fn route_fused(conv: &Conv2d, x: &Tensor<4>) -> Route {
+    if kernels() != Kernels::All {
+        return match route(conv, x) {
+            Route::Burn(reason) => Route::Burn(reason),
+            _ => Route::Burn("GROUPREC_CONV: BatchNorm and activation unfused"),
+        };
+    }
+    route_with(conv, x, true)
+}
+
+fn route_with(conv: &Conv2d, x: &Tensor<4>, pointwise_on_host: bool) -> Route {
     let kernels = kernels();
     if kernels == Kernels::BurnOnly {
         return Route::Burn("GROUPREC_CONV=burn");
@@ -80,13 +106,17 @@ pub fn route(conv: &Conv2d, x: &Tensor<4>) -> Route {
     }
     let winograd = conv.kernel_size == [3, 3] && conv.stride == [1, 1];
     let strided = conv.stride[0] > 1 || conv.stride[1] > 1;
-    if !winograd && !strided {
+    let pointwise = pointwise_on_host && conv.kernel_size == [1, 1] && conv.stride == [1, 1];
+    if !winograd && !strided && !pointwise {
         // 1×1 and other stride-1 kernels: burn-flex's own GEMM paths are as fast.
         return Route::Burn("stride-1 kernel other than 3×3");
     }
-    let PaddingConfig2d::Explicit(top, left, bottom, right) = conv.padding else {
+    let Some([top, left, bottom, right]) = fixed_padding(&conv.padding) else {
         return Route::Burn("padding not explicit");
     };
+    if pointwise && [top, left, bottom, right] != [0; 4] {
+        return Route::Burn("padded 1×1 kernel");
+    }
     if x.is_autodiff() {
         return Route::Burn("autodiff device (gradients must flow)");
     }
@@ -97,10 +127,10 @@ pub fn route(conv: &Conv2d, x: &Tensor<4>) -> Route {
     if x.dtype() != DType::F32 || conv.weight.val().dtype() != DType::F32 {
         return Route::Burn("not float32");
     }
-    if strided {
+    if strided || pointwise {
         return match kernels {
             Kernels::WinogradOnly => Route::Burn("GROUPREC_CONV=winograd"),
-            _ => Route::StridedGemm,
+            _ => Route::Gemm,
         };
     }
     let [_, channels, height, width] = x.dims();
@@ -114,6 +144,16 @@ pub fn route(conv: &Conv2d, x: &Tensor<4>) -> Route {
     Route::Winograd
 }
 
+/// `(top, left, bottom, right)` of an explicit or valid (zero) padding; `None` for `Same`,
+/// whose amounts burn derives from the input.
+fn fixed_padding(padding: &PaddingConfig2d) -> Option<[usize; 4]> {
+    match *padding {
+        PaddingConfig2d::Explicit(top, left, bottom, right) => Some([top, left, bottom, right]),
+        PaddingConfig2d::Valid => Some([0; 4]),
+        PaddingConfig2d::Same => None,
+    }
+}
+
 /// `conv.forward(x)`, through the fastest implementation [`route`] allows.
 ///
 /// # Shapes
@@ -122,17 +162,66 @@ pub fn route(conv: &Conv2d, x: &Tensor<4>) -> Route {
 pub fn conv2d(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     match route(conv, &x) {
         Route::Burn(_) => conv.forward(x),
-        Route::Winograd | Route::StridedGemm => host_forward(conv, x),
+        Route::Winograd | Route::Gemm => host_forward(conv, x, None, |x| conv.forward(x)),
     }
 }
 
-/// The host kernels: the tensor's data out of burn, through [`conv3x3`] or [`conv_gemm`],
-/// and back.
-fn host_forward(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+/// `activation(bn.forward(conv.forward(x)))` — the conv → BN → activation unit of both
+/// backbones and of YOLOX — with BatchNorm and activation folded into the convolution's
+/// output where [`route_fused`] puts the layer on the host (on an autodiff device, burn's
+/// three operations, so BatchNorm trains as before).
+///
+/// # Shapes
+/// - `x`: `[batch, channels_in, height, width]`
+/// - returns `[batch, channels_out, height_out, width_out]`
+pub fn conv_bn_act(
+    conv: &Conv2d,
+    bn: &BatchNorm,
+    activation: Activation,
+    x: Tensor<4>,
+) -> Tensor<4> {
+    let unfused = |x: Tensor<4>| activate(bn.forward(conv2d(conv, x)), activation);
+    let [channels_out, ..] = conv.weight.dims();
+    let [bn_channels] = bn.gamma.dims();
+    if bn_channels != channels_out {
+        // burn's BatchNorm reports the mismatch.
+        return unfused(x);
+    }
+    match route_fused(conv, &x) {
+        Route::Burn(_) => unfused(x),
+        Route::Winograd | Route::Gemm => host_forward(conv, x, Some((bn, activation)), unfused),
+    }
+}
+
+/// burn's activation of the same name.
+fn activate(x: Tensor<4>, activation: Activation) -> Tensor<4> {
+    match activation {
+        Activation::Identity => x,
+        Activation::Relu => burn::tensor::activation::relu(x),
+        Activation::Silu => burn::tensor::activation::silu(x),
+    }
+}
+
+/// A parameter vector as f32 values (`None` for another dtype).
+fn values(t: Tensor<1>) -> Option<Vec<f32>> {
+    t.into_data().try_into_vec::<f32>().ok()
+}
+
+/// The host kernels: the tensor's data out of burn, through [`conv3x3`] or [`conv_gemm`]
+/// with the bias (and BatchNorm + activation) as the epilogue, and back. Where the layer
+/// cannot run here after all (shape errors, empty outputs, data not readable as f32) the
+/// input goes to `fallback` (burn's operations), which computes or reports it as for every
+/// other layer.
+fn host_forward(
+    conv: &Conv2d,
+    x: Tensor<4>,
+    bn: Option<(&BatchNorm, Activation)>,
+    fallback: impl FnOnce(Tensor<4>) -> Tensor<4>,
+) -> Tensor<4> {
     let [batch, channels_in, height, width] = x.dims();
     let [channels_out, weight_in, _, _] = conv.weight.dims();
-    let PaddingConfig2d::Explicit(top, left, bottom, right) = conv.padding else {
-        return conv.forward(x);
+    let Some(padding) = fixed_padding(&conv.padding) else {
+        return fallback(x);
     };
     let shape = ConvShape {
         batch,
@@ -141,21 +230,42 @@ fn host_forward(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
         size: [height, width],
         kernel: conv.kernel_size,
         stride: conv.stride,
-        padding: [top, left, bottom, right],
+        padding,
     };
     let [height_out, width_out] = shape.size_out();
-    // Shape errors and empty outputs: burn reports or handles them as for every other layer.
     if weight_in != channels_in || height_out == 0 || width_out == 0 {
-        return conv.forward(x);
+        return fallback(x);
     }
+    let bias = match conv.bias.as_ref().map(|b| values(b.val())) {
+        None => None,
+        Some(Some(values)) => Some(values),
+        Some(None) => return fallback(x),
+    };
+    let epilogue = match bn {
+        None => Epilogue::bias(bias.as_deref()),
+        Some((bn, activation)) => {
+            let params = (
+                values(bn.gamma.val()),
+                values(bn.beta.val()),
+                values(bn.running_mean.value()),
+                values(bn.running_var.value()),
+            );
+            let (Some(gamma), Some(beta), Some(mean), Some(var)) = params else {
+                return fallback(x);
+            };
+            let params = BatchNormParams {
+                gamma: &gamma,
+                beta: &beta,
+                mean: &mean,
+                var: &var,
+                epsilon: bn.epsilon,
+            };
+            Epilogue::batch_norm(bias.as_deref(), &params, activation)
+        }
+    };
     let device = x.device();
     let input = x.into_data();
     let weight = conv.weight.val().into_data();
-    let bias = match conv.bias.as_ref().map(|b| b.val().into_data().try_into_vec::<f32>()) {
-        None => None,
-        Some(Ok(values)) => Some(values),
-        Some(Err(_)) => return conv.forward(Tensor::from_data(input, &device)),
-    };
     let computed = match (input.as_slice::<f32>(), weight.as_slice::<f32>()) {
         (Ok(input), Ok(weight)) if shape.kernel == [3, 3] && shape.stride == [1, 1] => {
             let shape3 = Conv3x3Shape {
@@ -166,10 +276,10 @@ fn host_forward(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
                 width,
                 padding: shape.padding,
             };
-            Some(conv3x3(input, weight, bias.as_deref(), &shape3))
+            Some(conv3x3(input, weight, &epilogue, &shape3))
         }
-        (Ok(input), Ok(weight)) => Some(conv_gemm(input, weight, bias.as_deref(), &shape)),
-        // Not viewable as f32 (route() admitted f32 only, so never expected): burn's path.
+        (Ok(input), Ok(weight)) => Some(conv_gemm(input, weight, &epilogue, &shape)),
+        // Not viewable as f32 (the routes admit f32 only, so never expected).
         _ => None,
     };
     match computed {
@@ -177,6 +287,6 @@ fn host_forward(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
             let dims = [batch, channels_out, height_out, width_out];
             Tensor::from_data(TensorData::new(out, dims), &device)
         }
-        None => conv.forward(Tensor::from_data(input, &device)),
+        None => fallback(Tensor::from_data(input, &device)),
     }
 }

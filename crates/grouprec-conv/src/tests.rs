@@ -1,5 +1,6 @@
-use burn::nn::PaddingConfig2d;
+use burn::module::{Param, RunningState};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::TensorData;
 
@@ -48,7 +49,7 @@ fn winograd_matches_a_direct_convolution() {
         let weight = values(s.channels_out * s.channels_in * 9, 3 * i as u64 + 1);
         let bias = values(s.channels_out, 3 * i as u64 + 2);
         for b in [None, Some(bias.as_slice())] {
-            let ours = conv3x3(&input, &weight, b, s);
+            let ours = conv3x3(&input, &weight, &Epilogue::bias(b), s);
             let reference = conv3x3_direct(&input, &weight, b, s);
             let err = rel_l2(&ours, &reference);
             assert!(err < 2e-6, "case {i} {s:?} bias {}: relative L2 {err:e}", b.is_some());
@@ -60,19 +61,20 @@ fn winograd_matches_a_direct_convolution() {
 fn an_input_smaller_than_the_kernel_gives_an_empty_output() {
     let s = shape(1, 8, 4, 1, 1, [0; 4]);
     assert_eq!((s.height_out(), s.width_out()), (0, 0));
-    assert!(conv3x3(&[0.0; 8], &[0.0; 4 * 8 * 9], None, &s).is_empty());
+    assert!(conv3x3(&[0.0; 8], &[0.0; 4 * 8 * 9], &Epilogue::bias(None), &s).is_empty());
 }
 
 #[test]
 #[should_panic(expected = "conv3x3: input length")]
 fn a_shape_that_disagrees_with_the_data_is_refused() {
-    conv3x3(&[0.0; 10], &[0.0; 9], None, &shape(1, 1, 1, 3, 3, [0; 4]));
+    conv3x3(&[0.0; 10], &[0.0; 9], &Epilogue::bias(None), &shape(1, 1, 1, 3, 3, [0; 4]));
 }
 
 #[test]
 fn strided_gemm_matches_a_direct_convolution() {
     // HRNet/ResNet/YOLOX's strided layers (3×3 s2 p1, 1×1 s2 p0, 7×7 s2 p3) plus odd sizes,
-    // asymmetric padding and stride, and a padded input smaller than the kernel's reach.
+    // asymmetric padding and stride, a padded input smaller than the kernel's reach, and the
+    // pointwise (1×1, stride 1) kernel that multiplies the input planes in place.
     let conv = |n, c, k, size, kernel, stride, padding| ConvShape {
         batch: n,
         channels_in: c,
@@ -88,6 +90,8 @@ fn strided_gemm_matches_a_direct_convolution() {
         conv(1, 3, 6, [15, 12], [7, 7], [2, 2], [3; 4]),
         conv(2, 4, 5, [10, 7], [3, 3], [3, 2], [0, 2, 1, 0]),
         conv(1, 6, 3, [2, 2], [3, 3], [2, 2], [1; 4]),
+        conv(2, 6, 5, [7, 9], [1, 1], [1, 1], [0; 4]),
+        conv(1, 300, 2, [40, 60], [1, 1], [1, 1], [0; 4]),
     ];
     for (i, s) in cases.iter().enumerate() {
         let [kh, kw] = s.kernel;
@@ -95,7 +99,7 @@ fn strided_gemm_matches_a_direct_convolution() {
         let weight = values(s.channels_out * s.channels_in * kh * kw, 50 + i as u64);
         let bias = values(s.channels_out, 60 + i as u64);
         for b in [None, Some(bias.as_slice())] {
-            let ours = conv_gemm(&input, &weight, b, s);
+            let ours = conv_gemm(&input, &weight, &Epilogue::bias(b), s);
             let reference = conv_direct(&input, &weight, b, s);
             let err = rel_l2(&ours, &reference);
             assert!(err < 1e-6, "case {i} {s:?} bias {}: relative L2 {err:e}", b.is_some());
@@ -103,7 +107,7 @@ fn strided_gemm_matches_a_direct_convolution() {
     }
     let empty = conv(1, 2, 2, [1, 1], [3, 3], [2, 2], [0; 4]);
     assert_eq!(empty.size_out(), [0, 0]);
-    assert!(conv_gemm(&[0.0; 2], &[0.0; 36], None, &empty).is_empty());
+    assert!(conv_gemm(&[0.0; 2], &[0.0; 36], &Epilogue::bias(None), &empty).is_empty());
 }
 
 #[test]
@@ -117,7 +121,7 @@ fn strided_conv2d_equals_burns_conv_on_both_cpu_backends() {
                 .init(&device);
             for batch in [1, 3] {
                 let x = tensor([batch, 6, 13, 10], 21, &device);
-                assert_eq!(route(&conv, &x), Route::StridedGemm, "{name}");
+                assert_eq!(route(&conv, &x), Route::Gemm, "{name}");
                 let ours = conv2d(&conv, x.clone());
                 let reference = conv.forward(x);
                 assert_eq!(ours.dims(), reference.dims(), "{name} k{kernel}");
@@ -179,7 +183,7 @@ fn layers_and_inputs_winograd_does_not_cover_go_to_burn() {
     let pad1 = PaddingConfig2d::Explicit(1, 1, 1, 1);
     let x = tensor([1, 16, 8, 8], 5, &device);
     let strided = layer([16, 16], 2, pad1.clone(), false, &device);
-    assert_eq!(route(&strided, &x), Route::StridedGemm);
+    assert_eq!(route(&strided, &x), Route::Gemm);
     let pointwise = Conv2dConfig::new([16, 16], [1, 1]).init(&device);
     assert_eq!(route(&pointwise, &x), Route::Burn("stride-1 kernel other than 3×3"));
     let same = layer([16, 16], 1, PaddingConfig2d::Same, false, &device);
@@ -206,4 +210,110 @@ fn on_an_autodiff_device_gradients_still_flow() {
     let gx = x.grad(&grads).map(|g| g.abs().sum().into_scalar::<f32>());
     let gw = conv.weight.val().grad(&grads).map(|g| g.abs().sum().into_scalar::<f32>());
     assert!(gx.is_some_and(|g| g > 0.0) && gw.is_some_and(|g| g > 0.0), "{gx:?} {gw:?}");
+}
+
+/// A BatchNorm with non-trivial statistics (`γ` around 1.5, `σ²` in [0.5, 1.5)).
+fn batch_norm(channels: usize, seed: u64, device: &Device) -> BatchNorm {
+    let v = |s| Tensor::<1>::from_data(TensorData::new(values(channels, s), [channels]), device);
+    let mut bn = BatchNormConfig::new(channels).init(device);
+    bn.gamma = Param::from_tensor(v(seed).add_scalar(1.5));
+    bn.beta = Param::from_tensor(v(seed + 1));
+    bn.running_mean = RunningState::new(v(seed + 2).mul_scalar(0.3));
+    bn.running_var = RunningState::new(v(seed + 3).abs().add_scalar(0.5));
+    bn
+}
+
+#[test]
+fn conv_bn_act_equals_burns_three_operations_on_both_cpu_backends() {
+    let pad1 = PaddingConfig2d::Explicit(1, 1, 1, 1);
+    for (name, device) in grouprec_device::cpu_test_devices() {
+        let layers = [
+            (layer([16, 24], 1, pad1.clone(), false, &device), Route::Winograd),
+            (layer([16, 24], 2, pad1.clone(), true, &device), Route::Gemm),
+            (Conv2dConfig::new([16, 24], [1, 1]).with_bias(true).init(&device), Route::Gemm),
+        ];
+        let bn = batch_norm(24, 70, &device);
+        for (i, (conv, expected)) in layers.iter().enumerate() {
+            for batch in [1, 3] {
+                let x = tensor([batch, 16, 13, 10], 80 + i as u64, &device);
+                assert_eq!(route_fused(conv, &x), *expected, "{name} layer {i}");
+                for activation in [Activation::Identity, Activation::Relu, Activation::Silu] {
+                    let ours = conv_bn_act(conv, &bn, activation, x.clone());
+                    let reference = bn.forward(conv.forward(x.clone()));
+                    let reference = match activation {
+                        Activation::Identity => reference,
+                        Activation::Relu => burn::tensor::activation::relu(reference),
+                        Activation::Silu => burn::tensor::activation::silu(reference),
+                    };
+                    assert_eq!(ours.dims(), reference.dims());
+                    let err = rel_l2(
+                        &ours.into_data().try_to_vec::<f32>().unwrap_or_default(),
+                        &reference.into_data().try_to_vec::<f32>().unwrap_or_default(),
+                    );
+                    assert!(err < 2e-6, "{name} layer {i} {activation:?}: relative L2 {err:e}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn conv_bn_act_keeps_padded_pointwise_and_autodiff_layers_on_burn() {
+    let device = grouprec_device::flex();
+    let x = tensor([1, 16, 8, 8], 5, &device);
+    let padded = Conv2dConfig::new([16, 16], [1, 1])
+        .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+        .init(&device);
+    assert_eq!(route_fused(&padded, &x), Route::Burn("padded 1×1 kernel"));
+    // Plain conv2d leaves 1×1 on burn-flex's own GEMM: no epilogue to gain from.
+    let pointwise = Conv2dConfig::new([16, 16], [1, 1]).init(&device);
+    assert_eq!(route_fused(&pointwise, &x), Route::Gemm);
+    assert_eq!(route(&pointwise, &x), Route::Burn("stride-1 kernel other than 3×3"));
+
+    // On an autodiff device BatchNorm trains: batch statistics, gradients to γ and β.
+    let device = grouprec_device::flex().autodiff();
+    let conv = layer([8, 8], 1, PaddingConfig2d::Explicit(1, 1, 1, 1), false, &device);
+    let bn = batch_norm(8, 90, &device);
+    let x = tensor([2, 8, 6, 6], 9, &device).require_grad();
+    assert_eq!(route_fused(&conv, &x), Route::Burn("autodiff device (gradients must flow)"));
+    let y = conv_bn_act(&conv, &bn, Activation::Relu, x.clone());
+    let reference = burn::tensor::activation::relu(bn.forward(conv.forward(x.clone())));
+    let diff = (y.clone() - reference).abs().max().into_scalar::<f32>();
+    assert_eq!(diff, 0.0, "burn's own operations, bit for bit");
+    let grads = y.sum().backward();
+    let g_gamma = bn.gamma.val().grad(&grads).map(|g| g.abs().sum().into_scalar::<f32>());
+    assert!(g_gamma.is_some_and(|g| g > 0.0), "{g_gamma:?}");
+}
+
+#[test]
+fn batch_norm_folds_into_one_multiply_add() {
+    // s = γ / √(σ² + ε) = 2 / √(3 + 1) = 1; t = β + (b − μ)·s = 0.5 + (3 − 1)·1 = 2.5.
+    let params =
+        BatchNormParams { gamma: &[2.0], beta: &[0.5], mean: &[1.0], var: &[3.0], epsilon: 1.0 };
+    let mut v = [1.0f32, -4.0, 0.0];
+    Epilogue::batch_norm(Some(&[3.0]), &params, Activation::Identity).apply(0, &mut v);
+    assert_eq!(v, [3.5, -1.5, 2.5]);
+    let mut v = [1.0f32, -4.0];
+    Epilogue::batch_norm(Some(&[3.0]), &params, Activation::Relu).apply(0, &mut v);
+    assert_eq!(v, [3.5, 0.0]);
+    // SiLU(x·1 + 2.5) at x = −2.5 and −1.5: 0 and 1 / (1 + e^−1).
+    let mut v = [-2.5f32, -1.5];
+    Epilogue::batch_norm(Some(&[3.0]), &params, Activation::Silu).apply(0, &mut v);
+    assert_eq!(v[0], 0.0);
+    assert!((v[1] - 0.731_058_6).abs() < 1e-6, "{}", v[1]);
+    assert!(Epilogue::bias(None).is_identity());
+    assert_eq!(Epilogue::bias(Some(&[1.0, 2.0])).channels(), Some(2));
+}
+
+#[test]
+#[should_panic(expected = "var has 2 channels, gamma 1")]
+fn batch_norm_parameters_of_different_lengths_are_refused() {
+    let params = BatchNormParams {
+        gamma: &[1.0],
+        beta: &[0.0],
+        mean: &[0.0],
+        var: &[1.0, 1.0],
+        epsilon: 1e-5,
+    };
+    Epilogue::batch_norm(None, &params, Activation::Identity);
 }

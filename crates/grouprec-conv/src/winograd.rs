@@ -18,6 +18,7 @@
 
 use rayon::prelude::*;
 
+use crate::epilogue::Epilogue;
 use crate::scratch::{INPUT, PRODUCTS, WEIGHTS, with_scratch};
 use crate::sgemm::{View, matmul};
 
@@ -272,7 +273,7 @@ fn split(
 /// # Shapes
 /// - `input`: `[batch, channels_in, height, width]`, row-major
 /// - `weight`: `[channels_out, channels_in, 3, 3]`
-/// - `bias`: `[channels_out]`
+/// - `epilogue`: bias, BatchNorm and activation per output channel (`[channels_out]`)
 /// - returns `[batch, channels_out, height_out, width_out]`
 ///
 /// # Panics
@@ -281,14 +282,14 @@ fn split(
 pub fn conv3x3(
     input: &[f32],
     weight: &[f32],
-    bias: Option<&[f32]>,
+    epilogue: &Epilogue,
     shape: &Conv3x3Shape,
 ) -> Vec<f32> {
     let Conv3x3Shape { batch, channels_in: c_in, channels_out: k_out, height, width, .. } = *shape;
     assert_eq!(input.len(), batch * c_in * height * width, "conv3x3: input length");
     assert_eq!(weight.len(), k_out * c_in * 9, "conv3x3: weight length");
-    if let Some(b) = bias {
-        assert_eq!(b.len(), k_out, "conv3x3: bias length");
+    if let Some(k) = epilogue.channels() {
+        assert_eq!(k, k_out, "conv3x3: epilogue channels");
     }
     let mut out = vec![0.0f32; batch * k_out * shape.height_out() * shape.width_out()];
     if out.is_empty() {
@@ -302,14 +303,14 @@ pub fn conv3x3(
             v.par_chunks_mut(XI * t_all)
                 .enumerate()
                 .for_each(|(c, v_c)| transform_input_channel(input, shape, c, v_c));
-            products(u, v, bias, shape, &mut out);
+            products(u, v, epilogue, shape, &mut out);
         })
     });
     out
 }
 
 /// The 36 GEMMs per tile block and the output transform, split over threads by [`split`].
-fn products(u: &[f32], v: &[f32], bias: Option<&[f32]>, shape: &Conv3x3Shape, out: &mut [f32]) {
+fn products(u: &[f32], v: &[f32], epilogue: &Epilogue, shape: &Conv3x3Shape, out: &mut [f32]) {
     let Conv3x3Shape { batch, channels_in: c_in, channels_out: k_out, .. } = *shape;
     let (h_out, w_out) = (shape.height_out(), shape.width_out());
     let (th, tw) = shape.tiles();
@@ -337,7 +338,6 @@ fn products(u: &[f32], v: &[f32], bias: Option<&[f32]>, shape: &Conv3x3Shape, ou
                     );
                 }
                 for kl in 0..kn {
-                    let b = bias.map_or(0.0, |b| b[k0 + kl]);
                     let mut tl = 0;
                     while tl < tn {
                         let t = t0 + tl;
@@ -356,7 +356,7 @@ fn products(u: &[f32], v: &[f32], bias: Option<&[f32]>, shape: &Conv3x3Shape, ou
                             })
                         });
                         let plane = &mut planes[((t / (th * tw)) - n0) * kn + kl];
-                        geometry.write(&p, t, nl, b, plane);
+                        geometry.write(&p, t, nl, |row| epilogue.apply(k0 + kl, row), plane);
                         tl += nl;
                     }
                 }
@@ -375,10 +375,17 @@ struct OutputGeometry {
 }
 
 impl OutputGeometry {
-    /// `y = Aᵀ p A + bias` of `nl` horizontally adjacent tiles starting at tile `t`, into
-    /// the output plane of the image of `t`.
+    /// `y = Aᵀ p A` of `nl` horizontally adjacent tiles starting at tile `t`, into the output
+    /// plane of the image of `t`, each written row segment then passed to `epilogue`.
     #[inline(always)]
-    fn write(&self, p: &[[Lanes; A]; A], t: usize, nl: usize, b: f32, plane: &mut [f32]) {
+    fn write(
+        &self,
+        p: &[[Lanes; A]; A],
+        t: usize,
+        nl: usize,
+        epilogue: impl Fn(&mut [f32]),
+        plane: &mut [f32],
+    ) {
         let (i, j0) = ((t / self.tw) % self.th, t % self.tw);
         // Columns, then rows.
         let mut tmp = [[[0.0f32; L]; A]; M];
@@ -395,12 +402,14 @@ impl OutputGeometry {
             }
             let row = at(tmp_r);
             let out_row = &mut plane[y * self.w_out..][..self.w_out];
+            let segment = &mut out_row[j0 * M..(j0 * M + nl * M).min(self.w_out)];
             // Lane l's 4 columns (fewer at the right edge of the image).
-            for (l, out_tile) in out_row[j0 * M..].chunks_mut(M).take(nl).enumerate() {
+            for (l, out_tile) in segment.chunks_mut(M).enumerate() {
                 for (s, dst) in out_tile.iter_mut().enumerate() {
-                    *dst = row[s][l] + b;
+                    *dst = row[s][l];
                 }
             }
+            epilogue(segment);
         }
     }
 }
