@@ -208,13 +208,25 @@ fn transform_input_channel(input: &[f32], shape: &Conv3x3Shape, c: usize, v_c: &
                     }
                 }
                 let t0 = (n * th + i) * tw + j0;
+                // All L lanes are stored even when fewer tiles are left in this tile row
+                // (HRNet's 6-tile rows: all of them): the lanes past `nl` land on the next
+                // tile row's slots, which this loop fills later, and a fixed-size copy is a
+                // few vector stores where a variable one is a `memcpy` call — measured 13 %
+                // of HRNet's samples in `memmove` before. Only the plane's last group,
+                // which would run into the next frequency's plane, stores `nl` lanes.
+                let full = t0 + L <= t_all;
                 for (r, tmp_r) in tmp.iter().enumerate() {
                     for (s, v) in bt(tmp_r).iter().enumerate() {
-                        let dst = &mut v_c[(r * A + s) * t_all + t0..][..nl];
-                        if nl == L {
-                            dst.copy_from_slice(v);
+                        let start = (r * A + s) * t_all + t0;
+                        if full {
+                            let dst: &mut Lanes = (&mut v_c[start..start + L])
+                                .try_into()
+                                .expect("a slice of L elements is a [f32; L]");
+                            *dst = *v;
                         } else {
-                            dst.copy_from_slice(&v[..nl]);
+                            for (d, x) in v_c[start..start + nl].iter_mut().zip(v) {
+                                *d = *x;
+                            }
                         }
                     }
                 }
@@ -343,16 +355,23 @@ fn products(u: &[f32], v: &[f32], epilogue: &Epilogue, shape: &Conv3x3Shape, out
                         let t = t0 + tl;
                         // L tiles of one tile row (a block may start or end mid-row).
                         let nl = L.min(tw - t % tw).min(tn - tl);
+                        // L lanes are read wherever the buffer has them (lanes past `nl`
+                        // are never written out): a fixed-size load, not a `memcpy` call.
                         let p: [[Lanes; A]; A] = std::array::from_fn(|r| {
                             std::array::from_fn(|s| {
                                 let idx = ((r * A + s) * kn + kl) * tn + tl;
-                                let mut lanes = [0.0f32; L];
-                                if nl == L {
-                                    lanes.copy_from_slice(&m[idx..idx + L]);
-                                } else {
-                                    lanes[..nl].copy_from_slice(&m[idx..idx + nl]);
+                                match m.get(idx..idx + L) {
+                                    Some(run) => {
+                                        run.try_into().expect("a slice of L elements is a [f32; L]")
+                                    }
+                                    None => {
+                                        let mut lanes = [0.0f32; L];
+                                        for (d, x) in lanes.iter_mut().zip(&m[idx..idx + nl]) {
+                                            *d = *x;
+                                        }
+                                        lanes
+                                    }
                                 }
-                                lanes
                             })
                         });
                         let plane = &mut planes[((t / (th * tw)) - n0) * kn + kl];
