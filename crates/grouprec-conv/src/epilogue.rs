@@ -97,9 +97,13 @@ impl Epilogue {
         self.scale.as_ref().or(self.shift.as_ref()).map(Vec::len)
     }
 
-    /// Applies the epilogue of output channel `k` to `values` in place.
+    /// Applies the epilogue of output channel `k` to `values` in place (nothing to do for
+    /// the identity: a bias-free convolution without BatchNorm).
     #[inline(always)]
     pub fn apply(&self, k: usize, values: &mut [f32]) {
+        if self.is_identity() {
+            return;
+        }
         let s = self.scale.as_ref().map_or(1.0, |s| s[k]);
         let t = self.shift.as_ref().map_or(0.0, |t| t[k]);
         // One loop per activation, so each compiles to straight vector code.

@@ -149,10 +149,8 @@ pub fn conv_gemm(
                     rhs,
                     rhs_view,
                 );
-                if !epilogue.is_identity() {
-                    for (i, k) in ks.clone().enumerate() {
-                        epilogue.apply(k, &mut out_k[i * plane + y0 * wo..][..width]);
-                    }
+                for (i, k) in ks.clone().enumerate() {
+                    epilogue.apply(k, &mut out_k[i * plane + y0 * wo..][..width]);
                 }
             }
         });

@@ -162,7 +162,9 @@ fn fixed_padding(padding: &PaddingConfig2d) -> Option<[usize; 4]> {
 pub fn conv2d(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     match route(conv, &x) {
         Route::Burn(_) => conv.forward(x),
-        Route::Winograd | Route::Gemm => host_forward(conv, x, None, |x| conv.forward(x)),
+        host @ (Route::Winograd | Route::Gemm) => {
+            host_forward(conv, x, host, None, |x| conv.forward(x))
+        }
     }
 }
 
@@ -189,7 +191,9 @@ pub fn conv_bn_act(
     }
     match route_fused(conv, &x) {
         Route::Burn(_) => unfused(x),
-        Route::Winograd | Route::Gemm => host_forward(conv, x, Some((bn, activation)), unfused),
+        host @ (Route::Winograd | Route::Gemm) => {
+            host_forward(conv, x, host, Some((bn, activation)), unfused)
+        }
     }
 }
 
@@ -207,14 +211,15 @@ fn values(t: Tensor<1>) -> Option<Vec<f32>> {
     t.into_data().try_into_vec::<f32>().ok()
 }
 
-/// The host kernels: the tensor's data out of burn, through [`conv3x3`] or [`conv_gemm`]
-/// with the bias (and BatchNorm + activation) as the epilogue, and back. Where the layer
+/// The host kernels: the tensor's data out of burn, through [`conv3x3`] (`route` is
+/// [`Route::Winograd`]) or [`conv_gemm`] with the bias (and BatchNorm + activation) as the epilogue, and back. Where the layer
 /// cannot run here after all (shape errors, empty outputs, data not readable as f32) the
 /// input goes to `fallback` (burn's operations), which computes or reports it as for every
 /// other layer.
 fn host_forward(
     conv: &Conv2d,
     x: Tensor<4>,
+    route: Route,
     bn: Option<(&BatchNorm, Activation)>,
     fallback: impl FnOnce(Tensor<4>) -> Tensor<4>,
 ) -> Tensor<4> {
@@ -267,7 +272,7 @@ fn host_forward(
     let input = x.into_data();
     let weight = conv.weight.val().into_data();
     let computed = match (input.as_slice::<f32>(), weight.as_slice::<f32>()) {
-        (Ok(input), Ok(weight)) if shape.kernel == [3, 3] && shape.stride == [1, 1] => {
+        (Ok(input), Ok(weight)) if route == Route::Winograd => {
             let shape3 = Conv3x3Shape {
                 batch,
                 channels_in,

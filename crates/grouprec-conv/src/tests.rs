@@ -5,7 +5,6 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 
 use super::im2col::conv_direct;
-use super::winograd::conv3x3_direct;
 use super::*;
 
 /// Deterministic values in [−1, 1) (a 64-bit LCG; the tests need spread, not quality).
@@ -24,6 +23,14 @@ fn rel_l2(ours: &[f32], reference: &[f32]) -> f64 {
     let num: f64 = ours.iter().zip(reference).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum();
     let den: f64 = reference.iter().map(|b| (*b as f64).powi(2)).sum();
     (num / den).sqrt()
+}
+
+/// [`rel_l2`] of two tensors' values.
+fn tensor_rel_l2(ours: Tensor<4>, reference: Tensor<4>) -> f64 {
+    rel_l2(
+        &ours.into_data().try_to_vec::<f32>().unwrap_or_default(),
+        &reference.into_data().try_to_vec::<f32>().unwrap_or_default(),
+    )
 }
 
 fn shape(n: usize, c: usize, k: usize, h: usize, w: usize, padding: [usize; 4]) -> Conv3x3Shape {
@@ -50,7 +57,7 @@ fn winograd_matches_a_direct_convolution() {
         let bias = values(s.channels_out, 3 * i as u64 + 2);
         for b in [None, Some(bias.as_slice())] {
             let ours = conv3x3(&input, &weight, &Epilogue::bias(b), s);
-            let reference = conv3x3_direct(&input, &weight, b, s);
+            let reference = conv_direct(&input, &weight, b, &ConvShape::from(*s));
             let err = rel_l2(&ours, &reference);
             assert!(err < 2e-6, "case {i} {s:?} bias {}: relative L2 {err:e}", b.is_some());
         }
@@ -125,10 +132,7 @@ fn strided_conv2d_equals_burns_conv_on_both_cpu_backends() {
                 let ours = conv2d(&conv, x.clone());
                 let reference = conv.forward(x);
                 assert_eq!(ours.dims(), reference.dims(), "{name} k{kernel}");
-                let err = rel_l2(
-                    &ours.into_data().try_to_vec::<f32>().unwrap_or_default(),
-                    &reference.into_data().try_to_vec::<f32>().unwrap_or_default(),
-                );
+                let err = tensor_rel_l2(ours, reference);
                 assert!(err < 1e-6, "{name} k{kernel} batch {batch}: relative L2 {err:e}");
             }
         }
@@ -168,10 +172,7 @@ fn conv2d_equals_burns_conv_on_both_cpu_backends() {
             let ours = conv2d(&conv, x.clone());
             let reference = conv.forward(x);
             assert_eq!(ours.dims(), reference.dims(), "{name} {padding:?}");
-            let err = rel_l2(
-                &ours.into_data().try_to_vec::<f32>().unwrap_or_default(),
-                &reference.into_data().try_to_vec::<f32>().unwrap_or_default(),
-            );
+            let err = tensor_rel_l2(ours, reference);
             assert!(err < 2e-6, "{name} {padding:?} bias {bias}: relative L2 {err:e}");
         }
     }
@@ -239,17 +240,9 @@ fn conv_bn_act_equals_burns_three_operations_on_both_cpu_backends() {
                 assert_eq!(route_fused(conv, &x), *expected, "{name} layer {i}");
                 for activation in [Activation::Identity, Activation::Relu, Activation::Silu] {
                     let ours = conv_bn_act(conv, &bn, activation, x.clone());
-                    let reference = bn.forward(conv.forward(x.clone()));
-                    let reference = match activation {
-                        Activation::Identity => reference,
-                        Activation::Relu => burn::tensor::activation::relu(reference),
-                        Activation::Silu => burn::tensor::activation::silu(reference),
-                    };
+                    let reference = activate(bn.forward(conv.forward(x.clone())), activation);
                     assert_eq!(ours.dims(), reference.dims());
-                    let err = rel_l2(
-                        &ours.into_data().try_to_vec::<f32>().unwrap_or_default(),
-                        &reference.into_data().try_to_vec::<f32>().unwrap_or_default(),
-                    );
+                    let err = tensor_rel_l2(ours, reference);
                     assert!(err < 2e-6, "{name} layer {i} {activation:?}: relative L2 {err:e}");
                 }
             }

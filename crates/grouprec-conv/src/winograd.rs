@@ -19,6 +19,7 @@
 use rayon::prelude::*;
 
 use crate::epilogue::Epilogue;
+use crate::im2col::ConvShape;
 use crate::scratch::{INPUT, PRODUCTS, WEIGHTS, with_scratch};
 use crate::sgemm::{View, matmul};
 
@@ -46,15 +47,29 @@ pub struct Conv3x3Shape {
     pub padding: [usize; 4],
 }
 
+impl From<Conv3x3Shape> for ConvShape {
+    fn from(s: Conv3x3Shape) -> Self {
+        ConvShape {
+            batch: s.batch,
+            channels_in: s.channels_in,
+            channels_out: s.channels_out,
+            size: [s.height, s.width],
+            kernel: [3, 3],
+            stride: [1, 1],
+            padding: s.padding,
+        }
+    }
+}
+
 impl Conv3x3Shape {
     /// Output height (`height + top + bottom − 2`); 0 when the padded input is under 3 rows.
     pub fn height_out(&self) -> usize {
-        (self.height + self.padding[0] + self.padding[2]).saturating_sub(2)
+        ConvShape::from(*self).size_out()[0]
     }
 
     /// Output width (`width + left + right − 2`).
     pub fn width_out(&self) -> usize {
-        (self.width + self.padding[1] + self.padding[3]).saturating_sub(2)
+        ConvShape::from(*self).size_out()[1]
     }
 
     fn tiles(&self) -> (usize, usize) {
@@ -431,44 +446,4 @@ impl OutputGeometry {
             epilogue(segment);
         }
     }
-}
-
-/// The same convolution computed directly (f64 accumulation): the tests' reference.
-#[cfg(test)]
-pub(crate) fn conv3x3_direct(
-    input: &[f32],
-    weight: &[f32],
-    bias: Option<&[f32]>,
-    shape: &Conv3x3Shape,
-) -> Vec<f32> {
-    let Conv3x3Shape { batch, channels_in: c_in, channels_out: k_out, height, width, padding } =
-        *shape;
-    let (h_out, w_out) = (shape.height_out(), shape.width_out());
-    let mut out = vec![0.0f32; batch * k_out * h_out * w_out];
-    for n in 0..batch {
-        for k in 0..k_out {
-            for y in 0..h_out {
-                for x in 0..w_out {
-                    let mut acc = bias.map_or(0.0, |b| b[k] as f64);
-                    for c in 0..c_in {
-                        for r in 0..3 {
-                            for s in 0..3 {
-                                let iy = (y + r) as isize - padding[0] as isize;
-                                let ix = (x + s) as isize - padding[1] as isize;
-                                if iy < 0 || ix < 0 || iy >= height as isize || ix >= width as isize
-                                {
-                                    continue;
-                                }
-                                let xv = input
-                                    [((n * c_in + c) * height + iy as usize) * width + ix as usize];
-                                acc += xv as f64 * weight[(k * c_in + c) * 9 + r * 3 + s] as f64;
-                            }
-                        }
-                    }
-                    out[((n * k_out + k) * h_out + y) * w_out + x] = acc as f32;
-                }
-            }
-        }
-    }
-    out
 }

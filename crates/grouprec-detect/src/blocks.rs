@@ -11,7 +11,7 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
 use burn::prelude::*;
-use grouprec_conv::Activation;
+use grouprec_conv::{Activation, conv_bn_act};
 
 /// BatchNorm epsilon of every YOLOX model: `init_yolo` sets `eps = 1e-3` on each
 /// `BatchNorm2d` (PyTorch's default, 1e-5, would shift every activation).
@@ -49,7 +49,7 @@ impl BaseConv {
     /// # Shapes
     /// - `x`: `[batch, cin, h, w]` → `[batch, cout, ⌈h / stride⌉, ⌈w / stride⌉]` (odd kernels)
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        grouprec_conv::conv_bn_act(&self.conv, &self.bn, Activation::Silu, x)
+        conv_bn_act(&self.conv, &self.bn, Activation::Silu, x)
     }
 }
 
