@@ -5,6 +5,7 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 
 use super::im2col::conv_direct;
+use super::winograd::{Schedule, conv3x3_scheduled};
 use super::*;
 
 /// Deterministic values in [−1, 1) (a 64-bit LCG; the tests need spread, not quality).
@@ -41,7 +42,9 @@ fn shape(n: usize, c: usize, k: usize, h: usize, w: usize, padding: [usize; 4]) 
 fn winograd_matches_a_direct_convolution() {
     // Edge tiles in both directions (sizes not multiples of 4), a 1×1 input, asymmetric and
     // zero padding, one output channel, more output than input channels and the reverse,
-    // and a batch whose tile blocks straddle images.
+    // a batch whose tile blocks straddle images, an odd number of tile rows (a short last
+    // block), and more output channels than one weight-transform step (`KC`) — each under
+    // both schedules.
     let cases = [
         shape(2, 5, 7, 9, 11, [1; 4]),
         shape(1, 16, 24, 4, 3, [1; 4]),
@@ -50,16 +53,23 @@ fn winograd_matches_a_direct_convolution() {
         shape(2, 12, 20, 6, 5, [2, 0, 1, 2]),
         shape(8, 32, 48, 16, 12, [1; 4]),
         shape(1, 24, 16, 37, 61, [1; 4]),
+        shape(5, 8, 12, 18, 13, [1; 4]),
+        shape(2, 16, 80, 5, 6, [1; 4]),
     ];
     for (i, s) in cases.iter().enumerate() {
         let input = values(s.batch * s.channels_in * s.height * s.width, 3 * i as u64);
         let weight = values(s.channels_out * s.channels_in * 9, 3 * i as u64 + 1);
         let bias = values(s.channels_out, 3 * i as u64 + 2);
         for b in [None, Some(bias.as_slice())] {
-            let ours = conv3x3(&input, &weight, &Epilogue::bias(b), s);
             let reference = conv_direct(&input, &weight, b, &ConvShape::from(*s));
-            let err = rel_l2(&ours, &reference);
-            assert!(err < 2e-6, "case {i} {s:?} bias {}: relative L2 {err:e}", b.is_some());
+            for schedule in [Schedule::TileRows, Schedule::OutputChannels] {
+                let ours = conv3x3_scheduled(&input, &weight, &Epilogue::bias(b), s, schedule);
+                let err = rel_l2(&ours, &reference);
+                let bias = b.is_some();
+                assert!(err < 2e-6, "case {i} {s:?} bias {bias} {schedule:?}: relative L2 {err:e}");
+            }
+            let chosen = conv3x3_scheduled(&input, &weight, &Epilogue::bias(b), s, Schedule::of(s));
+            assert_eq!(conv3x3(&input, &weight, &Epilogue::bias(b), s), chosen);
         }
     }
 }

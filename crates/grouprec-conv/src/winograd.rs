@@ -16,6 +16,7 @@
 //! coefficients (≤ 8) lose about 3 bits against a direct convolution, measured 1e-6-level
 //! relative L2 on random layers (tests) and within the full-model goldens' 1e-3.
 
+use multiversion::multiversion;
 use rayon::prelude::*;
 
 use crate::epilogue::Epilogue;
@@ -135,93 +136,129 @@ fn g(k: &[Lanes; 3]) -> [Lanes; A] {
     ]
 }
 
-/// `U = G g Gᵀ` of every kernel into `u` (`[K][36][C]`: one `36 × C` block per output
-/// channel, so the transform splits over output channels across threads), `L` input
-/// channels at a time.
-fn transform_weights(weight: &[f32], c_in: usize, u: &mut [f32]) {
-    u.par_chunks_mut(XI * c_in).enumerate().for_each(|(k, u_k)| {
-        let w_k = &weight[k * c_in * 9..][..c_in * 9];
-        for c0 in (0..c_in).step_by(L) {
-            let nl = L.min(c_in - c0);
-            // w[r][s][l] = kernel (k, c0 + l) at row r, column s.
-            let mut w = [[[0.0f32; L]; 3]; 3];
-            for l in 0..nl {
-                let kernel = &w_k[(c0 + l) * 9..][..9];
-                for r in 0..3 {
-                    for s in 0..3 {
-                        w[r][s][l] = kernel[r * 3 + s];
-                    }
-                }
-            }
-            // Columns first: tmp[r][s] = (G g)[r][s], r < 6, s < 3.
-            let mut tmp = [[[0.0f32; L]; 3]; A];
-            for s in 0..3 {
-                let col = g(&[w[0][s], w[1][s], w[2][s]]);
-                for r in 0..A {
-                    tmp[r][s] = col[r];
-                }
-            }
-            for (r, tmp_r) in tmp.iter().enumerate() {
-                for (s, v) in g(tmp_r).iter().enumerate() {
-                    u_k[(r * A + s) * c_in + c0..][..nl].copy_from_slice(&v[..nl]);
+/// `U = G g Gᵀ` of the kernels of `weight` (`[k][C][3][3]`, any number `k` of output
+/// channels) into `u` (`[k][36][C]`), each output channel's `36 × C` block with `kernel_row`.
+fn transform_weights(weight: &[f32], c_in: usize, u: &mut [f32], parallel: bool) {
+    let kernel_row = |(k, u_k): (usize, &mut [f32])| {
+        transform_kernel_row(&weight[k * c_in * 9..][..c_in * 9], c_in, u_k)
+    };
+    if parallel {
+        u.par_chunks_mut(XI * c_in).enumerate().for_each(kernel_row);
+    } else {
+        u.chunks_mut(XI * c_in).enumerate().for_each(kernel_row);
+    }
+}
+
+/// `U = G g Gᵀ` of one output channel's `C` kernels (`w_k`: `[C][3][3]`) into `u_k`
+/// (`[36][C]`), `L` input channels at a time.
+#[multiversion(targets("x86_64+avx+avx2+fma"))]
+fn transform_kernel_row(w_k: &[f32], c_in: usize, u_k: &mut [f32]) {
+    for c0 in (0..c_in).step_by(L) {
+        let nl = L.min(c_in - c0);
+        // w[r][s][l] = kernel (k, c0 + l) at row r, column s.
+        let mut w = [[[0.0f32; L]; 3]; 3];
+        for l in 0..nl {
+            let kernel = &w_k[(c0 + l) * 9..][..9];
+            for r in 0..3 {
+                for s in 0..3 {
+                    w[r][s][l] = kernel[r * 3 + s];
                 }
             }
         }
-    });
+        // Columns first: tmp[r][s] = (G g)[r][s], r < 6, s < 3.
+        let mut tmp = [[[0.0f32; L]; 3]; A];
+        for s in 0..3 {
+            let col = g(&[w[0][s], w[1][s], w[2][s]]);
+            for r in 0..A {
+                tmp[r][s] = col[r];
+            }
+        }
+        for (r, tmp_r) in tmp.iter().enumerate() {
+            for (s, v) in g(tmp_r).iter().enumerate() {
+                u_k[(r * A + s) * c_in + c0..][..nl].copy_from_slice(&v[..nl]);
+            }
+        }
+    }
+}
+
+/// The six input rows under one tile row, zero-padded: row `r` of tile row `i` is image row
+/// `4i + r − top` (zeros outside the image) at `[r·pitch ..]`, with `left` zeros before it
+/// and zeros after it up to `pitch`, so that every tile group reads one fixed-size run
+/// without bounds tests — HRNet's tile rows all start in the left padding, and their groups
+/// had taken a per-pixel bounds-tested gather, measured 11 % of HRNet's samples.
+#[derive(Debug)]
+struct TileRowInput {
+    buf: Vec<f32>,
+    pitch: usize,
+}
+
+impl TileRowInput {
+    fn new(shape: &Conv3x3Shape) -> Self {
+        let (_, tw) = shape.tiles();
+        // The last group starts at column 4·(tw − 1) at most and reads RUN values.
+        let pitch = M * tw + RUN;
+        TileRowInput { buf: vec![0.0; A * pitch], pitch }
+    }
+
+    /// Loads tile row `i` of `plane` (one input channel of one image).
+    #[inline(always)]
+    fn load(&mut self, plane: &[f32], shape: &Conv3x3Shape, i: usize) {
+        let (h, w) = (shape.height, shape.width);
+        let (top, left) = (shape.padding[0], shape.padding[1]);
+        // Columns past `left + w` of every row stay zero from `new`; only the image part and
+        // whole rows above/below the image change from one tile row to the next.
+        let width = w.min(self.pitch - left);
+        for (r, row) in self.buf.chunks_exact_mut(self.pitch).enumerate() {
+            match (i * M + r).checked_sub(top).filter(|&y| y < h) {
+                Some(y) => row[left..left + width].copy_from_slice(&plane[y * w..][..width]),
+                None => row[left..left + width].fill(0.0),
+            }
+        }
+    }
+
+    /// `Bᵀ d B` of the `L` adjacent tiles from tile column `j0` (lanes past the row's
+    /// last tile see zeros or the next tiles' pixels; they are never stored as results),
+    /// as `v[ξ][lane]`.
+    #[inline(always)]
+    fn transform(&self, j0: usize) -> [Lanes; XI] {
+        // d[r][s][l]: row r, column s of lane l's tile.
+        let d: [[Lanes; A]; A] = std::array::from_fn(|r| {
+            let run: &[f32; RUN] = self.buf[r * self.pitch + j0 * M..][..RUN]
+                .try_into()
+                .expect("a slice of RUN elements is a [f32; RUN]");
+            std::array::from_fn(|s| lanes(|l| run[l * M + s]))
+        });
+        // Columns, then rows.
+        let mut tmp = [[[0.0f32; L]; A]; A];
+        for s in 0..A {
+            let col = bt(&std::array::from_fn(|r| d[r][s]));
+            for r in 0..A {
+                tmp[r][s] = col[r];
+            }
+        }
+        let mut v = [[0.0f32; L]; XI];
+        for (r, tmp_r) in tmp.iter().enumerate() {
+            v[r * A..][..A].copy_from_slice(&bt(tmp_r));
+        }
+        v
+    }
 }
 
 /// `V = Bᵀ d B` of every tile of input channel `c` in every image, into `v_c` (`[36][T]`),
 /// `L` horizontally adjacent tiles at a time.
+#[multiversion(targets("x86_64+avx+avx2+fma"))]
 fn transform_input_channel(input: &[f32], shape: &Conv3x3Shape, c: usize, v_c: &mut [f32]) {
     let (th, tw) = shape.tiles();
-    let (h, w) = (shape.height as isize, shape.width as isize);
-    let (pt, pl) = (shape.padding[0] as isize, shape.padding[1] as isize);
     let t_all = shape.batch * th * tw;
     let plane_len = shape.height * shape.width;
+    let mut rows = TileRowInput::new(shape);
     for n in 0..shape.batch {
         let plane = &input[(n * shape.channels_in + c) * plane_len..][..plane_len];
         for i in 0..th {
-            let y0 = (i * M) as isize - pt;
+            rows.load(plane, shape, i);
             for j0 in (0..tw).step_by(L) {
                 let nl = L.min(tw - j0);
-                let x0 = (j0 * M) as isize - pl;
-                // d[r][s][l]: row r, column s of lane l's tile (zero outside the image).
-                let mut d = [[[0.0f32; L]; A]; A];
-                let x_last = x0 + ((nl - 1) * M + A) as isize;
-                for (r, d_r) in d.iter_mut().enumerate() {
-                    let y = y0 + r as isize;
-                    if y < 0 || y >= h {
-                        continue;
-                    }
-                    let row = &plane[y as usize * shape.width..][..shape.width];
-                    if nl == L && x0 >= 0 && x_last <= w {
-                        // The L tiles' windows overlap into one run of 4·L + 2 pixels: a
-                        // fixed-size copy lets the gathers below compile without checks.
-                        let run: &[f32; RUN] = row[x0 as usize..][..RUN]
-                            .try_into()
-                            .expect("a slice of RUN elements is a [f32; RUN]");
-                        for (s, d_rs) in d_r.iter_mut().enumerate() {
-                            *d_rs = lanes(|l| run[l * M + s]);
-                        }
-                    } else {
-                        for (s, d_rs) in d_r.iter_mut().enumerate() {
-                            for (l, v) in d_rs.iter_mut().enumerate().take(nl) {
-                                let x = x0 + (l * M + s) as isize;
-                                if x >= 0 && x < w {
-                                    *v = row[x as usize];
-                                }
-                            }
-                        }
-                    }
-                }
-                // Columns, then rows.
-                let mut tmp = [[[0.0f32; L]; A]; A];
-                for s in 0..A {
-                    let col = bt(&std::array::from_fn(|r| d[r][s]));
-                    for r in 0..A {
-                        tmp[r][s] = col[r];
-                    }
-                }
+                let v = rows.transform(j0);
                 let t0 = (n * th + i) * tw + j0;
                 // All L lanes are stored even when fewer tiles are left in this tile row
                 // (HRNet's 6-tile rows: all of them): the lanes past `nl` land on the next
@@ -230,19 +267,12 @@ fn transform_input_channel(input: &[f32], shape: &Conv3x3Shape, c: usize, v_c: &
                 // of HRNet's samples in `memmove` before. Only the plane's last group,
                 // which would run into the next frequency's plane, stores `nl` lanes.
                 let full = t0 + L <= t_all;
-                for (r, tmp_r) in tmp.iter().enumerate() {
-                    for (s, v) in bt(tmp_r).iter().enumerate() {
-                        let start = (r * A + s) * t_all + t0;
-                        if full {
-                            let dst: &mut Lanes = (&mut v_c[start..start + L])
-                                .try_into()
-                                .expect("a slice of L elements is a [f32; L]");
-                            *dst = *v;
-                        } else {
-                            for (d, x) in v_c[start..start + nl].iter_mut().zip(v) {
-                                *d = *x;
-                            }
-                        }
+                for (xi, v) in v.iter().enumerate() {
+                    let start = xi * t_all + t0;
+                    if full {
+                        store(&mut v_c[start..], v);
+                    } else {
+                        v_c[start..start + nl].copy_from_slice(&v[..nl]);
                     }
                 }
             }
@@ -250,50 +280,97 @@ fn transform_input_channel(input: &[f32], shape: &Conv3x3Shape, c: usize, v_c: &
     }
 }
 
-/// One thread's share of the output: channels `k0 .. k0 + kn` of images `n0 .. n1`.
-#[derive(Debug, Clone, Copy)]
-struct Task {
-    k0: usize,
-    kn: usize,
-    n0: usize,
-    n1: usize,
-}
-
-/// Splits the output over threads: by images when there are at least as many as threads
-/// (each GEMM then has all output channels as rows, the shape its 16-row register tiles
-/// like), else by output channels. Returns each task with the output planes it owns,
-/// indexed `(n − n0)·kn + (k − k0)`.
-fn split(
-    out: &mut [f32],
-    batch: usize,
-    k_out: usize,
-    plane: usize,
-    threads: usize,
-) -> Vec<(Task, Vec<&mut [f32]>)> {
-    if batch >= threads {
-        let per_task = batch.div_ceil(threads);
-        out.chunks_mut(per_task * k_out * plane)
-            .enumerate()
-            .map(|(i, images)| {
-                let n0 = i * per_task;
-                let task = Task { k0: 0, kn: k_out, n0, n1: (n0 + per_task).min(batch) };
-                (task, images.chunks_mut(plane).collect())
-            })
-            .collect()
-    } else {
-        let chunks = threads.min(k_out.div_ceil(16)).max(1);
-        let kc = k_out.div_ceil(chunks);
-        let mut tasks: Vec<(Task, Vec<&mut [f32]>)> = (0..k_out.div_ceil(kc))
-            .map(|c| {
-                (Task { k0: c * kc, kn: kc.min(k_out - c * kc), n0: 0, n1: batch }, Vec::new())
-            })
-            .collect();
-        for (idx, p) in out.chunks_mut(plane).enumerate() {
-            tasks[(idx % k_out) / kc].1.push(p);
+/// `V = Bᵀ d B` of the `C` channels of global tile rows `g0 .. g0 + rows` (tile row
+/// `g = n·th + i` is row `i` of image `n`) into `v` (`[36][C][stride]`: frequency `ξ`'s
+/// `C × tb` right operand is contiguous up to the `stride − tb ≥ L` columns of slack that
+/// the last group's full-width stores run into).
+#[multiversion(targets("x86_64+avx+avx2+fma"))]
+fn transform_input_block(
+    input: &[f32],
+    shape: &Conv3x3Shape,
+    g0: usize,
+    rows: usize,
+    stride: usize,
+    v: &mut [f32],
+) {
+    let (th, tw) = shape.tiles();
+    let c_in = shape.channels_in;
+    let plane_len = shape.height * shape.width;
+    let mut tile_row = TileRowInput::new(shape);
+    for c in 0..c_in {
+        for r in 0..rows {
+            let (n, i) = ((g0 + r) / th, (g0 + r) % th);
+            let plane = &input[(n * c_in + c) * plane_len..][..plane_len];
+            tile_row.load(plane, shape, i);
+            for j0 in (0..tw).step_by(L) {
+                let tiles = tile_row.transform(j0);
+                // Full L lanes even past the tile row's end: they land on the next tile
+                // row's slots (written after this) or in the slack.
+                for (xi, lanes) in tiles.iter().enumerate() {
+                    store(&mut v[(xi * c_in + c) * stride + r * tw + j0..], lanes);
+                }
+            }
         }
-        tasks
     }
 }
+
+/// The first `L` values of `dst` set to `lanes` (a fixed-size copy: a few vector stores).
+#[inline(always)]
+fn store(dst: &mut [f32], lanes: &Lanes) {
+    let dst: &mut Lanes = (&mut dst[..L]).try_into().expect("a slice of L elements is a [f32; L]");
+    *dst = *lanes;
+}
+
+/// `p[ξ]` = the `L` values at `idx + ξ·xi_stride` of `m`, read as fixed-size loads (the
+/// callers leave `L` values of slack after the last frequency, so every load is in bounds;
+/// lanes past the tiles wanted hold whatever is there and are never written out).
+#[inline(always)]
+fn load(m: &[f32], idx: usize, xi_stride: usize) -> [[Lanes; A]; A] {
+    std::array::from_fn(|r| {
+        std::array::from_fn(|s| {
+            let at = idx + (r * A + s) * xi_stride;
+            *<&Lanes>::try_from(&m[at..at + L]).expect("a slice of L elements is a [f32; L]")
+        })
+    })
+}
+
+/// How [`conv3x3`] splits its work over threads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Schedule {
+    /// Blocks of tile rows (across images), each thread transforming its block's input
+    /// into a cache-sized buffer and computing every output channel of it: for layers with
+    /// at least as many tiles as output channels (the activations outweigh the weights).
+    TileRows,
+    /// Output channels, each thread transforming its channels' weights a few at a time and
+    /// multiplying them with the whole input transform (computed once, shared): for layers
+    /// with more output channels than tiles (HRNet's branch 4, ResNet's layer 4, YOLOX's
+    /// dark5), whose transformed weights would otherwise be written out and read back by
+    /// every thread.
+    OutputChannels,
+}
+
+impl Schedule {
+    /// The schedule for `shape`.
+    pub(crate) fn of(shape: &Conv3x3Shape) -> Self {
+        let (th, tw) = shape.tiles();
+        if shape.batch * th * tw >= shape.channels_out {
+            Schedule::TileRows
+        } else {
+            Schedule::OutputChannels
+        }
+    }
+}
+
+/// Floats of transformed input plus products per tile-row block (≈ 512 KiB, this machine's
+/// L2 per core), measured in `cargo bench -p grouprec-conv`.
+const BLOCK_FLOATS: usize = 1 << 17;
+
+/// Fewest tiles per block: below this the GEMMs' columns are too few to pay for streaming
+/// their transformed weights from L3 once per block.
+const MIN_BLOCK_TILES: usize = 32;
+
+/// Output channels per weight-transform step of [`Schedule::OutputChannels`].
+const KC: usize = 32;
 
 /// One 3×3, stride-1, ungrouped convolution of NCHW f32 data by Winograd F(4×4, 3×3).
 ///
@@ -312,6 +389,17 @@ pub fn conv3x3(
     epilogue: &Epilogue,
     shape: &Conv3x3Shape,
 ) -> Vec<f32> {
+    conv3x3_scheduled(input, weight, epilogue, shape, Schedule::of(shape))
+}
+
+/// [`conv3x3`] under a given schedule (both compute the same values; tests run each).
+pub(crate) fn conv3x3_scheduled(
+    input: &[f32],
+    weight: &[f32],
+    epilogue: &Epilogue,
+    shape: &Conv3x3Shape,
+    schedule: Schedule,
+) -> Vec<f32> {
     let Conv3x3Shape { batch, channels_in: c_in, channels_out: k_out, height, width, .. } = *shape;
     assert_eq!(input.len(), batch * c_in * height * width, "conv3x3: input length");
     assert_eq!(weight.len(), k_out * c_in * 9, "conv3x3: weight length");
@@ -322,128 +410,218 @@ pub fn conv3x3(
     if out.is_empty() {
         return out;
     }
-    let (th, tw) = shape.tiles();
-    let t_all = batch * th * tw;
-    with_scratch(&WEIGHTS, k_out * XI * c_in, |u| {
-        transform_weights(weight, c_in, u);
-        with_scratch(&INPUT, c_in * XI * t_all, |v| {
-            v.par_chunks_mut(XI * t_all)
-                .enumerate()
-                .for_each(|(c, v_c)| transform_input_channel(input, shape, c, v_c));
-            products(u, v, epilogue, shape, &mut out);
-        })
-    });
+    match schedule {
+        Schedule::TileRows => by_tile_rows(input, weight, epilogue, shape, &mut out),
+        Schedule::OutputChannels => by_output_channels(input, weight, epilogue, shape, &mut out),
+    }
     out
 }
 
-/// The 36 GEMMs per tile block and the output transform, split over threads by [`split`].
-fn products(u: &[f32], v: &[f32], epilogue: &Epilogue, shape: &Conv3x3Shape, out: &mut [f32]) {
+/// [`Schedule::TileRows`].
+fn by_tile_rows(
+    input: &[f32],
+    weight: &[f32],
+    epilogue: &Epilogue,
+    shape: &Conv3x3Shape,
+    out: &mut [f32],
+) {
+    let Conv3x3Shape { batch, channels_in: c_in, channels_out: k_out, .. } = *shape;
+    let (h_out, w_out) = (shape.height_out(), shape.width_out());
+    let (th, tw) = shape.tiles();
+    let rows = batch * th;
+    let threads = rayon::current_num_threads();
+    // Tile rows per block: the budget's worth, at least MIN_BLOCK_TILES tiles, and at most
+    // a thread's share so that every thread has a block.
+    let per_row = XI * (c_in + k_out) * tw;
+    let rb = (BLOCK_FLOATS / per_row)
+        .max(MIN_BLOCK_TILES.div_ceil(tw))
+        .min(rows.div_ceil(threads))
+        .max(1);
+    let blocks = rows.div_ceil(rb);
+    // Each block's output: the `M`-row strip of tile row `g0 + r` in the plane of output
+    // channel `k`, at `[r·K + k]`.
+    let mut strips: Vec<Vec<Option<&mut [f32]>>> = (0..blocks)
+        .map(|b| (0..rb.min(rows - b * rb) * k_out).map(|_| None).collect())
+        .collect();
+    for (p, plane) in out.chunks_mut(h_out * w_out).enumerate() {
+        let (n, k) = (p / k_out, p % k_out);
+        for (i, strip) in plane.chunks_mut(M * w_out).enumerate() {
+            let g = n * th + i;
+            strips[g / rb][(g % rb) * k_out + k] = Some(strip);
+        }
+    }
+    with_scratch(&WEIGHTS, k_out * XI * c_in, |u| {
+        transform_weights(weight, c_in, u, true);
+        let u = &*u;
+        strips.into_par_iter().enumerate().for_each(|(b, mut strips)| {
+            let g0 = b * rb;
+            let nr = rb.min(rows - g0);
+            let tb = nr * tw;
+            let stride = tb + L;
+            with_scratch(&INPUT, XI * c_in * stride, |v| {
+                transform_input_block(input, shape, g0, nr, stride, v);
+                with_scratch(&PRODUCTS, XI * k_out * tb + L, |m| {
+                    for xi in 0..XI {
+                        matmul(
+                            &mut m[xi * k_out * tb..],
+                            View { rows: k_out, cols: tb, row_stride: tb },
+                            &u[xi * c_in..],
+                            View { rows: k_out, cols: c_in, row_stride: XI * c_in },
+                            &v[xi * c_in * stride..],
+                            View { rows: c_in, cols: tb, row_stride: stride },
+                        );
+                    }
+                    write_block(m, k_out, tb, tw, shape.width_out(), epilogue, &mut strips);
+                })
+            })
+        });
+    });
+}
+
+/// [`Schedule::OutputChannels`].
+fn by_output_channels(
+    input: &[f32],
+    weight: &[f32],
+    epilogue: &Epilogue,
+    shape: &Conv3x3Shape,
+    out: &mut [f32],
+) {
     let Conv3x3Shape { batch, channels_in: c_in, channels_out: k_out, .. } = *shape;
     let (h_out, w_out) = (shape.height_out(), shape.width_out());
     let (th, tw) = shape.tiles();
     let t_all = batch * th * tw;
-    let geometry = OutputGeometry { th, tw, h_out, w_out };
-    let tasks = split(out, batch, k_out, h_out * w_out, rayon::current_num_threads());
-    tasks.into_par_iter().for_each(|(task, mut planes)| {
-        let Task { k0, kn, n0, n1 } = task;
-        let (t_begin, t_end) = (n0 * th * tw, n1 * th * tw);
-        // 36·kn·tb floats of products ≈ 1 MiB: written by the GEMMs, read back by the
-        // output transform while still in cache.
-        // (Budgets of 256 KiB to 16 MiB measured alike, within the machine's noise.)
-        let tb = ((1 << 18) / (XI * kn)).clamp(48, 4096).min(t_end - t_begin);
-        with_scratch(&PRODUCTS, XI * kn * tb, |m| {
-            for t0 in (t_begin..t_end).step_by(tb) {
-                let tn = tb.min(t_end - t0);
-                for xi in 0..XI {
-                    matmul(
-                        &mut m[xi * kn * tn..],
-                        View { rows: kn, cols: tn, row_stride: tn },
-                        &u[(k0 * XI + xi) * c_in..],
-                        View { rows: kn, cols: c_in, row_stride: XI * c_in },
-                        &v[xi * t_all + t0..],
-                        View { rows: c_in, cols: tn, row_stride: XI * t_all },
-                    );
-                }
-                for kl in 0..kn {
-                    let mut tl = 0;
-                    while tl < tn {
-                        let t = t0 + tl;
-                        // L tiles of one tile row (a block may start or end mid-row).
-                        let nl = L.min(tw - t % tw).min(tn - tl);
-                        // L lanes are read wherever the buffer has them (lanes past `nl`
-                        // are never written out): a fixed-size load, not a `memcpy` call.
-                        let p: [[Lanes; A]; A] = std::array::from_fn(|r| {
-                            std::array::from_fn(|s| {
-                                let idx = ((r * A + s) * kn + kl) * tn + tl;
-                                match m.get(idx..idx + L) {
-                                    Some(run) => {
-                                        run.try_into().expect("a slice of L elements is a [f32; L]")
-                                    }
-                                    None => {
-                                        let mut lanes = [0.0f32; L];
-                                        for (d, x) in lanes.iter_mut().zip(&m[idx..idx + nl]) {
-                                            *d = *x;
-                                        }
-                                        lanes
-                                    }
-                                }
-                            })
-                        });
-                        let plane = &mut planes[((t / (th * tw)) - n0) * kn + kl];
-                        geometry.write(&p, t, nl, |row| epilogue.apply(k0 + kl, row), plane);
-                        tl += nl;
-                    }
-                }
+    let threads = rayon::current_num_threads();
+    let chunks = threads.min(k_out.div_ceil(KC)).max(1);
+    let kc = k_out.div_ceil(chunks);
+    // Each task's output planes, image-major: `[n·kn + (k − k0)]`.
+    let mut tasks: Vec<(usize, Vec<&mut [f32]>)> =
+        (0..k_out.div_ceil(kc)).map(|c| (c * kc, Vec::new())).collect();
+    for (p, plane) in out.chunks_mut(h_out * w_out).enumerate() {
+        tasks[(p % k_out) / kc].1.push(plane);
+    }
+    with_scratch(&INPUT, c_in * XI * t_all, |v| {
+        v.par_chunks_mut(XI * t_all)
+            .enumerate()
+            .for_each(|(c, v_c)| transform_input_channel(input, shape, c, v_c));
+        let v = &*v;
+        tasks.into_par_iter().for_each(|(k0, mut planes)| {
+            let kn = kc.min(k_out - k0);
+            for ks in (k0..k0 + kn).step_by(KC) {
+                let ksn = KC.min(k0 + kn - ks);
+                with_scratch(&WEIGHTS, ksn * XI * c_in, |u| {
+                    transform_weights(&weight[ks * c_in * 9..][..ksn * c_in * 9], c_in, u, false);
+                    with_scratch(&PRODUCTS, XI * ksn * t_all + L, |m| {
+                        for xi in 0..XI {
+                            matmul(
+                                &mut m[xi * ksn * t_all..],
+                                View { rows: ksn, cols: t_all, row_stride: t_all },
+                                &u[xi * c_in..],
+                                View { rows: ksn, cols: c_in, row_stride: XI * c_in },
+                                &v[xi * t_all..],
+                                View { rows: c_in, cols: t_all, row_stride: XI * t_all },
+                            );
+                        }
+                        write_planes(m, shape, epilogue, ks, ksn, (k0, kn), &mut planes);
+                    })
+                })
             }
         });
     });
 }
 
-/// Where the 4×4 output tiles go.
-#[derive(Debug, Clone, Copy)]
-struct OutputGeometry {
-    th: usize,
+/// The output transform of a [`Schedule::TileRows`] block: `m` holds the products
+/// (`[36][K][tb]`, `L` values of slack), `strips[r·K + k]` the output strip of the block's
+/// tile row `r` in output channel `k`.
+#[multiversion(targets("x86_64+avx+avx2+fma"))]
+fn write_block(
+    m: &[f32],
+    k_out: usize,
+    tb: usize,
     tw: usize,
-    h_out: usize,
     w_out: usize,
-}
-
-impl OutputGeometry {
-    /// `y = Aᵀ p A` of `nl` horizontally adjacent tiles starting at tile `t`, into the output
-    /// plane of the image of `t`, each written row segment then passed to `epilogue`.
-    #[inline(always)]
-    fn write(
-        &self,
-        p: &[[Lanes; A]; A],
-        t: usize,
-        nl: usize,
-        epilogue: impl Fn(&mut [f32]),
-        plane: &mut [f32],
-    ) {
-        let (i, j0) = ((t / self.tw) % self.th, t % self.tw);
-        // Columns, then rows.
-        let mut tmp = [[[0.0f32; L]; A]; M];
-        for s in 0..A {
-            let col = at(&std::array::from_fn(|r| p[r][s]));
-            for r in 0..M {
-                tmp[r][s] = col[r];
+    epilogue: &Epilogue,
+    strips: &mut [Option<&mut [f32]>],
+) {
+    for k in 0..k_out {
+        for (r, strip) in strips.iter_mut().skip(k).step_by(k_out).enumerate() {
+            let strip = strip.as_deref_mut().expect("every strip of the block is handed out");
+            for j0 in (0..tw).step_by(L) {
+                let p = load(m, k * tb + r * tw + j0, k_out * tb);
+                let nl = L.min(tw - j0);
+                write_tiles(&p, j0, nl, w_out, |row| epilogue.apply(k, row), strip);
             }
         }
-        for (r, tmp_r) in tmp.iter().enumerate() {
-            let y = i * M + r;
-            if y >= self.h_out {
-                break;
-            }
-            let row = at(tmp_r);
-            let out_row = &mut plane[y * self.w_out..][..self.w_out];
-            let segment = &mut out_row[j0 * M..(j0 * M + nl * M).min(self.w_out)];
-            // Lane l's 4 columns (fewer at the right edge of the image).
-            for (l, out_tile) in segment.chunks_mut(M).enumerate() {
-                for (s, dst) in out_tile.iter_mut().enumerate() {
-                    *dst = row[s][l];
+    }
+}
+
+/// The output transform of one [`Schedule::OutputChannels`] step: `m` holds the products
+/// of output channels `ks .. ks + ksn` (`[36][ksn][T]`, `L` values of slack), `planes` the
+/// output planes of the task's channels `k0 .. k0 + kn` of every image (`[n·kn + k − k0]`).
+#[multiversion(targets("x86_64+avx+avx2+fma"))]
+fn write_planes(
+    m: &[f32],
+    shape: &Conv3x3Shape,
+    epilogue: &Epilogue,
+    ks: usize,
+    ksn: usize,
+    (k0, kn): (usize, usize),
+    planes: &mut [&mut [f32]],
+) {
+    let (th, tw) = shape.tiles();
+    let w_out = shape.width_out();
+    let t_all = shape.batch * th * tw;
+    for kl in 0..ksn {
+        let k = ks + kl;
+        for n in 0..shape.batch {
+            let plane = &mut planes[n * kn + (k - k0)];
+            for (i, strip) in plane.chunks_mut(M * w_out).enumerate() {
+                for j0 in (0..tw).step_by(L) {
+                    let t = (n * th + i) * tw + j0;
+                    let p = load(m, kl * t_all + t, ksn * t_all);
+                    let nl = L.min(tw - j0);
+                    write_tiles(&p, j0, nl, w_out, |row| epilogue.apply(k, row), strip);
                 }
             }
-            epilogue(segment);
+        }
+    }
+}
+
+/// `y = Aᵀ p A` of the `nl` horizontally adjacent tiles from tile column `j0` of one tile
+/// row into its output `strip` (`M` rows of `w_out`, fewer at the bottom edge), `epilogue`
+/// applied to each row's values before they are written.
+#[inline(always)]
+fn write_tiles(
+    p: &[[Lanes; A]; A],
+    j0: usize,
+    nl: usize,
+    w_out: usize,
+    epilogue: impl Fn(&mut [f32]),
+    strip: &mut [f32],
+) {
+    // Columns, then rows.
+    let mut tmp = [[[0.0f32; L]; A]; M];
+    for s in 0..A {
+        let col = at(&std::array::from_fn(|r| p[r][s]));
+        for r in 0..M {
+            tmp[r][s] = col[r];
+        }
+    }
+    for (tmp_r, out_row) in tmp.iter().zip(strip.chunks_exact_mut(w_out)) {
+        let row = at(tmp_r);
+        // Lane l's 4 columns side by side, the epilogue on all of them at once (a fixed-size
+        // array compiles to straight vector code; lanes past `nl` are computed and dropped).
+        let mut pixels = [0.0f32; L * M];
+        for (l, tile) in pixels.chunks_exact_mut(M).enumerate() {
+            for (s, px) in tile.iter_mut().enumerate() {
+                *px = row[s][l];
+            }
+        }
+        epilogue(&mut pixels);
+        let start = j0 * M;
+        let len = (nl * M).min(w_out - start);
+        match <&mut [f32; L * M]>::try_from(&mut out_row[start..start + len]) {
+            Ok(full) => *full = pixels,
+            Err(_) => out_row[start..start + len].copy_from_slice(&pixels[..len]),
         }
     }
 }
