@@ -4,7 +4,8 @@
 //! burn's `batch_norm` at inference is four elementwise passes over the activation (`x − μ`,
 //! `÷ σ`, `· γ`, `+ β`), each into a fresh tensor, and the activation a fifth; folded here
 //! into one multiply-add per output (`x · s + t`, `s = γ / √(σ² + ε)`, `t = β + (b − μ) · s`,
-//! computed in f64) and the activation on the same values. The fold changes rounding only.
+//! computed in f64) and the activation on the same values. The fold changes rounding only,
+//! as does SiLU's branch-free `e^x`.
 
 /// An activation applied after the affine map.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -18,15 +19,42 @@ pub enum Activation {
 }
 
 impl Activation {
-    /// Applies the activation to one value (burn's `relu` and `silu` formulas).
+    /// Applies the activation to one value (burn's `relu` and `silu` formulas; `silu`'s
+    /// `e^x` branch-free, within a few ulp of the C library's).
     #[inline(always)]
     pub fn apply(self, x: f32) -> f32 {
         match self {
             Activation::Identity => x,
             Activation::Relu => x.max(0.0),
-            Activation::Silu => x / (1.0 + (-x).exp()),
+            Activation::Silu => x / (1.0 + exp_branch_free(-x)),
         }
     }
+}
+
+/// `e^x` in f32 without branches or calls, so that a loop over it vectorizes: Cephes'
+/// `expf` (range reduction by `ln 2` in two parts, degree-6 polynomial, `2ⁿ` built in the
+/// exponent bits), arguments clamped to `[−87, 88]` where `2ⁿ` stays a normal number.
+/// YOLOX's SiLU after every convolution had been one `expf` call per activation (measured
+/// in `cargo bench -p grouprec-conv`: the fused unit of YOLOX's stem at 800×1440, 23 M
+/// activations, 43 ms for the convolution and 78 ms with its SiLU).
+#[inline(always)]
+pub(crate) fn exp_branch_free(x: f32) -> f32 {
+    const LN2_HI: f32 = 0.693_359_4;
+    const LN2_LO: f32 = -2.121_944_4e-4;
+    // Adding and subtracting 1.5·2²³ rounds to the nearest integer (|x·log₂e| < 2²²).
+    const ROUND: f32 = 12_582_912.0;
+    let x = x.clamp(-87.0, 88.0);
+    let n = (x * std::f32::consts::LOG2_E + ROUND) - ROUND;
+    let r = (x - n * LN2_HI) - n * LN2_LO;
+    let p = 1.987_569_1e-4;
+    let p = p * r + 1.398_199_9e-3;
+    let p = p * r + 8.333_452e-3;
+    let p = p * r + 4.166_579_6e-2;
+    let p = p * r + 1.666_666_5e-1;
+    let p = p * r + 5.000_000_1e-1;
+    let y = p * r * r + r + 1.0;
+    // n ∈ [−126, 127]: a normal power of two.
+    y * f32::from_bits(((n as i32 + 127) as u32) << 23)
 }
 
 /// Inference-mode BatchNorm statistics and parameters, each `[channels]`.

@@ -26,6 +26,8 @@ mod tests;
 
 use std::sync::OnceLock;
 
+use burn::backend::Flex;
+use burn::backend::flex::FlexTensor;
 use burn::nn::conv::Conv2d;
 use burn::nn::{BatchNorm, PaddingConfig2d};
 use burn::prelude::*;
@@ -269,10 +271,10 @@ fn host_forward(
         }
     };
     let device = x.device();
-    let input = x.into_data();
-    let weight = conv.weight.val().into_data();
-    let computed = match (input.as_slice::<f32>(), weight.as_slice::<f32>()) {
-        (Ok(input), Ok(weight)) if route == Route::Winograd => {
+    let input = HostData::of(x);
+    let weight = HostData::of(conv.weight.val());
+    let computed = match (input.as_f32(), weight.as_f32()) {
+        (Some(input), Some(weight)) if route == Route::Winograd => {
             let shape3 = Conv3x3Shape {
                 batch,
                 channels_in,
@@ -283,7 +285,7 @@ fn host_forward(
             };
             Some(conv3x3(input, weight, &epilogue, &shape3))
         }
-        (Ok(input), Ok(weight)) => Some(conv_gemm(input, weight, &epilogue, &shape)),
+        (Some(input), Some(weight)) => Some(conv_gemm(input, weight, &epilogue, &shape)),
         // Not viewable as f32 (the routes admit f32 only, so never expected).
         _ => None,
     };
@@ -292,6 +294,40 @@ fn host_forward(
             let dims = [batch, channels_out, height_out, width_out];
             Tensor::from_data(TensorData::new(out, dims), &device)
         }
-        None => fallback(Tensor::from_data(input, &device)),
+        None => fallback(input.into_tensor(&device)),
+    }
+}
+
+/// A tensor's values on the host: burn-flex's own buffer, borrowed, where the tensor lives
+/// there contiguously; else a copy out of burn (ndarray). `into_data` had copied every
+/// layer's weights (the module keeps its own handle on them) and every input that a
+/// residual branch also holds: 7.7 % of HRNet's samples were that `memmove`.
+#[derive(Debug)]
+enum HostData {
+    Flex(FlexTensor),
+    Copied(TensorData),
+}
+
+impl HostData {
+    fn of<const D: usize>(tensor: Tensor<D>) -> Self {
+        // A tensor clone is a reference-count increment, on both CPU backends.
+        match tensor.clone().try_into_primitive::<Flex>() {
+            Ok(flex) if flex.as_slice::<f32>().is_some() => HostData::Flex(flex),
+            _ => HostData::Copied(tensor.into_data()),
+        }
+    }
+
+    fn as_f32(&self) -> Option<&[f32]> {
+        match self {
+            HostData::Flex(flex) => flex.as_slice::<f32>(),
+            HostData::Copied(data) => data.as_slice::<f32>().ok(),
+        }
+    }
+
+    fn into_tensor(self, device: &Device) -> Tensor<4> {
+        match self {
+            HostData::Flex(flex) => Tensor::from_primitive::<Flex>(flex),
+            HostData::Copied(data) => Tensor::from_data(data, device),
+        }
     }
 }

@@ -189,6 +189,28 @@ fn conv2d_equals_burns_conv_on_both_cpu_backends() {
 }
 
 #[test]
+fn views_and_shared_inputs_read_the_values_they_show() {
+    // burn-flex's buffers are read in place: a transposed view, a narrowed one (offset into
+    // a larger buffer) and an input whose buffer a residual branch also holds must give
+    // burn's results, and the shared input must be left as it was.
+    for (name, device) in grouprec_device::cpu_test_devices() {
+        let conv = layer([16, 24], 1, PaddingConfig2d::Explicit(1, 1, 1, 1), true, &device);
+        let base = tensor([3, 16, 12, 11], 17, &device);
+        let views = [
+            ("transposed", base.clone().swap_dims(2, 3)),
+            ("narrowed", base.clone().slice([1..3, 0..16, 2..12, 0..11])),
+            ("shared", base.clone()),
+        ];
+        for (view, x) in views {
+            let ours = conv2d(&conv, x.clone());
+            let err = tensor_rel_l2(ours, conv.forward(x));
+            assert!(err < 2e-6, "{name} {view}: relative L2 {err:e}");
+        }
+        assert_eq!(tensor_rel_l2(base, tensor([3, 16, 12, 11], 17, &device)), 0.0, "{name}");
+    }
+}
+
+#[test]
 fn layers_and_inputs_winograd_does_not_cover_go_to_burn() {
     let device = grouprec_device::flex();
     let pad1 = PaddingConfig2d::Explicit(1, 1, 1, 1);
@@ -319,4 +341,27 @@ fn batch_norm_parameters_of_different_lengths_are_refused() {
         epsilon: 1e-5,
     };
     Epilogue::batch_norm(None, &params, Activation::Identity);
+}
+
+#[test]
+fn branch_free_exp_and_silu_match_f64_within_a_few_ulp() {
+    let mut worst_exp = 0.0f64;
+    let mut worst_silu = 0.0f64;
+    for i in -20_000..=20_000 {
+        let x = i as f32 * 0.0043; // −86 … 86
+        let exact = (x as f64).exp();
+        worst_exp = worst_exp.max((super::epilogue::exp_branch_free(x) as f64 - exact).abs() / exact);
+        let silu = x as f64 / (1.0 + (-x as f64).exp());
+        let ours = Activation::Silu.apply(x) as f64;
+        if silu != 0.0 {
+            worst_silu = worst_silu.max((ours - silu).abs() / silu.abs());
+        }
+    }
+    assert!(worst_exp < 4e-7, "e^x relative error {worst_exp:e}");
+    assert!(worst_silu < 6e-7, "SiLU relative error {worst_silu:e}");
+    // Saturation past the clamp, and NaN kept.
+    assert_eq!(Activation::Silu.apply(200.0), 200.0);
+    assert!(Activation::Silu.apply(-200.0).abs() < 1e-35);
+    assert!(Activation::Silu.apply(f32::NAN).is_nan());
+    assert_eq!(Activation::Silu.apply(0.0), 0.0);
 }
