@@ -89,7 +89,14 @@ type Lanes = [f32; L];
 
 #[inline(always)]
 fn lanes(f: impl Fn(usize) -> f32) -> Lanes {
-    std::array::from_fn(f)
+    // A plain loop, not `std::array::from_fn`: core's generic `from_fn` machinery is not
+    // always inlined, and out of line it runs without the caller's AVX2 (measured 7 % of
+    // HRNet's samples in `try_from_fn` closures).
+    let mut v = [0.0f32; L];
+    for (l, x) in v.iter_mut().enumerate() {
+        *x = f(l);
+    }
+    v
 }
 
 /// `Bᵀ d` for one column (or row) of six lane vectors of 6×6 input tiles.
@@ -222,16 +229,19 @@ impl TileRowInput {
     #[inline(always)]
     fn transform(&self, j0: usize) -> [Lanes; XI] {
         // d[r][s][l]: row r, column s of lane l's tile.
-        let d: [[Lanes; A]; A] = std::array::from_fn(|r| {
+        let mut d = [[[0.0f32; L]; A]; A];
+        for (r, d_r) in d.iter_mut().enumerate() {
             let run: &[f32; RUN] = self.buf[r * self.pitch + j0 * M..][..RUN]
                 .try_into()
                 .expect("a slice of RUN elements is a [f32; RUN]");
-            std::array::from_fn(|s| lanes(|l| run[l * M + s]))
-        });
+            for (s, d_rs) in d_r.iter_mut().enumerate() {
+                *d_rs = lanes(|l| run[l * M + s]);
+            }
+        }
         // Columns, then rows.
         let mut tmp = [[[0.0f32; L]; A]; A];
         for s in 0..A {
-            let col = bt(&std::array::from_fn(|r| d[r][s]));
+            let col = bt(&[d[0][s], d[1][s], d[2][s], d[3][s], d[4][s], d[5][s]]);
             for r in 0..A {
                 tmp[r][s] = col[r];
             }
@@ -326,12 +336,14 @@ fn store(dst: &mut [f32], lanes: &Lanes) {
 /// lanes past the tiles wanted hold whatever is there and are never written out).
 #[inline(always)]
 fn load(m: &[f32], idx: usize, xi_stride: usize) -> [[Lanes; A]; A] {
-    std::array::from_fn(|r| {
-        std::array::from_fn(|s| {
+    let mut p = [[[0.0f32; L]; A]; A];
+    for (r, p_r) in p.iter_mut().enumerate() {
+        for (s, p_rs) in p_r.iter_mut().enumerate() {
             let at = idx + (r * A + s) * xi_stride;
-            *<&Lanes>::try_from(&m[at..at + L]).expect("a slice of L elements is a [f32; L]")
-        })
-    })
+            *p_rs = *<&Lanes>::try_from(&m[at..at + L]).expect("a slice of L elements is a [f32; L]");
+        }
+    }
+    p
 }
 
 /// How [`conv3x3`] splits its work over threads.
@@ -601,7 +613,7 @@ fn write_tiles(
     // Columns, then rows.
     let mut tmp = [[[0.0f32; L]; A]; M];
     for s in 0..A {
-        let col = at(&std::array::from_fn(|r| p[r][s]));
+        let col = at(&[p[0][s], p[1][s], p[2][s], p[3][s], p[4][s], p[5][s]]);
         for r in 0..M {
             tmp[r][s] = col[r];
         }
