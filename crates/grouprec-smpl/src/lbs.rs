@@ -107,16 +107,25 @@ pub fn lbs(model: &LbsTensors, betas: Tensor<2>, rotmats: Tensor<4>) -> LbsOutpu
     // [n, 12, V]: each of the 12 affine entries is a contiguous row over the vertices, so
     // v_c = Σ_k T_ck · [x, y, z, 1]_k runs along contiguous vertex rows — the per-vertex
     // [n, V, 3, 4] layout moved ~80 MB per batch of 64 through fresh allocations and strided
-    // broadcasts, which dominated the forward pass.
-    let per_vertex = affine.swap_dims(1, 2).matmul(model.weights_t.clone().reshape([1, nj, nv])); // [n, 12, V]
-    // The 12 rows are taken as one broadcast product and a sum over k, not as 12 slices:
-    // autodiff's backward of every slice allocates a zeroed gradient of the whole sliced
-    // tensor ([n, 12, V], 85 MB at 256 bodies) — 15 of them per skinning were a third of
-    // a training step (`perf`: page clearing and copies under `float_slice` backward).
-    let homogeneous = Tensor::cat(vec![v_posed, Tensor::<3>::ones([n, 1, nv], &device)], 1); // [n, 4, V]
-    let vertices = (per_vertex.reshape([n, 3, 4, nv]) * homogeneous.reshape([n, 1, 4, nv]))
-        .sum_dim(2)
-        .reshape([n, 3, nv]); // [n, 3, V]
+    // broadcasts, which dominated the forward pass. Without gradient on burn-flex the same
+    // sums run fused on the host (`skinning::skin`), the per-vertex transforms never stored.
+    let vertices = match crate::skinning::skin(&affine, &model.weights_t, &v_posed) {
+        Some(vertices) => vertices,
+        None => {
+            let per_vertex =
+                affine.swap_dims(1, 2).matmul(model.weights_t.clone().reshape([1, nj, nv])); // [n, 12, V]
+            // The 12 rows are taken as one broadcast product and a sum over k, not as 12
+            // slices: autodiff's backward of every slice allocates a zeroed gradient of the
+            // whole sliced tensor ([n, 12, V], 85 MB at 256 bodies) — 15 of them per
+            // skinning were a third of a training step (`perf`: page clearing and copies
+            // under `float_slice` backward).
+            let homogeneous =
+                Tensor::cat(vec![v_posed, Tensor::<3>::ones([n, 1, nv], &device)], 1); // [n, 4, V]
+            (per_vertex.reshape([n, 3, 4, nv]) * homogeneous.reshape([n, 1, 4, nv]))
+                .sum_dim(2)
+                .reshape([n, 3, nv]) // [n, 3, V]
+        }
+    };
 
     LbsOutput { vertices, kinematic_joints: posed_joints.reshape([n, nj, 3]) }
 }

@@ -1,0 +1,221 @@
+//! Step 6 of [`crate::lbs::lbs`] for tensors that carry no gradient on burn-flex: the blended
+//! transform of every vertex, `T_v = Σ_j w_vj A_j`, applied to `[x, y, z, 1]` without ever
+//! materialising the `[n, 12, V]` per-vertex transforms.
+//!
+//! Why: burn's version is a batched `[12, 24] × [24, V]` product, then a `[n, 3, 4, V]`
+//! broadcast product and a sum over its third axis — ≈ 100 MB of fresh buffers written and
+//! read again per batch of 64 bodies, measured half of the SMPL forward pass (24 → 12 ms per
+//! batch of 64 with the skinning left out). Here each block of 8 vertices accumulates its 12
+//! transform entries in registers from the joint weights, which stay in L1 while every body
+//! of the thread's share passes over them.
+
+use burn::backend::Flex;
+use burn::backend::flex::FlexTensor;
+use burn::prelude::*;
+use burn::tensor::TensorData;
+use multiversion::multiversion;
+use rayon::prelude::*;
+
+/// Vertices per SIMD step (AVX2: 8 × f32).
+const L: usize = 8;
+
+/// Vertices per cache block: 24 joint-weight rows of this many vertices (24 KiB) stay in
+/// L1 while every body of a thread's share is skinned over them.
+const BLOCK: usize = 256;
+
+/// `v_c = Σ_k (Σ_j w_jv · A_j[c, k]) · [x, y, z, 1]_k` on the host, where the tensors are
+/// burn-flex tensors without gradient (else `None`: the caller runs burn's operations).
+///
+/// # Shapes
+/// - `affine`: `[n, J, 12]` rows of each joint's `[R | t]`, row-major
+/// - `weights_t`: `[J, V]` skinning weights, transposed
+/// - `v_posed`: `[n, 3, V]` coordinate-major
+/// - returns `[n, 3, V]` coordinate-major
+pub(crate) fn skin(
+    affine: &Tensor<3>,
+    weights_t: &Tensor<2>,
+    v_posed: &Tensor<3>,
+) -> Option<Tensor<3>> {
+    if affine.is_autodiff() || weights_t.is_autodiff() || v_posed.is_autodiff() {
+        return None;
+    }
+    let [n, nj, twelve] = affine.dims();
+    let [nj_w, nv] = weights_t.dims();
+    if twelve != 12 || nj_w != nj || v_posed.dims() != [n, 3, nv] {
+        return None;
+    }
+    let (affine_t, weights, posed) = (flex(affine)?, flex(weights_t)?, flex(v_posed)?);
+    let mut out = vec![0.0f32; n * 3 * nv];
+    skin_host(
+        affine_t.as_slice::<f32>()?,
+        weights.as_slice::<f32>()?,
+        posed.as_slice::<f32>()?,
+        [n, nj, nv],
+        &mut out,
+    );
+    Some(Tensor::from_data(TensorData::new(out, [n, 3, nv]), &v_posed.device()))
+}
+
+/// The tensor's burn-flex primitive (a reference-count increment), if it lives there.
+fn flex<const D: usize>(t: &Tensor<D>) -> Option<FlexTensor> {
+    t.clone().try_into_primitive::<Flex>().ok()
+}
+
+/// [`skin`] on slices, bodies split over threads.
+pub(crate) fn skin_host(
+    affine: &[f32],
+    weights_t: &[f32],
+    v_posed: &[f32],
+    [n, nj, nv]: [usize; 3],
+    out: &mut [f32],
+) {
+    assert_eq!(affine.len(), n * nj * 12, "skin_host: affine length");
+    assert_eq!(weights_t.len(), nj * nv, "skin_host: weights length");
+    assert_eq!(v_posed.len(), n * 3 * nv, "skin_host: v_posed length");
+    assert_eq!(out.len(), n * 3 * nv, "skin_host: out length");
+    if n == 0 || nv == 0 {
+        return;
+    }
+    let per_task = n.div_ceil(rayon::current_num_threads()).max(1);
+    out.par_chunks_mut(per_task * 3 * nv).enumerate().for_each(|(task, out)| {
+        let b0 = task * per_task;
+        let bodies = out.len() / (3 * nv);
+        skin_bodies(
+            &affine[b0 * nj * 12..][..bodies * nj * 12],
+            weights_t,
+            &v_posed[b0 * 3 * nv..][..bodies * 3 * nv],
+            [bodies, nj, nv],
+            out,
+        );
+    });
+}
+
+/// One thread's bodies, vertex block by vertex block.
+#[multiversion(targets("x86_64+avx+avx2+fma"))]
+fn skin_bodies(
+    affine: &[f32],
+    weights_t: &[f32],
+    v_posed: &[f32],
+    [n, nj, nv]: [usize; 3],
+    out: &mut [f32],
+) {
+    for v0 in (0..nv).step_by(BLOCK) {
+        let v1 = (v0 + BLOCK).min(nv);
+        for b in 0..n {
+            let a_b = &affine[b * nj * 12..][..nj * 12];
+            let posed = &v_posed[b * 3 * nv..][..3 * nv];
+            let out_b = &mut out[b * 3 * nv..][..3 * nv];
+            for v in (v0..v1).step_by(L) {
+                let nl = L.min(v1 - v);
+                // t[e][l]: transform entry e (row-major [R | t]) of vertex v + l.
+                let mut t = [[0.0f32; L]; 12];
+                for j in 0..nj {
+                    let w = lanes(&weights_t[j * nv + v..][..nl]);
+                    for (e, t_e) in t.iter_mut().enumerate() {
+                        let a = a_b[j * 12 + e];
+                        for l in 0..L {
+                            t_e[l] += a * w[l];
+                        }
+                    }
+                }
+                let x = lanes(&posed[v..][..nl]);
+                let y = lanes(&posed[nv + v..][..nl]);
+                let z = lanes(&posed[2 * nv + v..][..nl]);
+                for c in 0..3 {
+                    let mut r = [0.0f32; L];
+                    for l in 0..L {
+                        r[l] = t[4 * c][l] * x[l]
+                            + t[4 * c + 1][l] * y[l]
+                            + t[4 * c + 2][l] * z[l]
+                            + t[4 * c + 3][l];
+                    }
+                    out_b[c * nv + v..][..nl].copy_from_slice(&r[..nl]);
+                }
+            }
+        }
+    }
+}
+
+/// Up to `L` values as a lane vector, zeros past them.
+#[inline(always)]
+fn lanes(values: &[f32]) -> [f32; L] {
+    let mut v = [0.0f32; L];
+    match <&[f32; L]>::try_from(values) {
+        Ok(full) => v = *full,
+        Err(_) => v[..values.len()].copy_from_slice(values),
+    }
+    v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn values(n: usize, seed: u64) -> Vec<f32> {
+        let mut s = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (0..n)
+            .map(|_| {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+            })
+            .collect()
+    }
+
+    #[test]
+    fn host_skinning_matches_the_definition_in_f64() {
+        // 3 bodies (uneven over 2 threads), 5 joints, 261 vertices: a cache block boundary
+        // (256) and a partial lane group at the end.
+        let (n, nj, nv) = (3, 5, 261);
+        let affine = values(n * nj * 12, 1);
+        let weights = values(nj * nv, 2);
+        let posed = values(n * 3 * nv, 3);
+        let mut out = vec![f32::NAN; n * 3 * nv];
+        skin_host(&affine, &weights, &posed, [n, nj, nv], &mut out);
+        for b in 0..n {
+            for v in 0..nv {
+                let h = [0, 1, 2].map(|c| posed[(b * 3 + c) * nv + v] as f64);
+                for c in 0..3 {
+                    let mut expect = 0.0f64;
+                    for k in 0..4 {
+                        let t: f64 = (0..nj)
+                            .map(|j| {
+                                weights[j * nv + v] as f64 * affine[(b * nj + j) * 12 + 4 * c + k] as f64
+                            })
+                            .sum();
+                        expect += t * if k < 3 { h[k] } else { 1.0 };
+                    }
+                    let got = out[(b * 3 + c) * nv + v] as f64;
+                    assert!((got - expect).abs() < 1e-5, "body {b} vertex {v} coord {c}: {got} vs {expect}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn host_skinning_runs_only_without_gradient_on_flex_and_equals_burns_ops() {
+        let (n, nj, nv) = (4, 24, 100);
+        let flex = grouprec_device::flex();
+        let make = |device: &Device| {
+            (
+                Tensor::<3>::from_data(TensorData::new(values(n * nj * 12, 4), [n, nj, 12]), device),
+                Tensor::<2>::from_data(TensorData::new(values(nj * nv, 5), [nj, nv]), device),
+                Tensor::<3>::from_data(TensorData::new(values(n * 3 * nv, 6), [n, 3, nv]), device),
+            )
+        };
+        let (a, w, p) = make(&flex);
+        let ours = skin(&a, &w, &p).expect("flex tensors without gradient take the host path");
+        let per_vertex = a.swap_dims(1, 2).matmul(w.reshape([1, nj, nv]));
+        let homogeneous = Tensor::cat(vec![p, Tensor::<3>::ones([n, 1, nv], &flex)], 1);
+        let burn = (per_vertex.reshape([n, 3, 4, nv]) * homogeneous.reshape([n, 1, 4, nv]))
+            .sum_dim(2)
+            .reshape([n, 3, nv]);
+        let diff: f32 = (ours - burn).abs().max().into_scalar::<f32>();
+        assert!(diff < 1e-5, "host vs burn skinning: {diff}");
+
+        let (a, w, p) = make(&grouprec_device::ndarray());
+        assert!(skin(&a, &w, &p).is_none(), "ndarray keeps burn's operations");
+        let autodiff = flex.clone().autodiff();
+        let (a, w, p) = make(&autodiff);
+        assert!(skin(&a, &w, &p).is_none(), "autodiff keeps burn's operations");
+    }
+}
