@@ -111,6 +111,12 @@ fn skin_bodies(
                 let mut t = [[0.0f32; L]; 12];
                 for j in 0..nj {
                     let w = lanes(&weights_t[j * nv + v..][..nl]);
+                    // Skinning weights are sparse (SMPL: ≤ 4 joints per vertex; the fixtures'
+                    // model: 2, ≈ 11 of 24 joints over 8 vertices): skip the joints that move
+                    // none of these vertices.
+                    if w == [0.0; L] {
+                        continue;
+                    }
                     for (e, t_e) in t.iter_mut().enumerate() {
                         let a = a_b[j * 12 + e];
                         for l in 0..L {
@@ -164,10 +170,17 @@ mod tests {
     #[test]
     fn host_skinning_matches_the_definition_in_f64() {
         // 3 bodies (uneven over 2 threads), 5 joints, 261 vertices: a cache block boundary
-        // (256) and a partial lane group at the end.
+        // (256) and a partial lane group at the end; joints with zero weight on whole groups
+        // of 8 vertices (skipped) and on single vertices.
         let (n, nj, nv) = (3, 5, 261);
         let affine = values(n * nj * 12, 1);
-        let weights = values(nj * nv, 2);
+        let mut weights = values(nj * nv, 2);
+        for (i, w) in weights.iter_mut().enumerate() {
+            let (j, v) = (i / nv, i % nv);
+            if (j + v / 8) % 3 == 0 || v % 7 == 0 {
+                *w = 0.0;
+            }
+        }
         let posed = values(n * 3 * nv, 3);
         let mut out = vec![f32::NAN; n * 3 * nv];
         skin_host(&affine, &weights, &posed, [n, nj, nv], &mut out);
