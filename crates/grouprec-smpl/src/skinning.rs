@@ -23,8 +23,9 @@ const L: usize = 8;
 /// L1 while every body of a thread's share is skinned over them.
 const BLOCK: usize = 256;
 
-/// `v_c = Σ_k (Σ_j w_jv · A_j[c, k]) · [x, y, z, 1]_k` on the host, where the tensors are
-/// burn-flex tensors without gradient (else `None`: the caller runs burn's operations).
+/// `v_c = Σ_k (Σ_j w_jv · A_j[c, k]) · [x, y, z, 1]_k` on the host, where the tensors live
+/// on burn-flex (with or without autodiff) and none of them is in a recorded graph (else
+/// `None`: the caller runs burn's operations, so gradients flow as before).
 ///
 /// # Shapes
 /// - `affine`: `[n, J, 12]` rows of each joint's `[R | t]`, row-major
@@ -36,7 +37,11 @@ pub(crate) fn skin(
     weights_t: &Tensor<2>,
     v_posed: &Tensor<3>,
 ) -> Option<Tensor<3>> {
-    if affine.is_autodiff() || weights_t.is_autodiff() || v_posed.is_autodiff() {
+    // On an autodiff device, only when no gradient can flow through: none of the three is
+    // in a recorded graph (the ground-truth meshes of a training step). Their values are
+    // then read from the inner device and the result comes back as a constant.
+    let tracked = affine.is_tracked() || weights_t.is_tracked() || v_posed.is_tracked();
+    if tracked {
         return None;
     }
     let [n, nj, twelve] = affine.dims();
@@ -44,7 +49,13 @@ pub(crate) fn skin(
     if twelve != 12 || nj_w != nj || v_posed.dims() != [n, 3, nv] {
         return None;
     }
-    let (affine_t, weights, posed) = (flex(affine)?, flex(weights_t)?, flex(v_posed)?);
+    let autodiff = v_posed.is_autodiff();
+    let inner = v_posed.clone().inner();
+    let (affine_t, weights, posed) = (
+        flex(&affine.clone().inner())?,
+        flex(&weights_t.clone().inner())?,
+        flex(&inner)?,
+    );
     let mut out = vec![0.0f32; n * 3 * nv];
     skin_host(
         affine_t.as_slice::<f32>()?,
@@ -53,7 +64,8 @@ pub(crate) fn skin(
         [n, nj, nv],
         &mut out,
     );
-    Some(Tensor::from_data(TensorData::new(out, [n, 3, nv]), &v_posed.device()))
+    let vertices = Tensor::from_data(TensorData::new(out, [n, 3, nv]), &inner.device());
+    Some(if autodiff { vertices.autodiff() } else { vertices })
 }
 
 /// The tensor's burn-flex primitive (a reference-count increment), if it lives there.
@@ -227,8 +239,16 @@ mod tests {
 
         let (a, w, p) = make(&grouprec_device::ndarray());
         assert!(skin(&a, &w, &p).is_none(), "ndarray keeps burn's operations");
+        // On an autodiff device: host path for constants (ground truth), burn's operations
+        // as soon as one input is in a graph.
         let autodiff = flex.clone().autodiff();
         let (a, w, p) = make(&autodiff);
-        assert!(skin(&a, &w, &p).is_none(), "autodiff keeps burn's operations");
+        let constant = skin(&a, &w, &p).expect("constants on an autodiff device take the host path");
+        assert!(constant.is_autodiff());
+        let p = p.require_grad();
+        assert!(skin(&a, &w, &p).is_none(), "a tracked input keeps burn's operations");
+        let a = a.require_grad();
+        let p = p.detach();
+        assert!(skin(&a, &w, &p).is_none(), "a tracked transform keeps burn's operations");
     }
 }
