@@ -350,7 +350,8 @@ fn branch_free_exp_and_silu_match_f64_within_a_few_ulp() {
     for i in -20_000..=20_000 {
         let x = i as f32 * 0.0043; // −86 … 86
         let exact = (x as f64).exp();
-        worst_exp = worst_exp.max((super::epilogue::exp_branch_free(x) as f64 - exact).abs() / exact);
+        worst_exp =
+            worst_exp.max((super::epilogue::exp_branch_free(x) as f64 - exact).abs() / exact);
         let silu = x as f64 / (1.0 + (-x as f64).exp());
         let ours = Activation::Silu.apply(x) as f64;
         if silu != 0.0 {

@@ -340,7 +340,8 @@ fn load(m: &[f32], idx: usize, xi_stride: usize) -> [[Lanes; A]; A] {
     for (r, p_r) in p.iter_mut().enumerate() {
         for (s, p_rs) in p_r.iter_mut().enumerate() {
             let at = idx + (r * A + s) * xi_stride;
-            *p_rs = *<&Lanes>::try_from(&m[at..at + L]).expect("a slice of L elements is a [f32; L]");
+            *p_rs =
+                *<&Lanes>::try_from(&m[at..at + L]).expect("a slice of L elements is a [f32; L]");
         }
     }
     p
@@ -452,9 +453,8 @@ fn by_tile_rows(
     let blocks = rows.div_ceil(rb);
     // Each block's output: the `M`-row strip of tile row `g0 + r` in the plane of output
     // channel `k`, at `[r·K + k]`.
-    let mut strips: Vec<Vec<Option<&mut [f32]>>> = (0..blocks)
-        .map(|b| (0..rb.min(rows - b * rb) * k_out).map(|_| None).collect())
-        .collect();
+    let mut strips: Vec<Vec<Option<&mut [f32]>>> =
+        (0..blocks).map(|b| (0..rb.min(rows - b * rb) * k_out).map(|_| None).collect()).collect();
     for (p, plane) in out.chunks_mut(h_out * w_out).enumerate() {
         let (n, k) = (p / k_out, p % k_out);
         for (i, strip) in plane.chunks_mut(M * w_out).enumerate() {

@@ -119,8 +119,7 @@ pub fn lbs(model: &LbsTensors, betas: Tensor<2>, rotmats: Tensor<4>) -> LbsOutpu
             // whole sliced tensor ([n, 12, V], 85 MB at 256 bodies) — 15 of them per
             // skinning were a third of a training step (`perf`: page clearing and copies
             // under `float_slice` backward).
-            let homogeneous =
-                Tensor::cat(vec![v_posed, Tensor::<3>::ones([n, 1, nv], &device)], 1); // [n, 4, V]
+            let homogeneous = Tensor::cat(vec![v_posed, Tensor::<3>::ones([n, 1, nv], &device)], 1); // [n, 4, V]
             (per_vertex.reshape([n, 3, 4, nv]) * homogeneous.reshape([n, 1, 4, nv]))
                 .sum_dim(2)
                 .reshape([n, 3, nv]) // [n, 3, V]

@@ -51,11 +51,8 @@ pub(crate) fn skin(
     }
     let autodiff = v_posed.is_autodiff();
     let inner = v_posed.clone().inner();
-    let (affine_t, weights, posed) = (
-        flex(&affine.clone().inner())?,
-        flex(&weights_t.clone().inner())?,
-        flex(&inner)?,
-    );
+    let (affine_t, weights, posed) =
+        (flex(&affine.clone().inner())?, flex(&weights_t.clone().inner())?, flex(&inner)?);
     let mut out = vec![0.0f32; n * 3 * nv];
     skin_host(
         affine_t.as_slice::<f32>()?,
@@ -204,13 +201,17 @@ mod tests {
                     for k in 0..4 {
                         let t: f64 = (0..nj)
                             .map(|j| {
-                                weights[j * nv + v] as f64 * affine[(b * nj + j) * 12 + 4 * c + k] as f64
+                                weights[j * nv + v] as f64
+                                    * affine[(b * nj + j) * 12 + 4 * c + k] as f64
                             })
                             .sum();
                         expect += t * if k < 3 { h[k] } else { 1.0 };
                     }
                     let got = out[(b * 3 + c) * nv + v] as f64;
-                    assert!((got - expect).abs() < 1e-5, "body {b} vertex {v} coord {c}: {got} vs {expect}");
+                    assert!(
+                        (got - expect).abs() < 1e-5,
+                        "body {b} vertex {v} coord {c}: {got} vs {expect}"
+                    );
                 }
             }
         }
@@ -222,7 +223,10 @@ mod tests {
         let flex = grouprec_device::flex();
         let make = |device: &Device| {
             (
-                Tensor::<3>::from_data(TensorData::new(values(n * nj * 12, 4), [n, nj, 12]), device),
+                Tensor::<3>::from_data(
+                    TensorData::new(values(n * nj * 12, 4), [n, nj, 12]),
+                    device,
+                ),
                 Tensor::<2>::from_data(TensorData::new(values(nj * nv, 5), [nj, nv]), device),
                 Tensor::<3>::from_data(TensorData::new(values(n * 3 * nv, 6), [n, 3, nv]), device),
             )
@@ -243,7 +247,8 @@ mod tests {
         // as soon as one input is in a graph.
         let autodiff = flex.clone().autodiff();
         let (a, w, p) = make(&autodiff);
-        let constant = skin(&a, &w, &p).expect("constants on an autodiff device take the host path");
+        let constant =
+            skin(&a, &w, &p).expect("constants on an autodiff device take the host path");
         assert!(constant.is_autodiff());
         let p = p.require_grad();
         assert!(skin(&a, &w, &p).is_none(), "a tracked input keeps burn's operations");
