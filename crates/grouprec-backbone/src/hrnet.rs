@@ -175,11 +175,7 @@ impl Fuse {
 /// `nn.Upsample(scale_factor=s, mode='nearest')` for an integer `s`: every pixel repeated s×s
 /// (exact, unlike a resampling kernel, and what PyTorch computes for integer factors).
 pub(crate) fn upsample_nearest(x: Tensor<4>, s: usize) -> Tensor<4> {
-    if s == 1 {
-        return x;
-    }
-    let [b, c, h, w] = x.dims();
-    x.reshape([b, c, h, 1, w, 1]).expand([b, c, h, s, w, s]).reshape([b, c, h * s, w * s])
+    grouprec_conv::upsample_nearest(x, s)
 }
 
 /// `HighResolutionModule` with BasicBlock branches, SUM fusion and multi-scale output.

@@ -5,6 +5,9 @@
 //! activation folded into the output as it is written; through burn unchanged for everything
 //! else (autodiff, wgpu, grouped, dilated).
 //!
+//! [`upsample_nearest`] does the same for the nearest upsampling after HRNet's 1×1 fuse
+//! convolutions.
+//!
 //! Why outside burn: burn-flex lowers every 3×3 convolution to im2col + GEMM, 9 multiplies
 //! per weight and output; Winograd F(4×4, 3×3) needs 2.25 (36 per 16 outputs instead of 144)
 //! and is where the backbones and the detector spend most of their time (README,
@@ -296,6 +299,46 @@ fn host_forward(
         }
         None => fallback(input.into_tensor(&device)),
     }
+}
+
+/// `nn.Upsample(scale_factor=s, mode='nearest')` for an integer `s` (every pixel repeated
+/// `s × s`, exact), as burn's `reshape → expand → reshape` computes it, written on the host
+/// for a burn-flex tensor without gradient: the expanded view's reshape had gone through
+/// burn-flex's generic strided copy (`into_contiguous` + `StridedIter`, 3.9 % of HRNet's
+/// samples, all of it the fuse layers' upsampling).
+///
+/// # Shapes
+/// - `x`: `[batch, channels, height, width]`
+/// - returns `[batch, channels, height · s, width · s]`
+pub fn upsample_nearest(x: Tensor<4>, s: usize) -> Tensor<4> {
+    let [b, c, h, w] = x.dims();
+    let burn = |x: Tensor<4>| {
+        x.reshape([b, c, h, 1, w, 1]).expand([b, c, h, s, w, s]).reshape([b, c, h * s, w * s])
+    };
+    if s == 1 {
+        return x;
+    }
+    let device = x.device();
+    let host = !x.is_autodiff() && x.dtype() == DType::F32 && device == grouprec_device::flex();
+    if !host || kernels() == Kernels::BurnOnly {
+        return burn(x);
+    }
+    let data = HostData::of(x);
+    let Some(input) = data.as_f32() else {
+        return burn(data.into_tensor(&device));
+    };
+    let (ws, plane_in) = (w * s, h * w);
+    let mut out = vec![0.0f32; b * c * plane_in * s * s];
+    for (src, dst) in input.chunks_exact(w).zip(out.chunks_exact_mut(ws * s)) {
+        let (first, rest) = dst.split_at_mut(ws);
+        for (px, run) in src.iter().zip(first.chunks_exact_mut(s)) {
+            run.fill(*px);
+        }
+        for copy in rest.chunks_exact_mut(ws) {
+            copy.copy_from_slice(first);
+        }
+    }
+    Tensor::from_data(TensorData::new(out, [b, c, h * s, w * s]), &device)
 }
 
 /// A tensor's values on the host: burn-flex's own buffer, borrowed, where the tensor lives

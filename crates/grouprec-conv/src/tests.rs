@@ -366,3 +366,23 @@ fn branch_free_exp_and_silu_match_f64_within_a_few_ulp() {
     assert!(Activation::Silu.apply(f32::NAN).is_nan());
     assert_eq!(Activation::Silu.apply(0.0), 0.0);
 }
+
+#[test]
+fn nearest_upsampling_equals_burns_expand_on_every_device() {
+    let ad = grouprec_device::flex().autodiff();
+    let devices = grouprec_device::cpu_test_devices().map(|(name, d)| (name.to_string(), d));
+    for (name, device) in devices.into_iter().chain([("flex+autodiff".to_string(), ad)]) {
+        for (dims, s) in [([2, 3, 4, 5], 2), ([1, 2, 3, 1], 4), ([1, 1, 2, 2], 1)] {
+            let x = tensor(dims, 23, &device);
+            let [b, c, h, w] = dims;
+            let reference = x
+                .clone()
+                .reshape([b, c, h, 1, w, 1])
+                .expand([b, c, h, s, w, s])
+                .reshape([b, c, h * s, w * s]);
+            let ours = upsample_nearest(x, s);
+            assert_eq!(ours.dims(), [b, c, h * s, w * s], "{name}");
+            assert_eq!(tensor_rel_l2(ours, reference), 0.0, "{name} {dims:?} ×{s}");
+        }
+    }
+}
