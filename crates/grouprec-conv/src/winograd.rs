@@ -446,10 +446,16 @@ fn by_tile_rows(
     // Tile rows per block: the budget's worth, at least MIN_BLOCK_TILES tiles, and at most
     // a thread's share so that every thread has a block.
     let per_row = XI * (c_in + k_out) * tw;
-    let rb = (BLOCK_FLOATS / per_row)
-        .max(MIN_BLOCK_TILES.div_ceil(tw))
-        .min(rows.div_ceil(threads))
-        .max(1);
+    let rb = (BLOCK_FLOATS / per_row).max(MIN_BLOCK_TILES.div_ceil(tw));
+    // Rounded up to a multiple of 16 tiles where that keeps the block within 3× the budget:
+    // gemm runs the row-major products transposed, with the tiles as its 16-row register
+    // tiles, and HRNet's blocks of 3 × 12 or 6 × 6 tiles left remainders of 4 for its 8-row
+    // kernel (5.8 % of HRNet's samples; branch-1 and -2 layers 14 % faster rounded, min of
+    // 5 alternations), while rounding ResNet's 14-tile and YOLOX's 90-tile rows (to 112 and
+    // 720 tiles) overflowed the cache and was slower.
+    let rounded = rb.next_multiple_of(16 / gcd(tw, 16));
+    let rb = if rounded * per_row <= 3 * BLOCK_FLOATS { rounded } else { rb };
+    let rb = rb.min(rows.div_ceil(threads)).max(1);
     let blocks = rows.div_ceil(rb);
     // Each block's output: the `M`-row strip of tile row `g0 + r` in the plane of output
     // channel `k`, at `[r·K + k]`.
@@ -488,6 +494,10 @@ fn by_tile_rows(
             })
         });
     });
+}
+
+fn gcd(a: usize, b: usize) -> usize {
+    if b == 0 { a } else { gcd(b, a % b) }
 }
 
 /// [`Schedule::OutputChannels`].
