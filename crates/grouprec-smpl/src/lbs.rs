@@ -3,7 +3,7 @@
 //! device tensors.
 //!
 //! Steps (the comments in the code below use the same numbers):
-//! 1. `v_shaped = v_template + Σ_k β_k · shapedirs[:, :, k]`
+//! 1. `v_shaped = v_template + Σ_k β_k · shapedirs[:, :, k]` (with step 5 as one product)
 //! 2. `J = J_regressor · v_shaped` (done as `J_regressor·v_template + β·(J_regressor·shapedirs)`,
 //!    the same linear map with the product precomputed on the host in f64)
 //! 3. per-joint rotations (the caller converts axis-angle with the SMPL Rodrigues)
@@ -23,9 +23,12 @@ pub struct LbsTensors {
     pub v_template: Tensor<2>,
     /// `[S, 3·V]` shape directions, coordinate-major (row k = direction of β_k).
     pub shapedirs: Tensor<2>,
-    /// `[207, 3·V]` pose correctives, coordinate-major; `None` when they are all zero (the
-    /// surrogate).
-    pub posedirs: Option<Tensor<2>>,
+    /// `[S + 207 + 1, 3·V]`: the shape directions, the pose correctives and the template,
+    /// coordinate-major, stacked so that steps 1 and 5 are one product
+    /// `[β | vec(R − I) | 1] · blend_dirs` (one GEMM writing one buffer, instead of two GEMMs
+    /// and two additions over `[n, 3·V]`); `None` when the pose correctives are all zero (the
+    /// surrogate: `shapedirs` and `v_template` alone).
+    pub blend_dirs: Option<Tensor<2>>,
     /// `[1, 24·3]` joints of the template, `J_regressor · v_template`.
     pub joints_template: Tensor<2>,
     /// `[S, 24·3]` joint shape directions, `J_regressor · shapedirs`.
@@ -61,20 +64,22 @@ pub fn lbs(model: &LbsTensors, betas: Tensor<2>, rotmats: Tensor<4>) -> LbsOutpu
     let nj = model.parents.len();
     let device = betas.device();
 
-    // 1–2. Shape blend and joint regression (the mesh stays coordinate-major, [n, 3, V]).
-    let v_shaped = betas.clone().matmul(model.shapedirs.clone()) + model.v_template.clone(); // [n, 3·V]
-    let joints = (betas.matmul(model.joints_shapedirs.clone()) + model.joints_template.clone())
-        .reshape([n, nj, 3]);
+    // 2. Joint regression (from the shape blend's coefficients).
+    let joints = (betas.clone().matmul(model.joints_shapedirs.clone())
+        + model.joints_template.clone())
+    .reshape([n, nj, 3]);
 
-    // 5. Pose blend shapes from vec(R_1..23 − I), row-major per matrix.
-    let v_posed = match &model.posedirs {
-        Some(posedirs) => {
+    // 1 + 5. Shape blend and pose blend shapes from vec(R_1..23 − I), row-major per matrix
+    // (the mesh stays coordinate-major, [n, 3, V]).
+    let v_posed = match &model.blend_dirs {
+        Some(blend_dirs) => {
             let eye = Tensor::<2>::eye(3, &device).reshape([1, 1, 3, 3]);
             let pose_feature =
                 (rotmats.clone().narrow(1, 1, nj - 1) - eye).reshape([n, (nj - 1) * 9]);
-            v_shaped + pose_feature.matmul(posedirs.clone())
+            let ones = Tensor::<2>::ones([n, 1], &device);
+            Tensor::cat(vec![betas, pose_feature, ones], 1).matmul(blend_dirs.clone())
         }
-        None => v_shaped,
+        None => betas.matmul(model.shapedirs.clone()) + model.v_template.clone(),
     }
     .reshape([n, 3, nv]);
 

@@ -103,13 +103,15 @@ impl Smpl {
             t
         };
         let shapedirs_t = coordinate_major(&d.shapedirs, ns);
-        let posedirs = if d.posedirs.iter().all(|&x| x == 0.0) {
+        let v_template_cm = coordinate_major(&d.v_template, 1);
+        let blend_dirs = if d.posedirs.iter().all(|&x| x == 0.0) {
             None
         } else {
             let np = crate::data::NUM_POSE_BASIS;
-            Some(tensor_2d(&coordinate_major(&d.posedirs, np), np, 3 * nv, device))
+            let rows =
+                [shapedirs_t.clone(), coordinate_major(&d.posedirs, np), v_template_cm.clone()];
+            Some(tensor_2d(&rows.concat(), ns + np + 1, 3 * nv, device))
         };
-        let v_template_cm = coordinate_major(&d.v_template, 1);
         let mut weights_t = vec![0.0; nj * nv];
         for (v, row) in d.weights.chunks_exact(nj).enumerate() {
             for (j, &w) in row.iter().enumerate() {
@@ -143,7 +145,7 @@ impl Smpl {
             lbs: LbsTensors {
                 v_template: tensor_2d(&v_template_cm, 1, nv * 3, device),
                 shapedirs: tensor_2d(&shapedirs_t, ns, nv * 3, device),
-                posedirs,
+                blend_dirs,
                 joints_template: tensor_2d(&joints_template, 1, nj * 3, device),
                 joints_shapedirs: tensor_2d(&joints_shapedirs, ns, nj * 3, device),
                 weights_t: tensor_2d(&weights_t, nj, nv, device),
