@@ -3,18 +3,21 @@
 //! 144 multiplies per tile and channel pair of a direct 3×3 convolution become 36, done as
 //! 36 independent GEMMs (one per tile frequency) over the channels.
 //!
-//! Layouts (row-major, `T` = number of 4×4 output tiles over the whole batch):
-//! * transformed weights `U`: `[K][36][C]` — output-channel-major, so the transform splits
-//!   over output channels; frequency `ξ`'s `K × C` left operand has row stride `36·C`;
-//! * transformed input `V`: `[C][36][T]` — channel-major, so the input transform splits over
-//!   channels across threads; frequency `ξ`'s `C × T` right operand is the strided view with
-//!   row stride `36·T`;
-//! * products `M`: per thread, `[36][kc][tb]` for its `kc` output channels and a block of
-//!   `tb` tiles, small enough to stay in cache between the GEMMs and the output transform.
+//! Two schedules ([`Schedule`]), layouts row-major, `T` = 4×4 output tiles over the batch:
+//! * [`Schedule::TileRows`] — per-thread blocks of `tb` tiles (whole tile rows, across
+//!   images): transformed weights `U` `[K][36][C]` once per call (frequency `ξ`'s `K × C`
+//!   left operand has row stride `36·C`); the block's transformed input `[36][C][tb + L]`
+//!   and products `[36][K][tb]`, ≈ 512 KiB together, written and read while in cache.
+//! * [`Schedule::OutputChannels`] — the whole transformed input `[C][36][T]` once (split
+//!   over channels across threads; frequency `ξ`'s `C × T` right operand has row stride
+//!   `36·T`), then each thread's output channels `KC` at a time: their transformed weights
+//!   `[KC][36][C]` and products `[36][KC][T]`, so the full `U` (4× the weights) is never
+//!   written out.
 //!
-//! Accuracy: the weight transform runs in f64; the input and output transforms' integer
-//! coefficients (≤ 8) lose about 3 bits against a direct convolution, measured 1e-6-level
-//! relative L2 on random layers (tests) and within the full-model goldens' 1e-3.
+//! Accuracy: the transforms run in f32; their coefficients (integers ≤ 8 for the input and
+//! output, 1/4, 1/6, 1/12, 1/24 for the weights) lose about 3 bits against a direct
+//! convolution, measured 1e-6-level relative L2 on random layers (tests) and within the
+//! full-model goldens' 1e-3.
 
 use multiversion::multiversion;
 use rayon::prelude::*;
