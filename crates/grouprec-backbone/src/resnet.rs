@@ -152,7 +152,7 @@ impl Resnet {
     ///   map, `[batch, 2048·h'·w']` as PyTorch's `view(b, -1)` gives)
     pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
         let x = conv_bn_act(&self.conv1, &self.bn1, Activation::Relu, x);
-        let x = self.maxpool.forward(x);
+        let x = grouprec_conv::max_pool2d(&self.maxpool, x);
         let x = [&self.layer1, &self.layer2, &self.layer3, &self.layer4]
             .into_iter()
             .flatten()

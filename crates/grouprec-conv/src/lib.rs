@@ -5,8 +5,8 @@
 //! activation folded into the output as it is written; through burn unchanged for everything
 //! else (autodiff, wgpu, grouped, dilated).
 //!
-//! [`upsample_nearest`] does the same for the nearest upsampling after HRNet's 1×1 fuse
-//! convolutions.
+//! [`upsample_nearest`] and [`max_pool2d`] do the same for the nearest upsampling after
+//! HRNet's 1×1 fuse convolutions and for the max pooling of ResNet's stem and YOLOX's SPP.
 //!
 //! Why outside burn: burn-flex lowers every 3×3 convolution to im2col + GEMM, 9 multiplies
 //! per weight and output; Winograd F(4×4, 3×3) needs 2.25 (36 per 16 outputs instead of 144)
@@ -32,9 +32,11 @@ use std::sync::OnceLock;
 use burn::backend::Flex;
 use burn::backend::flex::FlexTensor;
 use burn::nn::conv::Conv2d;
+use burn::nn::pool::MaxPool2d;
 use burn::nn::{BatchNorm, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::{DType, TensorData};
+use rayon::prelude::*;
 
 pub use epilogue::{Activation, BatchNormParams, Epilogue};
 pub use im2col::{ConvShape, conv_gemm};
@@ -339,6 +341,97 @@ pub fn upsample_nearest(x: Tensor<4>, s: usize) -> Tensor<4> {
         }
     }
     Tensor::from_data(TensorData::new(out, [b, c, h * s, w * s]), &device)
+}
+
+/// `pool.forward(x)` — burn's `MaxPool2d`, padding never winning and NaN propagating as
+/// burn-flex's kernel does — written on the host for a burn-flex tensor without gradient
+/// (explicit padding, no dilation, no ceil mode; burn's own pooling otherwise). burn-flex
+/// tracks the arg-max of every window for its backward pass even at inference: ResNet-50's
+/// stem pooling was 7.5 % of its samples.
+///
+/// # Shapes
+/// - `x`: `[batch, channels, height, width]`
+/// - returns `[batch, channels, height_out, width_out]`
+pub fn max_pool2d(pool: &MaxPool2d, x: Tensor<4>) -> Tensor<4> {
+    let device = x.device();
+    let host = !x.is_autodiff() && x.dtype() == DType::F32 && device == grouprec_device::flex();
+    let padding = fixed_padding(&pool.padding);
+    let (Some([top, left, bottom, right]), true, false, true) =
+        (padding, host, pool.ceil_mode, pool.dilation == [1, 1])
+    else {
+        return pool.forward(x);
+    };
+    if kernels() == Kernels::BurnOnly {
+        return pool.forward(x);
+    }
+    let [b, c, h, w] = x.dims();
+    let ([kh, kw], [sh, sw]) = (pool.kernel_size, pool.stride);
+    let out_size = |n: usize, pad: usize, k: usize, s: usize| {
+        (n + pad).checked_sub(k).filter(|_| s > 0).map(|span| span / s + 1)
+    };
+    let (Some(ho), Some(wo)) =
+        (out_size(h, top + bottom, kh, sh), out_size(w, left + right, kw, sw))
+    else {
+        return pool.forward(x);
+    };
+    let data = HostData::of(x);
+    let Some(input) = data.as_f32() else {
+        return pool.forward(data.into_tensor(&device));
+    };
+    let geometry = PoolGeometry { h, w, wo, kernel: [kh, kw], stride: [sh, sw], pad: [top, left] };
+    let mut out = vec![0.0f32; b * c * ho * wo];
+    if !out.is_empty() {
+        out.par_chunks_mut(ho * wo)
+            .zip(input.par_chunks(h * w))
+            .for_each(|(dst, src)| geometry.pool_plane(src, dst));
+    }
+    Tensor::from_data(TensorData::new(out, [b, c, ho, wo]), &device)
+}
+
+/// One max pooling's sizes (see [`max_pool2d`]).
+#[derive(Debug, Clone, Copy)]
+struct PoolGeometry {
+    h: usize,
+    w: usize,
+    wo: usize,
+    kernel: [usize; 2],
+    stride: [usize; 2],
+    pad: [usize; 2],
+}
+
+impl PoolGeometry {
+    /// Separable: each input row's horizontal window maxima, then each output row's maximum
+    /// over its window of those rows (a vertical pass over contiguous rows).
+    fn pool_plane(&self, src: &[f32], dst: &mut [f32]) {
+        let ([kh, kw], [sh, sw], [top, left]) = (self.kernel, self.stride, self.pad);
+        let mut rows = vec![f32::NEG_INFINITY; self.h * self.wo];
+        for (row, maxima) in src.chunks_exact(self.w).zip(rows.chunks_exact_mut(self.wo)) {
+            for (x, m) in maxima.iter_mut().enumerate() {
+                for kx in 0..kw {
+                    if let Some(ix) = (x * sw + kx).checked_sub(left).filter(|&ix| ix < self.w) {
+                        *m = max_nan(*m, row[ix]);
+                    }
+                }
+            }
+        }
+        for (y, out_row) in dst.chunks_exact_mut(self.wo).enumerate() {
+            out_row.fill(f32::NEG_INFINITY);
+            for ky in 0..kh {
+                if let Some(iy) = (y * sh + ky).checked_sub(top).filter(|&iy| iy < self.h) {
+                    let maxima = &rows[iy * self.wo..][..self.wo];
+                    for (o, m) in out_row.iter_mut().zip(maxima) {
+                        *o = max_nan(*o, *m);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `max(a, b)` with NaN winning, as burn-flex's pooling (`val > max || val.is_nan()`).
+#[inline(always)]
+fn max_nan(a: f32, b: f32) -> f32 {
+    if b > a || b.is_nan() { b } else { a }
 }
 
 /// A tensor's values on the host: burn-flex's own buffer, borrowed, where the tensor lives

@@ -386,3 +386,37 @@ fn nearest_upsampling_equals_burns_expand_on_every_device() {
         }
     }
 }
+
+#[test]
+fn max_pooling_equals_burns_on_every_device() {
+    use burn::nn::pool::MaxPool2dConfig;
+    let ad = grouprec_device::flex().autodiff();
+    let devices = grouprec_device::cpu_test_devices().map(|(name, d)| (name.to_string(), d));
+    // ResNet's stem (3×3 s2 p1), YOLOX's SPP (5, 9, 13, stride 1, same padding), and an odd
+    // size with asymmetric padding; a NaN must come through as burn-flex lets it.
+    let pools = [
+        ([3, 3], [2, 2], [1, 1, 1, 1]),
+        ([5, 5], [1, 1], [2, 2, 2, 2]),
+        ([13, 13], [1, 1], [6, 6, 6, 6]),
+        ([2, 3], [2, 1], [0, 1, 1, 0]),
+    ];
+    for (name, device) in devices.into_iter().chain([("flex+autodiff".to_string(), ad)]) {
+        for (kernel, stride, [t, l, b, r]) in pools {
+            let pool = MaxPool2dConfig::new(kernel)
+                .with_strides(stride)
+                .with_padding(PaddingConfig2d::Explicit(t, l, b, r))
+                .init();
+            let x = tensor([2, 3, 11, 9], 29, &device);
+            let ours = max_pool2d(&pool, x.clone());
+            let reference = pool.forward(x);
+            assert_eq!(ours.dims(), reference.dims(), "{name} {kernel:?}");
+            assert_eq!(tensor_rel_l2(ours, reference), 0.0, "{name} {kernel:?} {stride:?}");
+        }
+    }
+    let pool = MaxPool2dConfig::new([3, 3]).with_strides([2, 2]).init();
+    let mut values = vec![0.0f32; 16];
+    values[5] = f32::NAN;
+    let x = Tensor::<4>::from_data(TensorData::new(values, [1, 1, 4, 4]), &grouprec_device::flex());
+    let y = max_pool2d(&pool, x).into_data().try_to_vec::<f32>().unwrap_or_default();
+    assert!(y[0].is_nan(), "{y:?}");
+}

@@ -246,7 +246,7 @@ impl SppBottleneck {
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let x = self.conv1.forward(x);
         let mut parts = vec![x.clone()];
-        parts.extend(self.m.iter().map(|pool| pool.forward(x.clone())));
+        parts.extend(self.m.iter().map(|pool| grouprec_conv::max_pool2d(pool, x.clone())));
         self.conv2.forward(Tensor::cat(parts, 1))
     }
 }
