@@ -219,10 +219,10 @@ fn values(t: Tensor<1>) -> Option<Vec<f32>> {
 }
 
 /// The host kernels: the tensor's data out of burn, through [`conv3x3`] (`route` is
-/// [`Route::Winograd`]) or [`conv_gemm`] with the bias (and BatchNorm + activation) as the epilogue, and back. Where the layer
-/// cannot run here after all (shape errors, empty outputs, data not readable as f32) the
-/// input goes to `fallback` (burn's operations), which computes or reports it as for every
-/// other layer.
+/// [`Route::Winograd`]) or [`conv_gemm`] with the bias (and BatchNorm + activation) as the
+/// epilogue, and back. Where the layer cannot run here after all (shape errors, empty
+/// outputs, data not readable as f32) the input goes to `fallback` (burn's operations), which
+/// computes or reports it as for every other layer.
 fn host_forward(
     conv: &Conv2d,
     x: Tensor<4>,
@@ -320,11 +320,10 @@ pub fn upsample_nearest(x: Tensor<4>, s: usize) -> Tensor<4> {
     if s == 1 {
         return x;
     }
-    let device = x.device();
-    let host = !x.is_autodiff() && x.dtype() == DType::F32 && device == grouprec_device::flex();
-    if !host || kernels() == Kernels::BurnOnly {
+    if !on_flex_host(&x) {
         return burn(x);
     }
+    let device = x.device();
     let data = HostData::of(x);
     let Some(input) = data.as_f32() else {
         return burn(data.into_tensor(&device));
@@ -353,27 +352,30 @@ pub fn upsample_nearest(x: Tensor<4>, s: usize) -> Tensor<4> {
 /// - `x`: `[batch, channels, height, width]`
 /// - returns `[batch, channels, height_out, width_out]`
 pub fn max_pool2d(pool: &MaxPool2d, x: Tensor<4>) -> Tensor<4> {
-    let device = x.device();
-    let host = !x.is_autodiff() && x.dtype() == DType::F32 && device == grouprec_device::flex();
     let padding = fixed_padding(&pool.padding);
-    let (Some([top, left, bottom, right]), true, false, true) =
-        (padding, host, pool.ceil_mode, pool.dilation == [1, 1])
+    let (Some(padding), true, false, true) =
+        (padding, on_flex_host(&x), pool.ceil_mode, pool.dilation == [1, 1])
     else {
         return pool.forward(x);
     };
-    if kernels() == Kernels::BurnOnly {
-        return pool.forward(x);
-    }
     let [b, c, h, w] = x.dims();
     let ([kh, kw], [sh, sw]) = (pool.kernel_size, pool.stride);
-    let out_size = |n: usize, pad: usize, k: usize, s: usize| {
-        (n + pad).checked_sub(k).filter(|_| s > 0).map(|span| span / s + 1)
+    // A pooling window slides as a convolution kernel does.
+    let window = ConvShape {
+        batch: b,
+        channels_in: c,
+        channels_out: c,
+        size: [h, w],
+        kernel: pool.kernel_size,
+        stride: pool.stride,
+        padding,
     };
-    let (Some(ho), Some(wo)) =
-        (out_size(h, top + bottom, kh, sh), out_size(w, left + right, kw, sw))
-    else {
+    let [ho, wo] = window.size_out();
+    if ho == 0 || wo == 0 || sh == 0 || sw == 0 {
         return pool.forward(x);
-    };
+    }
+    let [top, left, ..] = padding;
+    let device = x.device();
     let data = HostData::of(x);
     let Some(input) = data.as_f32() else {
         return pool.forward(data.into_tensor(&device));
@@ -386,6 +388,15 @@ pub fn max_pool2d(pool: &MaxPool2d, x: Tensor<4>) -> Tensor<4> {
             .for_each(|(dst, src)| geometry.pool_plane(src, dst));
     }
     Tensor::from_data(TensorData::new(out, [b, c, ho, wo]), &device)
+}
+
+/// Whether [`upsample_nearest`] and [`max_pool2d`] run on the host: an f32 burn-flex tensor
+/// without autodiff, and `GROUPREC_CONV` not `burn`.
+fn on_flex_host(x: &Tensor<4>) -> bool {
+    !x.is_autodiff()
+        && x.dtype() == DType::F32
+        && x.device() == grouprec_device::flex()
+        && kernels() != Kernels::BurnOnly
 }
 
 /// One max pooling's sizes (see [`max_pool2d`]).
@@ -436,8 +447,8 @@ fn max_nan(a: f32, b: f32) -> f32 {
 
 /// A tensor's values on the host: burn-flex's own buffer, borrowed, where the tensor lives
 /// there contiguously; else a copy out of burn (ndarray). `into_data` had copied every
-/// layer's weights (the module keeps its own handle on them) and every input that a
-/// residual branch also holds: 7.7 % of HRNet's samples were that `memmove`.
+/// layer's weights (the module keeps its own handle on them: ≈ 300 MB per HRNet-W48
+/// forward) and every input that a residual branch also holds.
 #[derive(Debug)]
 enum HostData {
     Flex(FlexTensor),

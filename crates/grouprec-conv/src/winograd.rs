@@ -482,16 +482,8 @@ fn by_tile_rows(
             with_scratch(&INPUT, XI * c_in * stride, |v| {
                 transform_input_block(input, shape, g0, nr, stride, v);
                 with_scratch(&PRODUCTS, XI * k_out * tb + L, |m| {
-                    for xi in 0..XI {
-                        matmul(
-                            &mut m[xi * k_out * tb..],
-                            View { rows: k_out, cols: tb, row_stride: tb },
-                            &u[xi * c_in..],
-                            View { rows: k_out, cols: c_in, row_stride: XI * c_in },
-                            &v[xi * c_in * stride..],
-                            View { rows: c_in, cols: tb, row_stride: stride },
-                        );
-                    }
+                    let v = Transformed { v, xi_stride: c_in * stride, row_stride: stride };
+                    frequency_products(m, u, k_out, c_in, v, tb);
                     write_block(m, k_out, tb, tw, shape.width_out(), epilogue, &mut strips);
                 })
             })
@@ -499,6 +491,38 @@ fn by_tile_rows(
     });
 }
 
+/// A transformed input as the GEMMs read it: frequency `ξ`'s `C × cols` right operand
+/// starts at `ξ · xi_stride` of `v`, its rows `row_stride` apart.
+#[derive(Debug, Clone, Copy)]
+struct Transformed<'a> {
+    v: &'a [f32],
+    xi_stride: usize,
+    row_stride: usize,
+}
+
+/// The 36 GEMMs `m[ξ] = U[ξ] · V[ξ]` of both schedules: `u` holds `rows` output channels'
+/// transformed weights (`[rows][36][C]`), `m` receives `[36][rows][cols]`.
+fn frequency_products(
+    m: &mut [f32],
+    u: &[f32],
+    rows: usize,
+    c_in: usize,
+    v: Transformed,
+    cols: usize,
+) {
+    for xi in 0..XI {
+        matmul(
+            &mut m[xi * rows * cols..],
+            View { rows, cols, row_stride: cols },
+            &u[xi * c_in..],
+            View { rows, cols: c_in, row_stride: XI * c_in },
+            &v.v[xi * v.xi_stride..],
+            View { rows: c_in, cols, row_stride: v.row_stride },
+        );
+    }
+}
+
+/// Greatest common divisor.
 fn gcd(a: usize, b: usize) -> usize {
     if b == 0 { a } else { gcd(b, a % b) }
 }
@@ -536,16 +560,8 @@ fn by_output_channels(
                 with_scratch(&WEIGHTS, ksn * XI * c_in, |u| {
                     transform_weights(&weight[ks * c_in * 9..][..ksn * c_in * 9], c_in, u, false);
                     with_scratch(&PRODUCTS, XI * ksn * t_all + L, |m| {
-                        for xi in 0..XI {
-                            matmul(
-                                &mut m[xi * ksn * t_all..],
-                                View { rows: ksn, cols: t_all, row_stride: t_all },
-                                &u[xi * c_in..],
-                                View { rows: ksn, cols: c_in, row_stride: XI * c_in },
-                                &v[xi * t_all..],
-                                View { rows: c_in, cols: t_all, row_stride: XI * t_all },
-                            );
-                        }
+                        let v = Transformed { v, xi_stride: t_all, row_stride: XI * t_all };
+                        frequency_products(m, u, ksn, c_in, v, t_all);
                         write_planes(m, shape, epilogue, ks, ksn, (k0, kn), &mut planes);
                     })
                 })
