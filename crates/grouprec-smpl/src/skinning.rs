@@ -166,14 +166,10 @@ fn lanes(values: &[f32]) -> [f32; L] {
 mod tests {
     use super::*;
 
+    /// Deterministic values in [−1, 1) (the workspace's splitmix64 stream).
     fn values(n: usize, seed: u64) -> Vec<f32> {
-        let mut s = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        (0..n)
-            .map(|_| {
-                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-            })
-            .collect()
+        let mut rng = grouprec_rng::SplitMix64(seed);
+        (0..n).map(|_| grouprec_rng::unit_f32(rng.next_u64()) * 2.0 - 1.0).collect()
     }
 
     #[test]
