@@ -16,6 +16,7 @@ mod relation_joint;
 mod smpl_golden;
 mod smpl_grad;
 mod smpl_loaders;
+mod training_golden;
 mod wgpu_smoke;
 mod whole_crowd;
 mod yolox;

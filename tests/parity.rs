@@ -7,7 +7,8 @@ fn every_known_golden_passes_on_each_cpu_backend() {
     for (name, device) in devices() {
         let report = grouprec_parity::run(&reference_dir(), &device).unwrap();
         println!("{name}:\n{report}");
-        for golden in ["smpl_golden[pkl]", "smpl_golden[npz]", "geometry_golden"] {
+        for golden in ["smpl_golden[pkl]", "smpl_golden[npz]", "geometry_golden", "training_golden"]
+        {
             assert!(report.rows.iter().any(|r| r.golden == golden), "{name}: no rows for {golden}");
         }
         assert!(report.all_pass(), "{name}: failures {:?}", report.failures());

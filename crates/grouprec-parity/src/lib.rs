@@ -11,6 +11,7 @@ mod check_losses;
 mod check_metrics;
 mod check_relation_head;
 mod check_smpl;
+mod check_training;
 mod check_yolox;
 pub mod formula;
 mod golden;
@@ -91,7 +92,7 @@ struct Check {
     run: fn(&Golden, &Path, &Device) -> Result<Vec<ParityRow>, ParityError>,
 }
 
-const CHECKS: [Check; 10] = [
+const CHECKS: [Check; 11] = [
     Check { stem: "smpl_golden", run: check_smpl::check },
     Check { stem: "geometry_golden", run: check_geometry::check },
     Check { stem: "losses_golden", run: check_losses::check },
@@ -102,6 +103,7 @@ const CHECKS: [Check; 10] = [
     Check { stem: "crops_golden", run: check_crops::check },
     Check { stem: "yolox_golden", run: check_yolox::check },
     Check { stem: "image_decode_golden", run: check_images::check },
+    Check { stem: "training_golden", run: check_training::check },
 ];
 
 /// Runs every known golden present in `dir`, and in its immediate subfolders, on `device`.

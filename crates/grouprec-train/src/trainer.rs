@@ -485,6 +485,17 @@ impl Trainer {
     /// One optimizer step on `batch`; the model and optimizer change only when the loss and
     /// the gradients are finite.
     pub fn step(&mut self, batch: &Batch) -> Result<StepRecord, TrainError> {
+        self.step_inspect(batch, |_, _| {})
+    }
+
+    /// [`Self::step`] that first shows `inspect` the model and the step's gradients (before
+    /// clipping and before the update): the training golden reads the first step's gradients
+    /// through it.
+    pub fn step_inspect(
+        &mut self,
+        batch: &Batch,
+        inspect: impl FnOnce(&GroupRec, &GradientsParams),
+    ) -> Result<StepRecord, TrainError> {
         let params = self
             .schedule
             .current()
@@ -514,6 +525,7 @@ impl Trainer {
             return Err(self.non_finite(format!("loss term {k} = {v}")));
         }
         let grads = GradientsParams::from_grads(terms.total.backward(), &self.model);
+        inspect(&self.model, &grads);
         let (next, report) = self.opt.step(params, self.model.clone(), grads);
         record.grad_norm = report.grad_norm;
         if !report.grad_norm.is_finite() {
@@ -536,12 +548,12 @@ impl Trainer {
     }
 
     /// The plain (non-autodiff) device validation runs on.
-    pub(crate) fn eval_device(&self) -> &Device {
+    pub fn eval_device(&self) -> &Device {
         &self.eval_device
     }
 
     /// The body model on [`Self::eval_device`].
-    pub(crate) fn eval_body(&self) -> &EvalBody {
+    pub fn eval_body(&self) -> &EvalBody {
         &self.eval_body
     }
 
