@@ -191,6 +191,14 @@ pub struct FrameAnnotation {
     pub ground_plane: Option<[f64; 4]>,
     /// The people (may be empty).
     pub people: Vec<PersonAnnotation>,
+    /// People that are ground truth but that no model can be given: nothing of their box is
+    /// in the image (a confident Panoptic body projecting outside it; a JTA person of LoCO's
+    /// split with no evaluation joint on screen). No sample is built for them (the sample
+    /// builder, the loader and the statistics read [`people`](Self::people) only); the
+    /// evaluation scores them as ground truth without a prediction, as a benchmark that
+    /// keeps them in its annotation does.
+    #[serde(default)]
+    pub ground_truth_only: Vec<PersonAnnotation>,
     /// CrowdPose's per-image `crowdIndex` (its API splits easy / medium / hard on it).
     #[serde(default)]
     pub crowd_index: Option<f64>,

@@ -1,7 +1,8 @@
 //! Frames → group samples, exactly as `Relation_Feature_Data.create_data`.
 //!
 //! A frame's people are taken in order and cut into chunks of at most `slots` people (frames
-//! with no people give no sample); with [`SampleOptions::whole_frames`] (the whole-crowd
+//! with no people give no sample; its [`FrameAnnotation::ground_truth_only`] people never get
+//! one); with [`SampleOptions::whole_frames`] (the whole-crowd
 //! relation mode, `[model] relation = "neighbourhoods"`) a frame with people is one sample
 //! holding all of them. Per person:
 //!

@@ -8,9 +8,12 @@
 //! `frame_step = 10`; other splits default to every frame. A person whose 22 joints are all
 //! `occluded` is dropped (`to_poses.py`'s `Pose.invisible`). Which frames and which other
 //! people are kept is [`JtaProtocol`]: LoCO's (the test split's default) emits every frame up
-//! to 900 — annotated or not — and keeps people with no joint on screen (their joints simply
-//! fail the on-screen test); [`JtaProtocol::Annotated`] (the other splits' default) stops at
-//! the last annotated frame and drops people with nothing on screen.
+//! to 900 — annotated or not — and keeps people with no evaluation joint on screen as
+//! [`FrameAnnotation::ground_truth_only`]: their joints fail the on-screen test, so they add
+//! nothing to the F1 ground truth, and LoCO, which detects people in the image, never
+//! predicts them — a sample made from their off-screen box would only add 14 false-positive
+//! joints; [`JtaProtocol::Annotated`] (the other splits' default) stops at the last annotated
+//! frame and drops people with nothing on screen.
 //!
 //! Per person: [`PersonAnnotation::joints_3d`] (JTA-22) has conf 1 for joints on screen —
 //! `0 ≤ int(x2d) ≤ 1920` and `0 ≤ int(y2d) ≤ 1080`, occluded joints **kept**, as LoCO's
@@ -29,6 +32,8 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+
+use grouprec_smpl::joints::JTA_22_TO_JTA_14;
 
 use crate::annotation::{
     Dataset, FrameAnnotation, Intrinsics, JointLayout, Joints3d, Keypoints2d, PersonAnnotation,
@@ -52,7 +57,7 @@ pub const JTA_FRAMES: u32 = 900;
 #[serde(rename_all = "snake_case")]
 pub enum JtaProtocol {
     /// LoCO's test protocol: frames up to [`JTA_FRAMES`] (frames without annotation rows are
-    /// empty frames) and people with no joint on screen kept.
+    /// empty frames); people with no evaluation joint on screen kept as ground truth only.
     Loco,
     /// Frames up to the last annotated one; people with no joint on screen dropped.
     Annotated,
@@ -285,7 +290,15 @@ fn grow(extent: [f64; 4], q: &[f64]) -> [f64; 4] {
     [extent[0].min(q[0]), extent[1].min(q[1]), extent[2].max(q[0]), extent[3].max(q[1])]
 }
 
-fn person_annotation(p: &CompactPerson, protocol: JtaProtocol) -> Option<PersonAnnotation> {
+/// Where a JTA person goes in its frame.
+enum Kept {
+    /// A person samples are built for.
+    Person(PersonAnnotation),
+    /// Ground truth only ([`FrameAnnotation::ground_truth_only`]).
+    GroundTruthOnly(PersonAnnotation),
+}
+
+fn person_annotation(p: &CompactPerson, protocol: JtaProtocol) -> Option<Kept> {
     let present = |j: usize| p.flags[j] & 1 != 0;
     let occluded = |j: usize| p.flags[j] & 2 != 0;
     if (0..JTA_JOINTS).all(occluded) {
@@ -320,8 +333,9 @@ fn person_annotation(p: &CompactPerson, protocol: JtaProtocol) -> Option<PersonA
         }
         extent = all;
     }
+    let scored = JTA_22_TO_JTA_14.iter().any(|&j| j3[j][3] > 0.0);
     let (mx, my) = (0.1 * (extent[2] - extent[0]), 0.1 * (extent[3] - extent[1]));
-    Some(PersonAnnotation {
+    let person = PersonAnnotation {
         id: p.id.to_string(),
         bbox: Some([extent[0] - mx, extent[1] - my, extent[2] + mx, extent[3] + my]),
         keypoints_2d: Some(Keypoints2d { layout: JointLayout::Jta22, points: kp }),
@@ -329,6 +343,11 @@ fn person_annotation(p: &CompactPerson, protocol: JtaProtocol) -> Option<PersonA
         eval_joints_3d: Some(Joints3d { layout: JointLayout::Jta22, points: eval_3d }),
         eval_keypoints_2d: Some(Keypoints2d { layout: JointLayout::Jta22, points: eval_2d }),
         ..Default::default()
+    };
+    Some(if scored || protocol == JtaProtocol::Annotated {
+        Kept::Person(person)
+    } else {
+        Kept::GroundTruthOnly(person)
     })
 }
 
@@ -351,6 +370,14 @@ impl Dataset for Jta {
             .get(index)
             .ok_or_else(|| frame_out_of_range(&self.name, index, self.frames.len()))?;
         let seq = &self.sequences[f.sequence];
+        let (mut people, mut ground_truth_only) = (Vec::new(), Vec::new());
+        for p in &f.people {
+            match person_annotation(p, self.protocol) {
+                Some(Kept::Person(a)) => people.push(a),
+                Some(Kept::GroundTruthOnly(a)) => ground_truth_only.push(a),
+                None => {}
+            }
+        }
         Ok(FrameAnnotation {
             dataset: self.name.clone(),
             sequence: seq.clone(),
@@ -359,7 +386,8 @@ impl Dataset for Jta {
             width: JTA_WIDTH,
             height: JTA_HEIGHT,
             intrinsics: Some(Intrinsics { fx: JTA_FOCAL, fy: JTA_FOCAL, cx: 960.0, cy: 540.0 }),
-            people: f.people.iter().filter_map(|p| person_annotation(p, self.protocol)).collect(),
+            people,
+            ground_truth_only,
             ..Default::default()
         })
     }

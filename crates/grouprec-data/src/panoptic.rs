@@ -16,8 +16,13 @@
 //!   (the protocol behind the published Panoptic numbers) — conf 1 for every joint with
 //!   `c > 0.1`, wherever it projects; [`Visibility2d::InImage`] also asks for it to be in
 //!   front of the camera and inside the image. Bodies with no such joint are skipped.
-//! - box: extent of those 2D joints grown by 10 % per side, clamped to the image; a body whose
-//!   clamped box is empty (nothing of it projects into the image) is skipped as well.
+//! - box: extent of those 2D joints grown by 10 % per side, clamped to the image. CRMH builds
+//!   it (and decides whether a body has a valid joint) from its 15 body joints alone, coco19
+//!   0–14, so under [`Visibility2d::Crmh`] the eyes and ears (15–18) do not raise its top;
+//!   [`Visibility2d::InImage`] uses all 19. A body whose clamped box is empty (nothing of it
+//!   projects into the image) cannot be cropped, but CRMH keeps it in the ground truth: it is
+//!   kept as [`FrameAnnotation::ground_truth_only`] (no sample; the evaluation counts it as a
+//!   person without a prediction).
 //!
 //! **Distortion.** The toolbox's `projectPoints` (`panutils.py`) overwrites `x` with its
 //! distorted value before computing `y`'s tangential term `2·p2·x·y`; here both terms use the
@@ -49,6 +54,8 @@ pub const EVAL_SEQUENCES: [&str; 4] =
 pub const EVAL_CAMERAS: [&str; 2] = ["00_16", "00_30"];
 /// Joint confidence threshold (CRMH: `c > 0.1`).
 pub const CONF_THRESHOLD: f64 = 0.1;
+/// The coco19 joints CRMH converts (0–14, into its J24 slots); the eyes and ears are dropped.
+pub const CRMH_BODY_JOINTS: usize = 15;
 
 /// Which projected joints a Panoptic body's 2D keypoints (and box) use.
 #[derive(
@@ -300,6 +307,13 @@ impl Panoptic {
     }
 }
 
+/// A body of a scene: a person samples are built for, or ground truth only (no box in the
+/// image).
+enum Body {
+    Person(PersonAnnotation),
+    GroundTruthOnly(PersonAnnotation),
+}
+
 fn body_person(
     path: &Path,
     bi: usize,
@@ -307,7 +321,7 @@ fn body_person(
     cam: &Camera,
     layout: JointLayout,
     visibility: Visibility2d,
-) -> Result<Option<PersonAnnotation>, DataError> {
+) -> Result<Option<Body>, DataError> {
     let record = format!("body {bi}");
     let id = match body.get("id") {
         Some(v) => v
@@ -333,7 +347,7 @@ fn body_person(
     let mut j3 = Vec::with_capacity(19);
     let mut kp = Vec::with_capacity(19);
     let mut extent = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
-    for q in v.chunks_exact(4) {
+    for (i, q) in v.chunks_exact(4).enumerate() {
         let pc = cam.to_camera([q[0], q[1], q[2]]);
         let ok = q[3] > CONF_THRESHOLD;
         j3.push([pc[0] / 100.0, pc[1] / 100.0, pc[2] / 100.0, f64::from(u8::from(ok))]);
@@ -349,7 +363,11 @@ fn body_person(
         });
         let [x, y] = px.unwrap_or([0.0; 2]);
         kp.push([x, y, f64::from(u8::from(used.is_some()))]);
-        if used.is_some() {
+        let boxed = match visibility {
+            Visibility2d::Crmh => i < CRMH_BODY_JOINTS,
+            Visibility2d::InImage => true,
+        };
+        if used.is_some() && boxed {
             extent = [extent[0].min(x), extent[1].min(y), extent[2].max(x), extent[3].max(y)];
         }
     }
@@ -363,22 +381,22 @@ fn body_person(
         (extent[2] + mx).clamp(0.0, w),
         (extent[3] + my).clamp(0.0, h),
     ];
-    if bbox[2] <= bbox[0] || bbox[3] <= bbox[1] {
-        // Nothing of the body projects into the image: an empty box cannot be cropped.
-        return Ok(None);
-    }
     let points = match layout {
         JointLayout::Bev14 => select(&j3, &COCO19_TO_BEV14),
         JointLayout::Lsp14 => select(&j3, &COCO19_TO_LSP14),
         _ => j3,
     };
-    Ok(Some(PersonAnnotation {
+    let person = PersonAnnotation {
         id,
         bbox: Some(bbox),
         keypoints_2d: Some(Keypoints2d { layout: JointLayout::PanopticCoco19, points: kp }),
         joints_3d: Some(Joints3d { layout, points }),
         ..Default::default()
-    }))
+    };
+    // Nothing of the body projects into the image: an empty box cannot be cropped, but the
+    // body stays in the ground truth, as in CRMH's annotation.
+    let empty = bbox[2] <= bbox[0] || bbox[3] <= bbox[1];
+    Ok(Some(if empty { Body::GroundTruthOnly(person) } else { Body::Person(person) }))
 }
 
 impl Dataset for Panoptic {
@@ -407,10 +425,12 @@ impl Dataset for Panoptic {
             .get("bodies")
             .and_then(|b| b.as_array())
             .ok_or_else(|| DataError::field(&path, "scene", "bodies", "missing or not a list"))?;
-        let mut people = Vec::new();
+        let (mut people, mut ground_truth_only) = (Vec::new(), Vec::new());
         for (bi, body) in bodies.iter().enumerate() {
-            if let Some(p) = body_person(&path, bi, body, cam, self.joints, self.visibility)? {
-                people.push(p);
+            match body_person(&path, bi, body, cam, self.joints, self.visibility)? {
+                Some(Body::Person(p)) => people.push(p),
+                Some(Body::GroundTruthOnly(p)) => ground_truth_only.push(p),
+                None => {}
             }
         }
         Ok(FrameAnnotation {
@@ -426,6 +446,7 @@ impl Dataset for Panoptic {
             height: cam.resolution[1],
             intrinsics: Some(Intrinsics { fx: cam.k[0], fy: cam.k[4], cx: cam.k[2], cy: cam.k[5] }),
             people,
+            ground_truth_only,
             ..Default::default()
         })
     }
