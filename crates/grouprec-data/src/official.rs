@@ -14,7 +14,7 @@
 //! | `gt_box_cliff_features_hr48` (2048) | [`PersonAnnotation::feature`] (optional here: crop-mode files lack it) |
 //! | `gt_center` (2), `gt_patch_scale` | [`PersonAnnotation::crop`] |
 //! | `h36m_joints_3d` (17×3/4, Panoptic) / `halpe_joints_3d` (26×3/4, JTA) | [`PersonAnnotation::joints_3d`]; with 3 columns conf = `[|x + y + z| > 0]` as `create_data` computes it |
-//! | `JTA_joints_3d` / `JTA_joints_2d` (22×3, JTA test) | [`PersonAnnotation::eval_joints_3d`] (conf `[|x + y + z| > 0]`) / [`PersonAnnotation::eval_keypoints_2d`] (third column as conf): the skeleton the JTA F1 compares, with its on-screen test on the 2D positions, as `eval_utils.jta()` |
+//! | `JTA_joints_3d` / `JTA_joints_2d` (22×3, JTA test) | [`PersonAnnotation::eval_joints_3d`] (conf 1 on every row: `eval_utils.jta()` keeps every `JTA_useful` joint its 2D test passes, whatever its 3D values) / [`PersonAnnotation::eval_keypoints_2d`] (third column as conf): the skeleton the JTA F1 compares, with its on-screen test on the 2D positions, as `eval_utils.jta()` |
 //!
 //! Which 3D key is read follows the official loader, which decides by dataset **name**
 //! ([`OfficialJoints::for_dataset`]: exactly `Panoptic` → `h36m_joints_3d`, exactly `JTA` →
@@ -252,13 +252,22 @@ fn required<'v>(
     }
 }
 
-/// Rows of `joints` × (3 or 4) columns; a 3-column array gets conf = `[|x + y + z| > 0]`.
+/// The confidence a 3-column joint array gets.
+#[derive(Clone, Copy)]
+enum ThreeColumns {
+    /// `[|x + y + z| > 0]`, as `create_data` computes it for the training joints.
+    SumTest,
+    /// 1 for every row.
+    Present,
+}
+
+/// Rows of `joints` × (3 or 4) columns; a 3-column array gets its conf from `three`.
 fn joints_3d(
     file: &Path,
     record: &str,
-    field: &str,
-    value: &Value,
+    (field, value): (&str, &Value),
     layout: JointLayout,
+    three: ThreeColumns,
 ) -> Result<Joints3d, DataError> {
     let n = numbers(file, record, field, value)?;
     let j = layout.len();
@@ -277,10 +286,10 @@ fn joints_3d(
         .data
         .chunks_exact(cols)
         .map(|r| {
-            let conf = if cols == 4 {
-                r[3]
-            } else {
-                f64::from(u8::from((r[0] + r[1] + r[2]).abs() > 0.0))
+            let conf = match (cols, three) {
+                (4, _) => r[3],
+                (_, ThreeColumns::SumTest) => f64::from(u8::from((r[0] + r[1] + r[2]).abs() > 0.0)),
+                (_, ThreeColumns::Present) => 1.0,
             };
             [r[0], r[1], r[2], conf]
         })
@@ -374,22 +383,29 @@ fn read_person(
         OfficialJoints::H36m => Some(joints_3d(
             file,
             record,
-            "h36m_joints_3d",
-            get("h36m_joints_3d")?,
+            ("h36m_joints_3d", get("h36m_joints_3d")?),
             JointLayout::H36m17,
+            ThreeColumns::SumTest,
         )?),
         OfficialJoints::Halpe => Some(joints_3d(
             file,
             record,
-            "halpe_joints_3d",
-            get("halpe_joints_3d")?,
+            ("halpe_joints_3d", get("halpe_joints_3d")?),
             JointLayout::Halpe26,
+            ThreeColumns::SumTest,
         )?),
         OfficialJoints::Smpl | OfficialJoints::Auto => None,
     };
     let eval_joints_3d = match person.get("JTA_joints_3d") {
         None | Some(Value::None) => None,
-        Some(v) => Some(joints_3d(file, record, "JTA_joints_3d", v, JointLayout::Jta22)?),
+        // `jta()` reads these rows as `reshape(-1, 3)`: no confidence, no |x + y + z| test.
+        Some(v) => Some(joints_3d(
+            file,
+            record,
+            ("JTA_joints_3d", v),
+            JointLayout::Jta22,
+            ThreeColumns::Present,
+        )?),
     };
     let eval_keypoints_2d = match person.get("JTA_joints_2d") {
         None | Some(Value::None) => None,

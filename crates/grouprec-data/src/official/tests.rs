@@ -143,6 +143,31 @@ fn joint_datasets_read_their_3d_key_and_derive_conf_from_three_columns() {
 }
 
 #[test]
+fn jta_evaluation_joints_have_no_sum_test() {
+    // `eval_utils.jta()` keeps every JTA_useful row its 2D test passes: a row summing to zero
+    // (1, −1, 0) or all zeros is a joint like any other (conf 1), unlike the training joints'
+    // |x + y + z| > 0.
+    let dir = scratch("jta-eval-conf");
+    let row = |i: usize| match i / 3 {
+        0 => [1.0, -1.0, 0.0][i % 3],
+        1 => 0.0,
+        _ => i as f64,
+    };
+    let value = Py::List(vec![Py::List(vec![frame(vec![(
+        Py::Int(0),
+        person(vec![
+            ("halpe_joints_3d", arr(&[26, 3], |i| 1.0 + i as f64)),
+            ("JTA_joints_3d", arr(&[22, 3], row)),
+            ("JTA_joints_2d", arr(&[22, 3], |i| i as f64)),
+        ]),
+    )])])]);
+    let ds = open(&dir, "JTA", &value).expect("jta");
+    let e = ds.frame(0).expect("frame").people[0].eval_joints_3d.clone().expect("eval joints");
+    assert_eq!((e.points[0], e.points[1][3]), ([1.0, -1.0, 0.0, 1.0], 1.0));
+    assert!(e.points.iter().all(|q| q[3] == 1.0));
+}
+
+#[test]
 fn missing_or_malformed_fields_name_file_record_and_field() {
     let dir = scratch("errors");
     let file = dir.join("annot/test.pkl");
