@@ -157,7 +157,7 @@ pub fn redundancy_penalty(num_pred: usize, num_gt: usize) -> f64 {
     (num_pred as f64 / num_gt as f64 - 1.02).clamp(0.0, 1.0)
 }
 
-/// The reproduction's combined GigaCrowd Score (the public GigaCrowd reproduction), every input a fraction:
+/// The public GigaCrowd reproduction's combined Score, every input a fraction:
 /// `0.3·PA-PPDS + 0.2·SS + 0.1·PCOD + 0.4·OKS − 0.5·RP`.
 pub fn gigacrowd_score(pa_ppds: f64, ss: f64, pcod: f64, oks: f64, rp: f64) -> f64 {
     0.3 * pa_ppds + 0.2 * ss + 0.1 * pcod + 0.4 * oks - 0.5 * rp

@@ -25,8 +25,7 @@ pub enum OksVariant {
     /// visibility > 0, `e_k = d_k² / (2σ_k)² / (area + ε) / 2`; without a labelled joint the
     /// distance is to the ground-truth box enlarged to 3× (`x − w … x + 2w`) over all joints.
     CocoEval,
-    /// The GigaCrowd reproduction's reported OKS (the public GigaCrowd reproduction; unofficial): **all**
-    /// joints count (no visibility mask) and the area is floored at ε before the `+ ε`.
+    /// The public GigaCrowd reproduction's reported OKS (unofficial): **all** joints count (no visibility mask) and the area is floored at ε before the `+ ε`.
     AllJoints,
     /// The GigaCrowd reproduction's association OKS: as [`Self::AllJoints`] but the area is
     /// only floored at ε (no `+ ε`); the reproduction adds ε in the reported value alone.

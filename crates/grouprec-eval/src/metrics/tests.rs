@@ -352,13 +352,15 @@ fn oks_worked_examples() {
     assert!(close(v, 0.871_154_952, 1e-9), "{v}");
     let all = coco_oks(&[5.0; 17], &vis, OksVariant::AllJoints).unwrap_or(f64::NAN);
     assert!(close(all, v, 1e-12));
-    // Only the nose off by 2 px ⇒ e = 0.07396, exp(−e) = 0.92870, OKS = 0.99581.
+    // Only the nose off by 2 px ⇒ e = 4 / 0.052² / 10 000 / 2 = 0.0739644970, exp(−e) =
+    // 0.9287046650, OKS = (16 + exp(−e))/17 = 0.9958061568 (the doc's 0.07396, 0.92870 and
+    // 0.99581 are these rounded).
     let mut d = [0.0; 17];
     d[0] = 2.0;
     let v = coco_oks(&d, &vis, OksVariant::CocoEval).unwrap_or(f64::NAN);
     let e = 4.0 / (2.0 * 0.026f64).powi(2) / 10_000.0 / 2.0;
-    assert!(close(e, 0.07396, 5e-6) && close((-e).exp(), 0.92870, 5e-6));
-    assert!(close(v, 0.99581, 5e-6), "{v}");
+    assert!(close(e, 0.073_964_497_0, 1e-9) && close((-e).exp(), 0.928_704_665_0, 1e-9), "{e}");
+    assert!(close(v, 0.995_806_156_8, 1e-9), "{v}");
     // A wrong but unlabelled joint is ignored by COCO, counted by the GigaCrowd variant.
     let mut masked = vis;
     masked[0] = 0.0;
