@@ -76,8 +76,9 @@ pub struct Evaluator {
     /// Per frame slot and GT person: its index in the frame's annotation, when known.
     person_index: Vec<Vec<Option<usize>>>,
     /// Evaluation-only ground truth of annotated frames, in the order they were added: per
-    /// person a [`GtPerson`] holding only what [`GtPerson::annotate`] takes.
-    annotations: Vec<(FrameKey, Vec<GtPerson>)>,
+    /// person a [`GtPerson`] holding only what [`GtPerson::annotate`] takes, then the frame's
+    /// ground-truth-only people ([`GtPerson::from_annotation`], or why one could not be read).
+    annotations: Vec<(FrameKey, Vec<GtPerson>, Result<Vec<GtPerson>, String>)>,
 }
 
 impl Evaluator {
@@ -274,22 +275,30 @@ impl Evaluator {
     }
 
     /// Adds the evaluation-only ground truth of one annotated frame: each person's JTA-22
-    /// evaluation skeleton (JTA F1), `hvip3d` (GigaCrowd PCOD) and torso centre, which the
-    /// batches do not carry. At [`Self::finish`] they are given to the batch people of the
-    /// same frame (by their index in the annotation), and an annotated frame without people
-    /// that no batch holds (group samples skip them) is evaluated as an empty frame — JTA's
-    /// F1 counts it (LoCO: both sets empty ⇒ 100 %).
+    /// evaluation skeleton (JTA F1), `hvip3d`, the ground plane (GigaCrowd PCOD) and torso
+    /// centre, which the batches do not carry. At [`Self::finish`] they are given to the batch
+    /// people of the same frame (by their index in the annotation); the frame's
+    /// [`FrameAnnotation::ground_truth_only`] people join it as ground truth without a
+    /// prediction (in the sample of the frame's first batch person, or a sample of their own
+    /// after every batch); and an annotated frame without people that no batch holds (group
+    /// samples skip them) is evaluated as a frame of those people alone — JTA's F1 counts it
+    /// (LoCO: both sets empty ⇒ 100 %).
     pub fn add_annotation(&mut self, frame: &FrameAnnotation) {
         let people = frame
             .people
             .iter()
             .map(|p| {
                 let mut g = GtPerson::default();
-                g.annotate(p);
+                g.annotate(frame, p);
                 g
             })
             .collect();
-        self.annotations.push((FrameKey::of(frame), people));
+        let only = frame
+            .ground_truth_only
+            .iter()
+            .map(|p| GtPerson::from_annotation(frame, p, self.protocol.gt_joints, 0))
+            .collect();
+        self.annotations.push((FrameKey::of(frame), people, only));
     }
 
     /// [`Self::add_annotation`] for every frame of `dataset`, in its order.
@@ -302,9 +311,13 @@ impl Evaluator {
 
     /// The frames with the annotations merged in (see [`Self::add_annotation`]).
     fn merged_frames(mut self) -> Result<Vec<EvalFrame>, EvalError> {
-        for (key, people) in std::mem::take(&mut self.annotations) {
-            let Some(&slot) = self.index.get(&key) else {
-                if !people.is_empty() {
+        for (key, people, only) in std::mem::take(&mut self.annotations) {
+            let only =
+                only.map_err(|reason| EvalError::Input { frame: key.to_string(), reason })?;
+            let slot = match self.index.get(&key) {
+                Some(&slot) => slot,
+                None if people.is_empty() => self.frame_slot(&key),
+                None => {
                     return Err(EvalError::Input {
                         frame: key.to_string(),
                         reason: format!(
@@ -313,9 +326,21 @@ impl Evaluator {
                         ),
                     });
                 }
-                self.frames.push(EvalFrame { key, ..Default::default() });
-                continue;
             };
+            if !only.is_empty() {
+                let sample = match self.frames[slot].gt.first() {
+                    Some(g) => g.sample,
+                    None => {
+                        self.next_sample += 1;
+                        self.next_sample - 1
+                    }
+                };
+                let frame = &mut self.frames[slot];
+                for g in only {
+                    frame.gt.push(GtPerson { sample, ..g });
+                    self.person_index[slot].push(None);
+                }
+            }
             let frame = &mut self.frames[slot];
             for (g, gt) in frame.gt.iter_mut().enumerate() {
                 let Some(i) = self.person_index[slot][g] else { continue };
@@ -328,6 +353,7 @@ impl Evaluator {
                 })?;
                 gt.eval_joints.clone_from(&a.eval_joints);
                 gt.hvip_3d = a.hvip_3d;
+                gt.ground_plane = a.ground_plane;
                 if gt.torso.is_none() {
                     gt.torso = a.torso;
                 }

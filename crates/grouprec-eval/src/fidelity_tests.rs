@@ -121,8 +121,11 @@ fn fidelity_non_finite_predictions_count_in_f1_and_rp() {
     let r = run(std::slice::from_ref(&frame), &jta_protocol());
     assert!(close(r.value("f1@0.4"), 200.0 / 3.0, 1e-9), "{:?}", r.value("f1@0.4"));
     assert_eq!((r.counts.non_finite_predictions, r.non_finite.len()), (1, 1));
-    // RP with P = 2 (the NaN one included), G = 1: clip(2/1 − 1.02, 0, 1) = 0.98.
+    // RP with P = 2 (the NaN one included), G = 1: clip(2/1 − 1.02, 0, 1) = 0.98 (the GT
+    // person needs keypoints to be one of RP's G).
     let rp = ProtocolConfig { metrics: vec![MetricKind::Rp], ..jta_protocol() };
+    let mut frame = frame;
+    frame.gt[0].keypoints_2d = vec![[500.0, 500.0, 1.0]; 26];
     assert!(close(run(&[frame], &rp).value("rp"), 0.98, 1e-12));
 }
 
@@ -171,11 +174,26 @@ fn fidelity_gigacrowd_pcod_compares_hvip_depth() {
     assert!(r.choices.iter().any(|c| c.contains("pcod_depth = hvip")));
     let torso = ProtocolConfig { pcod_depth: PcodDepth::Torso, ..p.clone() };
     assert!(close(run(std::slice::from_ref(&frame), &torso).value("pcod_gigacrowd"), 100.0, 1e-9));
-    // A matched person without hvip3d is an error naming the frame and the fix.
+    // A person without hvip3d takes its torso centre projected onto the ground plane: b's
+    // torso (1, 0, 12) onto z = 9 is at depth 9 ⇒ Δz_gt = 9 − 12 < 0 against Δz_pred = +2
+    // ⇒ wrong ⇒ 0 %; onto z = 14 ⇒ Δz_gt = +2 ⇒ 100 %. Counted either way.
     let mut missing = frame;
     missing.gt[1].hvip_3d = None;
-    let err = evaluate(&[missing], &p, RunInfo::default()).expect_err("no hvip");
-    assert!(err.to_string().contains("t/s/0") && err.to_string().contains("pcod_depth"), "{err}");
+    let onto = |d: f64| {
+        let mut f = missing.clone();
+        f.gt[1].ground_plane = Some([0.0, 0.0, 1.0, -d]);
+        run(&[f], &p)
+    };
+    let (low, high) = (onto(9.0), onto(14.0));
+    assert_eq!(low.value("pcod_gigacrowd"), Some(0.0));
+    assert!(close(high.value("pcod_gigacrowd"), 100.0, 1e-9), "{high:?}");
+    assert_eq!((high.counts.gt_depth_from_ground_plane, high.counts.gt_without_depth), (1, 0));
+    assert!(high.choices.iter().any(|c| c.contains("projected orthogonally onto the ground")));
+    // Without a ground plane there is no depth: b leaves PCOD's M and G, leaving one person
+    // (fewer than two matches ⇒ 0 by default), counted, and the note names the fix.
+    let r = run(&[missing], &p);
+    assert_eq!((r.value("pcod_gigacrowd"), r.counts.gt_without_depth), (Some(0.0), 1));
+    assert!(r.notes.iter().any(|n| n.contains("pcod_depth")), "{:?}", r.notes);
 }
 
 /// Items 4 and 7: a frame with fewer than two matches scores 0 in every positive metric (or
@@ -199,13 +217,15 @@ fn fidelity_few_matches_score_zero_and_ss_score_are_reported() {
     let frames = [two, one];
     let mut p = ProtocolConfig::preset(Preset::Gigacrowd);
     p.association = Association::GtBoxes;
-    // Zero (default): frame 1 scores 0 everywhere but RP ⇒ means (100 + 0)/2 = 50 for PA-PPDS,
-    // SS, PCOD and OKS; Score (76 + 0)/2 = 38; RP (0.48 + 0)/2 = 0.24.
+    // Zero (default): frame 1 scores 0 in the pairwise metrics ⇒ means (100 + 0)/2 = 50 for
+    // PA-PPDS, SS and PCOD; its one exact match scores OKS 1 × 1/1 ⇒ OKS 100; Score (76 +
+    // 0.4·100)/2 = 58; RP (0.48 + 0)/2 = 0.24.
     let r = run(&frames, &p);
-    for k in ["pa_ppds", "ss", "pcod_gigacrowd", "oks"] {
+    for k in ["pa_ppds", "ss", "pcod_gigacrowd"] {
         assert!(close(r.value(k), 50.0, 1e-9), "{k}: {:?}", r.value(k));
     }
-    assert!(close(r.value("score"), 38.0, 1e-9), "{:?}", r.value("score"));
+    assert!(close(r.value("oks"), 100.0, 1e-9), "{:?}", r.value("oks"));
+    assert!(close(r.value("score"), 58.0, 1e-9), "{:?}", r.value("score"));
     assert!(close(r.value("rp"), 0.24, 1e-12), "{:?}", r.value("rp"));
     assert_eq!(r.counts.frames_few_matches, 1);
     let md = r.to_markdown();
@@ -273,8 +293,8 @@ fn fidelity_pa_ppds_scale_fit_is_named_and_changes_the_value() {
 #[test]
 fn fidelity_people_without_keypoints_are_left_out_of_oks() {
     // Two people with keypoints predicted exactly, a third without keypoints whose prediction
-    // sits on its (zero-conf) keypoints. OKS-greedy: the third GT has no OKS row ⇒ a miss,
-    // its prediction a false positive; M = 2 of G = 3.
+    // sits on its (zero-conf) keypoints. OKS-greedy: the third GT has no OKS row ⇒ a miss;
+    // its prediction, made from a box the metrics leave out, is not associated.
     let a = crowd_gt([0.0, 0.0, 10.0], Some([0.0, 1.0, 10.0]), 100.0, true);
     let b = crowd_gt([1.0, 0.0, 12.0], Some([1.0, 1.0, 12.0]), 400.0, true);
     let c = crowd_gt([2.0, 0.0, 14.0], Some([2.0, 1.0, 14.0]), 700.0, false);
@@ -287,12 +307,196 @@ fn fidelity_people_without_keypoints_are_left_out_of_oks() {
     let p = giga(&[MetricKind::Oks, MetricKind::PaPpds]);
     let r = run(std::slice::from_ref(&frame), &p);
     assert_eq!((r.counts.matched, r.counts.unmatched_gt, r.counts.gt_without_keypoints), (2, 1, 1));
+    assert_eq!((r.counts.unscored_predictions, r.counts.false_positives), (1, 0));
     // OKS: mean 1 over the two matched × 2 matched / 2 people with keypoints = 100 %;
-    // PA-PPDS: 1 × r = 2/3 (the miss counts in G).
+    // PA-PPDS: the person without keypoints is out of its G as well ⇒ 1 × 2/2 = 100 %.
     assert!(close(r.value("oks"), 100.0, 1e-9), "{:?}", r.value("oks"));
-    assert!(close(r.value("pa_ppds"), 200.0 / 3.0, 1e-9), "{:?}", r.value("pa_ppds"));
-    assert!(r.notes.iter().any(|n| n.contains("without keypoints are left out of OKS")));
+    assert!(close(r.value("pa_ppds"), 100.0, 1e-9), "{:?}", r.value("pa_ppds"));
+    assert!(r.notes.iter().any(|n| n.contains("without keypoints are left out of every")));
     // GT boxes: all three matched, OKS still over the two with keypoints ⇒ 100 %.
     let boxes = ProtocolConfig { association: Association::GtBoxes, ..p };
     assert!(close(run(&[frame], &boxes).value("oks"), 100.0, 1e-9));
+}
+
+// The GigaCrowd G of each metric, its torso and depth sources, OKS at one match, the ε of the
+// OKS association, and JTA's compat frames.
+
+/// Ten people 1 m apart, predicted exactly (torso at the GT torso, keypoints copied), hvip
+/// depths in the order of the torsos.
+fn crowd_row(n: usize) -> EvalFrame {
+    let gt: Vec<GtPerson> = (0..n)
+        .map(|k| {
+            let (x, z) = (k as f64, 10.0 + 0.5 * k as f64);
+            crowd_gt([x, 0.0, z], Some([x, 1.0, z]), 100.0 * k as f64, true)
+        })
+        .collect();
+    let pred =
+        gt.iter().enumerate().map(|(k, g)| crowd_pred(g, k, g.torso.unwrap_or_default())).collect();
+    EvalFrame { key: key("0"), gt, pred }
+}
+
+fn all_giga() -> ProtocolConfig {
+    giga(&[
+        MetricKind::Ppds,
+        MetricKind::PaPpds,
+        MetricKind::Oks,
+        MetricKind::PcodGigacrowd,
+        MetricKind::Rp,
+        MetricKind::Ss,
+        MetricKind::Score,
+    ])
+}
+
+/// A GigaCrowd person without `torso_center` has no torso: its joints are zeros with conf 0
+/// (2D-only), whose mean would be the camera centre.
+#[test]
+fn crowd_person_without_torso_centre_leaves_the_torso_metrics() {
+    let mut frame = crowd_row(10);
+    frame.gt[9].torso = None;
+    // The other nine keep every pair exact: PPDS = PA-PPDS = SS = 100 on G = M = 9; OKS and
+    // PCOD (hvip depths) score all ten; Score 100, RP 0.
+    let r = run(std::slice::from_ref(&frame), &all_giga());
+    for k in ["ppds", "pa_ppds", "ss", "oks", "pcod_gigacrowd", "score"] {
+        assert!(close(r.value(k), 100.0, 1e-9), "{k}: {:?}", r.value(k));
+    }
+    assert_eq!(r.value("rp"), Some(0.0));
+    assert_eq!(r.counts.gt_without_torso, 1);
+    assert!(r.notes.iter().any(|n| n.contains("without a torso centre")), "{:?}", r.notes);
+    assert!(r.choices.iter().any(|c| c.contains("no fallback to zero joints")));
+    // Joints with conf 1 are a torso: the layout's shoulders and hips, absolute.
+    let mut joints = frame.clone();
+    joints.gt[9].joints = vec![[0.0, 0.0, 0.0, 1.0]; 26];
+    for k in [5, 6, 11, 12] {
+        joints.gt[9].joints[k] = [9.0, 0.0, 14.5, 1.0];
+    }
+    let r = run(&[joints], &all_giga());
+    assert!(close(r.value("ppds"), 100.0, 1e-9) && r.counts.gt_without_torso == 0, "{r:?}");
+}
+
+/// People without keypoints are out of G of every GigaCrowd metric, RP included, and the
+/// predictions made from their boxes out of P.
+#[test]
+fn crowd_people_without_keypoints_leave_every_metric_and_rp() {
+    // a, b with keypoints, c, d without, all four predicted from their boxes, and one false
+    // positive detection far away. G = 2 (a, b), M = 2, P = 3 (a's, b's, the detection):
+    // PA-PPDS = SS = PCOD = OKS = 100, RP = clip(3/2 − 1.02) = 0.48, Score = 1 − 0.24 = 76.
+    let mut frame = crowd_row(4);
+    for g in &mut frame.gt[2..] {
+        g.keypoints_2d.iter_mut().for_each(|k| k[2] = 0.0);
+    }
+    let mut fp = crowd_pred(&crowd_gt([5.0, 0.0, 20.0], None, 5000.0, true), 0, [5.0, 0.0, 20.0]);
+    fp.gt_index = None;
+    frame.pred.push(fp);
+    let r = run(std::slice::from_ref(&frame), &all_giga());
+    for k in ["ppds", "pa_ppds", "ss", "oks", "pcod_gigacrowd"] {
+        assert!(close(r.value(k), 100.0, 1e-9), "{k}: {:?}", r.value(k));
+    }
+    assert!(close(r.value("rp"), 0.48, 1e-12), "{:?}", r.value("rp"));
+    assert!(close(r.value("score"), 76.0, 1e-9), "{:?}", r.value("score"));
+    assert_eq!((r.counts.gt_without_keypoints, r.counts.unscored_predictions), (2, 2));
+    // The same under GT boxes: c's and d's pairs are out of every metric.
+    let boxes = ProtocolConfig { association: Association::GtBoxes, ..all_giga() };
+    let b = run(&[frame], &boxes);
+    assert!(close(b.value("pa_ppds"), 100.0, 1e-9) && close(b.value("rp"), 0.48, 1e-12), "{b:?}");
+}
+
+/// OKS is the mean over the matched pairs × M/G whatever `few_matches` says: one exact match
+/// of three people scores 1/3.
+#[test]
+fn crowd_oks_scores_a_single_match() {
+    let mut frame = crowd_row(3);
+    frame.pred.truncate(1);
+    for few in [FewMatches::Zero, FewMatches::Exclude] {
+        let p = ProtocolConfig { few_matches: few, ..all_giga() };
+        let r = run(std::slice::from_ref(&frame), &p);
+        assert!(close(r.value("oks"), 100.0 / 3.0, 1e-9), "{few:?}: {:?}", r.value("oks"));
+        // Zero: PA-PPDS = SS = PCOD = 0, RP 0 (P = 1 < G) ⇒ Score = 0.4 · 1/3.
+        if few == FewMatches::Zero {
+            assert!(close(r.value("score"), 40.0 / 3.0, 1e-9), "{:?}", r.value("score"));
+        } else {
+            assert_eq!(r.value("score"), None);
+        }
+    }
+    // No match at all: 0.
+    frame.pred.clear();
+    assert_eq!(run(&[frame], &all_giga()).value("oks"), Some(0.0));
+}
+
+/// The OKS association divides by the GT area floored at ε, the reported OKS by that + ε
+/// (the reproduction adds ε in the reported value only).
+#[test]
+fn crowd_oks_association_floors_the_area_and_the_reported_value_adds_eps() {
+    // Frame "match": one prediction P with every keypoint at (0, 0) but the nose at (0, d),
+    // d² = (2σ)²·2ε (σ = 0.026). GT 1: all keypoints at (0, 0), zero area ⇒ association
+    // e = d²/(2σ)²/ε/2 = 1 ⇒ OKS (16 + e⁻¹)/17 = 0.962816; with + ε it would be
+    // (16 + e^−½)/17 = 0.976855. GT 2: the nose at (δ, 0), area 10 000, δ² = 0.75·(2σ)²·2·10⁴
+    // ⇒ OKS ≈ (16 + e^−0.75)/17 = 0.968963, between the two: floored, GT 2 takes P (GT 1's
+    // collision drops it); reported = GT 2's OKS × 1/2.
+    let eps = f64::EPSILON;
+    let s2 = (2.0f64 * 0.026).powi(2);
+    let d = (s2 * 2.0 * eps).sqrt();
+    let delta = (0.75 * s2 * 2.0 * 1e4).sqrt();
+    let person = |nose: [f64; 2], bbox: [f64; 4]| {
+        let mut kp = vec![[0.0, 0.0, 1.0]; 26];
+        kp[0] = [nose[0], nose[1], 1.0];
+        GtPerson {
+            joints: vec![[0.0; 4]; 26],
+            keypoints_2d: kp,
+            bbox,
+            torso: Some([0.0, 0.0, 10.0]),
+            hvip_3d: Some([0.0, 1.0, 10.0]),
+            ..Default::default()
+        }
+    };
+    let gt1 = person([0.0, 0.0], [0.0, 0.0, 0.0, 0.0]);
+    let gt2 = person([delta, 0.0], [0.0, 0.0, 100.0, 100.0]);
+    let mut kp = vec![[0.0, 0.0]; 26];
+    kp[0] = [0.0, d];
+    let pred = PredPerson {
+        gt_index: None,
+        joints: vec![[0.0; 3]; 26],
+        cam_t: [0.0, 0.0, 10.0],
+        keypoints_2d: Some(kp),
+        ..Default::default()
+    };
+    let oks_only = giga(&[MetricKind::Oks]);
+    let frame =
+        EvalFrame { key: key("match"), gt: vec![gt1.clone(), gt2], pred: vec![pred.clone()] };
+    let r = run(&[frame], &oks_only);
+    let e2 = (delta * delta + d * d) / s2 / (1e4 + eps) / 2.0;
+    let gt2_reported = (16.0 + (-e2).exp()) / 17.0;
+    assert!(close(Some(gt2_reported), 0.968_963, 1e-6));
+    assert!(close(r.value("oks"), 100.0 * gt2_reported / 2.0, 1e-9), "{:?}", r.value("oks"));
+    // Frame "reported": GT 1 alone is matched either way; its reported OKS has the + ε.
+    let frame = EvalFrame { key: key("reported"), gt: vec![gt1], pred: vec![pred] };
+    let r = run(&[frame], &oks_only);
+    let reported = (16.0 + (-0.5f64).exp()) / 17.0;
+    assert!(close(r.value("oks"), 100.0 * reported, 1e-9), "{:?}", r.value("oks"));
+}
+
+/// GroupRec's `jta()` scores only the frames it has predictions for; LoCO every test frame.
+#[test]
+fn jta_compat_skips_frames_without_predictions() {
+    let e = skeleton(&[]);
+    let frames = [
+        // Predicted exactly ⇒ 100.
+        EvalFrame {
+            key: key("a"),
+            gt: vec![jta_gt(e.clone())],
+            pred: vec![jta_oracle(&e, Some(0))],
+        },
+        // Annotated, nothing predicted ⇒ 0 under LoCO.
+        EvalFrame { key: key("b"), gt: vec![jta_gt(e.clone())], pred: vec![] },
+        // No people, no predictions ⇒ 100 under LoCO.
+        EvalFrame { key: key("c"), ..Default::default() },
+    ];
+    let loco = run(&frames, &jta_protocol());
+    assert!(close(loco.value("f1@0.4"), 200.0 / 3.0, 1e-9), "{:?}", loco.value("f1@0.4"));
+    let compat = ProtocolConfig { compat_grouprec_bounds: true, ..jta_protocol() };
+    let r = run(&frames, &compat);
+    assert!(close(r.value("f1@0.4"), 100.0, 1e-9), "{:?}", r.value("f1@0.4"));
+    let count =
+        r.overall().and_then(|c| c.values.iter().find(|v| v.key == "f1@0.4")).map(|v| v.count);
+    assert_eq!(count, Some(1));
+    assert!(r.choices.iter().any(|c| c.contains("frames without a prediction are not scored")));
 }

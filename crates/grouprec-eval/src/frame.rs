@@ -70,17 +70,64 @@ pub struct GtPerson {
     pub eval_joints: Option<EvalSkeleton>,
     /// GigaCrowd's `hvip3d` (camera frame, metres): the depth [`crate::PcodDepth::Hvip`] reads.
     pub hvip_3d: Option<[f64; 3]>,
+    /// The frame's ground plane `n·X + d = 0` as `[nx, ny, nz, d]` (camera frame, GigaCrowd):
+    /// without `hvip3d`, [`crate::PcodDepth::Hvip`] takes the torso centre's orthogonal
+    /// projection onto it, the ground point as the reproduction defines it.
+    pub ground_plane: Option<[f64; 4]>,
+    /// No sample was built for this person (nothing of its box is in the image,
+    /// [`FrameAnnotation::ground_truth_only`]): it has no prediction of its own.
+    pub ground_truth_only: bool,
 }
 
 impl GtPerson {
-    /// Takes the evaluation-only ground truth of `person` (its annotation): the JTA-22
-    /// evaluation skeleton, `hvip3d`, and the torso centre when this person has none.
-    pub fn annotate(&mut self, person: &PersonAnnotation) {
+    /// Takes the evaluation-only ground truth of `person` (its annotation in `frame`): the
+    /// JTA-22 evaluation skeleton, `hvip3d`, the frame's ground plane, and the torso centre
+    /// when this person has none.
+    pub fn annotate(&mut self, frame: &FrameAnnotation, person: &PersonAnnotation) {
         self.eval_joints = EvalSkeleton::of(person);
         self.hvip_3d = person.hvip_3d;
+        self.ground_plane = frame.ground_plane;
         if self.torso.is_none() {
             self.torso = person.torso_center;
         }
+    }
+
+    /// A person of `frame`'s [`FrameAnnotation::ground_truth_only`] as ground truth: its 3D
+    /// joints (which must be in `layout`, the protocol's ground-truth layout; a person without
+    /// them gets zero joints with conf 0), keypoints as Halpe-26, box and the evaluation-only
+    /// ground truth of [`Self::annotate`]. Errors name what does not fit.
+    pub fn from_annotation(
+        frame: &FrameAnnotation,
+        person: &PersonAnnotation,
+        layout: JointLayout,
+        sample: usize,
+    ) -> Result<Self, String> {
+        let joints = match &person.joints_3d {
+            Some(j) if j.layout == layout && j.points.len() == layout.len() => j.points.clone(),
+            Some(j) => {
+                return Err(format!(
+                    "ground-truth-only person {} has {} 3D joints ({} rows), the protocol \
+                     reads {layout}",
+                    person.id,
+                    j.layout,
+                    j.points.len()
+                ));
+            }
+            None => vec![[0.0; 4]; layout.len()],
+        };
+        let mut out = Self {
+            sample,
+            joints,
+            keypoints_2d: person
+                .keypoints_2d
+                .as_ref()
+                .map_or_else(|| vec![[0.0; 3]; 26], grouprec_data::joints::to_halpe26),
+            bbox: person.bbox.unwrap_or([0.0; 4]),
+            ground_truth_only: true,
+            ..Default::default()
+        };
+        out.annotate(frame, person);
+        Ok(out)
     }
 
     /// Whether the person has 2D keypoints (a COCO-17 keypoint with conf > 0): GigaCrowd's

@@ -43,20 +43,23 @@
 //!
 //! **Empty and degenerate inputs are defined results, never a division by zero:** no person ⇒
 //! an empty [`PerPerson`] whose mean is `None`; a pooled PCK without a counted joint ⇒ `None`;
-//! a frame with fewer than two matched people scores 0 in PCOD and the GigaCrowd scores (the
-//! public reproduction; [`FewMatches::Exclude`] leaves it out instead); JTA frames follow
+//! a frame with fewer than two matched people scores 0 in PCOD and the pairwise GigaCrowd
+//! scores PPDS, PA-PPDS and SS (the public reproduction; [`FewMatches::Exclude`] leaves it out
+//! instead), while its OKS is the mean over the matches it has × M/G; JTA frames follow
 //! LoCO's empty-set rules; a degenerate Procrustes source (all points equal) uses
 //! `grouprec-geometry`'s least-squares answer (scale 0: every point on the target centroid)
 //! instead of the official 0/0.
 //!
 //! **Ground truth the batches lack.** The JTA F1 reads each person's JTA-22 evaluation skeleton
-//! and the GigaCrowd PCOD its `hvip3d`; batches carry neither, so
-//! [`Evaluator::add_annotations`] takes them from the dataset's frames (and adds the
-//! annotated frames without people, which F1 averages over).
+//! and the GigaCrowd PCOD its `hvip3d` (or the ground plane its torso is projected onto);
+//! batches carry neither, so [`Evaluator::add_annotations`] takes them from the dataset's
+//! frames, and adds the annotated frames without people, which F1 averages over, and the
+//! people no sample is built for (`ground_truth_only`: nothing of their box in the image),
+//! which stay ground truth without a prediction.
 //!
 //! **GigaCrowd's official evaluator is not public** (Crowd3D README); PA-PPDS, SS, RP, the
-//! GigaCrowd OKS and the GigaCrowd PCOD here are a local reproduction of the formulas in the
-//! a public third-party reproduction, and numbers from them must be labelled unofficial.
+//! GigaCrowd OKS and the GigaCrowd PCOD here are a local reproduction of the formulas of a
+//! public third-party reproduction, and numbers from them must be labelled unofficial.
 #![warn(missing_docs)]
 
 mod error;

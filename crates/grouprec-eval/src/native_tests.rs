@@ -43,7 +43,7 @@ fn gt_people(f: &FrameAnnotation, sample: usize) -> Vec<GtPerson> {
                 bbox: p.bbox.unwrap_or([0.0; 4]),
                 ..Default::default()
             };
-            g.annotate(p);
+            g.annotate(f, p);
             g
         })
         .collect()
@@ -209,12 +209,16 @@ fn native_gigacrowd_fixture_gives_the_gigacrowd_table() {
     }
     // The fixture's two people of image 0 have identical keypoints: OKS-greedy gives both
     // the same prediction and drops the second GT (no second-best retry) ⇒ one match in each
-    // image, so by default (few_matches = zero) every positive metric is 0 in both.
+    // image, so by default (few_matches = zero) the pairwise metrics are 0 in both; OKS is
+    // the mean over the one match × M/G: image 0 1 × 1/2, image 1 1 × 1/1 ⇒ 75 %; Score =
+    // 0.4·OKS − 0.5·RP (RP 0: P = G) ⇒ (20 + 40)/2 = 30 %.
     let r = run(&eval_frames, &protocol);
     assert_eq!((r.counts.matched, r.counts.unmatched_gt, r.counts.false_positives), (2, 1, 1));
-    for k in ["pa_ppds", "oks", "pcod_gigacrowd", "ss", "score"] {
+    for k in ["pa_ppds", "pcod_gigacrowd", "ss"] {
         assert_eq!(r.value(k), Some(0.0), "{k}");
     }
+    assert!(r.value("oks").is_some_and(|v| (v - 75.0).abs() < 1e-9), "{r:?}");
+    assert!(r.value("score").is_some_and(|v| (v - 30.0).abs() < 1e-9), "{r:?}");
     assert_eq!(r.value("rp"), Some(0.0));
     // Excluding those frames from the pairwise metrics: OKS image 0 = 1 × 1/2, image 1 = 1
     // ⇒ 75 %; PA-PPDS and PCOD n/a (no frame with two matches).
@@ -223,12 +227,14 @@ fn native_gigacrowd_fixture_gives_the_gigacrowd_table() {
     assert!(e.value("oks").is_some_and(|v| (v - 75.0).abs() < 1e-9), "{e:?}");
     assert_eq!((e.value("pa_ppds"), e.value("pcod_gigacrowd")), (None, None));
     // With GT boxes: image 0 has both people exactly (PA-PPDS, OKS 100; PCOD 100 on the hvip
-    // depths 30 < 31 against the predicted torsos 30 < 31), image 1 one person ⇒ 0 ⇒ 50 each.
+    // depths 30 < 31 against the predicted torsos 30 < 31), image 1 one person ⇒ 0 in the
+    // pairwise metrics ⇒ 50 each; its one match scores OKS 100 ⇒ 100.
     let gt_boxes = ProtocolConfig { association: crate::Association::GtBoxes, ..protocol.clone() };
     let b = run(&eval_frames, &gt_boxes);
-    for k in ["pa_ppds", "oks", "pcod_gigacrowd"] {
+    for k in ["pa_ppds", "pcod_gigacrowd"] {
         assert!(b.value(k).is_some_and(|v| (v - 50.0).abs() < 1e-9), "{k}: {b:?}");
     }
+    assert!(b.value("oks").is_some_and(|v| (v - 100.0).abs() < 1e-9), "{b:?}");
     let md = r.to_markdown();
     assert!(
         md.contains("| set | PA-PPDS (%)↑ | OKS (%)↑ | PCOD (%)↑ | RP↓ | SS (%)↑ | Score (%)↑ |"),
@@ -330,5 +336,109 @@ fn native_and_pkl_jta_give_identical_f1() {
     let layout = ProtocolConfig { f1_ground_truth: crate::F1GroundTruth::GtJoints, ..halpe };
     let old = run(&build(&pkl_frames), &layout).value("f1@0.4");
     assert!(old.is_some_and(|v| (v - expect(2.0 / 3.0)).abs() < 1e-9), "{old:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// An evaluator over oracle frames of `ds` (every person the reader gives a sample for,
+/// predicted exactly) with the dataset's annotations attached.
+fn evaluate_with_annotations(
+    ds: &dyn Dataset,
+    protocol: &ProtocolConfig,
+    maps: (&[usize], &[usize]),
+) -> Report {
+    let body = grouprec_smpl::BodyModel::surrogate();
+    let device = grouprec_device::flex();
+    let mut ev = crate::Evaluator::new(protocol.clone(), &body, &device).expect("evaluator");
+    for (s, f) in frames(ds).iter().enumerate() {
+        let gt = gt_people(f, s);
+        let pred = gt.iter().enumerate().map(|(i, g)| oracle(g, maps.0, maps.1, i)).collect();
+        if !gt.is_empty() {
+            ev.add_frame(EvalFrame { key: key(f), gt, pred });
+        }
+        ev.add_annotation(f);
+    }
+    ev.finish(RunInfo::default()).expect("evaluate")
+}
+
+/// CRMH keeps a confident body that projects outside the image: no crop, so no prediction,
+/// but still ground truth — a miss under GT boxes.
+#[test]
+fn native_panoptic_body_outside_the_image_is_a_miss() {
+    use grouprec_data::fixtures::{
+        PanopticCameraEntry, panoptic_skeleton, write_panoptic_calibration, write_panoptic_scene,
+    };
+    use grouprec_data::panoptic::Camera;
+    let root = temp("panoptic-outside");
+    let seq = "160422_haggling1";
+    let identity = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+    let k = [1000.0, 0.0, 960.0, 0.0, 1000.0, 540.0, 0.0, 0.0, 1.0];
+    let cam =
+        Camera { k, dist: [0.0; 5], r: identity, t: [0.0, 0.0, 300.0], resolution: [1920, 1080] };
+    let entry = PanopticCameraEntry { name: "00_16".into(), kind: "hd".into(), camera: cam };
+    write_panoptic_calibration(&root.join(seq).join(format!("calibration_{seq}.json")), &[entry])
+        .expect("calibration");
+    // Body 0 300 cm to the right (partly in the image), body 1 400 cm (every joint at
+    // u ≥ 2200 > 1920: its clamped box is empty).
+    write_panoptic_scene(
+        &root.join(seq).join("hdPose3d_stage1_coco19/body3DScene_00000001.json"),
+        &[(0, panoptic_skeleton(300.0, 0.9)), (1, panoptic_skeleton(400.0, 0.9))],
+    )
+    .expect("scene");
+    let ds = Panoptic::open(&PanopticOptions {
+        name: "Panoptic".into(),
+        root: root.clone(),
+        split: Split::Test,
+        sequences: Some(vec![seq.into()]),
+        cameras: Some(vec!["00_16".into()]),
+        joints: JointLayout::PanopticCoco19,
+        visibility: Default::default(),
+    })
+    .expect("open");
+    let lsp = lsp_map(JointLayout::PanopticCoco19).expect("lsp");
+    let r = evaluate_with_annotations(
+        &ds,
+        &ProtocolConfig::preset(Preset::PanopticLsp14),
+        (&HALPE_TO_LSP, &lsp),
+    );
+    // Body 0 exact (0 mm), body 1 missed (150 mm), one batch ⇒ 75 mm.
+    assert!(r.value("mpjpe_lsp").is_some_and(|v| (v - 75.0).abs() < 1e-9), "{r:?}");
+    assert_eq!((r.counts.gt_people, r.counts.unmatched_gt), (2, 1));
+    assert_eq!(r.counts.ground_truth_only, 1);
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// A JTA person of LoCO's split with nothing on screen is never predicted (LoCO detects
+/// people in the image): a frame of only such people has nothing to find and nothing found.
+#[test]
+fn native_jta_people_with_nothing_on_screen_get_no_prediction() {
+    let dir = temp("jta-offscreen");
+    // seq_256 frame 10: one person, every joint at x2d = 2000 (off screen, not occluded).
+    let rows: Vec<grouprec_data::jta::JtaRow> = (0..22)
+        .map(|j| {
+            let jf = f64::from(j);
+            [10.0, 1.0, jf, 2000.0 + jf, 300.0, 1.0, 0.1 * jf, 12.0, 0.0, 0.0]
+        })
+        .collect();
+    fixtures::write_jta_json(&dir.join("annotations/test/seq_256.json"), &rows).expect("rows");
+    let ds = Jta::open(&JtaOptions {
+        name: "JTA".into(),
+        root: dir.clone(),
+        split: Split::Test,
+        sequences: None,
+        frame_step: None,
+        protocol: None,
+    })
+    .expect("open");
+    let r = evaluate_with_annotations(
+        &ds,
+        &ProtocolConfig::preset(Preset::Jta),
+        (&HALPE_TO_JTA_14, &JTA_22_TO_JTA_14),
+    );
+    // LoCO's 90 test frames, every one with both sets empty ⇒ 100 %.
+    for t in ["f1@0.4", "f1@0.8", "f1@1.2"] {
+        assert!(r.value(t).is_some_and(|v| (v - 100.0).abs() < 1e-9), "{t}: {:?}", r.value(t));
+    }
+    assert_eq!((r.counts.frames, r.counts.gt_people, r.counts.predictions), (90, 1, 0));
+    assert_eq!(r.counts.ground_truth_only, 1);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -30,9 +30,10 @@
 //! f1_ground_truth = "jta_eval"   # default: JTA-22 evaluation joints + 2D on-screen test (official);
 //!                                # "gt_joints": the gt_joints layout's 14 JTA joints, conf > 0
 //! compat_grouprec_bounds = false # default: LoCO's on-screen test; true: GroupRec jta()'s
+//!                                # (and only the frames with predictions)
 //! pcod_depth = "hvip"            # default: GT hvip3d z (GigaCrowd doc §1.3); "torso": torso z
-//! few_matches = "zero"           # default: frames with < 2 matches score 0 (reproduction);
-//!                                # "exclude": they leave the pairwise metrics' means
+//! few_matches = "zero"           # default: frames with < 2 matches score 0 in the pairwise
+//!                                # metrics (reproduction); "exclude": they leave their means
 //! pa_fit = "rms_ratio"           # default: trimesh's RMS-spread scale (reproduction);
 //!                                # "least_squares": Umeyama
 //! [[protocol.sequences]]         # default []: per-sequence columns (substring of the sequence name)
@@ -152,13 +153,15 @@ pub enum MetricKind {
     /// JTA joint-detection F1 at the three thresholds, absolute joints, mean over frames, %.
     F1,
     /// GroupRec's PCOD (pairwise depth order of matched people, 0.3 m equal band), mean over
-    /// frames with ≥ 2 matched people, %.
+    /// frames, %; a frame with fewer than two matched people follows [`FewMatches`] (0 by
+    /// default, not counted under `exclude`).
     Pcod,
     /// GigaCrowd PA-PPDS (unofficial reproduction), %.
     PaPpds,
     /// GigaCrowd PPDS (unofficial reproduction), %.
     Ppds,
-    /// GigaCrowd OKS (COCO-17, all joints, × match rate; unofficial reproduction), %.
+    /// GigaCrowd OKS (COCO-17, all joints, mean over the matched pairs × match rate, so a
+    /// single match scores; unofficial reproduction), %.
     Oks,
     /// GigaCrowd PCOD (sign agreement × match rate; unofficial reproduction), %.
     PcodGigacrowd,
@@ -228,20 +231,24 @@ pub enum F1GroundTruth {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PcodDepth {
-    /// The z of the GT `hvip3d` (the torso projected onto the ground plane), as the public reproduction
-    /// §1.3 and the public reproduction compare; a matched person without one is an error.
+    /// The z of the GT `hvip3d` (the torso centre projected onto the ground plane), as the
+    /// public reproduction compares; a person without `hvip3d` takes that projection of its
+    /// torso centre onto the frame's ground plane itself, and one with neither is left out of
+    /// PCOD (counted in the report).
     #[default]
     Hvip,
-    /// The z of the GT torso centre (`torso_center`, else the layout's shoulders and hips).
+    /// The z of the GT torso centre (`torso_center`, else the layout's shoulders and hips when
+    /// all four are annotated).
     Torso,
 }
 
-/// What a frame with fewer than two matched people scores in the per-frame crowd metrics
-/// (PCOD, PPDS, PA-PPDS, SS, OKS, Score).
+/// What a frame with fewer than two matched people scores in the pairwise per-frame metrics
+/// (PCOD, PPDS, PA-PPDS, SS). OKS is not pairwise: it is the mean over the matches there are
+/// × M/G either way (0 only without a match), and RP is computed as usual.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FewMatches {
-    /// 0 for every positive metric (the public reproduction); RP is computed as usual.
+    /// 0 for the pairwise metrics (the public reproduction), and Score from those zeros.
     #[default]
     Zero,
     /// Undefined for the pairwise metrics (PCOD, PPDS, PA-PPDS, SS, Score), so the frame
@@ -319,9 +326,11 @@ pub struct ProtocolConfig {
     /// F1 ground truth.
     #[serde(default)]
     pub f1_ground_truth: F1GroundTruth,
-    /// F1's on-screen test as GroupRec's `jta()` evaluates it (its y test is defeated by
+    /// F1 as GroupRec's `jta()` evaluates it: its on-screen test (the y test is defeated by
     /// operator precedence: a joint is dropped only when `x < 0` or `x > 1920`, `x > 1921`
-    /// when `y` is off screen); default false = LoCO's `0 ≤ int(x) ≤ 1920, 0 ≤ int(y) ≤ 1080`.
+    /// when `y` is off screen), and only the frames it has predictions for (it iterates over
+    /// them); default false = LoCO's `0 ≤ int(x) ≤ 1920, 0 ≤ int(y) ≤ 1080` over every test
+    /// frame.
     #[serde(default)]
     pub compat_grouprec_bounds: bool,
     /// GigaCrowd PCOD ground-truth depth.

@@ -83,9 +83,30 @@ pub struct Counts {
     /// [`crate::FewMatches`]).
     #[serde(default)]
     pub frames_few_matches: usize,
-    /// Ground-truth people without 2D keypoints, left out of OKS (GigaCrowd `keypoints: null`).
+    /// Ground-truth people without 2D keypoints (GigaCrowd `keypoints: null`), left out of
+    /// every GigaCrowd metric: OKS-greedy can never associate them.
     #[serde(default)]
     pub gt_without_keypoints: usize,
+    /// Predictions made from the box of a person without keypoints, left out of the OKS
+    /// association and of RP's P as that person is left out of G.
+    #[serde(default)]
+    pub unscored_predictions: usize,
+    /// People with keypoints but no ground-truth torso (no `torso_center`, torso joints not
+    /// all annotated), left out of PPDS, PA-PPDS and SS (and of PCOD on torso depth).
+    #[serde(default)]
+    pub gt_without_torso: usize,
+    /// People with keypoints whose PCOD depth is their torso centre projected onto the ground
+    /// plane (no `hvip3d`).
+    #[serde(default)]
+    pub gt_depth_from_ground_plane: usize,
+    /// People with keypoints without a PCOD depth (no `hvip3d`, and no torso centre or ground
+    /// plane to project it from), left out of PCOD.
+    #[serde(default)]
+    pub gt_without_depth: usize,
+    /// Ground-truth people no sample was built for (nothing of their box in the image): no
+    /// prediction of their own, so a miss under GT boxes.
+    #[serde(default)]
+    pub ground_truth_only: usize,
 }
 
 /// One metric value of one column.
@@ -348,10 +369,12 @@ pub fn choices(protocol: &ProtocolConfig, counts: &Counts) -> Vec<String> {
                  (f1_ground_truth = jta_eval), kept when on screen in 2D — {}",
                 if p.compat_grouprec_bounds {
                     "GroupRec jta()'s test as it runs (compat_grouprec_bounds = true: dropped \
-                     only when x < 0 or x > 1920, 1921 with y off screen)"
+                     only when x < 0 or x > 1920, 1921 with y off screen); as jta() iterates \
+                     over its predictions, frames without a prediction are not scored"
                 } else {
                     "LoCO's 0 ≤ int(x) ≤ 1920 and 0 ≤ int(y) ≤ 1080 \
-                     (compat_grouprec_bounds = false)"
+                     (compat_grouprec_bounds = false); every test frame is scored, with or \
+                     without predictions"
                 }
             ),
             F1GroundTruth::GtJoints => format!(
@@ -378,16 +401,33 @@ pub fn choices(protocol: &ProtocolConfig, counts: &Counts) -> Vec<String> {
     if crowd.iter().any(|&m| has(m)) {
         out.push(match p.few_matches {
             FewMatches::Zero => format!(
-                "frames with fewer than two matched people ({}): 0 in every positive per-frame \
-                 metric (few_matches = zero, the public reproduction)",
+                "frames with fewer than two matched people ({}): 0 in the pairwise metrics \
+                 PCOD, PPDS, PA-PPDS and SS (few_matches = zero, the public reproduction); OKS \
+                 is the mean over the matches there are × M/G, 0 only without a match",
                 counts.frames_few_matches
             ),
             FewMatches::Exclude => format!(
                 "frames with fewer than two matched people ({}): left out of PCOD, PPDS, \
-                 PA-PPDS, SS and Score (few_matches = exclude)",
+                 PA-PPDS, SS and Score (few_matches = exclude); OKS is the mean over the \
+                 matches there are × M/G, 0 only without a match",
                 counts.frames_few_matches
             ),
         });
+    }
+    if crowd[..6].iter().any(|&m| has(m)) || has(MetricKind::Rp) {
+        out.push(format!(
+            "GigaCrowd G and M: a person lacking the ground truth a metric reads is left out of \
+             that metric's G and M, so a perfect prediction scores 100 % — without keypoints \
+             ({}; OKS-greedy can never pair them) out of every metric and of RP's G, with the \
+             predictions made from their boxes ({}) out of the association and RP's P; \
+             without a torso centre ({}; no torso_center, torso joints not all annotated — \
+             no fallback to zero joints) out of PPDS, PA-PPDS and SS; without a depth ({}) \
+             out of PCOD",
+            counts.gt_without_keypoints,
+            counts.unscored_predictions,
+            counts.gt_without_torso,
+            counts.gt_without_depth
+        ));
     }
     if has(MetricKind::PaPpds) || has(MetricKind::Ss) {
         out.push(match p.pa_fit {
@@ -402,9 +442,13 @@ pub fn choices(protocol: &ProtocolConfig, counts: &Counts) -> Vec<String> {
     }
     if has(MetricKind::PcodGigacrowd) {
         out.push(match p.pcod_depth {
-            PcodDepth::Hvip => "PCOD depth: GT hvip3d z against the predicted torso z \
-                                (pcod_depth = hvip, as the public reproduction compares)"
-                .to_owned(),
+            PcodDepth::Hvip => format!(
+                "PCOD depth: GT hvip3d z against the predicted torso z (pcod_depth = hvip, as \
+                 the public reproduction compares); without hvip3d, the z of the GT torso \
+                 centre projected orthogonally onto the ground plane, the reproduction's ground \
+                 point ({} people)",
+                counts.gt_depth_from_ground_plane
+            ),
             PcodDepth::Torso => {
                 "PCOD depth: GT torso z against the predicted torso z (pcod_depth = torso)"
                     .to_owned()
@@ -412,10 +456,19 @@ pub fn choices(protocol: &ProtocolConfig, counts: &Counts) -> Vec<String> {
         });
     }
     if has(MetricKind::Oks) {
+        out.push(
+            "OKS: all 17 COCO joints, COCO sigmas, GT box area floored at ε for the \
+             association, + ε in the reported value"
+                .to_owned(),
+        );
+    }
+    if p.metrics.iter().any(|m| m.is_per_person()) || has(MetricKind::F1) {
         out.push(format!(
-            "OKS: all 17 COCO joints, COCO sigmas, GT box area floored at ε for the association, \
-             + ε in the reported value; people without keypoints ({}) left out",
-            counts.gt_without_keypoints
+            "people no sample is built for ({}; nothing of their box in the image: a confident \
+             Panoptic body projecting outside it, a JTA person of LoCO's split with no \
+             evaluation joint on screen) stay ground truth without a prediction: a miss under \
+             GT boxes, their on-screen joints F1 false negatives, none predicted",
+            counts.ground_truth_only
         ));
     }
     if has(MetricKind::Score) {

@@ -69,6 +69,9 @@ struct Pairing {
     shared: usize,
     /// GT people whose (GT-box) prediction was non-finite: left out, not missed.
     excluded: Vec<usize>,
+    /// Predictions left out of the GigaCrowd metrics (made from the box of a person without
+    /// keypoints).
+    unscored: usize,
 }
 
 fn input_error(frame: &EvalFrame, reason: impl Into<String>) -> EvalError {
@@ -91,6 +94,76 @@ fn gt_absolute(p: &GtPerson, frame: GtFrame) -> Vec<[f64; 3]> {
         GtFrame::Camera => [0.0; 3],
     };
     p.joints.iter().map(|j| add([j[0], j[1], j[2]], t)).collect()
+}
+
+/// The GigaCrowd metrics: their G is the people with keypoints ([`scored_by_crowd_metrics`]).
+const CROWD: [MetricKind; 7] = [
+    MetricKind::PaPpds,
+    MetricKind::Ppds,
+    MetricKind::Oks,
+    MetricKind::PcodGigacrowd,
+    MetricKind::Rp,
+    MetricKind::Ss,
+    MetricKind::Score,
+];
+
+fn wants_crowd(protocol: &ProtocolConfig) -> bool {
+    CROWD.iter().any(|m| protocol.metrics.contains(m))
+}
+
+/// Whether a GT person is part of the GigaCrowd metrics: a person without keypoints can
+/// never be OKS-associated, so keeping it in G would cap every metric at `(G − G₀)/G` for a
+/// perfect prediction; it is left out of G of all of them (OKS, PPDS, PA-PPDS, SS, PCOD, RP)
+/// alike, and a prediction made from its box leaves P with it.
+fn scored_by_crowd_metrics(p: &GtPerson) -> bool {
+    p.has_keypoints()
+}
+
+/// The GT torso centre: `torso_center`, else the mean of the layout's shoulders and hips when
+/// all four are annotated. A 2D-only person's joints are zeros with conf 0: averaging them
+/// would put its torso at the camera centre, so it has none.
+fn gt_torso(p: &GtPerson, protocol: &ProtocolConfig) -> Option<[f64; 3]> {
+    if p.torso.is_some() {
+        return p.torso;
+    }
+    let idx = torso_map(protocol.gt_joints)?;
+    idx.iter()
+        .all(|&k| p.joints.get(k).is_some_and(|j| j[3] > 0.0))
+        .then(|| mean_of(&gt_absolute(p, protocol.gt_frame), &idx))
+}
+
+/// `point` moved orthogonally onto the plane `n·X + d = 0` (`None` for a zero normal).
+fn onto_plane(point: [f64; 3], plane: [f64; 4]) -> Option<[f64; 3]> {
+    let n = [plane[0], plane[1], plane[2]];
+    let nn: f64 = n.iter().map(|v| v * v).sum();
+    (nn > 0.0).then(|| {
+        let k = (n[0] * point[0] + n[1] * point[1] + n[2] * point[2] + plane[3]) / nn;
+        std::array::from_fn(|c| point[c] - k * n[c])
+    })
+}
+
+/// Where a GT person's GigaCrowd PCOD depth comes from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Depth {
+    /// `hvip3d` z, or the torso z under [`PcodDepth::Torso`].
+    Given(f64),
+    /// The torso centre projected onto the ground plane (no `hvip3d`).
+    Projected(f64),
+    /// Nothing to take it from.
+    Missing,
+}
+
+fn pcod_depth(p: &GtPerson, torso: Option<[f64; 3]>, protocol: &ProtocolConfig) -> Depth {
+    match protocol.pcod_depth {
+        PcodDepth::Torso => torso.map_or(Depth::Missing, |t| Depth::Given(t[2])),
+        PcodDepth::Hvip => match (p.hvip_3d, torso, p.ground_plane) {
+            (Some(h), _, _) => Depth::Given(h[2]),
+            (None, Some(t), Some(plane)) => {
+                onto_plane(t, plane).map_or(Depth::Missing, |q| Depth::Projected(q[2]))
+            }
+            _ => Depth::Missing,
+        },
+    }
 }
 
 fn pred_absolute(p: &PredPerson) -> Vec<[f64; 3]> {
@@ -147,6 +220,12 @@ fn check_frame(frame: &EvalFrame, protocol: &ProtocolConfig) -> Result<(), EvalE
         if p.hvip_3d.is_some_and(|h| !h.iter().all(|x| x.is_finite())) {
             return Err(input_error(frame, format!("GT person {g} has a non-finite hvip3d")));
         }
+        if p.torso.is_some_and(|t| !t.iter().all(|x| x.is_finite())) {
+            return Err(input_error(frame, format!("GT person {g} has a non-finite torso centre")));
+        }
+        if p.ground_plane.is_some_and(|q| !q.iter().all(|x| x.is_finite())) {
+            return Err(input_error(frame, format!("GT person {g} has a non-finite ground plane")));
+        }
     }
     for (k, p) in frame.pred.iter().enumerate() {
         if p.joints.len() != 26 {
@@ -187,10 +266,13 @@ fn oks_of(pred: &PredPerson, gt: &GtPerson, variant: OksVariant) -> Option<f64> 
     )
 }
 
+/// Pairs predictions with GT people; `unscored` predictions (made from the box of a person
+/// the GigaCrowd metrics leave out) take no part in the OKS association.
 fn associate(
     frame: &EvalFrame,
     protocol: &ProtocolConfig,
     finite: &[bool],
+    unscored: &[bool],
 ) -> Result<Pairing, EvalError> {
     let mut out = Pairing::default();
     let live: Vec<usize> = (0..frame.pred.len()).filter(|&k| finite[k]).collect();
@@ -276,6 +358,7 @@ fn associate(
             out.false_positives = live.len() - used.len();
         }
         Association::OksGreedy => {
+            let live: Vec<usize> = live.into_iter().filter(|&k| !unscored[k]).collect();
             let mut matrix = Vec::with_capacity(frame.gt.len());
             for g in &frame.gt {
                 let mut row = Vec::with_capacity(live.len());
@@ -490,7 +573,6 @@ fn frame_values(
         MetricKind::Pcod,
         MetricKind::PaPpds,
         MetricKind::Ppds,
-        MetricKind::Oks,
         MetricKind::PcodGigacrowd,
         MetricKind::Ss,
         MetricKind::Score,
@@ -498,7 +580,9 @@ fn frame_values(
     if few && g_count > 0 && pairwise.iter().any(|&m| wants(m)) {
         counts.frames_few_matches += 1;
     }
-    if wants(MetricKind::F1) {
+    // GroupRec's `jta()` iterates over the frames of its predictions: with its test, a frame
+    // without a prediction is not scored at all.
+    if wants(MetricKind::F1) && !(protocol.compat_grouprec_bounds && frame.pred.is_empty()) {
         let gt = f1_ground_truth(frame, protocol)?;
         // Every prediction, finite or not: a non-finite joint never matches, so it is a false
         // positive, as in the official code.
@@ -544,85 +628,8 @@ fn frame_values(
                 .and_then(|p| p.percent())
         };
     }
-    let giga = [
-        MetricKind::PaPpds,
-        MetricKind::Ppds,
-        MetricKind::Oks,
-        MetricKind::PcodGigacrowd,
-        MetricKind::Ss,
-        MetricKind::Score,
-    ];
-    if giga.iter().any(|&m| wants(m)) && g_count > 0 {
-        let torso = torso_map(protocol.gt_joints).unwrap_or([0; 4]);
-        let gt_torso: Vec<[f64; 3]> = pairs
-            .iter()
-            .map(|&(_, g)| {
-                let p = &frame.gt[g];
-                p.torso.unwrap_or_else(|| mean_of(&gt_absolute(p, protocol.gt_frame), &torso))
-            })
-            .collect();
-        let pred_torso: Vec<[f64; 3]> = pairs
-            .iter()
-            .map(|&(p, _)| mean_of(&pred_absolute(&frame.pred[p]), &PRED_TORSO))
-            .collect();
-        let input = PpdsInput { gt_torso: &gt_torso, pred_torso: &pred_torso, num_gt: g_count };
-        if wants(MetricKind::Ppds) {
-            out.ppds = if few { degenerate() } else { Some(100.0 * metrics::ppds(&input)) };
-        }
-        if wants(MetricKind::PaPpds) || wants(MetricKind::Ss) {
-            let pa = if few { None } else { metrics::pa_ppds_fit(&input, protocol.pa_fit) };
-            out.pa_ppds = pa.map(|p| 100.0 * p.pa_ppds).or_else(degenerate);
-            out.ss = pa.map(|p| 100.0 * p.scale_score).or_else(degenerate);
-        }
-        if wants(MetricKind::Oks) {
-            // People without keypoints have no OKS: left out of the mean and of its G.
-            let with_kp = frame.gt.iter().filter(|p| p.has_keypoints()).count();
-            let values: Vec<f64> = pairs
-                .iter()
-                .filter_map(|&(p, g)| oks_of(&frame.pred[p], &frame.gt[g], OksVariant::AllJoints))
-                .collect();
-            out.oks = if few && zero {
-                Some(0.0)
-            } else if with_kp == 0 {
-                None
-            } else {
-                let mean = if values.is_empty() {
-                    0.0
-                } else {
-                    values.iter().sum::<f64>() / values.len() as f64
-                };
-                Some(100.0 * mean * values.len() as f64 / with_kp as f64)
-            };
-        }
-        if wants(MetricKind::PcodGigacrowd) {
-            out.pcod_gigacrowd = if few {
-                degenerate()
-            } else {
-                let mut gz = Vec::with_capacity(pairs.len());
-                for (&(_, g), t) in pairs.iter().zip(&gt_torso) {
-                    gz.push(match protocol.pcod_depth {
-                        PcodDepth::Torso => t[2],
-                        PcodDepth::Hvip => frame.gt[g].hvip_3d.map(|h| h[2]).ok_or_else(|| {
-                            input_error(
-                                frame,
-                                format!(
-                                    "PCOD (pcod_depth = hvip) needs the hvip3d of GT person {g}: \
-                                     attach the frames' annotations \
-                                     (Evaluator::add_annotations) or set pcod_depth = \"torso\""
-                                ),
-                            )
-                        })?,
-                    });
-                }
-                let pz: Vec<f64> = pred_torso.iter().map(|t| t[2]).collect();
-                metrics::pcod_gigacrowd(&PcodInput { gt_depths: &gz, pred_depths: &pz }, g_count)
-                    .map(|f| 100.0 * f)
-            };
-        }
-    }
-    if wants(MetricKind::Rp) || wants(MetricKind::Score) {
-        // Every prediction, finite or not, is in P.
-        out.rp = Some(metrics::redundancy_penalty(frame.pred.len(), g_count));
+    if wants_crowd(protocol) {
+        crowd_values(frame, protocol, pairing, counts, &mut out);
     }
     if wants(MetricKind::Score)
         && let (Some(pa), Some(ss), Some(pcod), Some(oks), Some(rp)) =
@@ -633,6 +640,90 @@ fn frame_values(
         );
     }
     Ok(out)
+}
+
+/// The GigaCrowd per-frame metrics of one frame. One rule for all of them: a GT person lacking
+/// the ground truth a metric reads is left out of that metric's G and M (keypoints: every
+/// metric; torso: PPDS, PA-PPDS, SS; depth: PCOD), so a perfect prediction scores 100 % on the
+/// people that can be scored; each exclusion is counted.
+fn crowd_values(
+    frame: &EvalFrame,
+    protocol: &ProtocolConfig,
+    pairing: &Pairing,
+    counts: &mut Counts,
+    out: &mut FrameValues,
+) {
+    let wants = |m: MetricKind| protocol.metrics.contains(&m);
+    let zero = protocol.few_matches == FewMatches::Zero;
+    // A frame with fewer than two matches: 0, or undefined (`None`).
+    let degenerate = || if zero { Some(0.0) } else { None };
+    let scored: Vec<bool> = frame.gt.iter().map(scored_by_crowd_metrics).collect();
+    let g_kp = scored.iter().filter(|s| **s).count();
+    let pairs: Vec<(usize, usize)> =
+        pairing.pairs.iter().copied().filter(|&(_, g)| scored[g]).collect();
+    let torso: Vec<Option<[f64; 3]>> = frame.gt.iter().map(|p| gt_torso(p, protocol)).collect();
+    let pred_torso = |p: usize| mean_of(&pred_absolute(&frame.pred[p]), &PRED_TORSO);
+    let torso_metrics = [MetricKind::PaPpds, MetricKind::Ppds, MetricKind::Ss];
+    if torso_metrics.iter().any(|&m| wants(m)) {
+        counts.gt_without_torso +=
+            (0..frame.gt.len()).filter(|&g| scored[g] && torso[g].is_none()).count();
+        let g_torso = (0..frame.gt.len()).filter(|&g| scored[g] && torso[g].is_some()).count();
+        let (gt_t, pred_t): (Vec<[f64; 3]>, Vec<[f64; 3]>) =
+            pairs.iter().filter_map(|&(p, g)| torso[g].map(|t| (t, pred_torso(p)))).unzip();
+        let few = gt_t.len() < 2;
+        let input = PpdsInput { gt_torso: &gt_t, pred_torso: &pred_t, num_gt: g_torso };
+        if g_torso > 0 && wants(MetricKind::Ppds) {
+            out.ppds = if few { degenerate() } else { Some(100.0 * metrics::ppds(&input)) };
+        }
+        if g_torso > 0 && (wants(MetricKind::PaPpds) || wants(MetricKind::Ss)) {
+            let pa = if few { None } else { metrics::pa_ppds_fit(&input, protocol.pa_fit) };
+            out.pa_ppds = pa.map(|p| 100.0 * p.pa_ppds).or_else(degenerate);
+            out.ss = pa.map(|p| 100.0 * p.scale_score).or_else(degenerate);
+        }
+    }
+    if wants(MetricKind::Oks) && g_kp > 0 {
+        // The mean over the matched pairs × M/G: a single match scores, only M = 0 is 0.
+        let values: Vec<f64> = pairs
+            .iter()
+            .filter_map(|&(p, g)| oks_of(&frame.pred[p], &frame.gt[g], OksVariant::AllJoints))
+            .collect();
+        let mean =
+            if values.is_empty() { 0.0 } else { values.iter().sum::<f64>() / values.len() as f64 };
+        out.oks = Some(100.0 * mean * values.len() as f64 / g_kp as f64);
+    }
+    if wants(MetricKind::PcodGigacrowd) {
+        let depth: Vec<Depth> =
+            (0..frame.gt.len()).map(|g| pcod_depth(&frame.gt[g], torso[g], protocol)).collect();
+        for g in (0..frame.gt.len()).filter(|&g| scored[g]) {
+            match depth[g] {
+                Depth::Given(_) => {}
+                Depth::Projected(_) => counts.gt_depth_from_ground_plane += 1,
+                Depth::Missing => counts.gt_without_depth += 1,
+            }
+        }
+        let g_depth =
+            (0..frame.gt.len()).filter(|&g| scored[g] && depth[g] != Depth::Missing).count();
+        let (gz, pz): (Vec<f64>, Vec<f64>) = pairs
+            .iter()
+            .filter_map(|&(p, g)| match depth[g] {
+                Depth::Given(z) | Depth::Projected(z) => Some((z, pred_torso(p)[2])),
+                Depth::Missing => None,
+            })
+            .unzip();
+        if g_depth > 0 {
+            out.pcod_gigacrowd = if gz.len() < 2 {
+                degenerate()
+            } else {
+                metrics::pcod_gigacrowd(&PcodInput { gt_depths: &gz, pred_depths: &pz }, g_depth)
+                    .map(|f| 100.0 * f)
+            };
+        }
+    }
+    if wants(MetricKind::Rp) || wants(MetricKind::Score) {
+        // Every prediction, finite or not, is in P, but those made from the box of a person
+        // left out of G.
+        out.rp = Some(metrics::redundancy_penalty(frame.pred.len() - pairing.unscored, g_kp));
+    }
 }
 
 fn evaluate_frame(
@@ -651,7 +742,14 @@ fn evaluate_frame(
             sample: p.gt_index.and_then(|g| frame.gt.get(g)).map(|g| g.sample),
         });
     }
-    let pairing = associate(frame, protocol, &finite)?;
+    let crowd = wants_crowd(protocol);
+    let unscored: Vec<bool> = frame
+        .pred
+        .iter()
+        .map(|p| crowd && p.gt_index.is_some_and(|g| !scored_by_crowd_metrics(&frame.gt[g])))
+        .collect();
+    let mut pairing = associate(frame, protocol, &finite, &unscored)?;
+    pairing.unscored = unscored.iter().filter(|u| **u).count();
     counts.frames += 1;
     counts.frames_without_people += usize::from(frame.gt.is_empty());
     counts.gt_people += frame.gt.len();
@@ -661,9 +759,12 @@ fn evaluate_frame(
     counts.unmatched_gt += pairing.misses.len();
     counts.false_positives += pairing.false_positives;
     counts.shared_predictions += pairing.shared;
-    if protocol.metrics.contains(&MetricKind::Oks) {
-        counts.gt_without_keypoints += frame.gt.iter().filter(|p| !p.has_keypoints()).count();
+    if crowd {
+        counts.gt_without_keypoints +=
+            frame.gt.iter().filter(|p| !scored_by_crowd_metrics(p)).count();
+        counts.unscored_predictions += pairing.unscored;
     }
+    counts.ground_truth_only += frame.gt.iter().filter(|p| p.ground_truth_only).count();
     let mut people = Vec::with_capacity(frame.gt.len());
     for g in 0..frame.gt.len() {
         if pairing.excluded.contains(&g) {
@@ -870,9 +971,40 @@ pub fn evaluate(
     }
     if counts.gt_without_keypoints > 0 {
         notes.push(format!(
-            "{} ground-truth people without keypoints are left out of OKS (its mean and its G) \
-             and cannot be OKS-associated",
-            counts.gt_without_keypoints
+            "{} ground-truth people without keypoints are left out of every GigaCrowd metric \
+             (its M and G; RP's G), and the {} predictions made from their boxes out of the \
+             OKS association and RP's P",
+            counts.gt_without_keypoints, counts.unscored_predictions
+        ));
+    }
+    if counts.gt_without_torso > 0 {
+        notes.push(format!(
+            "{} ground-truth people without a torso centre are left out of PPDS, PA-PPDS and \
+             SS (their M and G)",
+            counts.gt_without_torso
+        ));
+    }
+    if counts.gt_depth_from_ground_plane > 0 {
+        notes.push(format!(
+            "{} ground-truth people without hvip3d take their PCOD depth from the torso centre \
+             projected onto the ground plane",
+            counts.gt_depth_from_ground_plane
+        ));
+    }
+    if counts.gt_without_depth > 0 {
+        notes.push(format!(
+            "{} ground-truth people have no PCOD depth (no hvip3d, and no torso centre and \
+             ground plane to project it from) and are left out of PCOD (its M and G); attach \
+             the frames' annotations (Evaluator::add_annotations), or set pcod_depth = \
+             \"torso\"",
+            counts.gt_without_depth
+        ));
+    }
+    if counts.ground_truth_only > 0 {
+        notes.push(format!(
+            "{} ground-truth people had no sample (nothing of their box in the image) and so \
+             no prediction of their own",
+            counts.ground_truth_only
         ));
     }
     let choices = crate::report::choices(protocol, &counts);

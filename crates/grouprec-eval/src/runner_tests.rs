@@ -291,19 +291,18 @@ fn runner_edge_cases_no_people_one_person_nan() {
     assert!(r.table_markdown().contains("n/a"));
     let synth = run(std::slice::from_ref(&empty), &ProtocolConfig::preset(Preset::Synthetic));
     assert_eq!(synth.value("mpjpe_lsp"), None);
-    // One person (fewer than two matches): 0 in PCOD, PA-PPDS and OKS by default; with
-    // few_matches = exclude PCOD and PA-PPDS are n/a and OKS is computed (100).
+    // One person (fewer than two matches): 0 in PCOD and PA-PPDS by default, OKS from its one
+    // exact match (100); with few_matches = exclude PCOD and PA-PPDS are n/a, OKS still 100.
+    // (The person has an hvip3d: PCOD scores only people with a ground-truth depth.)
     let j = skeleton(9);
     let one = EvalFrame {
         key: key("s", "1"),
-        gt: vec![gt_person(0, &j, [0.0, 0.0, 5.0])],
+        gt: vec![GtPerson { hvip_3d: Some([0.0, 1.0, 5.0]), ..gt_person(0, &j, [0.0, 0.0, 5.0]) }],
         pred: vec![pred_person(Some(0), &j, [0.0, 0.0, 5.0])],
     };
     let r = run(std::slice::from_ref(&one), &gc);
-    assert_eq!(
-        (r.value("pcod_gigacrowd"), r.value("pa_ppds"), r.value("oks")),
-        (Some(0.0), Some(0.0), Some(0.0))
-    );
+    assert_eq!((r.value("pcod_gigacrowd"), r.value("pa_ppds")), (Some(0.0), Some(0.0)));
+    assert!(close(r.value("oks"), 100.0, 1e-9), "{:?}", r.value("oks"));
     let exclude = ProtocolConfig { few_matches: crate::FewMatches::Exclude, ..gc.clone() };
     let r = run(std::slice::from_ref(&one), &exclude);
     assert_eq!((r.value("pcod_gigacrowd"), r.value("pa_ppds")), (None, None));
@@ -497,7 +496,7 @@ mod model_side {
         assert!(close(r.value("pve"), 20.0 * 3f64.sqrt(), 1e-2), "{:?}", r.value("pve"));
         assert!(close(r.value("mpjpe_lsp"), 0.0, 1e-4));
         // GigaCrowd through the batches: GT keypoints back in pixels ⇒ OKS 100 % on frame "a"
-        // (three people); frame "b" has one person, fewer than two matches ⇒ 0 ⇒ mean 50 %.
+        // (three people) and on frame "b" (its one person, one match) ⇒ mean 100 %.
         let gc = ProtocolConfig {
             metrics: vec![MetricKind::Oks],
             ..ProtocolConfig::preset(Preset::Gigacrowd)
@@ -506,7 +505,7 @@ mod model_side {
             Ok(oracle(b, &smpl, &device, 0.0).into())
         })
         .expect("evaluate");
-        assert!(close(r.value("oks"), 50.0, 1e-6), "{:?}", r.value("oks"));
+        assert!(close(r.value("oks"), 100.0, 1e-6), "{:?}", r.value("oks"));
         assert_eq!(KEYPOINT_NORM, 256.0);
         // The hybrid Panoptic metric needs GT in H36M-17: a Halpe batch is an error, not a panic.
         let err = evaluate_batches(
@@ -600,6 +599,52 @@ mod model_side {
         assert!(err.contains("synthetic/s/a: GT person 2 is person 2"), "{err}");
         let err = evaluate(&[annotated("d", &b, &[])]).expect_err("no batch").to_string();
         assert!(err.contains("synthetic/s/d: annotated with 1 people"), "{err}");
+    }
+
+    #[test]
+    fn runner_over_batches_projects_the_torso_for_a_missing_hvip() {
+        let device = grouprec_device::flex();
+        let body = BodyModel::surrogate();
+        let smpl = Smpl::new(&body, &device);
+        let skel = |s: u64| -> Vec<[f32; 3]> {
+            super::skeleton(s).iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect()
+        };
+        let people = [skel(1), skel(2)];
+        let batches = vec![collate(&[sample("a", 0, &people)], 2).expect("batch")];
+        // The oracle's torso: the mean of its Halpe shoulders and hips, + cam_t (0, 0, 6).
+        let torso = |j: &[[f32; 3]]| -> [f64; 3] {
+            let idx = [5, 6, 11, 12];
+            std::array::from_fn(|c| {
+                idx.iter().map(|&k| f64::from(j[k][c])).sum::<f64>() / 4.0
+                    + if c == 2 { 6.0 } else { 0.0 }
+            })
+        };
+        // GigaCrowd annotations with `hvip3d: null`: the torso centres are the oracle's, the
+        // ground plane y = 1.7 (its projection moves y only), so each GT depth is the
+        // predicted torso's and every pair is ordered alike ⇒ PCOD 100 %.
+        let annotation = FrameAnnotation {
+            dataset: "synthetic".into(),
+            sequence: "s".into(),
+            frame: "a".into(),
+            ground_plane: Some([0.0, 1.0, 0.0, -1.7]),
+            people: people
+                .iter()
+                .map(|j| PersonAnnotation { torso_center: Some(torso(j)), ..Default::default() })
+                .collect(),
+            ..Default::default()
+        };
+        assert!((torso(&people[0])[2] - torso(&people[1])[2]).abs() > 1e-3);
+        let protocol = ProtocolConfig {
+            metrics: vec![MetricKind::PcodGigacrowd],
+            ..ProtocolConfig::preset(Preset::Gigacrowd)
+        };
+        let mut ev = Evaluator::new(protocol, &body, &device).expect("evaluator");
+        ev.add_batch(&batches[0], &oracle(&batches[0], &smpl, &device, 0.0).into(), &smpl)
+            .expect("batch");
+        ev.add_annotation(&annotation);
+        let r = ev.finish(RunInfo::default()).expect("evaluate");
+        assert!(close(r.value("pcod_gigacrowd"), 100.0, 1e-9), "{r:?}");
+        assert_eq!(r.counts.gt_depth_from_ground_plane, 2);
     }
 
     #[test]

@@ -1,5 +1,6 @@
 //! PCOD, the percentage of correct ordinal depth relations between people, in the two forms the
-//! references give (the public GigaCrowd reproduction).
+//! references give: GroupRec's `utils/eval_utils.py::PCOD` and the public GigaCrowd
+//! reproduction's.
 
 /// GroupRec's "both equal" band: two depths closer than this are an equal relation, metres.
 pub const PCOD_EQUAL_BAND_M: f64 = 0.3;
@@ -61,7 +62,8 @@ fn count_pairs(input: &PcodInput<'_>, correct: impl Fn(f64, f64) -> bool) -> Opt
 /// `i < j`, correct when `Δz_gt · Δz_pred > 0`, or else when both `|Δz| < 0.3 m`.
 ///
 /// Fewer than two people is `None` (the official code divides by zero): such a frame has no
-/// relation and is not counted.
+/// relation. What the frame then scores is the runner's choice ([`crate::FewMatches`]: 0 by
+/// default, not counted under `exclude`).
 ///
 /// # Panics
 /// If the two sides differ in length.
@@ -71,12 +73,13 @@ pub fn pcod_official(input: &PcodInput<'_>) -> Option<Pcod> {
     })
 }
 
-/// The GigaCrowd-style PCOD (third-party reproduction, the public GigaCrowd reproduction; unofficial): over the
-/// matched pairs, correct when `sign(Δz_pred) = sign(Δz_gt)` with both non-zero (ties count
+/// The GigaCrowd-style PCOD (the public GigaCrowd reproduction; unofficial): over the matched
+/// pairs, correct when `sign(Δz_pred) = sign(Δz_gt)` with both non-zero (ties count
 /// wrong), and the frame value is `fraction × M / max(G, 1)` with `M` matched people and `G`
 /// ground-truth people — returned as that product in [0, 1].
 ///
-/// Fewer than two matched people is `None` (no relation; not counted).
+/// Fewer than two matched people is `None` (no relation); the runner scores such a frame as
+/// [`crate::FewMatches`] says (0 by default).
 ///
 /// # Panics
 /// If the two sides differ in length.
