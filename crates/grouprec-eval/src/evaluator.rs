@@ -75,10 +75,19 @@ pub struct Evaluator {
     next_sample: usize,
     /// Per frame slot and GT person: its index in the frame's annotation, when known.
     person_index: Vec<Vec<Option<usize>>>,
-    /// Evaluation-only ground truth of annotated frames, in the order they were added: per
-    /// person a [`GtPerson`] holding only what [`GtPerson::annotate`] takes, then the frame's
-    /// ground-truth-only people ([`GtPerson::from_annotation`], or why one could not be read).
-    annotations: Vec<(FrameKey, Vec<GtPerson>, Result<Vec<GtPerson>, String>)>,
+    /// Evaluation-only ground truth of annotated frames, in the order they were added.
+    annotations: Vec<Annotated>,
+}
+
+/// What [`Evaluator::add_annotation`] keeps of one frame.
+#[derive(Debug)]
+struct Annotated {
+    key: FrameKey,
+    /// Per person a [`GtPerson`] holding only what [`GtPerson::annotate`] takes.
+    people: Vec<GtPerson>,
+    /// The frame's ground-truth-only people ([`GtPerson::from_annotation`]), or why one could
+    /// not be read.
+    ground_truth_only: Result<Vec<GtPerson>, String>,
 }
 
 impl Evaluator {
@@ -298,7 +307,11 @@ impl Evaluator {
             .iter()
             .map(|p| GtPerson::from_annotation(frame, p, self.protocol.gt_joints, 0))
             .collect();
-        self.annotations.push((FrameKey::of(frame), people, only));
+        self.annotations.push(Annotated {
+            key: FrameKey::of(frame),
+            people,
+            ground_truth_only: only,
+        });
     }
 
     /// [`Self::add_annotation`] for every frame of `dataset`, in its order.
@@ -311,9 +324,9 @@ impl Evaluator {
 
     /// The frames with the annotations merged in (see [`Self::add_annotation`]).
     fn merged_frames(mut self) -> Result<Vec<EvalFrame>, EvalError> {
-        for (key, people, only) in std::mem::take(&mut self.annotations) {
-            let only =
-                only.map_err(|reason| EvalError::Input { frame: key.to_string(), reason })?;
+        for Annotated { key, people, ground_truth_only } in std::mem::take(&mut self.annotations) {
+            let only = ground_truth_only
+                .map_err(|reason| EvalError::Input { frame: key.to_string(), reason })?;
             let slot = match self.index.get(&key) {
                 Some(&slot) => slot,
                 None if people.is_empty() => self.frame_slot(&key),

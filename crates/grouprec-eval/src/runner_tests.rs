@@ -610,7 +610,7 @@ mod model_side {
             super::skeleton(s).iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect()
         };
         let people = [skel(1), skel(2)];
-        let batches = vec![collate(&[sample("a", 0, &people)], 2).expect("batch")];
+        let batch = collate(&[sample("a", 0, &people)], 2).expect("batch");
         // The oracle's torso: the mean of its Halpe shoulders and hips, + cam_t (0, 0, 6).
         let torso = |j: &[[f32; 3]]| -> [f64; 3] {
             let idx = [5, 6, 11, 12];
@@ -639,8 +639,7 @@ mod model_side {
             ..ProtocolConfig::preset(Preset::Gigacrowd)
         };
         let mut ev = Evaluator::new(protocol, &body, &device).expect("evaluator");
-        ev.add_batch(&batches[0], &oracle(&batches[0], &smpl, &device, 0.0).into(), &smpl)
-            .expect("batch");
+        ev.add_batch(&batch, &oracle(&batch, &smpl, &device, 0.0).into(), &smpl).expect("batch");
         ev.add_annotation(&annotation);
         let r = ev.finish(RunInfo::default()).expect("evaluate");
         assert!(close(r.value("pcod_gigacrowd"), 100.0, 1e-9), "{r:?}");
