@@ -122,11 +122,21 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         eprintln!("initialised from {report}");
     }
     let report = trainer.fit(&data)?;
-    let table = report_table(&config.run.name, &report);
+    // The floor the test numbers are measured against: linear read-outs of the same features.
+    let probes = grouprec_train::probe::synthetic_probes(&config, &body, &device)?;
+    let table = report_table(&config.run.name, &report, probes.as_deref().unwrap_or_default());
     let wall = started.elapsed().as_secs_f64();
+    let probe_note = if probes.is_some() {
+        "\nThe probe rows are ridge read-outs of the same test features (the person's own, and \
+         with the mean of its group mates under oracle group membership) decoded and scored as \
+         the model is: an individual model should reach the first, relational reasoning can \
+         close the gap to the second.\n"
+    } else {
+        ""
+    };
     let md = format!(
-        "# {} — training report\n\n{table}\nBest validation epoch: {}. Wall time {wall:.1} s. \
-         Config: {}.\n",
+        "# {} — training report\n\n{table}{probe_note}\nBest validation epoch: {}. Wall time \
+         {wall:.1} s. Config: {}.\n",
         config.run.name,
         report.best.map_or("n/a".to_owned(), |b| format!("{} ({:.1})", b.epoch + 1, b.value)),
         args.config.display()
@@ -138,6 +148,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         "best": report.best,
         "test_last": report.test_last,
         "test_best": report.test_best,
+        "probes": probes,
         "wall_seconds": wall,
     });
     write_atomic(&output.join("report.json"), serde_json::to_string_pretty(&json)?.as_bytes())?;

@@ -7,6 +7,8 @@
 //! - [`checkpoint`]: the checkpoint directory layout, written atomically.
 //! - [`log`]: per-step / per-epoch JSONL and the progress display.
 //! - [`plot`]: the loss-curve PNG (bundled font).
+//! - [`probe`]: ridge read-outs of the synthetic features (own, and with the group mates), the
+//!   floor a trained model is measured against.
 //! - [`schedule`]: the official `CyclicLRWithRestarts` (cosine SGDR with per-batch weight-decay
 //!   rescaling), serialisable.
 //! - [`adamw`]: the project's AdamW step with per-step lr and weight decay, optional gradient
@@ -21,6 +23,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod log;
 pub mod plot;
+pub mod probe;
 pub mod rng;
 pub mod scenes;
 pub mod schedule;

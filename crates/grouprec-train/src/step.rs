@@ -4,8 +4,8 @@ use burn::prelude::*;
 use grouprec_data::DataError;
 use grouprec_data::sample::{Batch, GtTargets};
 use grouprec_eval::metrics::{
-    LspInput, PanopticInput, PveAlignment, PveInput, hybrid_h36m_joints, mean_of_batch_means,
-    mpjpe_h36m, mpjpe_lsp, pa_mpjpe_lsp, pve,
+    LspInput, PanopticInput, PerPerson, PveAlignment, PveInput, hybrid_h36m_joints,
+    mean_of_batch_means, mpjpe_h36m, mpjpe_lsp, pa_mpjpe_lsp, pve,
 };
 use grouprec_eval::{AnnotatedPoses, Poses};
 use grouprec_losses::LossInput;
@@ -69,41 +69,71 @@ pub fn evaluate(
     batches: impl Iterator<Item = Result<Batch, DataError>>,
     device: &Device,
 ) -> Result<EvalSummary, TrainError> {
-    let (mut mj, mut pa, mut pv) = (Vec::new(), Vec::new(), Vec::new());
+    let mut scores = Scores::default();
     for batch in batches {
         let batch = batch?;
         let pred = model.predict(&batch.model_input(device), GumbelNoise::Off, &smpl.smpl)?;
         let t = batch.targets(device, &smpl.smpl);
-        match batch.num_joints {
+        scores.add(batch.num_joints, pred.pred_joints, pred.pred_verts, &t, smpl);
+    }
+    Ok(scores.summary())
+}
+
+/// The per-batch metrics of [`evaluate`] for predictions from any source (the model, or the
+/// feature probes of [`crate::probe`]), aggregated as the official code does.
+#[derive(Debug, Default)]
+pub struct Scores {
+    mpjpe: Vec<PerPerson>,
+    pa_mpjpe: Vec<PerPerson>,
+    pve: Vec<PerPerson>,
+}
+
+impl Scores {
+    /// Scores one batch: `pred_joints` `[n, 26, 3]` (Halpe, no translation) and `pred_verts`
+    /// `[n, V, 3]` of its `n` valid people against `targets`, whose 3D joints have
+    /// `num_joints` per person.
+    pub fn add(
+        &mut self,
+        num_joints: usize,
+        pred_joints: Tensor<3>,
+        pred_verts: Tensor<3>,
+        targets: &GtTargets,
+        body: &EvalBody,
+    ) {
+        match num_joints {
             26 => {
-                let pred_j = Poses::from_tensor(pred.pred_joints);
-                let gt_j = AnnotatedPoses::from_tensor(t.gt_joints);
+                let pred_j = Poses::from_tensor(pred_joints);
+                let gt_j = AnnotatedPoses::from_tensor(targets.gt_joints.clone());
                 let lsp = LspInput { pred_halpe: &pred_j, gt_halpe: &gt_j };
-                let pred_v = Poses::from_tensor(pred.pred_verts);
-                let gt_v = Poses::from_tensor(t.gt_vertices);
+                let pred_v = Poses::from_tensor(pred_verts);
+                let gt_v = Poses::from_tensor(targets.gt_vertices.clone());
                 let mesh = PveInput { pred: &pred_v, gt: &gt_v, alignment: PveAlignment::None };
-                mj.push(mpjpe_lsp(&lsp));
-                pa.push(pa_mpjpe_lsp(&lsp));
-                pv.push(pve(&mesh));
+                self.mpjpe.push(mpjpe_lsp(&lsp));
+                self.pa_mpjpe.push(pa_mpjpe_lsp(&lsp));
+                self.pve.push(pve(&mesh));
             }
             17 => {
-                let Some((halpe, h36m)) = &smpl.regressors else { continue };
-                let hybrid = hybrid_h36m_joints(pred.pred_verts, halpe, h36m);
+                let Some((halpe, h36m)) = &body.regressors else { return };
+                let hybrid = hybrid_h36m_joints(pred_verts, halpe, h36m);
                 let pred_j = Poses::from_tensor(hybrid);
-                let gt_j = AnnotatedPoses::from_tensor(t.gt_joints);
-                mj.push(mpjpe_h36m(&PanopticInput { pred_h36m: &pred_j, gt_h36m: &gt_j }));
+                let gt_j = AnnotatedPoses::from_tensor(targets.gt_joints.clone());
+                self.mpjpe.push(mpjpe_h36m(&PanopticInput { pred_h36m: &pred_j, gt_h36m: &gt_j }));
             }
             _ => {}
         }
     }
-    let a = mean_of_batch_means(&mj);
-    Ok(EvalSummary {
-        mpjpe: a.value,
-        pa_mpjpe: mean_of_batch_means(&pa).value,
-        pve: mean_of_batch_means(&pv).value,
-        people: a.persons,
-        non_finite: a.non_finite,
-    })
+
+    /// The mean of batch means of every metric.
+    pub fn summary(&self) -> EvalSummary {
+        let a = mean_of_batch_means(&self.mpjpe);
+        EvalSummary {
+            mpjpe: a.value,
+            pa_mpjpe: mean_of_batch_means(&self.pa_mpjpe).value,
+            pve: mean_of_batch_means(&self.pve).value,
+            people: a.persons,
+            non_finite: a.non_finite,
+        }
+    }
 }
 
 /// The body model validation runs with: SMPL on the evaluation device, and the Halpe / H36M

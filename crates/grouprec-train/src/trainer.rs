@@ -719,14 +719,15 @@ pub fn epoch_line(s: &EpochSummary, best: bool) -> String {
     )
 }
 
-/// The final Markdown table of a report.
-pub fn report_table(name: &str, r: &FitReport) -> String {
+/// The final Markdown table of a report, with the feature probes' rows (the floor a trained
+/// model is measured against, [`crate::probe`]) under the model's.
+pub fn report_table(name: &str, r: &FitReport, probes: &[crate::probe::ProbeResult]) -> String {
     let mut out = String::from(
         "| model | split | people | MPJPE (mm) | PA-MPJPE (mm) | PVE (mm) |\n|---|---|---:|---:|---:|---:|\n",
     );
-    let row = |label: &str, e: &EvalSummary| {
+    let row = |model: &str, label: &str, e: &EvalSummary| {
         format!(
-            "| {name} | {label} | {} | {} | {} | {} |\n",
+            "| {model} | {label} | {} | {} | {} | {} |\n",
             e.people,
             mm(e.mpjpe),
             mm(e.pa_mpjpe),
@@ -734,10 +735,13 @@ pub fn report_table(name: &str, r: &FitReport) -> String {
         )
     };
     if let Some(e) = &r.test_last {
-        out.push_str(&row("test (last epoch)", e));
+        out.push_str(&row(name, "test (last epoch)", e));
     }
     if let (Some(e), Some(b)) = (&r.test_best, &r.best) {
-        out.push_str(&row(&format!("test (best: epoch {})", b.epoch + 1), e));
+        out.push_str(&row(name, &format!("test (best: epoch {})", b.epoch + 1), e));
+    }
+    for p in probes {
+        out.push_str(&row(p.kind.label(), "test", &p.test));
     }
     out
 }
