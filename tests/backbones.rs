@@ -6,12 +6,13 @@ use std::time::Instant;
 
 use burn::module::Module;
 use burn::prelude::*;
-use grouprec_backbone::{
-    Hrnet, HrnetConfig, KeyMismatch, OFFICIAL_PREFIX, Resnet, ResnetConfig, WeightSource,
-    WeightsError, load_weights, state_dict_shapes, trainable_parameter_count,
-};
+use grouprec_backbone::{Hrnet, HrnetConfig, OFFICIAL_PREFIX, Resnet, ResnetConfig};
 use grouprec_parity::formula::{ManifestEntry, formula_state_dict, formula_values, read_manifest};
 use grouprec_parity::{Golden, ParityRow};
+use grouprec_store::{
+    KeyMismatch, WeightSource, WeightsError, load_weights, state_dict_shapes,
+    trainable_parameter_count,
+};
 use grouprec_tests::{assert_keys_match_manifest, devices, fixture};
 
 const HRNET_MANIFEST: &str = "relation_hrnet_w48_keys.json";

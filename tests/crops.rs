@@ -1,11 +1,12 @@
 //! The CLIFF and SPIN person crops (`grouprec-data`): the `crops_golden` rows, zero padding,
 //! boxes matching the image, the round-half-to-even window corners, and the error cases.
 
-use grouprec_data::DataError;
-use grouprec_data::crops::{
+use grouprec_image::Error as ImageError;
+use grouprec_image::crops::{
     CliffCrop, CropWindow, IMAGENET_MEAN, IMAGENET_STD, Rgb, RgbImage, SpinCrop, cliff_crop,
-    crops_to_tensor, read_rgb, spin_crop,
+    crops_to_tensor, spin_crop,
 };
+use grouprec_image::read_rgb;
 use grouprec_parity::Golden;
 use grouprec_tests::{devices, fixture};
 
@@ -149,15 +150,15 @@ fn degenerate_boxes_are_errors() {
     ] {
         for r in [cliff_crop(&img, bbox), spin_crop(&img, bbox)] {
             let e = r.unwrap_err();
-            assert!(matches!(e, DataError::DegenerateBox { .. }), "{bbox:?}: {e}");
+            assert!(matches!(e, ImageError::DegenerateBox { .. }), "{bbox:?}: {e}");
             assert!(e.to_string().starts_with("degenerate box"), "{e}");
         }
     }
     // A positive but tiny box whose SPIN window truncates to zero pixels.
     let e = spin_crop(&img, [10.1, 10.1, 10.2, 10.2]).unwrap_err();
-    assert!(matches!(e, DataError::DegenerateBox { .. }), "{e}");
+    assert!(matches!(e, ImageError::DegenerateBox { .. }), "{e}");
     let e = SpinCrop { center: [1.0, 1.0], scale: f64::NAN }.window().unwrap_err();
-    assert!(matches!(e, DataError::DegenerateCrop { .. }), "{e}");
+    assert!(matches!(e, ImageError::DegenerateCrop { .. }), "{e}");
 }
 
 #[test]
@@ -167,14 +168,14 @@ fn unreadable_images_name_the_file() {
 
     let missing = dir.join("missing.png");
     let e = read_rgb(&missing).unwrap_err();
-    assert!(matches!(e, DataError::Io { .. }), "{e}");
+    assert!(matches!(e, ImageError::Io { .. }), "{e}");
     assert!(e.to_string().contains("missing.png"), "{e}");
 
     let bytes = std::fs::read(fixture("crop_source.png")).unwrap();
     let truncated = dir.join("truncated.png");
     std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
     let e = read_rgb(&truncated).unwrap_err();
-    assert!(matches!(e, DataError::Decode { .. }), "{e}");
+    assert!(matches!(e, ImageError::Decode { .. }), "{e}");
     assert!(e.to_string().contains("truncated.png"), "{e}");
 
     let garbage = dir.join("garbage.png");
@@ -200,6 +201,6 @@ fn batch_tensor_has_the_crop_layout_on_each_cpu_backend() {
         assert_eq!(v, expected, "{name}");
         assert!(crops_to_tensor(&[], &device).is_err());
         let mixed = [crops[0].clone(), spin_crop(&img, [2.0, 3.0, 20.0, 25.0]).unwrap()];
-        assert!(matches!(crops_to_tensor(&mixed, &device), Err(DataError::Batch(_))));
+        assert!(matches!(crops_to_tensor(&mixed, &device), Err(ImageError::Batch(_))));
     }
 }

@@ -7,12 +7,12 @@ use std::path::PathBuf;
 
 use burn::prelude::*;
 use burn::tensor::Distribution;
-use grouprec_backbone::WeightSource;
 use grouprec_model::{
     Appearance, GroupRec, GroupRecInput, GumbelNoise, ModelKind, RelationHeadInput, WeightsError,
 };
 use grouprec_parity::formula::{ManifestEntry, formula_state_dict, read_manifest};
 use grouprec_parity::{FULL_MODEL_TOLERANCE, Golden, ParityRow, formula_model, manifest};
+use grouprec_store::WeightSource;
 use grouprec_tests::{
     Entry, assert_export_matches_manifest, assert_keys_match_manifest, devices, entries_of,
     fixture, reference_dir, serialize_entries,
@@ -387,7 +387,7 @@ fn imagenet_backbone_checkpoints_load_into_the_backbone_alone() {
     let device = flex();
     let dir = scratch("imagenet");
     let donor = GroupRec::official(ModelKind::RelationJoint, &device);
-    let backbone = entries_of(&grouprec_backbone::export_safetensors(&donor.backbone, "").unwrap());
+    let backbone = entries_of(&grouprec_store::export_safetensors(&donor.backbone, "").unwrap());
     let mut sd: Vec<(String, Value)> = backbone
         .iter()
         .map(|(k, d, s, b)| {
@@ -410,7 +410,7 @@ fn imagenet_backbone_checkpoints_load_into_the_backbone_alone() {
         "{report}"
     );
     let exported =
-        |m: &GroupRec| entries_of(&grouprec_backbone::export_safetensors(&m.backbone, "").unwrap());
+        |m: &GroupRec| entries_of(&grouprec_store::export_safetensors(&m.backbone, "").unwrap());
     assert_eq!(exported(&back), backbone, "backbone = the file's");
     let head = |m: &GroupRec| {
         let p = dir.join("head.safetensors");

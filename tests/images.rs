@@ -6,9 +6,10 @@
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
-use grouprec_data::DataError;
-use grouprec_data::crops::{Rgb, RgbImage, read_rgb};
-use grouprec_data::imread::{Orientation, ReadOptions, decode_rgb, read_rgb_with};
+use grouprec_image::Error as ImageError;
+use grouprec_image::crops::{Rgb, RgbImage};
+use grouprec_image::decode::{Orientation, ReadOptions, decode_rgb, read_rgb_with};
+use grouprec_image::read_rgb;
 use grouprec_parity::{Golden, IMAGE_TOLERANCE};
 use grouprec_tests::{devices, fixture};
 use image::codecs::jpeg::JpegEncoder;
@@ -216,7 +217,7 @@ fn all_eight_exif_orientations_are_applied_as_opencv_does() {
 
 fn decode_error(path: &Path) -> String {
     let e = read_rgb(path).unwrap_err();
-    assert!(matches!(e, DataError::Decode { .. }), "{}: {e}", path.display());
+    assert!(matches!(e, ImageError::Decode { .. }), "{}: {e}", path.display());
     let msg = e.to_string();
     let name = path.file_name().unwrap().to_string_lossy();
     assert!(msg.contains(name.as_ref()), "{msg}");
@@ -264,6 +265,6 @@ fn truncated_and_non_image_files_give_a_decode_error_naming_them() {
     }
     let missing = dir.join("missing.webp");
     let e = read_rgb(&missing).unwrap_err();
-    assert!(matches!(e, DataError::Io { .. }) && e.to_string().contains("missing.webp"), "{e}");
+    assert!(matches!(e, ImageError::Io { .. }) && e.to_string().contains("missing.webp"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -50,7 +50,7 @@ fn wgpu_yolox_forward_matches_flex() {
     };
     let wgpu = grouprec_device::device(DeviceName::Wgpu).unwrap();
     let mut on_wgpu = config.init(&wgpu);
-    on_wgpu.import(grouprec_backbone::WeightSource::SafetensorsBytes(weights)).unwrap();
+    on_wgpu.import(grouprec_store::WeightSource::SafetensorsBytes(weights)).unwrap();
     let err = grouprec_parity::relative_l2(&run(&on_wgpu, &wgpu), &run(&reference, &flex));
     eprintln!("wgpu vs flex YOLOX-S outputs: relative L2 {err:.3e}");
     assert!(err < 1e-4, "wgpu disagrees with flex: {err}");

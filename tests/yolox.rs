@@ -7,15 +7,15 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use burn::prelude::*;
-use grouprec_backbone::{KeyMismatch, WeightSource, WeightsError, trainable_parameter_count};
-use grouprec_data::crops::read_rgb;
-use grouprec_data::letterbox::{Preprocessing, letterbox};
 use grouprec_detect::{
     CheckpointFormat, DetectError, Detector, DetectorKind, DetectorOptions, YoloxConfig,
     config_from_shapes,
 };
+use grouprec_image::letterbox::{Preprocessing, letterbox};
+use grouprec_image::read_rgb;
 use grouprec_parity::formula::{ManifestEntry, formula_state_dict, read_manifest};
 use grouprec_parity::{Golden, YOLOX_MANIFEST};
+use grouprec_store::{KeyMismatch, WeightSource, WeightsError, trainable_parameter_count};
 use grouprec_tests::{assert_keys_match_manifest, fixture};
 
 fn flex() -> Device {

@@ -4,10 +4,9 @@
 //!   2048-d features (`relation`).
 //! * [`Resnet`] ([`ResnetConfig::resnet50`], [`ResnetConfig::resnet50_relation_joint`]):
 //!   SPIN's ResNet-50 without fc, 224×224 crops → 2048-d (`relation_joint`).
-//! * [`load_weights`]: strict import of official checkpoints (any layout the checkpoint
-//!   resolver of `grouprec-io` finds, optionally full-model dicts with a `backbone.` prefix);
-//!   [`load_pretrained_backbone`] for ImageNet checkpoints (classifier dropped);
-//!   [`apply_source`], the one burn-store import every model crate goes through.
+//! * [`OFFICIAL_PREFIX`] / [`load_pretrained_backbone`]: where the weights sit in the official
+//!   files (full-model dicts, ImageNet checkpoints with a classifier); the import itself is
+//!   `grouprec-store`'s.
 //!
 //! A module path (`transition2.2.0.0.weight`, `layer1.0.downsample.1.running_var`) is the
 //! official key without its prefix; BatchNorm's `weight`/`bias` are burn's `gamma`/`beta`,
@@ -17,18 +16,13 @@
 
 mod blocks;
 mod hrnet;
+mod pretrained;
 mod resnet;
-mod weights;
 
 pub use blocks::{BasicBlock, Bottleneck, ConvBn};
 pub use hrnet::{Fuse, HrModule, Hrnet, HrnetConfig, Transition};
+pub use pretrained::{CLASSIFIER_PREFIXES, OFFICIAL_PREFIX, load_pretrained_backbone};
 pub use resnet::{ResBlock, Resnet, ResnetConfig};
-pub use weights::{
-    CLASSIFIER_PREFIXES, IGNORED_KEY_SUFFIXES, ImportReport, KeyMismatch, OFFICIAL_PREFIX,
-    ShapeMismatch, StoreSettings, WeightSource, WeightsError, apply_source, export_safetensors,
-    load_pretrained_backbone, load_weights, state_dict_shapes, trainable_parameter_count,
-    with_batchnorm_counters,
-};
 
 #[cfg(test)]
 mod tests;

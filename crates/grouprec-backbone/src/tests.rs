@@ -4,10 +4,9 @@
 use burn::prelude::*;
 use burn::tensor::Distribution;
 
-use crate::{
-    HrnetConfig, OFFICIAL_PREFIX, ResnetConfig, WeightSource, export_safetensors, load_weights,
-    state_dict_shapes,
-};
+use grouprec_store::{WeightSource, export_safetensors, load_weights, state_dict_shapes};
+
+use crate::{HrnetConfig, OFFICIAL_PREFIX, ResnetConfig};
 
 fn tiny_hrnet() -> HrnetConfig {
     HrnetConfig::new([2, 4, 6, 8])

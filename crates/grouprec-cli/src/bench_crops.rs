@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use clap::Args;
-use grouprec_data::crops::{RgbImage, cliff_crop};
+use grouprec_image::crops::{RgbImage, cliff_crop};
 
 /// Arguments of `bench crops`.
 #[derive(Debug, Args)]
@@ -25,7 +25,7 @@ pub struct CropsArgs {
 pub(crate) fn image() -> RgbImage {
     RgbImage::from_fn(1920, 1080, |x, y| {
         let checker = if (x / 16 + y / 16) % 2 == 0 { 40 } else { 0 };
-        grouprec_data::crops::Rgb([
+        grouprec_image::Rgb([
             ((x / 8) % 216 + checker) as u8,
             ((y / 5) % 216 + checker) as u8,
             ((x + y) % 256) as u8,

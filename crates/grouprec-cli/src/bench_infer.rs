@@ -12,10 +12,10 @@ use std::time::Instant;
 
 use burn::prelude::*;
 use clap::Args;
-use grouprec_data::crops::{RgbImage, cliff_crop};
-use grouprec_data::letterbox::letterbox;
 use grouprec_detect::{Detector, person_filter, postprocess};
 use grouprec_device::DeviceName;
+use grouprec_image::crops::{RgbImage, cliff_crop};
+use grouprec_image::letterbox::letterbox;
 use grouprec_infer::export::{ResultContext, image_result};
 use grouprec_infer::schema::{CameraInfo, DetectorInfo, ImageInfo, ModelInfo};
 use grouprec_infer::{CameraChoice, ImageJob, PersonBox, Reconstructor, joint_names};

@@ -283,10 +283,10 @@ fn commands_that_decode_images_take_image_max_bytes() {
         d.datasets.iter().map(|d| d.image_max_bytes).collect()
     };
     crate::data_cmd::ImageLimitArgs::default().apply(&mut data.datasets);
-    assert_eq!(keys(&data), [grouprec_data::crops::DECODE_MAX_ALLOC, 1000]);
+    assert_eq!(keys(&data), [grouprec_image::DECODE_MAX_ALLOC, 1000]);
     assert_eq!(
         crate::data_cmd::ImageLimitArgs::default().read_options(),
-        grouprec_data::imread::ReadOptions::default()
+        grouprec_image::decode::ReadOptions::default()
     );
     crate::data_cmd::ImageLimitArgs { image_max_bytes: Some(gib8) }.apply(&mut data.datasets);
     assert_eq!(keys(&data), [gib8, gib8]);

@@ -8,13 +8,14 @@ use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
 use grouprec_data::annotation::{FrameAnnotation, PersonAnnotation, Split};
 use grouprec_data::config::{DataConfig, DatasetConfig, DatasetFormat, open_dataset};
-use grouprec_data::features::{CacheJob, CacheProgress, backbone_extractor, write_feature_cache};
+use grouprec_data::features::{CacheJob, CacheProgress, write_feature_cache};
 use grouprec_data::groups::CropStyle;
-use grouprec_data::imread::ReadOptions;
 use grouprec_data::stats::dataset_stats;
+use grouprec_image::ReadOptions;
 use grouprec_model::full::GroupRec;
 use grouprec_model::model::{ModelConfig, ModelKind};
 use grouprec_train::config::DataSourceKind;
+use grouprec_train::features::backbone_extractor;
 use serde::Deserialize;
 
 #[derive(Debug, Subcommand)]

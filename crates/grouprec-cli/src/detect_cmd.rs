@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use burn::prelude::*;
 use clap::{Args, ValueEnum};
-use grouprec_data::crops::RgbImage;
 use grouprec_detect::{Detector, DetectorImport, DetectorOptions, Preprocessing, YoloxConfig};
+use grouprec_image::RgbImage;
 use grouprec_infer::PersonBox;
 
 /// YOLOX sizes (depth / width multipliers of the official exps).

@@ -32,6 +32,7 @@
 //! preset = "synthetic"
 //! ```
 
+use grouprec_eval::BatchInput;
 use grouprec_io::CheckpointSpec;
 use std::path::{Path, PathBuf};
 

@@ -15,10 +15,10 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use burn::prelude::*;
 use clap::{Args, ValueEnum};
-use grouprec_data::crops::RgbImage;
 use grouprec_data::detections::parse_detections;
-use grouprec_data::imread::read_rgb_with;
 use grouprec_device::DeviceName;
+use grouprec_image::RgbImage;
+use grouprec_image::decode::read_rgb_with;
 use grouprec_infer::export::{ResultContext, image_result, joints_npz, smplx_npz};
 use grouprec_infer::schema::{CameraInfo, DetectorInfo, ImageInfo, ModelInfo};
 use grouprec_infer::{
@@ -496,11 +496,7 @@ mod tests {
 
     fn write_photo(path: &Path, w: u32, h: u32) {
         let img = RgbImage::from_fn(w, h, |x, y| {
-            grouprec_data::crops::Rgb([
-                (x % 200) as u8 + 30,
-                (y % 180) as u8 + 40,
-                ((x + y) % 97) as u8,
-            ])
+            grouprec_image::Rgb([(x % 200) as u8 + 30, (y % 180) as u8 + 40, ((x + y) % 97) as u8])
         });
         img.save(path).unwrap();
     }

@@ -124,7 +124,9 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let report = trainer.fit(&data)?;
     // The floor the test numbers are measured against: linear read-outs of the same features.
     let probes = grouprec_train::probe::synthetic_probes(&config, &body, &device)?;
-    let table = report_table(&config.run.name, &report, probes.as_deref().unwrap_or_default());
+    let probe_rows: Vec<(&str, _)> =
+        probes.iter().flatten().map(|p| (p.kind.label(), p.test)).collect();
+    let table = report_table(&config.run.name, &report, &probe_rows);
     let wall = started.elapsed().as_secs_f64();
     let probe_note = if probes.is_some() {
         "\nThe probe rows are ridge read-outs of the same test features (the person's own, and \

@@ -25,7 +25,7 @@
 //! `gt`, `crop`) are documented on [`DatasetConfig`].
 //!
 //! **Image orientation.** Images are decoded as the official code's `cv2.imread` does
-//! ([`crate::imread`]), which turns a photo by its EXIF orientation tag. Panoptic (HD frames
+//! ([`grouprec_image::decode`]), which turns a photo by its EXIF orientation tag. Panoptic (HD frames
 //! extracted from the videos), JTA (frames of its game-engine videos) and GigaCrowd (stitched
 //! gigapixel panoramas) images carry no orientation tag, so the key changes nothing for them
 //! and the default reproduces the official pipeline. COCO and CrowdPose annotations, and the
@@ -45,11 +45,11 @@ use crate::coco::{CocoKeypoints, CocoOptions, KeypointFormat};
 use crate::detections::{Detections, DetectionsOptions};
 use crate::gigacrowd::{GigaCrowd, GigaCrowdOptions};
 use crate::groups::{CropStyle, GtBranch, SampleOptions};
-use crate::imread::{Orientation, ReadOptions};
 use crate::jta::{Jta, JtaOptions};
 use crate::loader::Source;
 use crate::official::{OfficialJoints, OfficialOptions, OfficialPkl, annotation_path};
 use crate::panoptic::{Panoptic, PanopticOptions};
+use grouprec_image::decode::{Orientation, ReadOptions};
 
 /// On-disk format of a dataset.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -105,7 +105,7 @@ fn default_exif_orientation() -> bool {
     true
 }
 fn default_image_max_bytes() -> u64 {
-    crate::crops::DECODE_MAX_ALLOC
+    grouprec_image::DECODE_MAX_ALLOC
 }
 
 /// One dataset of a config.
@@ -162,7 +162,7 @@ pub struct DatasetConfig {
     #[serde(default = "default_exif_orientation")]
     pub exif_orientation: bool,
     /// Most bytes the image decoder may allocate for one image (default 4 GiB,
-    /// [`crate::crops::DECODE_MAX_ALLOC`]: a gigapixel Panda image fits; a file whose header
+    /// [`grouprec_image::DECODE_MAX_ALLOC`]: a gigapixel Panda image fits; a file whose header
     /// declares more is refused before decoding).
     #[serde(default = "default_image_max_bytes")]
     pub image_max_bytes: u64,
@@ -372,7 +372,7 @@ mod tests {
                       root = \"c.json\"\nexif_orientation = false\n";
         let stored = DataConfig::from_toml(stored, Path::new("s.toml")).expect("parses");
         assert_eq!(stored.datasets[0].read_options().orientation, Orientation::Ignore);
-        assert_eq!(d.read_options().max_alloc, crate::crops::DECODE_MAX_ALLOC);
+        assert_eq!(d.read_options().max_alloc, grouprec_image::DECODE_MAX_ALLOC);
         let capped = "[data]\n[[data.datasets]]\nname = \"c\"\nformat = \"coco\"\n\
                       root = \"c.json\"\nimage_max_bytes = 1000\n";
         let capped = DataConfig::from_toml(capped, Path::new("s.toml")).expect("parses");

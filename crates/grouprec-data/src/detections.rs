@@ -195,8 +195,12 @@ impl Detections {
             let [width, height] = match size {
                 Some(s) => s,
                 None => {
-                    let (w, h) = image::image_dimensions(&image)
-                        .map_err(|source| DataError::Decode { path: image.clone(), source })?;
+                    let (w, h) = image::image_dimensions(&image).map_err(|source| {
+                        DataError::Image(grouprec_image::Error::Decode {
+                            path: image.clone(),
+                            source,
+                        })
+                    })?;
                     [w, h]
                 }
             };

@@ -15,14 +15,13 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use burn::prelude::*;
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
 use crate::DataError;
 use crate::annotation::{Dataset, FrameAnnotation, Split};
-use crate::crops::{Crop, cliff_crop, crops_to_tensor, spin_crop};
 use crate::groups::CropStyle;
-use crate::imread::{ReadOptions, read_rgb_with};
+use grouprec_image::crops::{Crop, cliff_crop, spin_crop};
+use grouprec_image::decode::{ReadOptions, read_rgb_with};
 
 /// The directory of one dataset split's shards.
 pub fn shard_dir(cache_dir: &Path, dataset: &str, split: Split) -> PathBuf {
@@ -77,26 +76,6 @@ pub struct CacheReport {
 
 /// Turns crops into feature rows (a backbone, or a stand-in in tests).
 pub type Extractor<'a> = dyn FnMut(&[Crop]) -> Result<Vec<Vec<f32>>, DataError> + 'a;
-
-/// A backbone on `device` as an [`Extractor`].
-pub fn backbone_extractor<'a>(
-    backbone: &'a grouprec_model::full::Backbone,
-    device: &'a Device,
-) -> impl FnMut(&[Crop]) -> Result<Vec<Vec<f32>>, DataError> + 'a {
-    move |crops: &[Crop]| {
-        let x = crops_to_tensor(crops, device)?;
-        let y = backbone.forward(x);
-        let [n, d] = y.dims();
-        let values: Vec<f32> = y.into_data().iter::<f32>().collect();
-        if values.len() != n * d {
-            return Err(DataError::Batch(format!(
-                "backbone gave {} values for [{n}, {d}]",
-                values.len()
-            )));
-        }
-        Ok(values.chunks_exact(d).map(<[f32]>::to_vec).collect())
-    }
-}
 
 fn person_box(frame: &FrameAnnotation, k: usize) -> Result<[f64; 4], DataError> {
     let p = &frame.people[k];

@@ -28,12 +28,12 @@ use grouprec_smpl::{BodyModel, Pose, Smpl, SmplInput};
 
 use crate::DataError;
 use crate::annotation::{FrameAnnotation, JointLayout, PersonAnnotation, SmplParams};
-use crate::crops::{CliffCrop, SpinCrop};
-use crate::imread::ReadOptions;
 use crate::joints::to_halpe26;
 use crate::sample::{
     GroupSample, KEYPOINT_NORM, NUM_BETAS, NUM_KEYPOINTS, POSE_DIM, PersonSample, SampleSource,
 };
+use grouprec_image::crops::{CliffCrop, SpinCrop};
+use grouprec_image::decode::ReadOptions;
 
 /// Where the ground truth of a dataset's people comes from.
 #[derive(

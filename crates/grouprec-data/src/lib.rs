@@ -1,4 +1,5 @@
-//! The only crate that decodes images and annotation files: crops, readers and batching for GroupRec.
+//! The only crate that reads annotation files: readers, official ground truth and batching for
+//! GroupRec (images and crops come from `grouprec-image`).
 //!
 //! Every reader turns its format into [`annotation::FrameAnnotation`]s (pixels for 2D, metres
 //! in the camera frame for 3D) behind the [`annotation::Dataset`] trait; [`groups`] turns a
@@ -11,7 +12,6 @@
 //! | `data/datasets/<Name>/annot/{train,test}.pkl` | [`official::OfficialPkl`] |
 //! | `Relation_Feature_Data.create_data` | [`groups::build_samples`] |
 //! | `DataLoader(ConcatDataset, shuffle=True)` | [`loader::Loader`] |
-//! | `utils/cliff_module.py` crop / `utils/imutils.crop` | [`crops::cliff_crop`], [`crops::spin_crop`] |
 //! | CMU Panoptic `hdPose3d_stage1_coco19` + calibration | [`panoptic::Panoptic`] |
 //! | JTA `seq_*.json` / `.npy` | [`jta::Jta`] |
 //! | GigaCrowd / LargeCrowd scene JSON + params | [`gigacrowd::GigaCrowd`] |
@@ -21,9 +21,6 @@
 //! Modules:
 //! - [`annotation`]: what every reader produces and the [`annotation::Dataset`] trait.
 //! - [`sample`]: official per-person ground truth and the padded `(B, N)` batch.
-//! - [`imread`]: the one image reader (`cv2.imread`'s pixels: libjpeg-turbo JPEG, EXIF
-//!   orientation, PNG / WebP / BMP / TIFF / PNM).
-//! - [`crops`]: image decoding and the CLIFF / SPIN person crops.
 //! - [`joints`]: index maps from each dataset's skeleton to Halpe-26, LSP-14 and BEV-14.
 //! - [`groups`]: frames → group samples (`create_data`).
 //! - [`loader`]: seeded epochs, dataset mixing, multi-threaded prefetch, crops.
@@ -67,16 +64,13 @@ macro_rules! frames_dataset {
 pub mod annotation;
 pub mod coco;
 pub mod config;
-pub mod crops;
 pub mod detections;
 pub mod features;
 pub mod fixtures;
 pub mod gigacrowd;
 pub mod groups;
-pub mod imread;
 pub mod joints;
 pub mod jta;
-pub mod letterbox;
 pub mod loader;
 pub mod memory;
 pub mod official;
@@ -98,37 +92,11 @@ pub enum DataError {
         /// Underlying error.
         source: std::io::Error,
     },
-    /// An image file could not be decoded (unknown format, truncated or corrupt data, or over
-    /// the decoder memory limit).
-    #[error("{path}: cannot decode image: {source}")]
-    Decode {
-        /// The file.
-        path: PathBuf,
-        /// Underlying error.
-        source: image::ImageError,
-    },
-    /// A box that does not define a crop: non-finite coordinates, zero or negative width or
-    /// height, coordinates too large, or a crop window that rounds to zero pixels.
-    #[error("degenerate box [{x1}, {y1}, {x2}, {y2}]: {reason}", x1 = bbox[0], y1 = bbox[1], x2 = bbox[2], y2 = bbox[3])]
-    DegenerateBox {
-        /// The box `[x1, y1, x2, y2]`.
-        bbox: [f64; 4],
-        /// What is wrong with it.
-        reason: &'static str,
-    },
-    /// A crop geometry (centre / scale) that does not define a crop: non-finite values, too
-    /// large, or a window that rounds to zero pixels.
-    #[error("degenerate crop (centre [{cx}, {cy}], scale {scale}): {reason}", cx = center[0], cy = center[1])]
-    DegenerateCrop {
-        /// Crop centre `(cx, cy)`.
-        center: [f64; 2],
-        /// Crop scale.
-        scale: f64,
-        /// What is wrong with it.
-        reason: &'static str,
-    },
-    /// Crops that cannot be stacked into one batch tensor.
-    #[error("cannot batch crops: {0}")]
+    /// An image that cannot be read or a crop that cannot be cut.
+    #[error(transparent)]
+    Image(#[from] grouprec_image::Error),
+    /// Samples that cannot be collated into one batch.
+    #[error("cannot batch: {0}")]
     Batch(String),
     /// A field of an annotation file that is missing or malformed.
     #[error("{file}: {record}: field `{field}`: {reason}")]

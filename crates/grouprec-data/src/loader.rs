@@ -27,10 +27,10 @@ use std::thread::JoinHandle;
 
 use crate::DataError;
 use crate::annotation::Dataset;
-use crate::crops::{cliff_crop, spin_crop};
 use crate::groups::{SampleOptions, SmplJoints, build_chunk};
-use crate::imread::read_rgb_with;
 use crate::sample::{Batch, BatchCrops, Padding, collate_padded};
+use grouprec_image::crops::{cliff_crop, spin_crop};
+use grouprec_image::decode::read_rgb_with;
 
 /// A source of random 64-bit words (the trainer's RNG, a seeded generator, or any closure).
 pub trait RandomSource {
@@ -393,8 +393,12 @@ fn build_batch(shared: &Shared, refs: &[SampleRef]) -> Result<Batch, DataError> 
     let slots = batch.slots;
     let (rows, cols) = match opts.crops {
         CropMode::None => return Ok(batch),
-        CropMode::Cliff => (crate::crops::CliffCrop::ROWS, crate::crops::CliffCrop::COLS),
-        CropMode::Spin => (crate::crops::SpinCrop::SIZE, crate::crops::SpinCrop::SIZE),
+        CropMode::Cliff => {
+            (grouprec_image::crops::CliffCrop::ROWS, grouprec_image::crops::CliffCrop::COLS)
+        }
+        CropMode::Spin => {
+            (grouprec_image::crops::SpinCrop::SIZE, grouprec_image::crops::SpinCrop::SIZE)
+        }
     };
     let per = 3 * rows * cols;
     let mut data = vec![0.0f32; samples.len() * slots * per];

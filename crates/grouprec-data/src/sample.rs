@@ -8,7 +8,6 @@
 //! and padding slots are valid 0, features 0, focal 1, everything else 0.
 
 use burn::prelude::*;
-use grouprec_model::RelationHeadInput;
 use grouprec_smpl::{Pose, Smpl, SmplInput};
 use serde::{Deserialize, Serialize};
 
@@ -346,51 +345,12 @@ pub fn host_tensor<const D: usize>(data: &[f32], shape: [usize; D], device: &Dev
 impl Batch {
     /// Row-major indices (into `B·N`) of the valid slots.
     pub fn valid_rows(&self) -> Vec<usize> {
-        grouprec_model::input::valid_rows(&self.valid)
+        self.valid.iter().enumerate().filter(|(_, v)| **v > 0.5).map(|(i, _)| i).collect()
     }
 
     /// Number of valid people.
     pub fn num_people(&self) -> usize {
         self.valid.iter().filter(|v| **v > 0.5).count()
-    }
-
-    /// The relation head's input on `device` (feature batches).
-    ///
-    /// # Shapes
-    /// features `[B, N, F]`, valid / scale / img_h / img_w / focal `[B, N]`, center `[B, N, 2]`.
-    pub fn head_input(&self, device: &Device) -> RelationHeadInput {
-        let (b, n) = (self.batch, self.slots);
-        RelationHeadInput {
-            features: host_tensor(&self.features, [b, n, self.feature_dim], device),
-            valid: host_tensor(&self.valid, [b, n], device),
-            center: host_tensor(&self.center, [b, n, 2], device),
-            scale: host_tensor(&self.scale, [b, n], device),
-            img_h: host_tensor(&self.img_h, [b, n], device),
-            img_w: host_tensor(&self.img_w, [b, n], device),
-            focal: host_tensor(&self.focal, [b, n], device),
-        }
-    }
-
-    /// The full model's input: crops when the loader cut them, features otherwise.
-    pub fn model_input(&self, device: &Device) -> grouprec_model::full::GroupRecInput {
-        let head = self.head_input(device);
-        let appearance = match &self.crops {
-            Some(c) => grouprec_model::full::Appearance::Crops(host_tensor(
-                &c.data,
-                [self.batch, self.slots, 3, c.height, c.width],
-                device,
-            )),
-            None => grouprec_model::full::Appearance::Features(head.features),
-        };
-        grouprec_model::full::GroupRecInput {
-            appearance,
-            valid: head.valid,
-            center: head.center,
-            scale: head.scale,
-            img_h: head.img_h,
-            img_w: head.img_w,
-            focal: head.focal,
-        }
     }
 
     /// Host values of the valid rows of a `(B, N, width)` field (official `extract_valid`).
@@ -508,8 +468,7 @@ mod tests {
             assert_eq!(b.features[r * 4], frames[s].people[k].feature[0], "row {r}");
         }
         assert_eq!(b.focal[3], 1.0, "padding");
-        let head = b.head_input(&Device::flex());
-        assert_eq!(head.features.dims(), [3, 11, 4]);
+        assert_eq!(b.features.len(), 3 * 11 * 4);
         // one person alone, and the fixed padding of the chunks
         let one = collate_to_largest(&frames[2..]).expect("one");
         assert_eq!((one.slots, one.valid.clone()), (1, vec![1.0]));

@@ -4,8 +4,8 @@
 use std::path::Path;
 
 use burn::prelude::*;
-use grouprec_data::crops::RgbImage;
-use grouprec_data::letterbox::letterbox;
+use grouprec_image::RgbImage;
+use grouprec_image::letterbox::letterbox;
 
 use crate::postprocess::{DEMO_CONF_THRESHOLD, DEMO_NMS_THRESHOLD, postprocess};
 use crate::weights::{Checkpoint, CheckpointFormat, DetectorKind};
@@ -48,7 +48,7 @@ pub struct DetectorImport {
     /// Whether the preprocessing was overridden (else it is the family's).
     pub preprocessing_overridden: bool,
     /// The strict import's counts.
-    pub weights: grouprec_backbone::ImportReport,
+    pub weights: grouprec_store::ImportReport,
 }
 
 /// A YOLOX person detector with its preprocessing and input size.

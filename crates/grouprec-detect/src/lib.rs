@@ -10,7 +10,7 @@
 //! | `yolox/models/yolo_pafpn.py::YOLOPAFPN` | [`YoloPafpn`], [`Yolox::forward_fpn`] |
 //! | `yolox/models/yolo_head.py::YOLOXHead` + `decode_outputs` | [`YoloxHead`], [`Yolox::forward`] |
 //! | `yolox/exp/default/yolox_{s,m,l,x}.py` | [`YoloxConfig`] |
-//! | `yolox/data/data_augment.py::preproc` | `grouprec_data::letterbox` ([`Preprocessing`]) |
+//! | `yolox/data/data_augment.py::preproc` | `grouprec_image::letterbox` ([`Preprocessing`]) |
 //! | `yolox/utils/boxes.py::postprocess` | [`postprocess()`], [`batched_nms`], [`nms`] |
 //! | demo `Predictor.predict` (person filter) | [`person_filter`], [`Detector::detect`] |
 //!
@@ -41,7 +41,7 @@ pub use detector::{
 };
 /// How an image becomes network input (`legacy` or raw `preproc`), re-exported from
 /// `grouprec-data`, the crate that decodes and resizes images.
-pub use grouprec_data::letterbox::Preprocessing;
+pub use grouprec_image::letterbox::Preprocessing;
 pub use model::{CspDarknet, STRIDES, YoloPafpn, Yolox, YoloxConfig, YoloxHead, decode};
 pub use postprocess::{Detection, batched_nms, nms, person_filter, postprocess};
 pub use weights::{
@@ -75,7 +75,7 @@ pub enum DetectError {
         /// The file (or `in-memory safetensors`).
         origin: String,
         /// The mismatch, by official key.
-        source: grouprec_backbone::WeightsError,
+        source: grouprec_store::WeightsError,
     },
     /// A network input size the architecture cannot take.
     #[error("network input {h}x{w}: {reason}", h = hw[0], w = hw[1])]
@@ -87,7 +87,7 @@ pub enum DetectError {
     },
     /// An image that cannot be letterboxed (empty, or resized to zero pixels).
     #[error(transparent)]
-    Letterbox(#[from] grouprec_data::letterbox::LetterboxError),
+    Letterbox(#[from] grouprec_image::letterbox::LetterboxError),
     /// Predictions that are not rows of `5 + classes` values.
     #[error("predictions: {0}")]
     Prediction(String),

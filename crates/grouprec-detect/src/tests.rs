@@ -121,7 +121,7 @@ fn export_import_round_trip_and_shape_inference() {
     let mut b = tiny().init(&d);
     let x = Tensor::<4>::random([1, 3, 64, 64], Distribution::Normal(0.0, 1.0), &d);
     assert_ne!(values(a.forward(x.clone())), values(b.forward(x.clone())));
-    let report = b.import(grouprec_backbone::WeightSource::SafetensorsBytes(bytes)).unwrap();
+    let report = b.import(grouprec_store::WeightSource::SafetensorsBytes(bytes)).unwrap();
     assert_eq!(report.applied, a.state_dict_shapes().len());
     assert_eq!(values(a.forward(x.clone())), values(b.forward(x)));
 
@@ -162,13 +162,9 @@ fn detector_checks_its_input() {
     }
     let mut det = Detector::random(&tiny(), &d);
     det.input_hw = [64, 64];
-    let empty = grouprec_data::crops::RgbImage::new(0, 0);
+    let empty = grouprec_image::RgbImage::new(0, 0);
     assert!(matches!(det.detect(&empty), Err(DetectError::Letterbox(_))));
-    let img = grouprec_data::crops::RgbImage::from_pixel(
-        50,
-        30,
-        grouprec_data::crops::Rgb([90, 20, 200]),
-    );
+    let img = grouprec_image::RgbImage::from_pixel(50, 30, grouprec_image::Rgb([90, 20, 200]));
     let (dets, ratio) = det.predict(&img).unwrap();
     assert_eq!(ratio, 64.0 / 50.0);
     assert!(dets.windows(2).all(|w| w[0].score() >= w[1].score()), "NMS order");

@@ -3,7 +3,7 @@
 //!
 //! Files are found by the one checkpoint resolver ([`grouprec_io::resolve`]: safetensors, torch
 //! zip / legacy, the trainers' `{'model': …}` dict, bare state dicts, `module.` prefixes, a
-//! named key). Import goes through [`grouprec_backbone::load_weights`] with an empty prefix: the module
+//! named key). Import goes through [`grouprec_store::load_weights`] with an empty prefix: the module
 //! paths are the official keys (`backbone.backbone.stem.conv.conv.weight`, `head.cls_preds.0.bias`),
 //! BatchNorm `weight`/`bias` are burn's `gamma`/`beta` (translated by burn-store's PyTorch
 //! adapters), and every problem is reported at once by official key.
@@ -12,8 +12,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
-use grouprec_backbone::{WeightSource, export_safetensors, load_weights, state_dict_shapes};
 use grouprec_io::{CheckpointSpec, Resolved};
+use grouprec_store::{WeightSource, export_safetensors, load_weights, state_dict_shapes};
 
 use crate::{DetectError, Preprocessing, Yolox, YoloxConfig};
 
@@ -161,7 +161,7 @@ impl Yolox {
     pub fn import(
         &mut self,
         source: WeightSource,
-    ) -> Result<grouprec_backbone::ImportReport, DetectError> {
+    ) -> Result<grouprec_store::ImportReport, DetectError> {
         let origin = source_name(&source);
         load_weights(self, source, "").map_err(|e| DetectError::Weights { origin, source: e })
     }
@@ -192,7 +192,7 @@ impl Yolox {
     pub fn from_checkpoint(
         checkpoint: &Checkpoint,
         device: &Device,
-    ) -> Result<(Self, grouprec_backbone::ImportReport), DetectError> {
+    ) -> Result<(Self, grouprec_store::ImportReport), DetectError> {
         let mut model = checkpoint.config()?.init(device);
         let report = model.import(checkpoint.source())?;
         Ok((model, report))

@@ -6,6 +6,7 @@
 //!   ([`ProtocolConfig`], presets [`Preset`]).
 //! - [`evaluate`]: frames of predictions and ground truth ([`EvalFrame`]) → [`Report`] (serde
 //!   JSON + Markdown in the paper's table layouts, [`report`]).
+//! - [`BatchInput`]: a `grouprec_data` batch as the model's input tensors.
 //! - [`Evaluator`] / [`evaluate_batches`]: a model's outputs on `grouprec_data` batches →
 //!   frames → report (the trainer's validation table and `grouprec eval`).
 //!
@@ -65,6 +66,7 @@
 mod error;
 mod evaluator;
 mod frame;
+mod input;
 pub mod metrics;
 mod poses;
 pub mod protocol;
@@ -74,6 +76,7 @@ mod runner;
 pub use error::EvalError;
 pub use evaluator::{EvalModel, Evaluator, ModelOutput, evaluate_batches};
 pub use frame::{EvalFrame, EvalSkeleton, FrameKey, GtPerson, PredPerson};
+pub use input::BatchInput;
 pub use metrics::PerPerson;
 pub use poses::{AnnotatedPoses, Poses};
 pub use protocol::{

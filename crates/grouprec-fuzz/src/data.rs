@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 use grouprec_data::annotation::{Dataset, Split};
 use grouprec_data::config::{DataConfig, open_dataset};
 use grouprec_data::fixtures;
-use grouprec_data::imread::{Orientation, ReadOptions};
+use grouprec_image::decode::{Orientation, ReadOptions};
 
 use crate::scratch;
 
@@ -204,7 +204,7 @@ pub fn image(bytes: &[u8]) {
     b[..head.len()].copy_from_slice(head);
     for orientation in [Orientation::Apply, Orientation::Ignore] {
         let options = ReadOptions { orientation, ..FUZZ_READ };
-        let Ok(img) = grouprec_data::imread::decode_rgb(file, &options) else { continue };
+        let Ok(img) = grouprec_image::decode::decode_rgb(file, &options) else { continue };
         let (w, h) = (f64::from(img.width()), f64::from(img.height()));
         let q = |i: usize| f64::from(i16::from_le_bytes([b[i], b[i + 1]]));
         let boxes = [
@@ -213,13 +213,13 @@ pub fn image(bytes: &[u8]) {
             [q(8) * w / 64.0, q(10) * h / 64.0, q(12) * w / 64.0, q(14) * h / 64.0],
         ];
         for bbox in boxes {
-            let _ = grouprec_data::crops::cliff_crop(&img, bbox);
-            let _ = grouprec_data::crops::spin_crop(&img, bbox);
+            let _ = grouprec_image::crops::cliff_crop(&img, bbox);
+            let _ = grouprec_image::crops::spin_crop(&img, bbox);
         }
-        let _ = grouprec_data::letterbox::letterbox(
+        let _ = grouprec_image::letterbox::letterbox(
             &img,
             [64, 96],
-            grouprec_data::letterbox::Preprocessing::Legacy,
+            grouprec_image::letterbox::Preprocessing::Legacy,
         );
     }
 }

@@ -14,7 +14,7 @@
 //! relation head reasons over the whole crowd at once (each person over its `slots` nearest).
 
 use burn::prelude::*;
-use grouprec_data::crops::{Crop, RgbImage, cliff_crop, spin_crop};
+use grouprec_image::crops::{Crop, RgbImage, cliff_crop, spin_crop};
 use grouprec_model::full::{Appearance, GroupRecInput};
 use grouprec_model::{
     BackboneKind, GroupRec, GumbelNoise, GumbelRng, HeadKind, JointPrediction, Prediction,

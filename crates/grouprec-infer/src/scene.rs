@@ -6,7 +6,7 @@
 //! network put them; colours come from [`grouprec_render::palette`] by person index, the same in
 //! every picture and in the GLB.
 
-use grouprec_data::crops::RgbImage;
+use grouprec_image::RgbImage;
 use grouprec_render::{
     Camera, GlbMesh, Image, MeshInstance, RenderOptions, Scene, SkeletonStyle, draw_skeleton,
     palette, render, write_glb,

@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used)]
 
 use burn::prelude::*;
-use grouprec_data::crops::{Rgb, RgbImage, cliff_crop, spin_crop};
+use grouprec_image::crops::{Rgb, RgbImage, cliff_crop, spin_crop};
 use grouprec_model::full::{Appearance, GroupRecInput};
 use grouprec_model::{GroupRec, GumbelNoise, ModelKind};
 use grouprec_smpl::{BodyModel, Smpl};

@@ -53,7 +53,7 @@ impl Backbone {
     /// Trainable parameters, counted from the module (BN running statistics excluded, as in
     /// the reference counts of [`crate::model`]).
     pub fn trainable_params(&self) -> usize {
-        grouprec_backbone::trainable_parameter_count(self)
+        grouprec_store::trainable_parameter_count(self)
     }
 
     /// # Shapes

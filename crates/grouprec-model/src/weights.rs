@@ -21,10 +21,11 @@ use burn::store::{
     SafetensorsStore,
 };
 
-use grouprec_backbone::{
-    StoreSettings, WeightSource, apply_source, load_pretrained_backbone, with_batchnorm_counters,
-};
+use grouprec_backbone::load_pretrained_backbone;
 use grouprec_io::{CheckpointError, CheckpointSpec, Expected};
+use grouprec_store::{
+    StoreSettings, WeightSource, apply_source, official_norm_name, with_batchnorm_counters,
+};
 
 use crate::full::GroupRec;
 use crate::head::RelationHead;
@@ -150,7 +151,7 @@ pub enum WeightsError {
     Checkpoint(#[from] CheckpointError),
     /// A backbone-only import failed.
     #[error(transparent)]
-    Backbone(#[from] grouprec_backbone::WeightsError),
+    Backbone(#[from] grouprec_store::WeightsError),
     /// The file could not be read or written, or is not in the expected format.
     #[error("{path}: {reason}")]
     File {
@@ -439,17 +440,10 @@ fn shapes_under<M: ModuleSnapshot>(model: &M, export: &KeyRemapper) -> Vec<(Stri
 
 /// A burn path in a "missing" report, spelled as the official checkpoint spells it.
 fn official_spelling(remapper: &KeyRemapper, path: &str) -> String {
-    let path = if let Some(p) = path.strip_suffix(".gamma") {
-        format!("{p}.weight")
-    } else if let Some(p) = path.strip_suffix(".beta") {
-        format!("{p}.bias")
-    } else {
-        path.to_owned()
-    };
     remapper
         .to_regex_pairs()
         .iter()
-        .fold(path, |k, (re, to)| re.replace_all(&k, to.as_str()).into_owned())
+        .fold(official_norm_name(path), |k, (re, to)| re.replace_all(&k, to.as_str()).into_owned())
 }
 
 impl GroupRec {

@@ -5,15 +5,15 @@
 use std::path::Path;
 
 use burn::prelude::*;
-use grouprec_data::DataError;
-use grouprec_data::crops::{Crop, cliff_crop, crops_to_tensor, read_rgb, spin_crop};
+use grouprec_image::crops::{Crop, cliff_crop, crops_to_tensor, spin_crop};
+use grouprec_image::read_rgb;
 
 use crate::{Golden, ParityError, ParityRow, side_file};
 
 /// Tolerance (relative L2 error) of every crops key.
 pub const CROPS_TOLERANCE: f64 = 1e-3;
 
-fn data_error(golden: &Golden, e: DataError) -> ParityError {
+fn data_error(golden: &Golden, e: grouprec_image::Error) -> ParityError {
     ParityError::Golden { file: golden.name.clone(), reason: e.to_string() }
 }
 

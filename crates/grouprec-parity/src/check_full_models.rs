@@ -11,7 +11,6 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use burn::prelude::*;
-use grouprec_backbone::WeightSource;
 use grouprec_model::decode::{decode, decode_joints};
 use grouprec_model::{
     Appearance, GroupRec, GroupRecInput, GumbelNoise, ModelKind, RelationHeadInput,
@@ -19,6 +18,7 @@ use grouprec_model::{
 };
 use grouprec_smpl::load::{load_pkl, load_regressor_npy};
 use grouprec_smpl::{BodyModel, Smpl};
+use grouprec_store::WeightSource;
 
 use crate::check_relation_head::golden_noise;
 use crate::formula::{formula_state_dict, read_manifest};

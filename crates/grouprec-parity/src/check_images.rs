@@ -1,12 +1,12 @@
 //! `image_decode_golden`: what OpenCV's `cv2.imread(file, cv2.IMREAD_COLOR)` (the official
 //! code's reader) decodes for each image file beside the golden, against the project's reader
-//! ([`grouprec_data::crops::read_rgb`]). One row per key `decoded.<file name>`: the file of
+//! ([`grouprec_image::read_rgb`]). One row per key `decoded.<file name>`: the file of
 //! that name in the golden's own folder is decoded, so any folder laid out this way is checked.
 
 use std::path::Path;
 
 use burn::prelude::*;
-use grouprec_data::crops::read_rgb;
+use grouprec_image::read_rgb;
 
 use crate::{Golden, ParityError, ParityRow, relative_l2};
 

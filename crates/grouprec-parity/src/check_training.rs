@@ -34,6 +34,7 @@
 //! The official state dict's `smpl.*` entries hold no network weights (the model has no such
 //! parameters, [`IGNORED_KEYS`]); any other golden key the model does not hold is an error.
 
+use grouprec_eval::BatchInput;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 

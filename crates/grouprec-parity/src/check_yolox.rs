@@ -12,11 +12,11 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use burn::prelude::*;
-use grouprec_backbone::WeightSource;
-use grouprec_data::crops::read_rgb;
-use grouprec_data::letterbox::{Preprocessing, letterbox};
 use grouprec_detect::postprocess::{DEMO_CONF_THRESHOLD, DEMO_NMS_THRESHOLD};
 use grouprec_detect::{Yolox, config_from_shapes, decode, person_filter, postprocess};
+use grouprec_image::letterbox::{Preprocessing, letterbox};
+use grouprec_image::read_rgb;
+use grouprec_store::WeightSource;
 
 use crate::formula::{formula_state_dict, read_manifest};
 use crate::{Golden, GoldenTensor, ParityError, ParityRow, relative_l2, side_file};

@@ -5,6 +5,7 @@
 //!   schedule, validation, atomic checkpoints, NaN stop, bit-for-bit resume.
 //! - [`step`]: the losses' input from a prediction, and the validation metrics.
 //! - [`checkpoint`]: the checkpoint directory layout, written atomically.
+//! - [`features`]: a backbone as the feature cache's extractor (`grouprec data cache-features`).
 //! - [`log`]: per-step / per-epoch JSONL and the progress display.
 //! - [`plot`]: the loss-curve PNG (bundled font).
 //! - [`probe`]: ridge read-outs of the synthetic features (own, and with the group mates), the
@@ -21,6 +22,7 @@
 pub mod adamw;
 pub mod checkpoint;
 pub mod config;
+pub mod features;
 pub mod log;
 pub mod plot;
 pub mod probe;

@@ -7,6 +7,7 @@
 //! predicted meshes together), so a person drawn further left or lower in the prediction really
 //! is placed there.
 
+use grouprec_eval::BatchInput;
 use std::path::{Path, PathBuf};
 
 use burn::prelude::*;

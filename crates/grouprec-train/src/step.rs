@@ -3,6 +3,7 @@
 use burn::prelude::*;
 use grouprec_data::DataError;
 use grouprec_data::sample::{Batch, GtTargets};
+use grouprec_eval::BatchInput;
 use grouprec_eval::metrics::{
     LspInput, PanopticInput, PerPerson, PveAlignment, PveInput, hybrid_h36m_joints,
     mean_of_batch_means, mpjpe_h36m, mpjpe_lsp, pa_mpjpe_lsp, pve,
@@ -80,7 +81,7 @@ pub fn evaluate(
 }
 
 /// The per-batch metrics of [`evaluate`] for predictions from any source (the model, or the
-/// feature probes of [`crate::probe`]), aggregated as the official code does.
+/// feature probes), aggregated as the official code does.
 #[derive(Debug, Default)]
 pub struct Scores {
     mpjpe: Vec<PerPerson>,

@@ -2,6 +2,7 @@
 //! schedule, validation, atomic checkpoints (every epoch and best), logs and plot — resumable
 //! bit for bit because every piece of state is in the checkpoint.
 
+use grouprec_eval::BatchInput;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -719,9 +720,9 @@ pub fn epoch_line(s: &EpochSummary, best: bool) -> String {
     )
 }
 
-/// The final Markdown table of a report, with the feature probes' rows (the floor a trained
-/// model is measured against, [`crate::probe`]) under the model's.
-pub fn report_table(name: &str, r: &FitReport, probes: &[crate::probe::ProbeResult]) -> String {
+/// The final Markdown table of a report; `extra` rows (label, test numbers) go under the
+/// model's — the feature probes, the floor a trained model is measured against.
+pub fn report_table(name: &str, r: &FitReport, extra: &[(&str, EvalSummary)]) -> String {
     let mut out = String::from(
         "| model | split | people | MPJPE (mm) | PA-MPJPE (mm) | PVE (mm) |\n|---|---|---:|---:|---:|---:|\n",
     );
@@ -740,8 +741,8 @@ pub fn report_table(name: &str, r: &FitReport, probes: &[crate::probe::ProbeResu
     if let (Some(e), Some(b)) = (&r.test_best, &r.best) {
         out.push_str(&row(name, &format!("test (best: epoch {})", b.epoch + 1), e));
     }
-    for p in probes {
-        out.push_str(&row(p.kind.label(), "test", &p.test));
+    for (label, e) in extra {
+        out.push_str(&row(label, "test", e));
     }
     out
 }

@@ -82,7 +82,7 @@ fn shards_are_written_once_resumed_and_read_back_by_key() {
     assert!(!sd.join("shard-00001.safetensors.tmp").exists(), "temporary file renamed away");
     let cache = FeatureCache::open(&job.cache_dir, "toy", Split::Train).expect("open");
     assert_eq!(cache.len(), 7);
-    let img = crate::crops::read_rgb(&png).expect("read");
+    let img = grouprec_image::read_rgb(&png).expect("read");
     let expected =
         channel_means(&[cliff_crop(&img, [1.0, 2.0, 21.0, 28.0]).expect("crop")]).expect("means");
     assert_eq!(cache.get("s", "3", "p1"), Some(expected[0].as_slice()));

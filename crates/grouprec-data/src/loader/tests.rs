@@ -159,7 +159,7 @@ fn crop_batches_hold_cliff_crops_of_each_box_and_zero_padding() {
     let crops = batch.crops.as_ref().expect("crops");
     let per = 3 * 256 * 192;
     assert_eq!((crops.height, crops.width, crops.data.len()), (256, 192, 3 * per));
-    let img = crate::crops::read_rgb(&png).expect("read");
+    let img = grouprec_image::read_rgb(&png).expect("read");
     let expected = cliff_crop(&img, [5.0, 6.0, 31.0, 50.0]).expect("crop");
     assert_eq!(&crops.data[per..2 * per], expected.data.as_slice());
     assert!(crops.data[2 * per..].iter().all(|&x| x == 0.0), "padding slot");

@@ -1,9 +1,13 @@
-//! Strict import of official (PyTorch-layout) weights into the backbones via burn-store.
+//! Official checkpoints into burn modules and back: every strict import and every official-key
+//! export of the model crates goes through here — burn-store with the project's strictness on
+//! top, no model of its own.
 //!
-//! The module paths already *are* the official keys minus the prefix (see the crate docs), so
-//! the only remapping is the prefix handling in [`remapping`]. Strictness is ours, not
-//! burn-store's: the stores are opened with `allow_partial(true)` / `validate(false)` so that
-//! every problem comes back in the [`ApplyResult`] and is reported at once, by official key.
+//! Modules whose paths already *are* the official keys minus a prefix (the backbones, YOLOX)
+//! need only the prefix handling of [`remapping`]; modules with renamed fields pass their own
+//! key table to [`apply_source`]. Strictness is ours, not burn-store's: the stores are opened
+//! with `allow_partial(true)` / `validate(false)` so that every problem comes back in the
+//! [`ApplyResult`] and is reported at once, by official key.
+#![warn(missing_docs)]
 
 use std::fmt;
 
@@ -14,9 +18,6 @@ use burn::store::{
 };
 use burn::tensor::DType;
 use grouprec_io::{CheckpointError, CheckpointSpec, Expected, Resolved};
-
-/// Prefix of the backbone's keys in a full official `relation` / `relation_joint` state dict.
-pub const OFFICIAL_PREFIX: &str = "backbone.";
 
 /// Key suffixes a checkpoint may carry that have no counterpart in the model: BatchNorm's
 /// int64 batch counter (burn's BatchNorm keeps none; it plays no role at inference).
@@ -38,19 +39,15 @@ fn remapping(prefix: &str) -> Vec<(String, String)> {
         return Vec::new();
     }
     vec![
-        // 1. Tag every key as lying outside the backbone …
+        // 1. Tag every key as lying outside the module …
         ("^".to_owned(), OUTSIDE.to_owned()),
-        // 2. … then strip tag and prefix from the backbone's own keys (`backbone.conv1.weight`
+        // 2. … then strip tag and prefix from the module's own keys (`backbone.conv1.weight`
         //    → `conv1.weight`). Tagged leftovers are reported as unused and then ignored.
         (format!("^{}{}", regex_escape(OUTSIDE), regex_escape(prefix)), String::new()),
     ]
 }
 
 use grouprec_io::checkpoint::regex_escape;
-
-/// Key prefixes of the ImageNet classifiers in front of which the backbones stop: torchvision's
-/// ResNet `fc.*`, HRNet-W48-C's `classifier.*`. A backbone-only load drops and reports them.
-pub const CLASSIFIER_PREFIXES: [&str; 2] = ["fc.", "classifier."];
 
 /// Where weights come from. All sources hold PyTorch-layout tensors under official keys.
 #[derive(Debug, Clone)]
@@ -187,7 +184,7 @@ pub struct ImportReport {
     pub outside_prefix: usize,
     /// Keys ignored by [`IGNORED_KEY_SUFFIXES`].
     pub ignored: usize,
-    /// Classifier keys dropped by a backbone-only load ([`CLASSIFIER_PREFIXES`]), sorted.
+    /// Keys dropped by [`load_weights_dropping`] (e.g. an ImageNet classifier), sorted.
     pub dropped: Vec<String>,
     /// The resolver's account of the file ([`WeightSource::describe`]).
     pub source: String,
@@ -203,10 +200,10 @@ impl fmt::Display for ImportReport {
             write!(f, ", {} BatchNorm counters ignored", self.ignored)?;
         }
         if self.outside_prefix > 0 {
-            write!(f, ", {} keys outside the backbone skipped", self.outside_prefix)?;
+            write!(f, ", {} keys outside the prefix skipped", self.outside_prefix)?;
         }
         if !self.dropped.is_empty() {
-            write!(f, ", classifier dropped ({})", self.dropped.join(", "))?;
+            write!(f, ", dropped: {}", self.dropped.join(", "))?;
         }
         Ok(())
     }
@@ -286,7 +283,7 @@ pub enum WeightsError {
 
 /// Loads `source` into `model`, strictly.
 ///
-/// `prefix` is the part of the keys to strip (e.g. [`OFFICIAL_PREFIX`] for a full official
+/// `prefix` is the part of the keys to strip (e.g. `backbone.` for the backbone of a full official
 /// checkpoint, `""` for a backbone-only file). Keys outside a non-empty prefix are ignored;
 /// inside it, every model tensor must be present with the right shape and every key must be
 /// used, except those ending in [`IGNORED_KEY_SUFFIXES`]. A checkpoint file's keys are
@@ -300,16 +297,16 @@ pub fn load_weights<M: Module>(
     load(model, source, prefix, &[])
 }
 
-/// [`load_weights`] for an ImageNet-style checkpoint (torchvision ResNet-50, HRNet-W48-C): its
-/// classifier keys ([`CLASSIFIER_PREFIXES`] after `prefix`) are dropped and reported in
-/// [`ImportReport::dropped`] — the official trainer's `pretrain_dir` start for end-to-end
-/// training.
-pub fn load_pretrained_backbone<M: Module>(
+/// [`load_weights`] that also drops the keys starting with `prefix` + one of `drop` (e.g. an
+/// ImageNet classifier in front of which a backbone stops) and reports them in
+/// [`ImportReport::dropped`].
+pub fn load_weights_dropping<M: Module>(
     model: &mut M,
     source: WeightSource,
     prefix: &str,
+    drop: &[&str],
 ) -> Result<ImportReport, WeightsError> {
-    let drop: Vec<String> = CLASSIFIER_PREFIXES.iter().map(|c| format!("{prefix}{c}")).collect();
+    let drop: Vec<String> = drop.iter().map(|c| format!("{prefix}{c}")).collect();
     load(model, source, prefix, &drop)
 }
 
@@ -333,16 +330,23 @@ fn load<M: Module>(
     Ok(report)
 }
 
-/// Official name of a burn module path: BN `gamma`/`beta` back to `weight`/`bias` (only
-/// BatchNorm has those names in these models), prefix restored.
-fn official_key(prefix: &str, path: &str) -> String {
-    let path = if let Some(p) = path.strip_suffix(".gamma") {
+/// A burn module path as PyTorch names it: BatchNorm's and LayerNorm's `gamma` / `beta` are
+/// `weight` / `bias` there (burn-store's adapters translate them on import and export; error
+/// messages, which speak of the file's keys, need the same spelling). No other parameter of
+/// these models is called `gamma` or `beta`.
+pub fn official_norm_name(path: &str) -> String {
+    if let Some(p) = path.strip_suffix(".gamma") {
         format!("{p}.weight")
     } else if let Some(p) = path.strip_suffix(".beta") {
         format!("{p}.bias")
     } else {
         path.to_owned()
-    };
+    }
+}
+
+/// Official name of a burn module path with `prefix` restored ([`official_norm_name`]).
+fn official_key(prefix: &str, path: &str) -> String {
+    let path = official_norm_name(path);
     format!("{prefix}{path}")
 }
 

@@ -1,4 +1,4 @@
-//! Image decoding and the two person crops of the official implementation (CLIFF's for
+//! The two person crops of the official implementation (CLIFF's for
 //! `relation`, SPIN's for `relation_joint`), reproducing OpenCV's `cv2.resize` exactly enough
 //! for the golden crops.
 //!
@@ -19,41 +19,21 @@
 //! The resize is separable (rows of the canvas horizontally, then vertically), as in OpenCV.
 
 use std::collections::BTreeMap;
-use std::path::Path;
 
 use burn::prelude::*;
-/// The decoded image type the crops read, and its pixel (re-exported from `image`).
+/// The decoded image type the crops read, and its pixel (from `image`).
 pub use image::{Rgb, RgbImage};
 
-use crate::DataError;
+use crate::Error;
 
 /// ImageNet mean per RGB channel, on `[0, 1]` values.
 pub const IMAGENET_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
 /// ImageNet standard deviation per RGB channel, on `[0, 1]` values.
 pub const IMAGENET_STD: [f32; 3] = [0.229, 0.224, 0.225];
 
-/// Decoder memory limit of [`read_rgb`]: 4 GiB.
-///
-/// `image`'s default (512 MiB) refuses the gigapixel Panda images (about 26 000 × 15 000 RGB8 =
-/// 1.2 GB for the output buffer alone, more while a decoder converts RGBA or 16-bit data), so it
-/// is raised deliberately; a limit is still kept so that a corrupt or hostile header cannot make
-/// the decoder allocate without bound.
-pub const DECODE_MAX_ALLOC: u64 = 4 << 30;
-
 /// Largest box coordinate accepted (pixels): far beyond any real image, small enough that the
 /// window arithmetic stays exact in `i64` and `f64`.
 const MAX_COORD: f64 = 1e9;
-
-/// Decodes an image file into RGB8 exactly as the official code's `cv2.imread(path)`: JPEG,
-/// PNG, WebP, BMP, TIFF or PNM (format from the content), EXIF orientation applied, alpha
-/// dropped, 16-bit scaled to 8 bits. The project's one image reader; see [`crate::imread`]
-/// (and [`crate::imread::read_rgb_with`] to keep the stored orientation).
-///
-/// Errors name the file: [`DataError::Io`] when it cannot be opened, [`DataError::Decode`] when
-/// its data is not a readable image (including a truncated file).
-pub fn read_rgb(path: &Path) -> Result<RgbImage, DataError> {
-    crate::imread::read_rgb_with(path, &crate::imread::ReadOptions::default())
-}
 
 /// A crop window in image pixels: the canvas covers columns `ul[0]..br[0]` and rows
 /// `ul[1]..br[1]` (end exclusive), as the official `crop` slices it.
@@ -88,19 +68,16 @@ pub struct Crop {
 }
 
 /// The window of a crop built from `bbox`, its errors reported against the box.
-fn box_window(
-    bbox: [f64; 4],
-    window: Result<CropWindow, DataError>,
-) -> Result<CropWindow, DataError> {
+fn box_window(bbox: [f64; 4], window: Result<CropWindow, Error>) -> Result<CropWindow, Error> {
     window.map_err(|e| match e {
-        DataError::DegenerateCrop { reason, .. } => DataError::DegenerateBox { bbox, reason },
+        Error::DegenerateCrop { reason, .. } => Error::DegenerateBox { bbox, reason },
         e => e,
     })
 }
 
 /// Checks a box `[x1, y1, x2, y2]`: finite, positive width and height, bounded coordinates.
-fn check_box(bbox: [f64; 4]) -> Result<(), DataError> {
-    let bad = |reason| Err(DataError::DegenerateBox { bbox, reason });
+fn check_box(bbox: [f64; 4]) -> Result<(), Error> {
+    let bad = |reason| Err(Error::DegenerateBox { bbox, reason });
     if bbox.iter().any(|v| !v.is_finite()) {
         return bad("non-finite coordinate");
     }
@@ -121,12 +98,8 @@ fn box_center(bbox: [f64; 4]) -> [f64; 2] {
 }
 
 /// Checks the centre / scale of a hand-built crop and that its window is not empty.
-fn checked_window(
-    center: [f64; 2],
-    scale: f64,
-    window: CropWindow,
-) -> Result<CropWindow, DataError> {
-    let bad = |reason| Err(DataError::DegenerateCrop { center, scale, reason });
+fn checked_window(center: [f64; 2], scale: f64, window: CropWindow) -> Result<CropWindow, Error> {
+    let bad = |reason| Err(Error::DegenerateCrop { center, scale, reason });
     if !(center[0].is_finite() && center[1].is_finite() && scale.is_finite()) {
         return bad("non-finite centre or scale");
     }
@@ -158,7 +131,7 @@ impl CliffCrop {
     pub const RESCALE: f64 = 1.1;
 
     /// Centre and scale of a box `[x1, y1, x2, y2]`.
-    pub fn from_box(bbox: [f64; 4]) -> Result<Self, DataError> {
+    pub fn from_box(bbox: [f64; 4]) -> Result<Self, Error> {
         check_box(bbox)?;
         let (w, h) = (bbox[2] - bbox[0], bbox[3] - bbox[1]);
         let aspect = Self::ROWS as f64 / Self::COLS as f64;
@@ -168,7 +141,7 @@ impl CliffCrop {
 
     /// The canvas window: `h = 200·scale`, `w = 0.75·h`, `ul = round(c − size/2)`,
     /// `br = round(c + size/2)` with numpy's round-half-to-even.
-    pub fn window(&self) -> Result<CropWindow, DataError> {
+    pub fn window(&self) -> Result<CropWindow, Error> {
         let h = 200.0 * self.scale;
         let w = h * Self::COLS as f64 / Self::ROWS as f64;
         let [cx, cy] = self.center;
@@ -195,7 +168,7 @@ impl SpinCrop {
     pub const SIZE: usize = 224;
 
     /// Centre and scale of a box `[x1, y1, x2, y2]`.
-    pub fn from_box(bbox: [f64; 4]) -> Result<Self, DataError> {
+    pub fn from_box(bbox: [f64; 4]) -> Result<Self, Error> {
         check_box(bbox)?;
         let (w, h) = (bbox[2] - bbox[0], bbox[3] - bbox[1]);
         Ok(Self { center: box_center(bbox), scale: w.max(h) / 200.0 })
@@ -203,7 +176,7 @@ impl SpinCrop {
 
     /// The canvas window: side `h = 200·scale`, `ul = trunc(c − h/2)`, `br = trunc(c + h/2)`
     /// (numpy `astype(int)`, toward zero).
-    pub fn window(&self) -> Result<CropWindow, DataError> {
+    pub fn window(&self) -> Result<CropWindow, Error> {
         let h = 200.0 * self.scale;
         let [cx, cy] = self.center;
         let t = |v: f64| v.trunc() as i64;
@@ -216,7 +189,7 @@ impl SpinCrop {
 }
 
 /// The `relation` input crop of `bbox`: `(3, 256, 192)` normalized CHW.
-pub fn cliff_crop(img: &RgbImage, bbox: [f64; 4]) -> Result<Crop, DataError> {
+pub fn cliff_crop(img: &RgbImage, bbox: [f64; 4]) -> Result<Crop, Error> {
     let geom = CliffCrop::from_box(bbox)?;
     let window = box_window(bbox, geom.window())?;
     let hwc = resize_window(img, window, CliffCrop::ROWS, CliffCrop::COLS, Kernel::Linear);
@@ -231,7 +204,7 @@ pub fn cliff_crop(img: &RgbImage, bbox: [f64; 4]) -> Result<Crop, DataError> {
 
 /// The `relation_joint` input crop of `bbox` with the demo's pixel noise (all
 /// ones): `(3, 224, 224)` normalized CHW.
-pub fn spin_crop(img: &RgbImage, bbox: [f64; 4]) -> Result<Crop, DataError> {
+pub fn spin_crop(img: &RgbImage, bbox: [f64; 4]) -> Result<Crop, Error> {
     spin_crop_with_pixel_noise(img, bbox, [1.0; 3])
 }
 
@@ -241,7 +214,7 @@ pub fn spin_crop_with_pixel_noise(
     img: &RgbImage,
     bbox: [f64; 4],
     pn: [f64; 3],
-) -> Result<Crop, DataError> {
+) -> Result<Crop, Error> {
     let geom = SpinCrop::from_box(bbox)?;
     let window = box_window(bbox, geom.window())?;
     let n = SpinCrop::SIZE;
@@ -256,13 +229,13 @@ pub fn spin_crop_with_pixel_noise(
 }
 
 /// Stacks crops of one size into a `[N, 3, rows, cols]` tensor on `device`.
-pub fn crops_to_tensor(crops: &[Crop], device: &Device) -> Result<Tensor<4>, DataError> {
-    let first = crops.first().ok_or_else(|| DataError::Batch("no crops".into()))?;
+pub fn crops_to_tensor(crops: &[Crop], device: &Device) -> Result<Tensor<4>, Error> {
+    let first = crops.first().ok_or_else(|| Error::Batch("no crops".into()))?;
     let (rows, cols) = (first.rows, first.cols);
     let mut data = Vec::with_capacity(crops.len() * 3 * rows * cols);
     for (i, c) in crops.iter().enumerate() {
         if (c.rows, c.cols) != (rows, cols) || c.data.len() != 3 * rows * cols {
-            return Err(DataError::Batch(format!(
+            return Err(Error::Batch(format!(
                 "crop {i} is {}x{} ({} values), crop 0 is {rows}x{cols}",
                 c.rows,
                 c.cols,

@@ -23,7 +23,7 @@
 //!   [`DECODE_MAX_ALLOC`], 4 GiB: the gigapixel Panda images fit, a hostile header cannot
 //!   allocate without bound; the `image_max_bytes` dataset key sets it).
 //!
-//! Errors name the file: [`DataError::Io`] when it cannot be read, [`DataError::Decode`] when
+//! Errors name the file: [`Error::Io`] when it cannot be read, [`Error::Decode`] when
 //! its bytes are not a readable image (unknown format, truncated or corrupt data, over the
 //! limit).
 
@@ -36,8 +36,7 @@ use image::error::{DecodingError, ImageFormatHint, LimitError, LimitErrorKind};
 use image::metadata::Orientation as ExifOrientation;
 use image::{DynamicImage, ImageDecoder, ImageError, ImageFormat, ImageReader, Limits, RgbImage};
 
-use crate::DataError;
-use crate::crops::DECODE_MAX_ALLOC;
+use crate::Error;
 
 /// Whether the reader applies the file's orientation tag.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
@@ -75,13 +74,31 @@ impl Default for ReadOptions {
 
 /// Reads an image file into RGB8 as `cv2.imread(path)` does (module docs), with `options`.
 ///
-/// [`crate::crops::read_rgb`] is this with the default options.
-pub fn read_rgb_with(path: &Path, options: &ReadOptions) -> Result<RgbImage, DataError> {
+/// [`read_rgb`] is this with the default options.
+pub fn read_rgb_with(path: &Path, options: &ReadOptions) -> Result<RgbImage, Error> {
     let bytes =
-        std::fs::read(path).map_err(|source| DataError::Io { path: path.to_owned(), source })?;
-    decode_rgb(&bytes, options)
-        .map_err(|source| DataError::Decode { path: path.to_owned(), source })
+        std::fs::read(path).map_err(|source| Error::Io { path: path.to_owned(), source })?;
+    decode_rgb(&bytes, options).map_err(|source| Error::Decode { path: path.to_owned(), source })
 }
+
+/// Decodes an image file into RGB8 exactly as the official code's `cv2.imread(path)`: JPEG,
+/// PNG, WebP, BMP, TIFF or PNM (format from the content), EXIF orientation applied, alpha
+/// dropped, 16-bit scaled to 8 bits — the project's one image reader ([`read_rgb_with`] to
+/// keep the stored orientation or set the memory limit).
+///
+/// Errors name the file: [`Error::Io`] when it cannot be opened, [`Error::Decode`] when its
+/// data is not a readable image (including a truncated file).
+pub fn read_rgb(path: &Path) -> Result<RgbImage, Error> {
+    read_rgb_with(path, &ReadOptions::default())
+}
+
+/// Decoder memory limit of [`read_rgb`]: 4 GiB.
+///
+/// `image`'s default (512 MiB) refuses the gigapixel Panda images (about 26 000 × 15 000 RGB8 =
+/// 1.2 GB for the output buffer alone, more while a decoder converts RGBA or 16-bit data), so it
+/// is raised deliberately; a limit is still kept so that a corrupt or hostile header cannot make
+/// the decoder allocate without bound.
+pub const DECODE_MAX_ALLOC: u64 = 4 << 30;
 
 /// Decodes an image held in memory (format from its content) as [`read_rgb_with`] does.
 pub fn decode_rgb(bytes: &[u8], options: &ReadOptions) -> Result<RgbImage, ImageError> {

@@ -19,7 +19,8 @@ use std::collections::BTreeMap;
 
 use burn::prelude::*;
 
-use crate::crops::{Kernel, RgbImage, taps};
+use crate::RgbImage;
+use crate::crops::{Kernel, taps};
 
 /// Canvas value outside the resized image (both official variants).
 pub const PAD_VALUE: u8 = 114;
@@ -197,7 +198,7 @@ fn resize_u8(img: &RgbImage, [rh, rw]: [usize; 2]) -> Vec<u8> {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use crate::crops::Rgb;
+    use crate::Rgb;
 
     #[test]
     fn weights_quantise_like_opencv() {

@@ -1,0 +1,20 @@
+//! Images in, pixels out: the one image reader (what the official code's `cv2.imread` returns),
+//! the official person crops and the detector's letterbox — no annotation, model or dataset
+//! types, so the detector, the data pipeline and inference share one implementation.
+//!
+//! - [`decode`]: files and bytes → RGB8 as OpenCV decodes them (libjpeg-turbo for JPEG, EXIF
+//!   orientation, alpha dropped, 16-bit scaled), under a decoder memory limit.
+//! - [`crops`]: the CLIFF crop (`relation`, 256×192) and the SPIN crop (`relation_joint`,
+//!   224×224) of a box, with `cv2.resize`'s float interpolation and the ImageNet normalisation.
+//! - [`letterbox`]: YOLOX's `preproc` (OpenCV's 8-bit bilinear resize onto a grey canvas).
+#![warn(missing_docs)]
+
+pub mod crops;
+pub mod decode;
+mod error;
+pub mod letterbox;
+
+pub use crops::{Crop, Rgb, RgbImage, cliff_crop, crops_to_tensor, spin_crop};
+pub use decode::{DECODE_MAX_ALLOC, Orientation, ReadOptions, decode_rgb, read_rgb, read_rgb_with};
+pub use error::Error;
+pub use letterbox::{Letterboxed, Preprocessing, letterbox};
