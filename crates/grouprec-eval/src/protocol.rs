@@ -180,6 +180,30 @@ impl MetricKind {
         matches!(self, Self::MpjpeH36m | Self::MpjpeLsp | Self::PaMpjpeLsp | Self::Pve | Self::Pck)
     }
 
+    /// The GigaCrowd metrics (the public reproduction's): one G for all of them, the people
+    /// with keypoints (a person without can never be OKS-associated).
+    pub fn is_gigacrowd(self) -> bool {
+        matches!(
+            self,
+            Self::PaPpds
+                | Self::Ppds
+                | Self::Oks
+                | Self::PcodGigacrowd
+                | Self::Rp
+                | Self::Ss
+                | Self::Score
+        )
+    }
+
+    /// Whether the metric compares pairs of matched people, so that a frame with fewer than
+    /// two matches has no value of it ([`FewMatches`]).
+    pub fn is_pairwise(self) -> bool {
+        matches!(
+            self,
+            Self::Pcod | Self::PaPpds | Self::Ppds | Self::PcodGigacrowd | Self::Ss | Self::Score
+        )
+    }
+
     /// Whether the prediction must carry meshes.
     pub fn needs_vertices(self) -> bool {
         matches!(self, Self::MpjpeH36m | Self::Pve)

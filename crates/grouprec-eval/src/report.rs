@@ -389,16 +389,7 @@ pub fn choices(protocol: &ProtocolConfig, counts: &Counts) -> Vec<String> {
                 .to_owned(),
         );
     }
-    let crowd = [
-        MetricKind::PaPpds,
-        MetricKind::Ppds,
-        MetricKind::Oks,
-        MetricKind::PcodGigacrowd,
-        MetricKind::Ss,
-        MetricKind::Score,
-        MetricKind::Pcod,
-    ];
-    if crowd.iter().any(|&m| has(m)) {
+    if p.metrics.iter().any(|m| m.is_pairwise()) || has(MetricKind::Oks) {
         out.push(match p.few_matches {
             FewMatches::Zero => format!(
                 "frames with fewer than two matched people ({}): 0 in the pairwise metrics \
@@ -414,7 +405,7 @@ pub fn choices(protocol: &ProtocolConfig, counts: &Counts) -> Vec<String> {
             ),
         });
     }
-    if crowd[..6].iter().any(|&m| has(m)) || has(MetricKind::Rp) {
+    if p.metrics.iter().any(|m| m.is_gigacrowd()) {
         out.push(format!(
             "GigaCrowd G and M: a person lacking the ground truth a metric reads is left out of \
              that metric's G and M, so a perfect prediction scores 100 % — without keypoints \
