@@ -138,12 +138,7 @@ impl LoadedDetector {
 
     /// The demo's person boxes of one image.
     pub fn detect(&self, image: &RgbImage) -> anyhow::Result<Vec<PersonBox>> {
-        Ok(self
-            .detector
-            .detect(image)?
-            .into_iter()
-            .map(|b| PersonBox { bbox: b.bbox, score: b.score })
-            .collect())
+        Ok(self.detector.detect(image)?)
     }
 }
 

@@ -22,8 +22,7 @@ use grouprec_image::decode::read_rgb_with;
 use grouprec_infer::export::{ResultContext, image_result, joints_npz, smplx_npz};
 use grouprec_infer::schema::{CameraInfo, DetectorInfo, ImageInfo, ModelInfo};
 use grouprec_infer::{
-    CameraChoice, ImageJob, Intrinsics, PersonBox, Reconstruction, Reconstructor, joint_names,
-    scene,
+    CameraChoice, ImageJob, PersonBox, Reconstruction, Reconstructor, joint_names, scene,
 };
 use grouprec_io::write_atomic;
 use grouprec_model::{GroupRec, HeadKind, ModelConfig, ModelKind, RelationMode};
@@ -251,7 +250,7 @@ fn camera_choice(args: &InferArgs) -> anyhow::Result<CameraChoice> {
     if let Some(path) = &args.intrinsics {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("reading intrinsics {}", path.display()))?;
-        let k = Intrinsics::from_json(&text)
+        let k = grouprec_infer::intrinsics_from_json(&text)
             .map_err(|e| anyhow::anyhow!("intrinsics {}: {e}", path.display()))?;
         return Ok(CameraChoice::Intrinsics(k));
     }

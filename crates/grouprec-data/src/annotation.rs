@@ -107,18 +107,7 @@ pub struct SmplParams {
     pub translation: Option<[f64; 3]>,
 }
 
-/// Pinhole intrinsics in pixels.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Intrinsics {
-    /// Focal length along x.
-    pub fx: f64,
-    /// Focal length along y.
-    pub fy: f64,
-    /// Principal point x.
-    pub cx: f64,
-    /// Principal point y.
-    pub cy: f64,
-}
+pub use grouprec_geometry::Intrinsics;
 
 /// A crop window as the official code stores it: centre in pixels and scale = box side / 200.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -19,13 +19,7 @@ pub const DEMO_INPUT_HW: [usize; 2] = [800, 1440];
 pub const INPUT_MULTIPLE: usize = 32;
 
 /// A person found by [`Detector::detect`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PersonBox {
-    /// `(x1, y1, x2, y2)` in original-image pixels (not clipped to the image, as the demo).
-    pub bbox: [f64; 4],
-    /// `obj · cls_conf`.
-    pub score: f64,
-}
+pub use grouprec_image::PersonBox;
 
 /// Choices that override what the checkpoint implies.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]

@@ -29,6 +29,20 @@ impl CameraBatch {
     }
 }
 
+/// Pinhole intrinsics in pixels: the camera of an annotation or a photo.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Intrinsics {
+    /// Focal length along x.
+    pub fx: f64,
+    /// Focal length along y.
+    pub fy: f64,
+    /// Principal point x.
+    pub cx: f64,
+    /// Principal point y.
+    pub cy: f64,
+}
+
 /// How the 3-d box descriptor `b` is normalised.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum BboxInfoMode {

@@ -24,7 +24,9 @@ mod procrustes;
 mod rotation;
 mod translation;
 
-pub use camera::{BboxInfoMode, CameraBatch, bbox_info, cam_crop_to_full, perspective_projection};
+pub use camera::{
+    BboxInfoMode, CameraBatch, Intrinsics, bbox_info, cam_crop_to_full, perspective_projection,
+};
 pub use procrustes::{Similarity, procrustes_align, procrustes_align_host, similarity_transform};
 pub use rotation::{
     Rot6dConvention, axis_angle_to_matrix_smpl, axis_angle_to_matrix_spin, matrix_to_axis_angle,

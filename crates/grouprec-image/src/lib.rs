@@ -18,3 +18,13 @@ pub use crops::{Crop, Rgb, RgbImage, cliff_crop, crops_to_tensor, spin_crop};
 pub use decode::{DECODE_MAX_ALLOC, Orientation, ReadOptions, decode_rgb, read_rgb, read_rgb_with};
 pub use error::Error;
 pub use letterbox::{Letterboxed, Preprocessing, letterbox};
+
+/// A person box `(x1, y1, x2, y2)` in original-image pixels with its detector score — what
+/// the detector finds and the reconstruction crops.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PersonBox {
+    /// Corners in pixels (not clipped to the image, as the official demo keeps them).
+    pub bbox: [f64; 4],
+    /// Detector score (`obj · cls_conf`; 1 for given boxes without one).
+    pub score: f64,
+}

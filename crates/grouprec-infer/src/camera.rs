@@ -6,6 +6,7 @@
 //! is honoured by handing the model a virtual image of size `(2·cx, 2·cy)`: `cam_crop2full` and
 //! `bbox_info` only ever use the image size through `W/2` and `H/2`, so this is exact.
 
+use grouprec_geometry::Intrinsics;
 use serde::{Deserialize, Serialize};
 
 use crate::InferError;
@@ -28,21 +29,6 @@ pub enum CameraChoice {
     Intrinsics(Intrinsics),
 }
 
-/// Pinhole intrinsics in pixels. The model takes one focal length: `fx` is used, and a
-/// different `fy` is refused rather than silently ignored.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Intrinsics {
-    /// Focal length along x.
-    pub fx: f64,
-    /// Focal length along y (must equal `fx` within 0.1 %).
-    pub fy: f64,
-    /// Principal point x.
-    pub cx: f64,
-    /// Principal point y.
-    pub cy: f64,
-}
-
 /// An intrinsics file: `{"fx", "fy", "cx", "cy"}` or `{"K": [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]}`.
 #[derive(Debug, Deserialize)]
 #[serde(untagged)]
@@ -54,40 +40,39 @@ enum IntrinsicsFile {
     },
 }
 
-impl Intrinsics {
-    /// Parses an intrinsics JSON document (either layout of the module docs).
-    pub fn from_json(text: &str) -> Result<Self, String> {
-        let parsed: IntrinsicsFile = serde_json::from_str(text).map_err(|e| {
-            format!("{e} (expected {{\"fx\", \"fy\", \"cx\", \"cy\"}} or {{\"K\": 3×3}})")
-        })?;
-        let k = match parsed {
-            IntrinsicsFile::Named(k) => k,
-            IntrinsicsFile::Matrix { k } => {
-                if k[0][1] != 0.0 || k[1][0] != 0.0 || k[2] != [0.0, 0.0, 1.0] {
-                    return Err(format!("K {k:?} has skew or is not a pinhole matrix"));
-                }
-                Self { fx: k[0][0], fy: k[1][1], cx: k[0][2], cy: k[1][2] }
+/// Parses an intrinsics JSON document (either layout of the module docs). The model takes one
+/// focal length: `fx` is used, and a different `fy` is refused rather than silently ignored.
+pub fn intrinsics_from_json(text: &str) -> Result<Intrinsics, String> {
+    let parsed: IntrinsicsFile = serde_json::from_str(text).map_err(|e| {
+        format!("{e} (expected {{\"fx\", \"fy\", \"cx\", \"cy\"}} or {{\"K\": 3×3}})")
+    })?;
+    let k = match parsed {
+        IntrinsicsFile::Named(k) => k,
+        IntrinsicsFile::Matrix { k } => {
+            if k[0][1] != 0.0 || k[1][0] != 0.0 || k[2] != [0.0, 0.0, 1.0] {
+                return Err(format!("K {k:?} has skew or is not a pinhole matrix"));
             }
-        };
-        k.validate()?;
-        Ok(k)
-    }
+            Intrinsics { fx: k[0][0], fy: k[1][1], cx: k[0][2], cy: k[1][2] }
+        }
+    };
+    validate(&k)?;
+    Ok(k)
+}
 
-    fn validate(&self) -> Result<(), String> {
-        let v = [self.fx, self.fy, self.cx, self.cy];
-        if v.iter().any(|x| !x.is_finite()) || self.fx <= 0.0 || self.fy <= 0.0 {
-            return Err(format!("intrinsics {self:?}: focal lengths must be finite and > 0"));
-        }
-        if self.cx <= 0.0 || self.cy <= 0.0 {
-            return Err(format!("intrinsics {self:?}: the principal point must be > 0"));
-        }
-        if (self.fx - self.fy).abs() > 1e-3 * self.fx {
-            return Err(format!(
-                "intrinsics {self:?}: fx ≠ fy; the model takes one focal length (square pixels)"
-            ));
-        }
-        Ok(())
+fn validate(k: &Intrinsics) -> Result<(), String> {
+    let v = [k.fx, k.fy, k.cx, k.cy];
+    if v.iter().any(|x| !x.is_finite()) || k.fx <= 0.0 || k.fy <= 0.0 {
+        return Err(format!("intrinsics {k:?}: focal lengths must be finite and > 0"));
     }
+    if k.cx <= 0.0 || k.cy <= 0.0 {
+        return Err(format!("intrinsics {k:?}: the principal point must be > 0"));
+    }
+    if (k.fx - k.fy).abs() > 1e-3 * k.fx {
+        return Err(format!(
+            "intrinsics {k:?}: fx ≠ fy; the model takes one focal length (square pixels)"
+        ));
+    }
+    Ok(())
 }
 
 /// The camera used for one image.
@@ -135,7 +120,7 @@ impl CameraChoice {
             Self::Jta => ImageCamera { focal: JTA_FOCAL, principal_point: JTA_PRINCIPAL_POINT },
             Self::Focal(f) => ImageCamera { focal: *f, principal_point: centre },
             Self::Intrinsics(k) => {
-                k.validate().map_err(InferError::Camera)?;
+                validate(k).map_err(InferError::Camera)?;
                 ImageCamera { focal: k.fx, principal_point: [k.cx, k.cy] }
             }
         };
@@ -166,8 +151,8 @@ mod tests {
 
     #[test]
     fn intrinsics_files_parse_in_both_layouts_and_bad_ones_are_refused() {
-        let a = Intrinsics::from_json(r#"{"fx": 1000, "fy": 1000, "cx": 300, "cy": 200}"#);
-        let b = Intrinsics::from_json(r#"{"K": [[1000, 0, 300], [0, 1000, 200], [0, 0, 1]]}"#);
+        let a = intrinsics_from_json(r#"{"fx": 1000, "fy": 1000, "cx": 300, "cy": 200}"#);
+        let b = intrinsics_from_json(r#"{"K": [[1000, 0, 300], [0, 1000, 200], [0, 0, 1]]}"#);
         let a = a.unwrap();
         assert_eq!(a, b.unwrap());
         let c = CameraChoice::Intrinsics(a).resolve(640, 480).unwrap();
@@ -179,7 +164,7 @@ mod tests {
             r#"{"fx": 1000}"#,
             "not json",
         ] {
-            assert!(Intrinsics::from_json(bad).is_err(), "{bad}");
+            assert!(intrinsics_from_json(bad).is_err(), "{bad}");
         }
         assert!(CameraChoice::Focal(f64::NAN).resolve(10, 10).is_err());
     }

@@ -14,7 +14,8 @@ pub mod reconstruct;
 pub mod scene;
 pub mod schema;
 
-pub use camera::{CameraChoice, ImageCamera, Intrinsics};
+pub use camera::{CameraChoice, ImageCamera, intrinsics_from_json};
+pub use grouprec_geometry::Intrinsics;
 pub use reconstruct::{ImageJob, Person, PersonBox, Reconstruction, Reconstructor, joint_names};
 pub use schema::{ImageResult, SCHEMA_VERSION};
 

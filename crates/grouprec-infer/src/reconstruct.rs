@@ -27,14 +27,8 @@ use crate::InferError;
 use crate::camera::ImageCamera;
 use crate::schema::{GroupSlot, SkippedBox};
 
-/// A person box `(x1, y1, x2, y2)` in pixels with its detector score.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PersonBox {
-    /// Corners in pixels.
-    pub bbox: [f64; 4],
-    /// Detector score (1 for given boxes without one).
-    pub score: f64,
-}
+/// A person box of the image (from the detector or a boxes file).
+pub use grouprec_image::PersonBox;
 
 /// One image to reconstruct.
 #[derive(Debug, Clone, Copy)]
