@@ -509,3 +509,82 @@ fn pytorch_loads_what_is_written() {
         assert!(out.status.success(), "{format:?}: {}", String::from_utf8_lossy(&out.stderr));
     }
 }
+
+/// What CPython's pickler (protocol 2, `fast = True`) writes for the object `torch.save` pickles
+/// here: `{'model': OrderedDict([('conv.weight', <f32 (2, 3)>), ('bn.num_batches_tracked',
+/// <i64 ()>), ('fc.bias', <f32 (2,)>)]), 'epoch': 3, 'lr': 0.5, 'name': 'x', 'flag': True,
+/// 'nothing': None}`, each tensor reduced to `torch._utils._rebuild_tensor_v2` and each storage a
+/// persistent id, as `torch.save` does (stand-in `torch` modules, so no PyTorch was needed).
+#[test]
+fn the_pickles_are_what_cpython_writes() {
+    let sd = vec![
+        ("conv.weight".to_owned(), Value::Tensor(Tensor::f32(vec![2, 3], &[0.5; 6]))),
+        ("bn.num_batches_tracked".to_owned(), Value::Tensor(Tensor::i64(vec![], &[7]))),
+        ("fc.bias".to_owned(), Value::Tensor(Tensor::f32(vec![2], &[1.0, 2.0]))),
+    ];
+    let value = Value::Dict(vec![
+        ("model".into(), Value::OrderedDict(sd)),
+        ("epoch".into(), Value::Int(3)),
+        ("lr".into(), Value::Float(0.5)),
+        ("name".into(), Value::Str("x".into())),
+        ("flag".into(), Value::Bool(true)),
+        ("nothing".into(), Value::None),
+    ]);
+    let hex = |lines: &[&str]| -> Vec<u8> {
+        let text = lines.concat();
+        (0..text.len())
+            .step_by(2)
+            .map(|i| u8::from_str_radix(&text[i..i + 2], 16).expect("hex"))
+            .collect()
+    };
+    let (zip_object, storages) =
+        crate::torch_save::object_pickle(&value, TorchFormat::Zip).expect("pickles");
+    assert_eq!(zip_object, hex(ZIP_OBJECT));
+    assert_eq!(storages.len(), 3);
+    let legacy = crate::torch_save::to_bytes(&value, TorchFormat::Legacy).expect("legacy");
+    let mut expected = hex(LEGACY_HEADER);
+    expected.extend(hex(LEGACY_OBJECT));
+    expected.extend(hex(LEGACY_KEYS));
+    for t in &storages {
+        expected.extend((t.data.len() / t.dtype.size()).to_le_bytes());
+        expected.extend(&t.data);
+    }
+    assert_eq!(legacy, expected);
+}
+
+const ZIP_OBJECT: &[&str] = &[
+    "80027d2858050000006d6f64656c63636f6c6c656374696f6e730a4f726465726564446963740a295228580b0000",
+    "00636f6e762e77656967687463746f7263682e5f7574696c730a5f72656275696c645f74656e736f725f76320a28",
+    "28580700000073746f7261676563746f7263680a466c6f617453746f726167650a58010000003058030000006370",
+    "754b0674514b004b024b03864b034b01868963636f6c6c656374696f6e730a4f726465726564446963740a295274",
+    "525816000000626e2e6e756d5f626174636865735f747261636b656463746f7263682e5f7574696c730a5f726562",
+    "75696c645f74656e736f725f76320a2828580700000073746f7261676563746f7263680a4c6f6e6753746f726167",
+    "650a58010000003158030000006370754b0174514b0029298963636f6c6c656374696f6e730a4f72646572656444",
+    "6963740a29527452580700000066632e6269617363746f7263682e5f7574696c730a5f72656275696c645f74656e",
+    "736f725f76320a2828580700000073746f7261676563746f7263680a466c6f617453746f726167650a5801000000",
+    "3258030000006370754b0274514b004b02854b01858963636f6c6c656374696f6e730a4f72646572656444696374",
+    "0a2952745275580500000065706f63684b0358020000006c72473fe000000000000058040000006e616d65580100",
+    "0000785804000000666c61678858070000006e6f7468696e674e752e",
+];
+const LEGACY_OBJECT: &[&str] = &[
+    "80027d2858050000006d6f64656c63636f6c6c656374696f6e730a4f726465726564446963740a295228580b0000",
+    "00636f6e762e77656967687463746f7263682e5f7574696c730a5f72656275696c645f74656e736f725f76320a28",
+    "28580700000073746f7261676563746f7263680a466c6f617453746f726167650a58010000003058030000006370",
+    "754b064e74514b004b024b03864b034b01868963636f6c6c656374696f6e730a4f726465726564446963740a2952",
+    "74525816000000626e2e6e756d5f626174636865735f747261636b656463746f7263682e5f7574696c730a5f7265",
+    "6275696c645f74656e736f725f76320a2828580700000073746f7261676563746f7263680a4c6f6e6753746f7261",
+    "67650a58010000003158030000006370754b014e74514b0029298963636f6c6c656374696f6e730a4f7264657265",
+    "64446963740a29527452580700000066632e6269617363746f7263682e5f7574696c730a5f72656275696c645f74",
+    "656e736f725f76320a2828580700000073746f7261676563746f7263680a466c6f617453746f726167650a580100",
+    "00003258030000006370754b024e74514b004b02854b01858963636f6c6c656374696f6e730a4f72646572656444",
+    "6963740a2952745275580500000065706f63684b0358020000006c72473fe000000000000058040000006e616d65",
+    "5801000000785804000000666c61678858070000006e6f7468696e674e752e",
+];
+/// Magic number, protocol version, `sys_info`.
+const LEGACY_HEADER: &[&str] = &[
+    "80028a0a6cfc9c46f9206aa850192e80024de9032e80027d28581000000070726f746f636f6c5f76657273696f6e",
+    "4de903580d0000006c6974746c655f656e6469616e88580a000000747970655f73697a65737d2858050000007368",
+    "6f72744b025803000000696e744b0458040000006c6f6e674b0475752e",
+];
+/// `['0', '1', '2']`.
+const LEGACY_KEYS: &[&str] = &["80025d28580100000030580100000031580100000032652e"];

@@ -7,7 +7,8 @@
 //! a checkpoint holds is supported: dictionaries (plain and `OrderedDict`), contiguous
 //! little-endian tensors, ints, floats, strings, booleans and `None`.
 //!
-//! What PyTorch writes, and this module too (pickle protocol 2):
+//! What PyTorch writes, and this module too (pickle protocol 2, through
+//! [`grouprec_pickle::write`] without a memo):
 //! * a tensor is `torch._utils._rebuild_tensor_v2(storage, offset, size, stride,
 //!   requires_grad, OrderedDict())` whose storage is a persistent id
 //!   `('storage', torch.FloatStorage, key, 'cpu', numel)` (zip) or
@@ -19,6 +20,8 @@
 
 use std::io::{Cursor, Write};
 use std::path::Path;
+
+use grouprec_pickle::write::{self as pickle, Memo, Py, Reduce};
 
 use crate::atomic::{AtomicWriteError, write_atomic};
 
@@ -152,6 +155,9 @@ pub enum TorchSaveError {
     /// The zip container failed.
     #[error("zip container: {0}")]
     Zip(String),
+    /// A string too long for the pickle.
+    #[error(transparent)]
+    Pickle(#[from] pickle::WriteError),
     /// The file could not be written.
     #[error(transparent)]
     Write(#[from] AtomicWriteError),
@@ -166,169 +172,103 @@ pub fn save(path: &Path, value: &Value, format: TorchFormat) -> Result<(), Torch
 
 /// The bytes `torch.save(value, f)` writes in `format`.
 pub fn to_bytes(value: &Value, format: TorchFormat) -> Result<Vec<u8>, TorchSaveError> {
-    let mut pickler = Pickler { out: Vec::new(), storages: Vec::new(), format };
-    pickler.out.extend_from_slice(&[PROTO, 2]);
-    pickler.value(value, "")?;
-    pickler.out.push(STOP);
-    let Pickler { out: object, storages, .. } = pickler;
+    let (object, storages) = object_pickle(value, format)?;
     match format {
         TorchFormat::Zip => zip_container(&object, &storages),
-        TorchFormat::Legacy => Ok(legacy_container(&object, &storages)),
+        TorchFormat::Legacy => legacy_container(&object, &storages),
     }
 }
 
-// Pickle opcodes (protocol 2) used here.
-const PROTO: u8 = 0x80;
-const STOP: u8 = b'.';
-const MARK: u8 = b'(';
-const EMPTY_DICT: u8 = b'}';
-const EMPTY_LIST: u8 = b']';
-const EMPTY_TUPLE: u8 = b')';
-const SETITEMS: u8 = b'u';
-const APPENDS: u8 = b'e';
-const TUPLE: u8 = b't';
-const REDUCE: u8 = b'R';
-const GLOBAL: u8 = b'c';
-const BINPERSID: u8 = b'Q';
-const BINUNICODE: u8 = b'X';
-const BININT1: u8 = b'K';
-const BININT2: u8 = b'M';
-const BININT: u8 = b'J';
-const LONG1: u8 = 0x8a;
-const BINFLOAT: u8 = b'G';
-const NEWTRUE: u8 = 0x88;
-const NEWFALSE: u8 = 0x89;
-const NONE: u8 = b'N';
-
 /// `torch.serialization.MAGIC_NUMBER` (legacy header).
-const LEGACY_MAGIC: u128 = 0x1950a86a20f9469cfc6c;
+const LEGACY_MAGIC: i128 = 0x1950a86a20f9469cfc6c;
 /// `torch.serialization.PROTOCOL_VERSION`.
 const LEGACY_PROTOCOL: i64 = 1001;
 
-struct Pickler<'a> {
-    out: Vec<u8>,
-    /// Storages in key order (`"0"`, `"1"`, …).
-    storages: Vec<&'a Tensor>,
+/// The pickle of the object (`data.pkl` of the zip) and its tensors in storage-key order
+/// (`"0"`, `"1"`, …).
+pub(crate) fn object_pickle(
+    value: &Value,
     format: TorchFormat,
+) -> Result<(Vec<u8>, Vec<&Tensor>), TorchSaveError> {
+    let mut storages = Vec::new();
+    let object = to_py(value, "", format, &mut storages)?;
+    Ok((pickle::to_bytes(&object, Memo::Off)?, storages))
 }
 
-impl<'a> Pickler<'a> {
-    fn value(&mut self, value: &'a Value, key: &str) -> Result<(), TorchSaveError> {
-        match value {
-            Value::Tensor(t) => self.tensor(t, key)?,
-            Value::OrderedDict(items) => {
-                self.global("collections", "OrderedDict");
-                self.out.extend_from_slice(&[EMPTY_TUPLE, REDUCE]);
-                self.items(items, key)?;
-            }
-            Value::Dict(items) => {
-                self.out.push(EMPTY_DICT);
-                self.items(items, key)?;
-            }
-            Value::Int(i) => self.int(*i),
-            Value::Float(f) => {
-                self.out.push(BINFLOAT);
-                self.out.extend_from_slice(&f.to_be_bytes());
-            }
-            Value::Str(s) => self.str(s),
-            Value::Bool(b) => self.out.push(if *b { NEWTRUE } else { NEWFALSE }),
-            Value::None => self.out.push(NONE),
-        }
-        Ok(())
-    }
-
-    fn items(&mut self, items: &'a [(String, Value)], prefix: &str) -> Result<(), TorchSaveError> {
-        if items.is_empty() {
-            return Ok(());
-        }
-        self.out.push(MARK);
-        for (k, v) in items {
-            self.str(k);
-            let path = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
-            self.value(v, &path)?;
-        }
-        self.out.push(SETITEMS);
-        Ok(())
-    }
-
-    fn tensor(&mut self, t: &'a Tensor, key: &str) -> Result<(), TorchSaveError> {
-        let numel = t.numel();
-        if numel.checked_mul(t.dtype.size()) != Some(t.data.len()) {
-            return Err(TorchSaveError::BadTensor {
-                key: key.to_owned(),
-                shape: t.shape.clone(),
-                dtype: t.dtype,
-                bytes: t.data.len(),
-            });
-        }
-        let storage_key = self.storages.len().to_string();
-        self.storages.push(t);
-        self.global("torch._utils", "_rebuild_tensor_v2");
-        self.out.push(MARK);
-        // The storage, by persistent id.
-        self.out.push(MARK);
-        self.str("storage");
-        self.global("torch", t.dtype.storage_class());
-        self.str(&storage_key);
-        self.str("cpu");
-        self.int(numel as i64);
-        if self.format == TorchFormat::Legacy {
-            self.out.push(NONE); // view_metadata
-        }
-        self.out.push(TUPLE);
-        self.out.push(BINPERSID);
-        self.int(0); // storage offset
-        self.tuple(&t.shape);
-        let mut strides = vec![1usize; t.shape.len()];
-        for i in (0..t.shape.len().saturating_sub(1)).rev() {
-            strides[i] = strides[i + 1] * t.shape[i + 1];
-        }
-        self.tuple(&strides);
-        self.out.push(NEWFALSE); // requires_grad
-        self.global("collections", "OrderedDict"); // backward hooks
-        self.out.extend_from_slice(&[EMPTY_TUPLE, REDUCE]);
-        self.out.push(TUPLE);
-        self.out.push(REDUCE);
-        Ok(())
-    }
-
-    fn tuple(&mut self, items: &[usize]) {
-        self.out.push(MARK);
-        for &i in items {
-            self.int(i as i64);
-        }
-        self.out.push(TUPLE);
-    }
-
-    fn global(&mut self, module: &str, name: &str) {
-        self.out.push(GLOBAL);
-        self.out.extend_from_slice(format!("{module}\n{name}\n").as_bytes());
-    }
-
-    fn str(&mut self, s: &str) {
-        self.out.push(BINUNICODE);
-        self.out.extend_from_slice(&(s.len() as u32).to_le_bytes());
-        self.out.extend_from_slice(s.as_bytes());
-    }
-
-    fn int(&mut self, i: i64) {
-        pickle_int(&mut self.out, i);
-    }
+fn ordered_dict(items: Vec<(Py, Py)>) -> Py {
+    Reduce::call(Py::global("collections", "OrderedDict"), vec![]).with_dict_items(items).into_py()
 }
 
-fn pickle_int(out: &mut Vec<u8>, i: i64) {
-    if (0..256).contains(&i) {
-        out.extend_from_slice(&[BININT1, i as u8]);
-    } else if (0..65536).contains(&i) {
-        out.push(BININT2);
-        out.extend_from_slice(&(i as u16).to_le_bytes());
-    } else if let Ok(v) = i32::try_from(i) {
-        out.push(BININT);
-        out.extend_from_slice(&v.to_le_bytes());
-    } else {
-        out.extend_from_slice(&[LONG1, 8]);
-        out.extend_from_slice(&i.to_le_bytes());
+fn to_py<'a>(
+    value: &'a Value,
+    key: &str,
+    format: TorchFormat,
+    storages: &mut Vec<&'a Tensor>,
+) -> Result<Py, TorchSaveError> {
+    let mut items = |items: &'a [(String, Value)]| {
+        items
+            .iter()
+            .map(|(k, v)| {
+                let path = if key.is_empty() { k.clone() } else { format!("{key}.{k}") };
+                Ok((Py::str(k), to_py(v, &path, format, storages)?))
+            })
+            .collect::<Result<Vec<_>, TorchSaveError>>()
+    };
+    Ok(match value {
+        Value::Tensor(t) => tensor(t, key, format, storages)?,
+        Value::OrderedDict(entries) => ordered_dict(items(entries)?),
+        Value::Dict(entries) => Py::Dict(items(entries)?),
+        Value::Int(i) => Py::Int(*i),
+        Value::Float(f) => Py::Float(*f),
+        Value::Str(s) => Py::str(s),
+        Value::Bool(b) => Py::Bool(*b),
+        Value::None => Py::None,
+    })
+}
+
+/// `torch._utils._rebuild_tensor_v2(storage, 0, size, stride, False, OrderedDict())`, the
+/// storage by persistent id.
+fn tensor<'a>(
+    t: &'a Tensor,
+    key: &str,
+    format: TorchFormat,
+    storages: &mut Vec<&'a Tensor>,
+) -> Result<Py, TorchSaveError> {
+    let numel = t.numel();
+    if numel.checked_mul(t.dtype.size()) != Some(t.data.len()) {
+        return Err(TorchSaveError::BadTensor {
+            key: key.to_owned(),
+            shape: t.shape.clone(),
+            dtype: t.dtype,
+            bytes: t.data.len(),
+        });
     }
+    let storage_key = storages.len().to_string();
+    storages.push(t);
+    let mut pid = vec![
+        Py::str("storage"),
+        Py::global("torch", t.dtype.storage_class()),
+        Py::Str(storage_key),
+        Py::str("cpu"),
+        Py::Int(numel as i64),
+    ];
+    if format == TorchFormat::Legacy {
+        pid.push(Py::None); // view_metadata
+    }
+    let mut strides = vec![1usize; t.shape.len()];
+    for i in (0..t.shape.len().saturating_sub(1)).rev() {
+        strides[i] = strides[i + 1] * t.shape[i + 1];
+    }
+    let dims = |d: &[usize]| Py::Tuple(d.iter().map(|&n| Py::Int(n as i64)).collect());
+    let args = vec![
+        Py::PersistentId(Box::new(Py::Tuple(pid))),
+        Py::Int(0), // storage offset
+        dims(&t.shape),
+        dims(&strides),
+        Py::Bool(false),      // requires_grad
+        ordered_dict(vec![]), // backward hooks
+    ];
+    Ok(Reduce::call(Py::global("torch._utils", "_rebuild_tensor_v2"), args).into_py())
 }
 
 fn zip_container(object: &[u8], storages: &[&Tensor]) -> Result<Vec<u8>, TorchSaveError> {
@@ -354,55 +294,35 @@ fn zip_container(object: &[u8], storages: &[&Tensor]) -> Result<Vec<u8>, TorchSa
     Ok(zip.finish().map_err(zip_error)?.into_inner())
 }
 
-fn legacy_container(object: &[u8], storages: &[&Tensor]) -> Vec<u8> {
+fn legacy_container(object: &[u8], storages: &[&Tensor]) -> Result<Vec<u8>, TorchSaveError> {
+    // Five pickles back to back, as `torch.save` dumps them.
+    let sys_info = Py::Dict(vec![
+        (Py::str("protocol_version"), Py::Int(LEGACY_PROTOCOL)),
+        (Py::str("little_endian"), Py::Bool(true)),
+        (
+            Py::str("type_sizes"),
+            Py::Dict(vec![
+                (Py::str("short"), Py::Int(2)),
+                (Py::str("int"), Py::Int(4)),
+                (Py::str("long"), Py::Int(4)),
+            ]),
+        ),
+    ]);
     let mut out = Vec::new();
-    // 1. magic number (a Python int too wide for BININT: LONG1, little-endian two's complement).
-    out.extend_from_slice(&[PROTO, 2, LONG1, 10]);
-    out.extend_from_slice(&LEGACY_MAGIC.to_le_bytes()[..10]);
-    out.push(STOP);
-    // 2. protocol version.
-    out.extend_from_slice(&[PROTO, 2]);
-    pickle_int(&mut out, LEGACY_PROTOCOL);
-    out.push(STOP);
-    // 3. sys_info.
-    let mut info =
-        Pickler { out: vec![PROTO, 2], storages: Vec::new(), format: TorchFormat::Legacy };
-    let sizes = Value::Dict(vec![
-        ("short".into(), Value::Int(2)),
-        ("int".into(), Value::Int(4)),
-        ("long".into(), Value::Int(4)),
-    ]);
-    let sys_info = Value::Dict(vec![
-        ("protocol_version".into(), Value::Int(LEGACY_PROTOCOL)),
-        ("little_endian".into(), Value::Bool(true)),
-        ("type_sizes".into(), sizes),
-    ]);
-    // Cannot fail: no tensors.
-    let _ = info.value(&sys_info, "");
-    info.out.push(STOP);
-    out.extend_from_slice(&info.out);
-    // 4. the object.
+    for header in [Py::BigInt(LEGACY_MAGIC), Py::Int(LEGACY_PROTOCOL), sys_info] {
+        out.extend(pickle::to_bytes(&header, Memo::Off)?);
+    }
     out.extend_from_slice(object);
-    // 5. storage keys, sorted as strings as PyTorch sorts them ("10" before "2").
+    // Storage keys, sorted as strings as PyTorch sorts them ("10" before "2").
     let mut order: Vec<usize> = (0..storages.len()).collect();
     order.sort_by_key(|i| i.to_string());
-    out.extend_from_slice(&[PROTO, 2, EMPTY_LIST]);
-    if !order.is_empty() {
-        out.push(MARK);
-        for i in &order {
-            let k = i.to_string();
-            out.push(BINUNICODE);
-            out.extend_from_slice(&(k.len() as u32).to_le_bytes());
-            out.extend_from_slice(k.as_bytes());
-        }
-        out.push(APPENDS);
-    }
-    out.push(STOP);
-    // 6. the storages in that order: element count, then bytes.
+    let keys = Py::List(order.iter().map(|i| Py::Str(i.to_string())).collect());
+    out.extend(pickle::to_bytes(&keys, Memo::Off)?);
+    // Then the storages in that order: element count, then bytes.
     for &i in &order {
         let t = storages[i];
         out.extend_from_slice(&(t.numel() as i64).to_le_bytes());
         out.extend_from_slice(&t.data);
     }
-    out
+    Ok(out)
 }

@@ -16,6 +16,10 @@
 //! - `chumpy.ch.Ch` → [`Value::Chumpy`] (its `x` array);
 //! - plus sets, `OrderedDict`, bytes written the Python 2 / protocol-2 way.
 //!
+//! [`write`] is the other direction: the bytes CPython's pickler writes at protocol 2 for a
+//! value tree (numpy arrays, reduced objects, persistent ids, CPython's memo), for the
+//! project's `torch.save` and its test fixtures.
+//!
 //! It reads the official `SMPL_NEUTRAL.pkl` (a Python 2 protocol-2 pickle normally loaded
 //! with `encoding='latin1'`: Python 2 `str` values become [`Value::Str`] read as latin-1) and
 //! dataset annotation pickles.
@@ -60,6 +64,7 @@ mod opcodes;
 mod sparse;
 mod text;
 mod value;
+pub mod write;
 
 use std::path::Path;
 

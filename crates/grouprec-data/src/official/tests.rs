@@ -1,6 +1,7 @@
 use super::*;
 use crate::annotation::Dataset;
-use crate::fixtures::pickle::{Py, to_pickle};
+use crate::fixtures::{f32_array, f64_array, to_pickle};
+use grouprec_pickle::write::Py;
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("grouprec-official-{name}-{}", std::process::id()));
@@ -11,7 +12,8 @@ fn scratch(name: &str) -> PathBuf {
 
 fn arr(shape: &[usize], f: impl Fn(usize) -> f64) -> Py {
     let n = shape.iter().product();
-    Py::f64_array(shape, (0..n).map(f).collect())
+    let values: Vec<f64> = (0..n).map(f).collect();
+    f64_array(shape, &values)
 }
 
 /// A person dict as the official files hold it.
@@ -30,7 +32,7 @@ fn person(extra: Vec<(&str, Py)>) -> Py {
         ),
         (
             Py::str("gt_box_cliff_features_hr48"),
-            Py::F32Array { shape: vec![2048], data: (0..2048).map(|i| i as f32).collect() },
+            f32_array(&[2048], &(0..2048).map(|i| i as f32).collect::<Vec<_>>()),
         ),
         (Py::str("gt_center"), arr(&[2], |i| [60.0, 120.0][i])),
         (Py::str("gt_patch_scale"), Py::Float(1.1)),
@@ -53,7 +55,7 @@ fn frame(people: Vec<(Py, Py)>) -> Py {
 fn open(dir: &Path, name: &str, value: &Py) -> Result<OfficialPkl, DataError> {
     let file = dir.join("annot/test.pkl");
     std::fs::create_dir_all(dir.join("annot")).expect("annot dir");
-    std::fs::write(&file, to_pickle(value)).expect("write pkl");
+    std::fs::write(&file, to_pickle(value).expect("pickles")).expect("write pkl");
     OfficialPkl::open_dir(name, dir, Split::Test)
 }
 
