@@ -28,7 +28,8 @@
 //! - [`config`]: the `[data]` section of config files and [`config::open_dataset`].
 //! - [`stats`]: per-dataset counts (`grouprec data stats`).
 //! - [`features`]: the sharded safetensors backbone-feature cache and its reader.
-//! - [`fixtures`]: tiny files in each native format, for tests and examples.
+//! - `fixtures` (feature `test-support`, and in this crate's tests): tiny files in each native
+//!   format, for tests and examples.
 #![warn(missing_docs)]
 
 /// Implements [`annotation::Dataset`] for a reader that decodes every frame at construction
@@ -66,6 +67,7 @@ pub mod coco;
 pub mod config;
 pub mod detections;
 pub mod features;
+#[cfg(any(test, feature = "test-support"))]
 pub mod fixtures;
 pub mod gigacrowd;
 pub mod groups;
