@@ -6,10 +6,12 @@ use std::path::{Path, PathBuf};
 
 pub use grouprec_parity::reference_dir;
 
-/// A fixture file; panics with a clear message when the reference directory is missing, so a
-/// machine without fixtures fails loudly instead of skipping silently.
+/// A fixture file (rebuilt when it is one the clone does not carry,
+/// `grouprec_parity::reference_file`); panics with a clear message when the reference directory
+/// is missing, so a machine without fixtures fails loudly instead of skipping silently.
 pub fn fixture(name: &str) -> PathBuf {
-    let path = reference_dir().join(name);
+    let path = grouprec_parity::reference_file(&reference_dir(), name)
+        .unwrap_or_else(|e| panic!("reference fixture {name}: {e}"));
     assert!(
         path.exists(),
         "reference fixture {} not found (the workspace's tests/fixtures/reference, or ${} when set)",

@@ -18,6 +18,8 @@ J_regressor_halpe.npy next to the goldens):
                                          meshes, the official losses (pose, betas, 2D
                                          keypoints, vertices, 3D joints, crowd), backward,
                                          AdamW with the SGDR learning rate and weight decay
+An optional last argument WEIGHTS names the weights file (default
+REF/relation_head_weights.safetensors; a clone rebuilds it elsewhere).
 Prints one line: `torch <ms per iteration> <items per second> <torch version> <peak RSS MiB>`
 (items: people for infer, samples for train); `check` prints `golden ok <worst rel L2>`.
 """
@@ -356,7 +358,8 @@ def main():
     torch.set_num_threads(threads)
     torch.manual_seed(0)
     model = RelationHead()
-    weights = load_safetensors(os.path.join(ref, "relation_head_weights.safetensors"))
+    path = sys.argv[7] if len(sys.argv) > 7 else os.path.join(ref, "relation_head_weights.safetensors")
+    weights = load_safetensors(path)
     model.load_state_dict(weights, strict=True)
     smpl = SMPLModel(os.path.join(ref, "smpl_synthetic.npz"), os.path.join(ref, "J_regressor_halpe.npy"))
     worst, key = golden_check(ref, model, smpl)

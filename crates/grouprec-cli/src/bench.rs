@@ -326,7 +326,10 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
             bench_model(body_model, iters, devices, torch)?;
         }
         BenchCommand::Smpl { body_model, batch, iters, devices, torch } => {
-            let default_model = grouprec_parity::reference_dir().join("smpl_synthetic.pkl");
+            let default_model = grouprec_parity::reference_file(
+                &grouprec_parity::reference_dir(),
+                "smpl_synthetic.pkl",
+            )?;
             let path = body_model.or_else(|| default_model.exists().then_some(default_model));
             let mut body = crate::smpl_cmd::body_model(path.as_deref())?;
             if body.halpe.is_none() {

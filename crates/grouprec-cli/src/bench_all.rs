@@ -388,7 +388,8 @@ fn peak_rss_mib() -> f64 {
 /// the body of the SMPL, head and training rows on both sides.
 fn reference_body() -> anyhow::Result<(PathBuf, PathBuf, BodyModel)> {
     let dir = grouprec_parity::reference_dir();
-    let (pkl, halpe) = (dir.join("smpl_synthetic.pkl"), dir.join("J_regressor_halpe.npy"));
+    let pkl = grouprec_parity::reference_file(&dir, "smpl_synthetic.pkl")?;
+    let halpe = dir.join("J_regressor_halpe.npy");
     let mut body = crate::smpl_cmd::body_model(Some(&pkl))
         .with_context(|| format!("reference body model {}", pkl.display()))?;
     body.halpe = Some(grouprec_smpl::load::load_regressor_npy(&halpe, body.data.num_vertices)?);
@@ -524,7 +525,7 @@ const SCRIPTS: [(&str, &str); 5] = [
 ];
 
 /// The PyTorch script of `row` and its arguments.
-fn torch_command(row: Row, iters: usize, dir: &Path) -> (PathBuf, Vec<String>) {
+fn torch_command(row: Row, iters: usize, dir: &Path) -> Result<(PathBuf, Vec<String>), String> {
     let reference = grouprec_parity::reference_dir();
     let refs = |name: &str| reference.join(name).display().to_string();
     let it = iters.to_string();
@@ -551,24 +552,30 @@ fn torch_command(row: Row, iters: usize, dir: &Path) -> (PathBuf, Vec<String>) {
                 threads,
             ],
         ),
-        Row::Train | Row::Head => (
-            "relation_head_torch.py",
-            vec![
-                (if row == Row::Train { "train" } else { "infer" }).to_owned(),
-                reference.display().to_string(),
-                SAMPLES.to_string(),
-                PEOPLE.to_string(),
-                it,
-                threads,
-            ],
-        ),
+        Row::Train | Row::Head => {
+            let weights =
+                grouprec_parity::reference_file(&reference, "relation_head_weights.safetensors")
+                    .map_err(|e| e.to_string())?;
+            (
+                "relation_head_torch.py",
+                vec![
+                    (if row == Row::Train { "train" } else { "infer" }).to_owned(),
+                    reference.display().to_string(),
+                    SAMPLES.to_string(),
+                    PEOPLE.to_string(),
+                    it,
+                    threads,
+                    weights.display().to_string(),
+                ],
+            )
+        }
     };
-    (dir.join(script), args)
+    Ok((dir.join(script), args))
 }
 
 /// The PyTorch side of `row` in a fresh process; the torch version with it.
 fn torch_subprocess(row: Row, iters: usize, dir: &Path) -> Result<(Measurement, String), String> {
-    let (script, args) = torch_command(row, iters, dir);
+    let (script, args) = torch_command(row, iters, dir)?;
     let output = Command::new("python3")
         .arg(&script)
         .args(&args)
@@ -742,7 +749,7 @@ mod tests {
     fn every_row_has_a_script_and_conv_rows_have_flops() {
         let dir = Path::new("/tmp/scripts");
         for row in Row::ALL {
-            let (script, args) = torch_command(row, 2, dir);
+            let (script, args) = torch_command(row, 2, dir).expect("the reference weights");
             let name = script.file_name().and_then(|n| n.to_str()).unwrap_or("");
             assert!(SCRIPTS.iter().any(|(s, _)| *s == name), "{row:?}: {name}");
             assert!(args.contains(&"2".to_owned()), "{row:?}: {args:?}");

@@ -501,7 +501,9 @@ mod tests {
     fn import_then_export_reproduces_the_official_safetensors() {
         let reference = grouprec_parity::reference_dir();
         let checkpoint = reference.join("relation_head_checkpoint.pkl");
-        let official = reference.join("relation_head_weights.safetensors");
+        let official =
+            grouprec_parity::reference_file(&reference, "relation_head_weights.safetensors")
+                .unwrap();
         assert!(checkpoint.exists(), "fixture {} missing", checkpoint.display());
         let dir = scratch("roundtrip");
         let arch = Architecture::official(ModelKind::RelationHead);

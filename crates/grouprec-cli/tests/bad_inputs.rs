@@ -15,7 +15,8 @@ use std::process::{Command, Output};
 const BIN: &str = env!("CARGO_BIN_EXE_grouprec");
 
 fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/reference").join(name)
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/reference");
+    grouprec_parity::reference_file(&dir, name).unwrap()
 }
 
 /// A fresh scratch directory for one test.

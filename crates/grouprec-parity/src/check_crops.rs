@@ -30,7 +30,7 @@ pub(crate) fn check(
         });
     }
     let n = boxes.shape[0];
-    let img = read_rgb(&side_file(dir, "crop_source.png")).map_err(|e| data_error(golden, e))?;
+    let img = read_rgb(&side_file(dir, "crop_source.png")?).map_err(|e| data_error(golden, e))?;
     let mut cliff: Vec<Crop> = Vec::with_capacity(n);
     let mut spin: Vec<Crop> = Vec::with_capacity(n);
     for b in boxes.data.chunks_exact(4) {

@@ -53,7 +53,7 @@ pub fn formula_model(
         file: kind.name().to_owned(),
         reason: "no key manifest for this model".into(),
     })?;
-    let entries = read_manifest(&side_file(dir, file))?;
+    let entries = read_manifest(&side_file(dir, file)?)?;
     let bytes = formula_state_dict(&entries)?;
     let (model, _) = GroupRec::official(kind, device)
         .import_source(WeightSource::SafetensorsBytes(bytes))
@@ -119,8 +119,8 @@ impl Rows<'_> {
 }
 
 fn body_model(dir: &Path, device: &Device) -> Result<Smpl, ParityError> {
-    let data = load_pkl(&side_file(dir, "smpl_synthetic.pkl"))?;
-    let halpe = load_regressor_npy(&side_file(dir, "J_regressor_halpe.npy"), data.num_vertices)?;
+    let data = load_pkl(&side_file(dir, "smpl_synthetic.pkl")?)?;
+    let halpe = load_regressor_npy(&side_file(dir, "J_regressor_halpe.npy")?, data.num_vertices)?;
     Ok(Smpl::new(&BodyModel { data, halpe: Some(halpe), h36m: None }, device))
 }
 

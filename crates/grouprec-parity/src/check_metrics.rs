@@ -42,8 +42,8 @@ pub(crate) fn check(
 ) -> Result<Vec<ParityRow>, ParityError> {
     let verts = golden.tensor::<3>("pred_verts", device)?;
     let [_, num_vertices, _] = verts.dims();
-    let halpe = load_regressor_npy(&side_file(dir, "J_regressor_halpe.npy"), num_vertices)?;
-    let h36m = load_regressor_npy(&side_file(dir, "J_regressor_h36m.npy"), num_vertices)?;
+    let halpe = load_regressor_npy(&side_file(dir, "J_regressor_halpe.npy")?, num_vertices)?;
+    let h36m = load_regressor_npy(&side_file(dir, "J_regressor_h36m.npy")?, num_vertices)?;
     let hybrid = hybrid_h36m_joints(
         verts,
         &regressor_tensor(&halpe, device),

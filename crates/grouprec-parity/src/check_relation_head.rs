@@ -92,10 +92,10 @@ pub(crate) fn check(
 ) -> Result<Vec<ParityRow>, ParityError> {
     let head = RelationHeadConfig::official()
         .init(device)
-        .load_checkpoint(&side_file(dir, "relation_head_checkpoint.pkl"))
+        .load_checkpoint(&side_file(dir, "relation_head_checkpoint.pkl")?)
         .map_err(|e| model_error(golden, e))?;
-    let data = load_pkl(&side_file(dir, "smpl_synthetic.pkl"))?;
-    let halpe = load_regressor_npy(&side_file(dir, "J_regressor_halpe.npy"), data.num_vertices)?;
+    let data = load_pkl(&side_file(dir, "smpl_synthetic.pkl")?)?;
+    let halpe = load_regressor_npy(&side_file(dir, "J_regressor_halpe.npy")?, data.num_vertices)?;
     let smpl = Smpl::new(&BodyModel { data, halpe: Some(halpe), h36m: None }, device);
     let input = golden_input(golden, device)?;
     let mut rows = check_head(golden, &golden.name, &head, &input, &smpl, None, device)?;

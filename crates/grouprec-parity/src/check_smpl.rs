@@ -17,8 +17,8 @@ pub(crate) fn check(
     dir: &Path,
     device: &Device,
 ) -> Result<Vec<ParityRow>, ParityError> {
-    let pkl = load_pkl(&side_file(dir, "smpl_synthetic.pkl"))?;
-    let npz = load_npz(&side_file(dir, "smpl_synthetic.npz"))?;
+    let pkl = load_pkl(&side_file(dir, "smpl_synthetic.pkl")?)?;
+    let npz = load_npz(&side_file(dir, "smpl_synthetic.npz")?)?;
     let mut rows = Vec::new();
     for (variant, data) in [("pkl", pkl), ("npz", npz)] {
         rows.extend(check_model(golden, dir, data, variant, device)?);
@@ -33,7 +33,7 @@ fn check_model(
     variant: &str,
     device: &Device,
 ) -> Result<Vec<ParityRow>, ParityError> {
-    let halpe = load_regressor_npy(&side_file(dir, "J_regressor_halpe.npy"), data.num_vertices)?;
+    let halpe = load_regressor_npy(&side_file(dir, "J_regressor_halpe.npy")?, data.num_vertices)?;
     let smpl = Smpl::new(&BodyModel { data, halpe: Some(halpe), h36m: None }, device);
     let out = smpl.forward(SmplInput {
         betas: golden.tensor::<2>("betas", device)?,

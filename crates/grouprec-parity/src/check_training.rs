@@ -123,8 +123,8 @@ fn golden_config(golden: &Golden, dir: &Path) -> Result<(TrainConfig, usize, usi
             batch_size,
             mode: TrainMode::HeadOnly,
             noise: NoiseMode::Off,
-            body_model: Some(side_file(dir, "smpl_synthetic.pkl")),
-            halpe: Some(side_file(dir, "J_regressor_halpe.npy")),
+            body_model: Some(side_file(dir, "smpl_synthetic.pkl")?),
+            halpe: Some(side_file(dir, "J_regressor_halpe.npy")?),
             scene_pictures: 0,
             ..RunConfig::default()
         },
@@ -132,7 +132,7 @@ fn golden_config(golden: &Golden, dir: &Path) -> Result<(TrainConfig, usize, usi
             init: Some(grouprec_io::CheckpointSpec::new(side_file(
                 dir,
                 "relation_head_checkpoint.pkl",
-            ))),
+            )?)),
             ..ModelConfig::official(ModelKind::RelationHead)
         },
         losses: LossesConfig { preset: LossPreset::Official, ..LossesConfig::default() },

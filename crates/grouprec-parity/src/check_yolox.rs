@@ -41,7 +41,7 @@ fn golden_error(golden: &Golden, reason: impl std::fmt::Display) -> ParityError 
 /// weights for every key, architecture inferred from the manifest's shapes and imported
 /// strictly as a full checkpoint (counters included, then ignored).
 pub fn yolox_formula_model(dir: &Path, device: &Device) -> Result<Yolox, ParityError> {
-    let entries = read_manifest(&side_file(dir, YOLOX_MANIFEST))?;
+    let entries = read_manifest(&side_file(dir, YOLOX_MANIFEST)?)?;
     let bad = |reason: String| ParityError::Golden { file: YOLOX_MANIFEST.into(), reason };
     let shapes: BTreeMap<String, Vec<usize>> =
         entries.iter().map(|e| (e.key.clone(), e.shape.clone())).collect();
@@ -91,7 +91,7 @@ pub(crate) fn check(
     let &[1, 3, h, w] = preproc.shape.as_slice() else {
         return Err(golden_error(golden, format!("`input.preproc` is {:?}", preproc.shape)));
     };
-    let img = read_rgb(&side_file(dir, "crop_source.png")).map_err(|e| golden_error(golden, e))?;
+    let img = read_rgb(&side_file(dir, "crop_source.png")?).map_err(|e| golden_error(golden, e))?;
     let lb = letterbox(&img, [h, w], Preprocessing::Legacy).map_err(|e| golden_error(golden, e))?;
     rows.push(host_row(
         golden,

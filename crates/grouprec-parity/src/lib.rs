@@ -31,26 +31,9 @@ use burn::prelude::Device;
 pub use golden::{Golden, GoldenTensor};
 pub use report::{ParityReport, ParityRow, relative_l2};
 
-/// Environment variable that overrides the reference-fixture directory everywhere.
-pub const REFERENCE_DIR_ENV: &str = "GROUPREC_REFERENCE_DIR";
-
-/// The reference fixtures: `$GROUPREC_REFERENCE_DIR` when set and non-empty, else
-/// [`workspace_reference_dir`].
-pub fn reference_dir() -> PathBuf {
-    match std::env::var_os(REFERENCE_DIR_ENV) {
-        Some(dir) if !dir.is_empty() => PathBuf::from(dir),
-        _ => workspace_reference_dir(),
-    }
-}
-
-/// The copy of the fixtures committed with the sources, `tests/fixtures/reference` under the
-/// workspace root this crate was compiled in. The path is fixed at compile time, so a binary
-/// installed from elsewhere (a registry, a deleted clone) points at a folder that may not exist:
-/// [`run`] then says to pass `--reference DIR` or set [`REFERENCE_DIR_ENV`].
-pub fn workspace_reference_dir() -> PathBuf {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/reference");
-    std::fs::canonicalize(&dir).unwrap_or(dir)
-}
+pub use grouprec_reference::{
+    REFERENCE_DIR_ENV, ReferenceError, reference_dir, reference_file, workspace_reference_dir,
+};
 
 /// What can stop a parity run before it produces rows.
 #[derive(Debug, thiserror::Error)]
@@ -84,6 +67,9 @@ pub enum ParityError {
     /// A body-model file the golden needs could not be loaded.
     #[error(transparent)]
     Smpl(#[from] grouprec_smpl::SmplError),
+    /// A fixture the clone does not carry could not be rebuilt.
+    #[error(transparent)]
+    Reference(#[from] ReferenceError),
 }
 
 /// A golden this crate knows how to check, by file stem.
@@ -110,7 +96,8 @@ const CHECKS: [Check; 11] = [
 ///
 /// A golden in a subfolder (e.g. `images/image_decode_golden.safetensors`) is checked against
 /// the files of that subfolder. Body-model files (`smpl_synthetic.pkl`, `.npz`, the
-/// regressors) are taken from the golden's folder when present, else from [`reference_dir`].
+/// regressors) are taken from the golden's folder when present, else from [`reference_dir`];
+/// the ones a clone does not carry are rebuilt ([`reference_file`]).
 /// Golden files (`*_golden.safetensors`) that are not known yet are listed in
 /// [`ParityReport::skipped`] (with their subfolder).
 pub fn run(dir: &Path, device: &Device) -> Result<ParityReport, ParityError> {
@@ -164,10 +151,14 @@ fn run_folder(
     Ok(())
 }
 
-/// Finds a body-model side file: in `dir` if present, else in the default reference dir.
-pub(crate) fn side_file(dir: &Path, name: &str) -> PathBuf {
-    let local = dir.join(name);
-    if local.exists() { local } else { reference_dir().join(name) }
+/// Finds a body-model side file: in `dir` if present, else in the default reference dir; a
+/// fixture rebuilt from another ([`grouprec_reference::REBUILT`]) is rebuilt from the folder
+/// that has its source.
+pub(crate) fn side_file(dir: &Path, name: &str) -> Result<PathBuf, ParityError> {
+    let source = grouprec_reference::REBUILT.iter().find(|r| r.name == name).map(|r| r.source);
+    let here = dir.join(name).exists() || source.is_some_and(|s| dir.join(s).exists());
+    let from = if here { dir.to_owned() } else { reference_dir() };
+    Ok(reference_file(&from, name)?)
 }
 
 #[cfg(test)]

@@ -266,7 +266,7 @@ fn truncated_fixture_is_always_an_error() {
 
 #[test]
 fn file_errors_name_the_path() {
-    let missing = common::reference_dir().join("no_such_model.pkl");
+    let missing = grouprec_reference::reference_dir().join("no_such_model.pkl");
     let err = grouprec_pickle::from_file(&missing).expect_err("missing file");
     assert!(matches!(err, PickleError::Io { .. }));
     assert!(err.to_string().contains("no_such_model.pkl"), "{err}");

@@ -570,29 +570,42 @@ impl Resolved {
 
     /// Reads every floating-point tensor and refuses the first that holds NaN or ±inf.
     pub fn check_finite(&self) -> Result<(), CheckpointError> {
-        let by_file_key: HashMap<&str, &str> =
-            self.tensors.iter().map(|(k, t)| (t.file_key.as_str(), k.as_str())).collect();
-        let visit = |file_key: &str, dtype: &str, bytes: &[u8]| {
-            let count = count_non_finite(dtype, bytes);
+        let float = |dtype: &str| matches!(dtype, "F64" | "F32" | "F16" | "BF16");
+        self.read_tensors(float, |key, info, bytes| {
+            let count = count_non_finite(&info.dtype, bytes);
             if count > 0 {
-                let key = by_file_key.get(file_key).copied().unwrap_or(file_key).to_owned();
+                let key = key.to_owned();
                 return Err(CheckpointError::NonFinite { path: self.path.clone(), key, count });
             }
             Ok(())
-        };
+        })
+    }
+
+    /// Reads the tensors whose dtype `wanted` accepts, in file-key order, and hands each to
+    /// `visit` with its key after renaming: contiguous row-major little-endian bytes, as
+    /// [`TensorInfo::shape`] and [`TensorInfo::dtype`] describe them.
+    pub fn read_tensors(
+        &self,
+        wanted: impl Fn(&str) -> bool,
+        mut visit: impl FnMut(&str, &TensorInfo, &[u8]) -> Result<(), CheckpointError>,
+    ) -> Result<(), CheckpointError> {
+        let by_file_key: HashMap<&str, (&str, &TensorInfo)> =
+            self.tensors.iter().map(|(k, t)| (t.file_key.as_str(), (k.as_str(), t))).collect();
+        let mut file_keys: Vec<&str> = by_file_key.keys().copied().collect();
+        file_keys.sort_unstable();
+        let wanted_keys = file_keys.into_iter().filter(|k| wanted(&by_file_key[k].1.dtype));
         if self.container == Container::Safetensors {
             let len = std::fs::metadata(&self.path).map_err(|e| file_error(&self.path, e))?.len();
             let (entries, data_start) = safetensors_header(&self.path, len)?;
             let mut f = File::open(&self.path).map_err(|e| file_error(&self.path, e))?;
-            for (key, e) in entries {
-                if dtype_size(&e.dtype).is_none() || !e.dtype.starts_with(['F', 'B']) {
-                    continue;
-                }
+            for file_key in wanted_keys {
+                let Some(e) = entries.get(file_key) else { continue };
                 let mut bytes = vec![0u8; (e.data_offsets.1 - e.data_offsets.0) as usize];
                 f.seek(SeekFrom::Start(data_start + e.data_offsets.0))
                     .and_then(|_| f.read_exact(&mut bytes))
                     .map_err(|e| file_error(&self.path, e))?;
-                visit(&key, &e.dtype, &bytes)?;
+                let (key, info) = by_file_key[file_key];
+                visit(key, info, &bytes)?;
             }
         } else {
             let reader = match self.top_level_key() {
@@ -600,17 +613,12 @@ impl Resolved {
                 Some(k) => PytorchReader::with_top_level_key(&self.path, k),
             }
             .map_err(|e| file_error(&self.path, e))?;
-            let mut keys: Vec<&String> = reader.tensors().keys().collect();
-            keys.sort();
-            for key in keys {
-                let t = &reader.tensors()[key];
-                let dtype = dtype_name(t.dtype());
-                if !matches!(dtype, "F64" | "F32" | "F16" | "BF16") {
-                    continue;
-                }
+            for file_key in wanted_keys {
+                let Some(t) = reader.tensors().get(file_key) else { continue };
                 let bytes =
-                    t.read().map_err(|e| file_error(&self.path, format!("`{key}`: {e}")))?;
-                visit(key, dtype, &bytes)?;
+                    t.read().map_err(|e| file_error(&self.path, format!("`{file_key}`: {e}")))?;
+                let (key, info) = by_file_key[file_key];
+                visit(key, info, &bytes)?;
             }
         }
         Ok(())

@@ -2,22 +2,14 @@
 
 #![allow(dead_code)]
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-/// The reference-fixture directory: `$GROUPREC_REFERENCE_DIR` if set and non-empty, else the
-/// committed copy `<workspace root>/tests/fixtures/reference`. The same rule as
-/// `grouprec_parity::reference_dir`, restated because this crate sits below the parity crate.
-pub fn reference_dir() -> PathBuf {
-    match std::env::var_os("GROUPREC_REFERENCE_DIR") {
-        Some(dir) if !dir.is_empty() => PathBuf::from(dir),
-        _ => Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/reference"),
-    }
-}
-
-/// The path of fixture `name`; panics with a clear message when it is missing, so that a
-/// missing fixture fails the test instead of skipping it.
+/// The path of fixture `name` (rebuilt when the clone does not carry it); panics with a clear
+/// message when it is missing, so that a missing fixture fails the test instead of skipping it.
 pub fn fixture_path(name: &str) -> PathBuf {
-    let path = reference_dir().join(name);
+    let dir = grouprec_reference::reference_dir();
+    let path = grouprec_reference::reference_file(&dir, name)
+        .unwrap_or_else(|e| panic!("reference fixture {name}: {e}"));
     assert!(
         path.is_file(),
         "reference fixture {} is missing (the workspace's tests/fixtures/reference, or \
