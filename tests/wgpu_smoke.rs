@@ -1,15 +1,15 @@
 //! The wgpu path runs end to end: SMPL forward and a rotation conversion on wgpu agree with
 //! flex. Skipped, with the reason printed, when wgpu is not compiled in or no Vulkan driver
-//! (real or Mesa's software lavapipe, which `.ci/run` installs) is present.
+//! (real or Mesa's software lavapipe, which `.ci/run` installs) is present — a failure instead
+//! with `GROUPREC_REQUIRE=wgpu` (`grouprec_device::skip_or_fail`).
 
 use burn::prelude::*;
-use grouprec_device::{DeviceName, wgpu_unavailable_reason};
+use grouprec_device::DeviceName;
 use grouprec_smpl::{BodyModel, Pose, Smpl, SmplInput};
 
 #[test]
 fn wgpu_smpl_forward_matches_flex() {
-    if let Some(reason) = wgpu_unavailable_reason() {
-        eprintln!("skipped: wgpu smoke test: {reason}");
+    if grouprec_device::skip_or_fail_wgpu("wgpu smoke test") {
         return;
     }
     let model = BodyModel::surrogate();
@@ -35,8 +35,7 @@ fn wgpu_smpl_forward_matches_flex() {
 /// wgpu, give flex's decoded predictions.
 #[test]
 fn wgpu_yolox_forward_matches_flex() {
-    if let Some(reason) = wgpu_unavailable_reason() {
-        eprintln!("skipped: wgpu YOLOX smoke test: {reason}");
+    if grouprec_device::skip_or_fail_wgpu("wgpu YOLOX smoke test") {
         return;
     }
     let config = grouprec_detect::YoloxConfig::yolox_s();

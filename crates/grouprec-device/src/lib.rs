@@ -160,6 +160,55 @@ pub fn wgpu_unavailable_reason() -> Option<String> {
     }
 }
 
+/// Environment variable listing backends whose tests must run (comma-separated, e.g.
+/// `GROUPREC_REQUIRE=wgpu` on CI): a test of a listed backend that would skip fails instead.
+pub const REQUIRE_ENV: &str = "GROUPREC_REQUIRE";
+
+/// The skip rule of every test that needs a backend this machine may lack: `true` (after
+/// printing `skipped: <what>: <reason>`) when `reason` says it cannot run, `false` when it can.
+///
+/// # Panics
+///
+/// When it cannot run and [`REQUIRE_ENV`] names `backend`: a silently skipped test must not pass
+/// where the backend is required.
+pub fn skip_or_fail(backend: &str, what: &str, reason: Option<String>) -> bool {
+    let require = std::env::var(REQUIRE_ENV).unwrap_or_default();
+    match skip_decision(backend, what, reason, &require) {
+        Ok(None) => false,
+        Ok(Some(message)) => {
+            eprintln!("{message}");
+            true
+        }
+        Err(message) => panic!("{message}"),
+    }
+}
+
+/// [`skip_or_fail`] for wgpu, with [`wgpu_unavailable_reason`].
+///
+/// # Panics
+///
+/// As [`skip_or_fail`].
+pub fn skip_or_fail_wgpu(what: &str) -> bool {
+    skip_or_fail("wgpu", what, wgpu_unavailable_reason())
+}
+
+/// `Ok(None)`: run; `Ok(Some(message))`: skip; `Err(message)`: fail. `require` is the value of
+/// [`REQUIRE_ENV`].
+fn skip_decision(
+    backend: &str,
+    what: &str,
+    reason: Option<String>,
+    require: &str,
+) -> Result<Option<String>, String> {
+    let Some(reason) = reason else { return Ok(None) };
+    let required = require.split(',').any(|name| name.trim().eq_ignore_ascii_case(backend));
+    if required {
+        Err(format!("{what} cannot run ({reason}) and {REQUIRE_ENV}={require} requires {backend}"))
+    } else {
+        Ok(Some(format!("skipped: {what}: {reason}")))
+    }
+}
+
 /// The two CPU backends the numeric tests run on, named.
 pub fn cpu_test_devices() -> [(DeviceName, Device); 2] {
     [(DeviceName::Ndarray, ndarray()), (DeviceName::Flex, flex())]
@@ -190,6 +239,31 @@ mod tests {
             let s: f32 = t.sum().into_scalar();
             assert_eq!(s, 6.0, "{name}");
         }
+    }
+
+    #[test]
+    fn a_skip_fails_where_the_backend_is_required() {
+        let why = || Some("no Vulkan driver found".to_owned());
+        assert_eq!(skip_decision("wgpu", "the smoke test", None, "wgpu"), Ok(None));
+        assert_eq!(skip_decision("wgpu", "the smoke test", None, ""), Ok(None));
+        assert_eq!(
+            skip_decision("wgpu", "the smoke test", why(), ""),
+            Ok(Some("skipped: the smoke test: no Vulkan driver found".to_owned()))
+        );
+        assert_eq!(
+            skip_decision("wgpu", "the smoke test", why(), "cuda"),
+            Ok(Some("skipped: the smoke test: no Vulkan driver found".to_owned()))
+        );
+        for require in ["wgpu", "WGPU", "cuda, wgpu"] {
+            assert_eq!(
+                skip_decision("wgpu", "the smoke test", why(), require),
+                Err(format!(
+                    "the smoke test cannot run (no Vulkan driver found) and \
+                     GROUPREC_REQUIRE={require} requires wgpu"
+                ))
+            );
+        }
+        assert!(!skip_or_fail("wgpu", "a test that can run", None));
     }
 
     #[cfg(not(feature = "wgpu"))]

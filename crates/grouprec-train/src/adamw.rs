@@ -464,8 +464,7 @@ mod tests {
     #[cfg(feature = "wgpu")]
     #[test]
     fn two_steps_on_wgpu() {
-        if let Some(why) = grouprec_device::wgpu_unavailable_reason() {
-            eprintln!("skipping the wgpu AdamW check: {why}");
+        if grouprec_device::skip_or_fail_wgpu("the wgpu AdamW check") {
             return;
         }
         let device = grouprec_device::device(grouprec_device::DeviceName::Wgpu).expect("wgpu");

@@ -282,8 +282,7 @@ fn official_annotation_files_train_head_only_and_end_to_end() {
 #[cfg(feature = "wgpu")]
 #[test]
 fn training_steps_run_on_wgpu() {
-    if let Some(why) = grouprec_device::wgpu_unavailable_reason() {
-        eprintln!("skipping the wgpu training smoke test: {why}");
+    if grouprec_device::skip_or_fail_wgpu("the wgpu training smoke test") {
         return;
     }
     let device = grouprec_device::device(grouprec_device::DeviceName::Wgpu).expect("wgpu");
