@@ -11,7 +11,7 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
-use grouprec_conv::{Activation, conv_bn_act};
+use grouprec_kernels::{Activation, conv_bn_act};
 
 /// PyTorch's BatchNorm2d default; the official configs never change it.
 pub(crate) const BN_EPS: f64 = 1e-5;

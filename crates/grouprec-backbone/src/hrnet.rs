@@ -12,7 +12,7 @@ use burn::nn::BatchNorm;
 use burn::nn::conv::Conv2d;
 use burn::prelude::*;
 use burn::tensor::activation::relu;
-use grouprec_conv::{Activation, conv_bn_act};
+use grouprec_kernels::{Activation, conv_bn_act};
 
 use crate::blocks::{
     BOTTLENECK_EXPANSION, BasicBlock, Bottleneck, ConvBn, bn, conv, conv_bn, conv_bn_relu,
@@ -175,7 +175,7 @@ impl Fuse {
 /// `nn.Upsample(scale_factor=s, mode='nearest')` for an integer `s`: every pixel repeated s×s
 /// (exact, unlike a resampling kernel, and what PyTorch computes for integer factors).
 pub(crate) fn upsample_nearest(x: Tensor<4>, s: usize) -> Tensor<4> {
-    grouprec_conv::upsample_nearest(x, s)
+    grouprec_kernels::upsample_nearest(x, s)
 }
 
 /// `HighResolutionModule` with BasicBlock branches, SUM fusion and multi-scale output.

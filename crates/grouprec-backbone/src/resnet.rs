@@ -6,7 +6,7 @@ use burn::nn::conv::Conv2d;
 use burn::nn::pool::{AvgPool2d, AvgPool2dConfig, MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, PaddingConfig2d};
 use burn::prelude::*;
-use grouprec_conv::{Activation, conv_bn_act};
+use grouprec_kernels::{Activation, conv_bn_act};
 
 use crate::blocks::{BOTTLENECK_EXPANSION, BasicBlock, Bottleneck, bn, conv, global_avg_pool};
 
@@ -152,7 +152,7 @@ impl Resnet {
     ///   map, `[batch, 2048·h'·w']` as PyTorch's `view(b, -1)` gives)
     pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
         let x = conv_bn_act(&self.conv1, &self.bn1, Activation::Relu, x);
-        let x = grouprec_conv::max_pool2d(&self.maxpool, x);
+        let x = grouprec_kernels::max_pool2d(&self.maxpool, x);
         let x = [&self.layer1, &self.layer2, &self.layer3, &self.layer4]
             .into_iter()
             .flatten()

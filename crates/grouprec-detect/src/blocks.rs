@@ -11,7 +11,7 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
 use burn::prelude::*;
-use grouprec_conv::{Activation, conv_bn_act};
+use grouprec_kernels::{Activation, conv_bn_act};
 
 /// BatchNorm epsilon of every YOLOX model: `init_yolo` sets `eps = 1e-3` on each
 /// `BatchNorm2d` (PyTorch's default, 1e-5, would shift every activation).
@@ -246,7 +246,7 @@ impl SppBottleneck {
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let x = self.conv1.forward(x);
         let mut parts = vec![x.clone()];
-        parts.extend(self.m.iter().map(|pool| grouprec_conv::max_pool2d(pool, x.clone())));
+        parts.extend(self.m.iter().map(|pool| grouprec_kernels::max_pool2d(pool, x.clone())));
         self.conv2.forward(Tensor::cat(parts, 1))
     }
 }

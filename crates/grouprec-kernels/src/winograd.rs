@@ -378,7 +378,7 @@ impl Schedule {
 }
 
 /// Floats of transformed input plus products per tile-row block (≈ 512 KiB, this machine's
-/// L2 per core), measured in `cargo bench -p grouprec-conv`.
+/// L2 per core), measured in `cargo bench -p grouprec-kernels`.
 const BLOCK_FLOATS: usize = 1 << 17;
 
 /// Fewest tiles per block: below this the GEMMs' columns are too few to pay for streaming

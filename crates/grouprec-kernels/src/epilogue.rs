@@ -35,7 +35,7 @@ impl Activation {
 /// `expf` (range reduction by `ln 2` in two parts, degree-6 polynomial, `2ⁿ` built in the
 /// exponent bits), arguments clamped to `[−87, 88]` where `2ⁿ` stays a normal number.
 /// YOLOX's SiLU after every convolution had been one `expf` call per activation (measured
-/// in `cargo bench -p grouprec-conv`: the fused unit of YOLOX's stem at 800×1440, 23 M
+/// in `cargo bench -p grouprec-kernels`: the fused unit of YOLOX's stem at 800×1440, 23 M
 /// activations, 43 ms for the convolution and 78 ms with its SiLU).
 #[inline(always)]
 pub(crate) fn exp_branch_free(x: f32) -> f32 {

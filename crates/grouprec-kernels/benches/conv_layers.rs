@@ -1,9 +1,9 @@
-//! `cargo bench -p grouprec-conv [-- LABEL…]`: the 3×3 stride-1 and the strided layers of
+//! `cargo bench -p grouprec-kernels [-- LABEL…]`: the 3×3 stride-1 and the strided layers of
 //! HRNet-W48, ResNet-50 and YOLOX-X, timed through burn's `Conv2d::forward` (burn-flex) and
-//! through `grouprec_conv::conv2d` (Winograd F(4×4, 3×3) / im2col + GEMM), on the flex
+//! through `grouprec_kernels::conv2d` (Winograd F(4×4, 3×3) / im2col + GEMM), on the flex
 //! device, with the direct convolution's GFLOP/s (2·K·C·kh·kw·outputs, whatever the
 //! algorithm) for both; then the whole conv → BatchNorm → activation unit (ReLU, SiLU for
-//! YOLOX) as burn's three operations and as `grouprec_conv::conv_bn_act`.
+//! YOLOX) as burn's three operations and as `grouprec_kernels::conv_bn_act`.
 #![allow(clippy::unwrap_used)]
 
 use std::time::Instant;
@@ -11,7 +11,7 @@ use std::time::Instant;
 use burn::nn::conv::Conv2dConfig;
 use burn::nn::{BatchNormConfig, PaddingConfig2d};
 use burn::prelude::*;
-use grouprec_conv::Activation;
+use grouprec_kernels::Activation;
 
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
@@ -52,10 +52,10 @@ fn main() {
         ("YOLOX CSP 1×1 800×1440", 1, 320, 160, 100, 180, 1, 1),
     ];
     println!(
-        "| layer | N×C×H×W → K | burn ms | grouprec-conv ms | speed-up | GFLOP/s burn · grouprec-conv | + BN + act: burn ms | conv_bn_act ms | speed-up |"
+        "| layer | N×C×H×W → K | burn ms | grouprec-kernels ms | speed-up | GFLOP/s burn · grouprec-kernels | + BN + act: burn ms | conv_bn_act ms | speed-up |"
     );
     println!("|---|---|---:|---:|---:|---|---:|---:|---:|");
-    // `cargo bench -p grouprec-conv -- HRNet`: only the layers whose label contains it.
+    // `cargo bench -p grouprec-kernels -- HRNet`: only the layers whose label contains it.
     let filter: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with('-')).collect();
     for (label, n, c, k, h, w, kernel, stride) in layers {
         if !filter.is_empty() && !filter.iter().any(|f| label.contains(f.as_str())) {
@@ -80,7 +80,7 @@ fn main() {
             })
         };
         let wino_ms = time_ms(iters, || {
-            let _ = grouprec_conv::conv2d(&conv, x.clone()).into_data();
+            let _ = grouprec_kernels::conv2d(&conv, x.clone()).into_data();
         });
         let bn = BatchNormConfig::new(k).init(&device);
         let activation =
@@ -94,7 +94,7 @@ fn main() {
             let _ = y.into_data();
         });
         let fused_ms = time_ms(iters, || {
-            let _ = grouprec_conv::conv_bn_act(&conv, &bn, activation, x.clone()).into_data();
+            let _ = grouprec_kernels::conv_bn_act(&conv, &bn, activation, x.clone()).into_data();
         });
         println!(
             "| {label} | {n}×{c}×{h}×{w} → {k} | {burn_ms:.2} | {wino_ms:.2} | {:.2}× | {:.1} · {:.1} | {burn_unit_ms:.2} | {fused_ms:.2} | {:.2}× |",
