@@ -110,13 +110,13 @@ pub fn lbs(model: &LbsTensors, betas: Tensor<2>, rotmats: Tensor<4>) -> LbsOutpu
 
     // 6. Skinning: T_v = Σ_j w_vj A_j as one [12, 24] × [24, V] product per body, giving
     // [n, 12, V]: each of the 12 affine entries is a contiguous row over the vertices, so
-    // v_c = Σ_k T_ck · [x, y, z, 1]_k runs along contiguous vertex rows — the per-vertex
-    // [n, V, 3, 4] layout moved ~80 MB per batch of 64 through fresh allocations and strided
-    // broadcasts, which dominated the forward pass. Without gradient on burn-flex the same
-    // sums run fused on the host (`skinning::skin`), the per-vertex transforms never stored.
-    let vertices = match crate::skinning::skin(&affine, &model.weights_t, &v_posed) {
-        Some(vertices) => vertices,
-        None => {
+    // v_c = Σ_k T_ck · [x, y, z, 1]_k runs along contiguous vertex rows (a per-vertex
+    // [n, V, 3, 4] layout would move its data through fresh allocations and strided
+    // broadcasts). Where no gradient flows through, the same sums run fused on the host
+    // (`grouprec_kernels::skin`), the per-vertex transforms never stored.
+    let vertices = match grouprec_kernels::skin(&affine, &model.weights_t, &v_posed) {
+        Ok(vertices) => vertices,
+        Err(_) => {
             let per_vertex =
                 affine.swap_dims(1, 2).matmul(model.weights_t.clone().reshape([1, nj, nv])); // [n, 12, V]
             // The 12 rows are taken as one broadcast product and a sum over k, not as 12

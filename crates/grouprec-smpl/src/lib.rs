@@ -16,7 +16,6 @@ pub mod joints;
 pub mod lbs;
 pub mod load;
 pub mod mesh;
-mod skinning;
 mod smpl;
 pub mod surrogate;
 

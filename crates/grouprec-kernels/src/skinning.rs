@@ -1,20 +1,20 @@
-//! Step 6 of [`crate::lbs::lbs`] for tensors that carry no gradient on burn-flex: the blended
-//! transform of every vertex, `T_v = Σ_j w_vj A_j`, applied to `[x, y, z, 1]` without ever
-//! materialising the `[n, 12, V]` per-vertex transforms.
+//! Step 6 of linear blend skinning (`grouprec_smpl::lbs`) on the host: the blended transform
+//! of every vertex, `T_v = Σ_j w_vj A_j`, applied to `[x, y, z, 1]` without materialising the
+//! `[n, 12, V]` per-vertex transforms.
 //!
-//! Why: burn's version is a batched `[12, 24] × [24, V]` product, then a `[n, 3, 4, V]`
-//! broadcast product and a sum over its third axis — ≈ 100 MB of fresh buffers written and
-//! read again per batch of 64 bodies, measured half of the SMPL forward pass (24 → 12 ms per
-//! batch of 64 with the skinning left out). Here each block of 8 vertices accumulates its 12
-//! transform entries in registers from the joint weights, which stay in L1 while every body
-//! of the thread's share passes over them.
+//! burn's version is a batched `[12, J] × [J, V]` product, then a `[n, 3, 4, V]` broadcast
+//! product and a sum over its third axis: two fresh buffers of `12 · n · V` floats (the
+//! per-vertex transforms and the product), written and read again — the largest memory
+//! traffic of the SMPL forward pass. Here each
+//! block of 8 vertices accumulates its 12 transform entries in registers from the joint
+//! weights, which stay in L1 while every body of the thread's share passes over them.
 
-use burn::backend::Flex;
-use burn::backend::flex::FlexTensor;
 use burn::prelude::*;
-use burn::tensor::TensorData;
 use multiversion::multiversion;
 use rayon::prelude::*;
+
+use crate::host::{HostData, output};
+use crate::select::{Fallback, Kernels, Operand, host_eligible, kernels};
 
 /// Vertices per SIMD step (AVX2: 8 × f32).
 const L: usize = 8;
@@ -23,55 +23,56 @@ const L: usize = 8;
 /// L1 while every body of a thread's share is skinned over them.
 const BLOCK: usize = 256;
 
-/// `v_c = Σ_k (Σ_j w_jv · A_j[c, k]) · [x, y, z, 1]_k` on the host, where the tensors live
-/// on burn-flex (with or without autodiff) and none of them is in a recorded graph (else
-/// `None`: the caller runs burn's operations, so gradients flow as before).
+/// Whether [`skin`] runs on the host for these operands, under the calling thread's
+/// [`kernels`] selection.
+pub fn skin_route(
+    affine: &Tensor<3>,
+    weights_t: &Tensor<2>,
+    v_posed: &Tensor<3>,
+) -> Result<(), Fallback> {
+    let kernels = kernels();
+    if kernels == Kernels::BurnOnly {
+        return Err(Fallback::Disabled(kernels));
+    }
+    let [n, nj, twelve] = affine.dims();
+    let [nj_w, nv] = weights_t.dims();
+    if twelve != 12 || nj_w != nj || v_posed.dims() != [n, 3, nv] {
+        return Err(Fallback::Shape);
+    }
+    host_eligible(kernels, &[Operand::of(affine), Operand::of(weights_t), Operand::of(v_posed)])
+}
+
+/// `v_c = Σ_k (Σ_j w_jv · A_j[c, k]) · [x, y, z, 1]_k` on the host where [`skin_route`]
+/// allows, on `v_posed`'s device; else the reason, and the caller runs burn's operations.
 ///
 /// # Shapes
 /// - `affine`: `[n, J, 12]` rows of each joint's `[R | t]`, row-major
 /// - `weights_t`: `[J, V]` skinning weights, transposed
 /// - `v_posed`: `[n, 3, V]` coordinate-major
 /// - returns `[n, 3, V]` coordinate-major
-pub(crate) fn skin(
+pub fn skin(
     affine: &Tensor<3>,
     weights_t: &Tensor<2>,
     v_posed: &Tensor<3>,
-) -> Option<Tensor<3>> {
-    // On an autodiff device, only when no gradient can flow through: none of the three is
-    // in a recorded graph (the ground-truth meshes of a training step). Their values are
-    // then read from the inner device and the result comes back as a constant.
-    let tracked = affine.is_tracked() || weights_t.is_tracked() || v_posed.is_tracked();
-    if tracked {
-        return None;
-    }
-    let [n, nj, twelve] = affine.dims();
-    let [nj_w, nv] = weights_t.dims();
-    if twelve != 12 || nj_w != nj || v_posed.dims() != [n, 3, nv] {
-        return None;
-    }
-    let autodiff = v_posed.is_autodiff();
-    let inner = v_posed.clone().inner();
-    let (affine_t, weights, posed) =
-        (flex(&affine.clone().inner())?, flex(&weights_t.clone().inner())?, flex(&inner)?);
+) -> Result<Tensor<3>, Fallback> {
+    skin_route(affine, weights_t, v_posed)?;
+    let [n, nj, _] = affine.dims();
+    let [_, nv] = weights_t.dims();
+    let (a, w, p) = (HostData::of(affine), HostData::of(weights_t), HostData::of(v_posed));
+    let (Some(a), Some(w), Some(p)) = (a.as_f32(), w.as_f32(), p.as_f32()) else {
+        return Err(Fallback::NotF32);
+    };
     let mut out = vec![0.0f32; n * 3 * nv];
-    skin_host(
-        affine_t.as_slice::<f32>()?,
-        weights.as_slice::<f32>()?,
-        posed.as_slice::<f32>()?,
-        [n, nj, nv],
-        &mut out,
-    );
-    let vertices = Tensor::from_data(TensorData::new(out, [n, 3, nv]), &inner.device());
-    Some(if autodiff { vertices.autodiff() } else { vertices })
+    skin_host(a, w, p, [n, nj, nv], &mut out);
+    Ok(output(out, [n, 3, nv], &v_posed.device()))
 }
 
-/// The tensor's burn-flex primitive (a reference-count increment), if it lives there.
-fn flex<const D: usize>(t: &Tensor<D>) -> Option<FlexTensor> {
-    t.clone().try_into_primitive::<Flex>().ok()
-}
-
-/// [`skin`] on slices, bodies split over threads.
-pub(crate) fn skin_host(
+/// [`skin`] on slices (same layouts), bodies split over the rayon pool's threads.
+///
+/// # Panics
+/// When a slice's length disagrees with `[n, nj, nv]` (a caller bug: [`skin`] derives the
+/// sizes from the tensors themselves).
+pub fn skin_host(
     affine: &[f32],
     weights_t: &[f32],
     v_posed: &[f32],
@@ -211,45 +212,5 @@ mod tests {
                 }
             }
         }
-    }
-
-    #[test]
-    fn host_skinning_runs_only_without_gradient_on_flex_and_equals_burns_ops() {
-        let (n, nj, nv) = (4, 24, 100);
-        let flex = grouprec_device::flex();
-        let make = |device: &Device| {
-            (
-                Tensor::<3>::from_data(
-                    TensorData::new(values(n * nj * 12, 4), [n, nj, 12]),
-                    device,
-                ),
-                Tensor::<2>::from_data(TensorData::new(values(nj * nv, 5), [nj, nv]), device),
-                Tensor::<3>::from_data(TensorData::new(values(n * 3 * nv, 6), [n, 3, nv]), device),
-            )
-        };
-        let (a, w, p) = make(&flex);
-        let ours = skin(&a, &w, &p).expect("flex tensors without gradient take the host path");
-        let per_vertex = a.swap_dims(1, 2).matmul(w.reshape([1, nj, nv]));
-        let homogeneous = Tensor::cat(vec![p, Tensor::<3>::ones([n, 1, nv], &flex)], 1);
-        let burn = (per_vertex.reshape([n, 3, 4, nv]) * homogeneous.reshape([n, 1, 4, nv]))
-            .sum_dim(2)
-            .reshape([n, 3, nv]);
-        let diff: f32 = (ours - burn).abs().max().into_scalar::<f32>();
-        assert!(diff < 1e-5, "host vs burn skinning: {diff}");
-
-        let (a, w, p) = make(&grouprec_device::ndarray());
-        assert!(skin(&a, &w, &p).is_none(), "ndarray keeps burn's operations");
-        // On an autodiff device: host path for constants (ground truth), burn's operations
-        // as soon as one input is in a graph.
-        let autodiff = flex.clone().autodiff();
-        let (a, w, p) = make(&autodiff);
-        let constant =
-            skin(&a, &w, &p).expect("constants on an autodiff device take the host path");
-        assert!(constant.is_autodiff());
-        let p = p.require_grad();
-        assert!(skin(&a, &w, &p).is_none(), "a tracked input keeps burn's operations");
-        let a = a.require_grad();
-        let p = p.detach();
-        assert!(skin(&a, &w, &p).is_none(), "a tracked transform keeps burn's operations");
     }
 }
