@@ -15,7 +15,9 @@
 //! broadcast intermediates; none of that is needed without a gradient.
 //!
 //! The selection is [`kernels`] of the calling thread: `GROUPREC_KERNELS=burn|winograd|
-//! unfused|all` for the process ([`default_kernels`]), [`with_kernels`] for a scope.
+//! unfused|all` for the process ([`default_kernels`]), [`with_kernels`] for a scope. The
+//! per-thread scratch buffers the convolutions reuse are freed by [`release_scratch`] and
+//! [`release_scratch_in_pool`].
 #![warn(missing_docs)]
 
 mod conv;
@@ -36,6 +38,7 @@ pub use conv::{MIN_CHANNELS, Route, conv_bn_act, conv2d, route, route_fused};
 pub use epilogue::{Activation, BatchNormParams, Epilogue};
 pub use im2col::{ConvShape, conv_gemm};
 pub use pool::{max_pool2d, pool_route, upsample_nearest, upsample_route};
+pub use scratch::{release_scratch, release_scratch_in_pool, scratch_bytes};
 pub use select::{
     ENV_VAR, Fallback, Kernels, Operand, default_kernels, host_eligible, kernels, with_kernels,
 };

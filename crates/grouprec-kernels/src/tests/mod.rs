@@ -1,12 +1,13 @@
 //! The crate's tests: the kernels on slices ([`numerics`]), against burn's operations under
 //! every [`Kernels`] selection ([`equivalence`]), the eligibility rule per kernel
-//! ([`eligibility`]) and the selection's scoping ([`selection`]). Every test that asserts a
-//! route names its selection with [`with_kernels`], so none depends on `GROUPREC_KERNELS` in
-//! the environment.
+//! ([`eligibility`]), the selection's scoping ([`selection`]) and the scratch release
+//! ([`scratch`]). Every test that asserts a route names its selection with [`with_kernels`],
+//! so none depends on `GROUPREC_KERNELS` in the environment.
 
 mod eligibility;
 mod equivalence;
 mod numerics;
+mod scratch;
 mod selection;
 
 use burn::module::{Param, RunningState};
