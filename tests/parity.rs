@@ -6,13 +6,28 @@ use grouprec_tests::{devices, reference_dir};
 fn every_known_golden_passes_on_each_cpu_backend() {
     for (name, device) in devices() {
         let report = grouprec_parity::run(&reference_dir(), &device).unwrap();
-        println!("{name}:\n{report}");
-        for golden in ["smpl_golden[pkl]", "smpl_golden[npz]", "geometry_golden", "training_golden"]
-        {
-            assert!(report.rows.iter().any(|r| r.golden == golden), "{name}: no rows for {golden}");
-        }
-        assert!(report.all_pass(), "{name}: failures {:?}", report.failures());
+        assert_every_golden_passes(&name.to_string(), &report);
     }
+}
+
+fn assert_every_golden_passes(name: &str, report: &grouprec_parity::ParityReport) {
+    println!("{name}:\n{report}");
+    for golden in ["smpl_golden[pkl]", "smpl_golden[npz]", "geometry_golden", "training_golden"] {
+        assert!(report.rows.iter().any(|r| r.golden == golden), "{name}: no rows for {golden}");
+    }
+    assert!(report.all_pass(), "{name}: failures {:?}", report.failures());
+}
+
+#[test]
+fn every_known_golden_passes_under_the_burn_fallback() {
+    // burn's operations everywhere, the host kernels off: the goldens hold for the fallback
+    // every tracked, non-flex or unusual-shaped input takes. On ndarray the rule leaves the
+    // host kernels off already, so flex is the run that differs from the one above.
+    let device = grouprec_device::flex();
+    let report = grouprec_kernels::with_kernels(grouprec_kernels::Kernels::BurnOnly, || {
+        grouprec_parity::run(&reference_dir(), &device).unwrap()
+    });
+    assert_every_golden_passes("flex, burn's operations", &report);
 }
 
 #[test]
