@@ -33,10 +33,9 @@ impl Activation {
 
 /// `e^x` in f32 without branches or calls, so that a loop over it vectorizes: Cephes'
 /// `expf` (range reduction by `ln 2` in two parts, degree-6 polynomial, `2ⁿ` built in the
-/// exponent bits), arguments clamped to `[−87, 88]` where `2ⁿ` stays a normal number.
-/// YOLOX's SiLU after every convolution had been one `expf` call per activation (measured
-/// in `cargo bench -p grouprec-kernels`: the fused unit of YOLOX's stem at 800×1440, 23 M
-/// activations, 43 ms for the convolution and 78 ms with its SiLU).
+/// exponent bits), arguments clamped to `[−87, 88]` where `2ⁿ` stays a normal number. A call
+/// to the C library's `expf` per value would keep the epilogue scalar, and YOLOX applies
+/// SiLU to every convolution's output.
 #[inline(always)]
 pub(crate) fn exp_branch_free(x: f32) -> f32 {
     const LN2_HI: f32 = 0.693_359_4;

@@ -3,8 +3,8 @@
 //! burn-flex lowers these through NHWC tiles of a few hundred output positions, one GEMM per
 //! tile; here an image's whole column matrix `[C·kh·kw][Ho·Wo]` is built once (from NCHW, so
 //! no layout change) and multiplied by the `[K][C·kh·kw]` weights in one GEMM whose output
-//! is the image's NCHW planes directly — measured 43 → ≈ 100 GFLOP/s on HRNet's 3×3 s2
-//! layers (README, Benchmarks).
+//! is the image's NCHW planes directly: one large GEMM instead of many small ones, and no
+//! layout conversion on either side.
 
 use rayon::prelude::*;
 

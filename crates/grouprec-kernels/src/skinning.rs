@@ -4,10 +4,10 @@
 //!
 //! burn's version is a batched `[12, J] × [J, V]` product, then a `[n, 3, 4, V]` broadcast
 //! product and a sum over its third axis: two fresh buffers of `12 · n · V` floats (the
-//! per-vertex transforms and the product), written and read again — the largest memory
-//! traffic of the SMPL forward pass. Here each
-//! block of 8 vertices accumulates its 12 transform entries in registers from the joint
-//! weights, which stay in L1 while every body of the thread's share passes over them.
+//! per-vertex transforms and the product), each written and read again. Here each block of
+//! 8 vertices accumulates its 12 transform entries in registers from the joint weights,
+//! which stay in L1 while every body of the thread's share passes over them, and only the
+//! `3 · n · V` output is written.
 
 use burn::prelude::*;
 use multiversion::multiversion;

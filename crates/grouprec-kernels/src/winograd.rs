@@ -16,8 +16,8 @@
 //!
 //! Accuracy: the transforms run in f32; their coefficients (integers ≤ 8 for the input and
 //! output, 1/4, 1/6, 1/12, 1/24 for the weights) lose about 3 bits against a direct
-//! convolution, measured 1e-6-level relative L2 on random layers (tests) and within the
-//! full-model goldens' 1e-3.
+//! convolution: the tests hold both schedules to 2e-6 relative L2 of a direct convolution,
+//! the full-model goldens to their 1e-3.
 
 use multiversion::multiversion;
 use rayon::prelude::*;
@@ -93,8 +93,7 @@ type Lanes = [f32; L];
 #[inline(always)]
 fn lanes(f: impl Fn(usize) -> f32) -> Lanes {
     // A plain loop, not `std::array::from_fn`: core's generic `from_fn` machinery is not
-    // always inlined, and out of line it runs without the caller's AVX2 (measured 7 % of
-    // HRNet's samples in `try_from_fn` closures).
+    // always inlined, and out of line it runs without the multiversioned caller's AVX2.
     let mut v = [0.0f32; L];
     for (l, x) in v.iter_mut().enumerate() {
         *x = f(l);
@@ -194,8 +193,8 @@ fn transform_kernel_row(w_k: &[f32], c_in: usize, u_k: &mut [f32]) {
 /// The six input rows under one tile row, zero-padded: row `r` of tile row `i` is image row
 /// `4i + r − top` (zeros outside the image) at `[r·pitch ..]`, with `left` zeros before it
 /// and zeros after it up to `pitch`, so that every tile group reads one fixed-size run
-/// without bounds tests — HRNet's tile rows all start in the left padding, and their groups
-/// had taken a per-pixel bounds-tested gather, measured 11 % of HRNet's samples.
+/// without bounds tests: with any left padding the first group of every tile row starts in
+/// it, and a per-pixel bounds-tested gather does not vectorize.
 #[derive(Debug)]
 struct TileRowInput {
     buf: Vec<f32>,
@@ -276,9 +275,9 @@ fn transform_input_channel(input: &[f32], shape: &Conv3x3Shape, c: usize, v_c: &
                 // All L lanes are stored even when fewer tiles are left in this tile row
                 // (HRNet's 6-tile rows: all of them): the lanes past `nl` land on the next
                 // tile row's slots, which this loop fills later, and a fixed-size copy is a
-                // few vector stores where a variable one is a `memcpy` call — measured 13 %
-                // of HRNet's samples in `memmove` before. Only the plane's last group,
-                // which would run into the next frequency's plane, stores `nl` lanes.
+                // few vector stores where a variable one is a `memcpy` call. Only the
+                // plane's last group, which would run into the next frequency's plane,
+                // stores `nl` lanes.
                 let full = t0 + L <= t_all;
                 for (xi, v) in v.iter().enumerate() {
                     let start = xi * t_all + t0;
@@ -377,8 +376,9 @@ impl Schedule {
     }
 }
 
-/// Floats of transformed input plus products per tile-row block (≈ 512 KiB, this machine's
-/// L2 per core), measured in `cargo bench -p grouprec-kernels`.
+/// Floats of transformed input plus products per tile-row block: 512 KiB, within the per-core
+/// L2 of current x86 CPUs, so a block's transform is still in cache when its GEMMs read it
+/// and their products when the output transform does.
 const BLOCK_FLOATS: usize = 1 << 17;
 
 /// Fewest tiles per block: below this the GEMMs' columns are too few to pay for streaming
@@ -452,10 +452,10 @@ fn by_tile_rows(
     let rb = (BLOCK_FLOATS / per_row).max(MIN_BLOCK_TILES.div_ceil(tw));
     // Rounded up to a multiple of 16 tiles where that keeps the block within 3× the budget:
     // gemm runs the row-major products transposed, with the tiles as its 16-row register
-    // tiles, and HRNet's blocks of 3 × 12 or 6 × 6 tiles left remainders of 4 for its 8-row
-    // kernel (5.8 % of HRNet's samples; branch-1 and -2 layers 14 % faster rounded, min of
-    // 5 alternations), while rounding ResNet's 14-tile and YOLOX's 90-tile rows (to 112 and
-    // 720 tiles) overflowed the cache and was slower.
+    // tiles, so a block of 36 tiles (HRNet's 3 × 12 or 6 × 6) would leave a remainder of 4
+    // to a narrower kernel. Past 3× the budget (ResNet's 14-tile rows would round to 112
+    // tiles, YOLOX's 90-tile rows to 720) the block no longer stays in cache, which costs
+    // more than the remainder.
     let rounded = rb.next_multiple_of(16 / gcd(tw, 16));
     let rb = if rounded * per_row <= 3 * BLOCK_FLOATS { rounded } else { rb };
     let rb = rb.min(rows.div_ceil(threads)).max(1);
