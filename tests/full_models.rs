@@ -96,12 +96,15 @@ fn random_input(kind: ModelKind, valid: usize, n: usize, device: &Device) -> Gro
     let m3 = m.clone().reshape([1, n, 1]);
     GroupRecInput {
         appearance: Appearance::Crops(crops),
-        valid: m.clone(),
-        center: Tensor::<3>::random([1, n, 2], Distribution::Uniform(300.0, 900.0), device) * m3,
-        scale: Tensor::<2>::random([1, n], Distribution::Uniform(0.5, 2.0), device) * m.clone(),
-        img_h: m.clone() * 1080.0,
-        img_w: m.clone() * 1920.0,
-        focal: m.clone() * 2202.9 + (m.ones_like() - m),
+        slots: grouprec_model::Slots {
+            valid: m.clone(),
+            center: Tensor::<3>::random([1, n, 2], Distribution::Uniform(300.0, 900.0), device)
+                * m3,
+            scale: Tensor::<2>::random([1, n], Distribution::Uniform(0.5, 2.0), device) * m.clone(),
+            img_h: m.clone() * 1080.0,
+            img_w: m.clone() * 1920.0,
+            focal: m.clone() * 2202.9 + (m.ones_like() - m),
+        },
     }
 }
 
@@ -257,12 +260,14 @@ fn golden_input(golden: &Golden, device: &Device) -> GroupRecInput {
     let t2 = |key: &str| golden.tensor::<2>(key, device).unwrap();
     GroupRecInput {
         appearance: Appearance::Crops(golden.tensor::<5>("input.img", device).unwrap()),
-        valid: t2("input.valid"),
-        center: golden.tensor::<3>("input.center", device).unwrap(),
-        scale: t2("input.scale"),
-        img_h: t2("input.img_h"),
-        img_w: t2("input.img_w"),
-        focal: t2("input.focal_length"),
+        slots: grouprec_model::Slots {
+            valid: t2("input.valid"),
+            center: golden.tensor::<3>("input.center", device).unwrap(),
+            scale: t2("input.scale"),
+            img_h: t2("input.img_h"),
+            img_w: t2("input.img_w"),
+            focal: t2("input.focal_length"),
+        },
     }
 }
 

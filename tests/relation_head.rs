@@ -42,12 +42,14 @@ fn golden_input(device: &Device) -> RelationHeadInput {
     let t2 = |k: &str| g.tensor::<2>(k, device).unwrap();
     RelationHeadInput {
         features: g.tensor::<3>("input.features", device).unwrap(),
-        valid: t2("input.valid"),
-        center: g.tensor::<3>("input.center", device).unwrap(),
-        scale: t2("input.scale"),
-        img_h: t2("input.img_h"),
-        img_w: t2("input.img_w"),
-        focal: t2("input.focal_length"),
+        slots: grouprec_model::Slots {
+            valid: t2("input.valid"),
+            center: g.tensor::<3>("input.center", device).unwrap(),
+            scale: t2("input.scale"),
+            img_h: t2("input.img_h"),
+            img_w: t2("input.img_w"),
+            focal: t2("input.focal_length"),
+        },
     }
 }
 
@@ -57,12 +59,14 @@ fn sample_slots(input: &RelationHeadInput, b: usize, n: usize) -> RelationHeadIn
     let s3 = |t: &Tensor<3>| t.clone().narrow(0, b, 1).narrow(1, 0, n);
     RelationHeadInput {
         features: s3(&input.features),
-        valid: s2(&input.valid),
-        center: s3(&input.center),
-        scale: s2(&input.scale),
-        img_h: s2(&input.img_h),
-        img_w: s2(&input.img_w),
-        focal: s2(&input.focal),
+        slots: grouprec_model::Slots {
+            valid: s2(&input.slots.valid),
+            center: s3(&input.slots.center),
+            scale: s2(&input.slots.scale),
+            img_h: s2(&input.slots.img_h),
+            img_w: s2(&input.slots.img_w),
+            focal: s2(&input.slots.focal),
+        },
     }
 }
 
@@ -76,12 +80,14 @@ fn keep_first(input: &RelationHeadInput, keep: usize) -> RelationHeadInput {
     let m3 = m.clone().reshape([b, n, 1]);
     RelationHeadInput {
         features: input.features.clone() * m3.clone(),
-        valid: m.clone(),
-        center: input.center.clone() * m3,
-        scale: input.scale.clone() * m.clone(),
-        img_h: input.img_h.clone() * m.clone(),
-        img_w: input.img_w.clone() * m.clone(),
-        focal: input.focal.clone() * m.clone() + (m.ones_like() - m),
+        slots: grouprec_model::Slots {
+            valid: m.clone(),
+            center: input.slots.center.clone() * m3,
+            scale: input.slots.scale.clone() * m.clone(),
+            img_h: input.slots.img_h.clone() * m.clone(),
+            img_w: input.slots.img_w.clone() * m.clone(),
+            focal: input.slots.focal.clone() * m.clone() + (m.ones_like() - m),
+        },
     }
 }
 
@@ -243,7 +249,7 @@ fn padding_slots_change_valid_outputs_as_in_the_official_code() {
     for (name, device) in devices() {
         let head = official_head(&device);
         let input = golden_input(&device);
-        let valid = values(input.valid.clone().narrow(0, 0, 1));
+        let valid = values(input.slots.valid.clone().narrow(0, 0, 1));
         let people = valid.iter().filter(|v| **v > 0.5).count();
         let [_, n] = input.batch_slots();
         let fewer = (people + 1).max(5).min(n - 1); // keeps every valid person and K = 5 legal
@@ -300,12 +306,14 @@ fn valid_rows_are_gathered_by_the_mask_not_by_prefix() {
     let flip3 = |t: &Tensor<3>| t.clone().select(1, idx.clone());
     let flipped = RelationHeadInput {
         features: flip3(&input.features),
-        valid: flip2(&input.valid),
-        center: flip3(&input.center),
-        scale: flip2(&input.scale),
-        img_h: flip2(&input.img_h),
-        img_w: flip2(&input.img_w),
-        focal: flip2(&input.focal),
+        slots: grouprec_model::Slots {
+            valid: flip2(&input.slots.valid),
+            center: flip3(&input.slots.center),
+            scale: flip2(&input.slots.scale),
+            img_h: flip2(&input.slots.img_h),
+            img_w: flip2(&input.slots.img_w),
+            focal: flip2(&input.slots.focal),
+        },
     };
     let a = head.forward(&input, GumbelNoise::Off, false).unwrap();
     let f = head.forward(&flipped, GumbelNoise::Off, false).unwrap();

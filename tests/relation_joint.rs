@@ -143,12 +143,16 @@ fn random_input(valid: &[usize], n: usize, device: &Device) -> RelationHeadInput
     RelationHeadInput {
         features: Tensor::<3>::random([b, n, 2048], Distribution::Uniform(0.0, 1.0), device)
             * m3.clone(),
-        valid: m.clone(),
-        center: Tensor::<3>::random([b, n, 2], Distribution::Uniform(300.0, 900.0), device) * m3,
-        scale: (Tensor::<2>::random([b, n], Distribution::Uniform(0.5, 2.0), device)) * m.clone(),
-        img_h: m.clone() * 1080.0,
-        img_w: m.clone() * 1920.0,
-        focal: m.clone() * 2202.9 + (m.ones_like() - m),
+        slots: grouprec_model::Slots {
+            valid: m.clone(),
+            center: Tensor::<3>::random([b, n, 2], Distribution::Uniform(300.0, 900.0), device)
+                * m3,
+            scale: (Tensor::<2>::random([b, n], Distribution::Uniform(0.5, 2.0), device))
+                * m.clone(),
+            img_h: m.clone() * 1080.0,
+            img_w: m.clone() * 1920.0,
+            focal: m.clone() * 2202.9 + (m.ones_like() - m),
+        },
     }
 }
 
@@ -281,8 +285,8 @@ fn decoded_joints_fill_halpe_slots_5_to_18_and_project_with_the_camera() {
         let kp = values(p.pred_keypoints_2d.clone());
         let focal = values(p.focal_length.clone());
         let host = |t: &Tensor<2>| values(t.clone());
-        let (center, scale) = (values(input.center.clone()), host(&input.scale));
-        let (img_h, img_w) = (host(&input.img_h), host(&input.img_w));
+        let (center, scale) = (values(input.slots.center.clone()), host(&input.slots.scale));
+        let (img_h, img_w) = (host(&input.slots.img_h), host(&input.slots.img_w));
         for (i, &r) in raw.rows.iter().enumerate() {
             // Layout: the 42 numbers in slots 5..18 in order, every other slot exactly zero.
             for j in 0..HALPE_JOINTS {
@@ -327,7 +331,8 @@ fn decoded_joints_fill_halpe_slots_5_to_18_and_project_with_the_camera() {
         // The one-call path gives the same, and nobody valid gives empty outputs.
         let q = head.predict_joints(&input, GumbelNoise::Off).unwrap();
         assert_eq!(values(q.pred_keypoints_2d), kp, "{name}");
-        let nobody = RelationHeadInput { valid: input.valid.zeros_like(), ..input.clone() };
+        let mut nobody = input.clone();
+        nobody.slots.valid = input.slots.valid.zeros_like();
         let e = head.predict_joints(&nobody, GumbelNoise::Off).unwrap();
         assert_eq!(e.pred_joints.dims(), [0, HALPE_JOINTS, 3], "{name}");
         assert_eq!(e.pred_keypoints_2d.dims(), [0, HALPE_JOINTS, 2], "{name}");
@@ -354,12 +359,14 @@ fn golden_features_input(g: &Golden, device: &Device) -> RelationHeadInput {
     assert_eq!(next * 2048, feats.data.len());
     RelationHeadInput {
         features: Tensor::<1>::from_floats(data.as_slice(), device).reshape([b, n, 2048]),
-        valid,
-        center: g.tensor::<3>("input.center", device).unwrap(),
-        scale: t2("input.scale"),
-        img_h: t2("input.img_h"),
-        img_w: t2("input.img_w"),
-        focal: t2("input.focal_length"),
+        slots: grouprec_model::Slots {
+            valid,
+            center: g.tensor::<3>("input.center", device).unwrap(),
+            scale: t2("input.scale"),
+            img_h: t2("input.img_h"),
+            img_w: t2("input.img_w"),
+            focal: t2("input.focal_length"),
+        },
     }
 }
 

@@ -63,12 +63,14 @@ fn input(images: &[Vec<Person>], slots: usize, device: &Device) -> RelationHeadI
     let t2 = |v: Vec<f32>| Tensor::<1>::from_floats(v.as_slice(), device).reshape([b, slots]);
     RelationHeadInput {
         features: Tensor::<1>::from_floats(f.as_slice(), device).reshape([b, slots, d]),
-        valid: t2(valid),
-        center: Tensor::<1>::from_floats(center.as_slice(), device).reshape([b, slots, 2]),
-        scale: t2(scale),
-        img_h: t2(img_h),
-        img_w: t2(img_w),
-        focal: t2(focal),
+        slots: grouprec_model::Slots {
+            valid: t2(valid),
+            center: Tensor::<1>::from_floats(center.as_slice(), device).reshape([b, slots, 2]),
+            scale: t2(scale),
+            img_h: t2(img_h),
+            img_w: t2(img_w),
+            focal: t2(focal),
+        },
     }
 }
 

@@ -402,12 +402,14 @@ fn head_input(device: &Device) -> RelationHeadInput {
     let ones = Tensor::<2>::ones([b, n], device);
     RelationHeadInput {
         features: Tensor::random([b, n, 2048], Distribution::Uniform(0.0, 2.0), device),
-        valid: ones.clone(),
-        center: Tensor::random([b, n, 2], Distribution::Uniform(300.0, 900.0), device),
-        scale: Tensor::random([b, n], Distribution::Uniform(0.5, 2.0), device),
-        img_h: ones.clone() * 1080.0,
-        img_w: ones.clone() * 1920.0,
-        focal: ones * 2202.9,
+        slots: grouprec_model::Slots {
+            valid: ones.clone(),
+            center: Tensor::random([b, n, 2], Distribution::Uniform(300.0, 900.0), device),
+            scale: Tensor::random([b, n], Distribution::Uniform(0.5, 2.0), device),
+            img_h: ones.clone() * 1080.0,
+            img_w: ones.clone() * 1920.0,
+            focal: ones * 2202.9,
+        },
     }
 }
 

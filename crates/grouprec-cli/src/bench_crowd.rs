@@ -74,12 +74,14 @@ fn input(people: &[([f32; 2], f32)], mode: RelationMode, device: &Device) -> Rel
     RelationHeadInput {
         features: Tensor::random([b, n, 2048], Distribution::Uniform(0.0, 2.0), device)
             * valid_t.clone().reshape([b, n, 1]),
-        valid: valid_t,
-        center: Tensor::<1>::from_floats(center.as_slice(), device).reshape([b, n, 2]),
-        scale: t2(&scale),
-        img_h: t2(&hw) * IMAGE[1],
-        img_w: t2(&hw) * IMAGE[0],
-        focal: t2(&focal),
+        slots: grouprec_model::Slots {
+            valid: valid_t,
+            center: Tensor::<1>::from_floats(center.as_slice(), device).reshape([b, n, 2]),
+            scale: t2(&scale),
+            img_h: t2(&hw) * IMAGE[1],
+            img_w: t2(&hw) * IMAGE[0],
+            focal: t2(&focal),
+        },
     }
 }
 

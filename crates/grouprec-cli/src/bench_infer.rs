@@ -185,16 +185,22 @@ pub fn run_infer(args: &InferBenchArgs) -> anyhow::Result<()> {
             Tensor::<1>::from_floats(crop_data.as_slice(), &device)
                 .reshape([1, slots, 3, 256, 192]),
         ),
-        valid: t2(vec![1.0; slots]),
-        center: Tensor::<1>::from_floats(
-            crops.iter().flat_map(|c| c.center.map(|v| v as f32)).collect::<Vec<_>>().as_slice(),
-            &device,
-        )
-        .reshape([1, slots, 2]),
-        scale: t2(crops.iter().map(|c| c.scale as f32).collect()),
-        img_h: t2(vec![img.height() as f32; slots]),
-        img_w: t2(vec![img.width() as f32; slots]),
-        focal: t2(vec![camera.focal as f32; slots]),
+        slots: grouprec_model::Slots {
+            valid: t2(vec![1.0; slots]),
+            center: Tensor::<1>::from_floats(
+                crops
+                    .iter()
+                    .flat_map(|c| c.center.map(|v| v as f32))
+                    .collect::<Vec<_>>()
+                    .as_slice(),
+                &device,
+            )
+            .reshape([1, slots, 2]),
+            scale: t2(crops.iter().map(|c| c.scale as f32).collect()),
+            img_h: t2(vec![img.height() as f32; slots]),
+            img_w: t2(vec![img.width() as f32; slots]),
+            focal: t2(vec![camera.focal as f32; slots]),
+        },
     };
     let (t_backbone, prepared) = time(args.iters, || Ok(model.prepare(&input)?))?;
     row(&format!("HRNet-W48 backbone ×{BOXES}"), t_backbone, "images", 1.0);

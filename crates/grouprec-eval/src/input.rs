@@ -25,12 +25,14 @@ impl BatchInput for Batch {
         let (b, n) = (self.batch, self.slots);
         RelationHeadInput {
             features: host_tensor(&self.features, [b, n, self.feature_dim], device),
-            valid: host_tensor(&self.valid, [b, n], device),
-            center: host_tensor(&self.center, [b, n, 2], device),
-            scale: host_tensor(&self.scale, [b, n], device),
-            img_h: host_tensor(&self.img_h, [b, n], device),
-            img_w: host_tensor(&self.img_w, [b, n], device),
-            focal: host_tensor(&self.focal, [b, n], device),
+            slots: grouprec_model::Slots {
+                valid: host_tensor(&self.valid, [b, n], device),
+                center: host_tensor(&self.center, [b, n, 2], device),
+                scale: host_tensor(&self.scale, [b, n], device),
+                img_h: host_tensor(&self.img_h, [b, n], device),
+                img_w: host_tensor(&self.img_w, [b, n], device),
+                focal: host_tensor(&self.focal, [b, n], device),
+            },
         }
     }
 
@@ -44,15 +46,7 @@ impl BatchInput for Batch {
             )),
             None => Appearance::Features(head.features),
         };
-        GroupRecInput {
-            appearance,
-            valid: head.valid,
-            center: head.center,
-            scale: head.scale,
-            img_h: head.img_h,
-            img_w: head.img_w,
-            focal: head.focal,
-        }
+        GroupRecInput { appearance, slots: head.slots }
     }
 }
 
@@ -102,7 +96,7 @@ mod tests {
         let head = b.head_input(&device);
         assert_eq!(head.features.dims(), [2, 2, 4]);
         assert_eq!(head.valid_rows(), [0, 1, 2]);
-        let focal: Vec<f32> = head.focal.into_data().iter::<f32>().collect();
+        let focal: Vec<f32> = head.slots.focal.into_data().iter::<f32>().collect();
         assert_eq!(focal, [1000.0, 1000.0, 1000.0, 1.0], "padding keeps focal 1");
         let input = b.model_input(&device);
         assert!(matches!(input.appearance, Appearance::Features(ref f) if f.dims() == [2, 2, 4]));

@@ -268,12 +268,14 @@ impl Reconstructor<'_> {
             appearance: Appearance::Crops(
                 Tensor::<1>::from_floats(crops.as_slice(), d).reshape([b, slots, 3, rows, cols]),
             ),
-            valid: t2(&valid),
-            center: Tensor::<1>::from_floats(center.as_slice(), d).reshape([b, slots, 2]),
-            scale: t2(&scale),
-            img_h: t2(&img_h),
-            img_w: t2(&img_w),
-            focal: t2(&focal),
+            slots: grouprec_model::Slots {
+                valid: t2(&valid),
+                center: Tensor::<1>::from_floats(center.as_slice(), d).reshape([b, slots, 2]),
+                scale: t2(&scale),
+                img_h: t2(&img_h),
+                img_w: t2(&img_w),
+                focal: t2(&focal),
+            },
         };
         let noise = match rng {
             Some(r) => GumbelNoise::Sampled(r),
@@ -330,12 +332,14 @@ impl Reconstructor<'_> {
             .collect();
         let input = RelationHeadInput {
             features: features.reshape([1, n, dim]),
-            valid: column(&|_| 1.0),
-            center: Tensor::<1>::from_floats(centers.as_slice(), d).reshape([1, n, 2]),
-            scale: column(&|p| p.crop.scale as f32),
-            img_h: column(&|_| h as f32),
-            img_w: column(&|_| w as f32),
-            focal: column(&|_| camera.focal as f32),
+            slots: grouprec_model::Slots {
+                valid: column(&|_| 1.0),
+                center: Tensor::<1>::from_floats(centers.as_slice(), d).reshape([1, n, 2]),
+                scale: column(&|p| p.crop.scale as f32),
+                img_h: column(&|_| h as f32),
+                img_w: column(&|_| w as f32),
+                focal: column(&|_| camera.focal as f32),
+            },
         };
         let noise = match rng {
             Some(r) => GumbelNoise::Sampled(r),

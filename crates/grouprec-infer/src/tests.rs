@@ -73,12 +73,14 @@ fn official_input(
         appearance: Appearance::Crops(
             Tensor::<1>::from_floats(data.as_slice(), device).reshape([1, n, 3, rows, cols]),
         ),
-        valid: t(valid),
-        center: Tensor::<1>::from_floats(center.as_slice(), device).reshape([1, n, 2]),
-        scale: t(scale),
-        img_h: t(h),
-        img_w: t(w),
-        focal: t(f),
+        slots: grouprec_model::Slots {
+            valid: t(valid),
+            center: Tensor::<1>::from_floats(center.as_slice(), device).reshape([1, n, 2]),
+            scale: t(scale),
+            img_h: t(h),
+            img_w: t(w),
+            focal: t(f),
+        },
     }
 }
 
@@ -122,7 +124,7 @@ fn smpl_people_are_what_the_model_predicts_chunked_in_detection_order() {
         let cam_t = host2(pred.pred_cam_t);
         let pose = host2(pred.pred_pose);
         let kp: Vec<f32> = pred.pred_keypoints_2d.into_data().iter::<f32>().collect();
-        let centers: Vec<f32> = input.center.into_data().iter::<f32>().collect();
+        let centers: Vec<f32> = input.slots.center.into_data().iter::<f32>().collect();
         for (k, i) in people.enumerate() {
             let p = &rec.people[i];
             assert_eq!(p.group.sample, s);
@@ -195,8 +197,8 @@ fn the_joint_model_gives_its_14_joints_and_bad_boxes_are_skipped() {
     // JTA's principal point (960, 540) is not this image's centre: the model sees a virtual
     // 1920×1080 image, exactly as the official demo on a JTA frame.
     let mut input = official_input(&img, &kept, camera, ModelKind::RelationJoint, &device);
-    input.img_w = input.img_w.clone().clamp(1920.0, 1920.0) * input.valid.clone();
-    input.img_h = input.img_h.clone().clamp(1080.0, 1080.0) * input.valid.clone();
+    input.slots.img_w = input.slots.img_w.clone().clamp(1920.0, 1920.0) * input.slots.valid.clone();
+    input.slots.img_h = input.slots.img_h.clone().clamp(1080.0, 1080.0) * input.slots.valid.clone();
     let pred = model.predict_joints(&input, GumbelNoise::Off).unwrap();
     let cam_t = host2(pred.pred_cam_t);
     let joints: Vec<f32> = pred.pred_joints.into_data().iter::<f32>().collect();

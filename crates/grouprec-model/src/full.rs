@@ -14,7 +14,7 @@ use grouprec_backbone::{Hrnet, HrnetConfig, Resnet, ResnetConfig};
 
 use crate::config::ConfigError;
 use crate::head::RelationHead;
-use crate::input::{RelationHeadInput, gather_rows, valid_rows};
+use crate::input::{RelationHeadInput, Slots, gather_rows, valid_rows};
 use crate::model::{BackboneKind, ModelConfig, ModelConfigError, ModelKind};
 use crate::output::{JointHeadOutput, JointPrediction, Prediction, RelationHeadOutput};
 use crate::relation::gumbel::GumbelNoise;
@@ -77,23 +77,13 @@ pub enum Appearance {
     Features(Tensor<3>),
 }
 
-/// Input of [`GroupRec`]: the appearance plus the per-slot fields of [`RelationHeadInput`].
+/// Input of [`GroupRec`]: the appearance and the slots it fills.
 #[derive(Debug, Clone)]
 pub struct GroupRecInput {
     /// Crops or features.
     pub appearance: Appearance,
-    /// 1 for real people, 0 for padding, `[B, N]`.
-    pub valid: Tensor<2>,
-    /// Crop centres in full-image pixels, `[B, N, 2]`.
-    pub center: Tensor<3>,
-    /// Crop scales (box side / 200), `[B, N]`.
-    pub scale: Tensor<2>,
-    /// Full-image heights, `[B, N]`.
-    pub img_h: Tensor<2>,
-    /// Full-image widths, `[B, N]`.
-    pub img_w: Tensor<2>,
-    /// Focal lengths in pixels, `[B, N]`.
-    pub focal: Tensor<2>,
+    /// Which slots hold people, and their cameras.
+    pub slots: Slots,
 }
 
 impl GroupRecInput {
@@ -113,15 +103,7 @@ impl GroupRecInput {
 
     /// The head input with `features` `[B, N, 2048]` in place of the appearance.
     pub fn with_features(&self, features: Tensor<3>) -> RelationHeadInput {
-        RelationHeadInput {
-            features,
-            valid: self.valid.clone(),
-            center: self.center.clone(),
-            scale: self.scale.clone(),
-            img_h: self.img_h.clone(),
-            img_w: self.img_w.clone(),
-            focal: self.focal.clone(),
-        }
+        RelationHeadInput { features, slots: self.slots.clone() }
     }
 }
 
@@ -176,16 +158,16 @@ impl GroupRec {
     /// features for a backbone model, wrong crop size or feature width).
     pub fn prepare(&self, input: &GroupRecInput) -> Result<GroupRecForward, ConfigError> {
         let [b, n] = input.batch_slots();
-        let valid = input.valid.clone().into_data().iter::<f32>().collect::<Vec<_>>();
+        let valid = input.slots.valid.clone().into_data().iter::<f32>().collect::<Vec<_>>();
         if valid.len() != b * n {
             return Err(ConfigError::Input(format!(
                 "valid is {:?}, expected [{b}, {n}]",
-                input.valid.dims()
+                input.slots.valid.dims()
             )));
         }
         let rows = valid_rows(&valid);
         let dim = self.head.config.feature_dim;
-        let device = input.valid.device();
+        let device = input.slots.valid.device();
         match (&self.backbone, &input.appearance) {
             (Some(backbone), Appearance::Crops(crops)) => {
                 let [_, _, c, h, w] = crops.dims();

@@ -166,8 +166,8 @@ impl RelationHead {
             }
             RelationMode::Neighbourhoods => {
                 let host = |t: Tensor<2>| t.into_data().iter::<f32>().collect::<Vec<f32>>();
-                let center = host(input.center.clone().reshape([b * n, 2]));
-                let scale = host(input.scale.clone());
+                let center = host(input.slots.center.clone().reshape([b * n, 2]));
+                let scale = host(input.slots.scale.clone());
                 let crowd = Crowd::new(&valid, &center, &scale, [b, n]);
                 self.past_encoder.forward_neighbourhoods(
                     v.clone(),

@@ -5,14 +5,13 @@ use grouprec_geometry::CameraBatch;
 
 use crate::config::ConfigError;
 
-/// Input of [`crate::RelationHead::forward`]: `B` group samples of `N` padded agent slots.
+/// The per-slot geometry of a batch of `B` group samples of `N` padded agent slots: which
+/// slots hold people and each crop's camera — what the head reads besides the appearance.
 ///
-/// Padding slots hold zero features, centre (0, 0), scale 0, `img_h = img_w = 0` and focal 1,
-/// as the official loaders write them.
+/// Padding slots hold centre (0, 0), scale 0, `img_h = img_w = 0` and focal 1, as the official
+/// loaders write them.
 #[derive(Debug, Clone)]
-pub struct RelationHeadInput {
-    /// Backbone features `q`, `[B, N, 2048]`.
-    pub features: Tensor<3>,
+pub struct Slots {
     /// 1 for real people, 0 for padding, `[B, N]`.
     pub valid: Tensor<2>,
     /// Crop centres in full-image pixels, `[B, N, 2]`.
@@ -27,16 +26,14 @@ pub struct RelationHeadInput {
     pub focal: Tensor<2>,
 }
 
-impl RelationHeadInput {
+impl Slots {
     /// `[B, N]`.
     pub fn batch_slots(&self) -> [usize; 2] {
-        let [b, n, _] = self.features.dims();
-        [b, n]
+        self.valid.dims()
     }
 
-    /// Checks that every tensor agrees on `(B, N)`.
-    pub fn check(&self) -> Result<(), ConfigError> {
-        let bn = self.batch_slots();
+    /// Checks that every tensor is `[B, N]` (`[B, N, 2]` for the centres), `bn` = `[B, N]`.
+    pub fn check(&self, bn: [usize; 2]) -> Result<(), ConfigError> {
         let two = [
             ("valid", self.valid.dims()),
             ("scale", self.scale.dims()),
@@ -76,6 +73,43 @@ impl RelationHeadInput {
             img_hw: Tensor::stack(vec![flat(&self.img_h), flat(&self.img_w)], 1),
             focal: flat(&self.focal),
         }
+    }
+}
+
+/// Input of [`crate::RelationHead::forward`]: backbone features and the slots they fill.
+#[derive(Debug, Clone)]
+pub struct RelationHeadInput {
+    /// Backbone features `q`, `[B, N, 2048]` (zero in padding slots).
+    pub features: Tensor<3>,
+    /// Which slots hold people, and their cameras.
+    pub slots: Slots,
+}
+
+impl RelationHeadInput {
+    /// `[B, N]`.
+    pub fn batch_slots(&self) -> [usize; 2] {
+        let [b, n, _] = self.features.dims();
+        [b, n]
+    }
+
+    /// Checks that every tensor agrees on `(B, N)`.
+    pub fn check(&self) -> Result<(), ConfigError> {
+        self.slots.check(self.batch_slots())
+    }
+
+    /// The valid mask on the host, row-major `(B, N)`.
+    pub fn valid_host(&self) -> Vec<f32> {
+        self.slots.valid_host()
+    }
+
+    /// Flat row indices (into `B·N`) of the valid people ([`Slots::valid_rows`]).
+    pub fn valid_rows(&self) -> Vec<usize> {
+        self.slots.valid_rows()
+    }
+
+    /// The camera geometry of all `B·N` slots.
+    pub fn camera(&self) -> CameraBatch {
+        self.slots.camera()
     }
 }
 

@@ -38,7 +38,7 @@ pub mod weights;
 pub use config::{ConfigError, HeadKind, RelationHeadConfig, RelationMode};
 pub use full::{Appearance, Backbone, GroupRec, GroupRecForward, GroupRecInput};
 pub use head::RelationHead;
-pub use input::RelationHeadInput;
+pub use input::{RelationHeadInput, Slots};
 pub use model::{BackboneKind, ModelConfig, ModelConfigError, ModelKind};
 pub use output::{
     JointHeadOutput, JointPrediction, Prediction, RelationHeadOutput, RelationHeadTrace,

@@ -63,13 +63,15 @@ pub(crate) fn random_input(
         * m2.clone().reshape([b, n, 1]);
     RelationHeadInput {
         features,
-        valid: m2.clone(),
-        center: Tensor::<3>::random([b, n, 2], Distribution::Uniform(200.0, 800.0), d)
-            * m2.clone().reshape([b, n, 1]),
-        scale: m2.clone() * 2.0,
-        img_h: m2.clone() * 720.0,
-        img_w: m2.clone() * 1280.0,
-        focal: m2.clone() * 1468.0 + (m2.ones_like() - m2),
+        slots: crate::Slots {
+            valid: m2.clone(),
+            center: Tensor::<3>::random([b, n, 2], Distribution::Uniform(200.0, 800.0), d)
+                * m2.clone().reshape([b, n, 1]),
+            scale: m2.clone() * 2.0,
+            img_h: m2.clone() * 720.0,
+            img_w: m2.clone() * 1280.0,
+            focal: m2.clone() * 1468.0 + (m2.ones_like() - m2),
+        },
     }
 }
 

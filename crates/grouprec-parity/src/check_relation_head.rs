@@ -37,12 +37,14 @@ pub(crate) fn golden_input(
     let t2 = |key: &str| golden.tensor::<2>(key, device);
     Ok(RelationHeadInput {
         features: golden.tensor::<3>("input.features", device)?,
-        valid: t2("input.valid")?,
-        center: golden.tensor::<3>("input.center", device)?,
-        scale: t2("input.scale")?,
-        img_h: t2("input.img_h")?,
-        img_w: t2("input.img_w")?,
-        focal: t2("input.focal_length")?,
+        slots: grouprec_model::Slots {
+            valid: t2("input.valid")?,
+            center: golden.tensor::<3>("input.center", device)?,
+            scale: t2("input.scale")?,
+            img_h: t2("input.img_h")?,
+            img_w: t2("input.img_w")?,
+            focal: t2("input.focal_length")?,
+        },
     })
 }
 
