@@ -5,9 +5,10 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use clap::Subcommand;
 use grouprec_io::write_atomic;
+use grouprec_render::write_obj;
 use grouprec_smpl::BodyModel;
 use grouprec_smpl::load::{load_body_model, load_regressor_npy, save_safetensors};
-use grouprec_smpl::mesh::{bounding_box, is_closed_manifold, signed_volume, write_obj};
+use grouprec_smpl::mesh::{bounding_box, is_closed_manifold, signed_volume};
 
 #[derive(Debug, Subcommand)]
 pub enum SmplCommand {

@@ -138,7 +138,7 @@ pub fn skeleton_overlay(
 pub fn obj(vertices: &[[f32; 3]], faces: &[[u32; 3]]) -> Result<Vec<u8>, InferError> {
     let flat: Vec<f64> = vertices.iter().flatten().map(|&v| f64::from(v)).collect();
     let mut out = Vec::with_capacity(vertices.len() * 36 + faces.len() * 20);
-    grouprec_smpl::mesh::write_obj(&mut out, &flat, faces)
+    grouprec_render::write_obj(&mut out, &flat, faces)
         .map_err(|e| InferError::Encode(format!("obj: {e}")))?;
     Ok(out)
 }

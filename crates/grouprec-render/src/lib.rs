@@ -1,5 +1,5 @@
 //! Meshes, skeletons and cameras in, pictures and scene files out, in memory — a CPU z-buffer
-//! rasteriser and a GLB encoder, with no file IO and no model or dataset types.
+//! rasteriser and the GLB and OBJ encoders, with no file IO and no model or dataset types.
 //!
 //! Coordinates are the official demo's camera space: the camera sits at the origin looking down
 //! +z, x points right and y points **down** (image convention), metres. Pixel `(i, j)` covers
@@ -13,6 +13,7 @@
 //! | joints-only model overlay | [`draw_skeleton`] |
 //! | one colour per person | [`palette`] |
 //! | binary glTF 2.0 scene, one node per person | [`write_glb`] |
+//! | Wavefront OBJ per person (the official demo's `save_demo_results`) | [`write_obj`] |
 //!
 //! An [`Image`] is plain RGBA8, row-major; `image::RgbaImage::from_raw(w, h, img.into_rgba8())`
 //! turns it into the `image` crate's buffer without copying.
@@ -22,6 +23,7 @@ mod camera;
 mod error;
 mod glb;
 mod image;
+mod obj;
 mod palette;
 mod raster;
 mod scene;
@@ -33,6 +35,7 @@ pub use camera::{Camera, DEFAULT_NEAR, Intrinsics, Pose};
 pub use error::Error;
 pub use glb::{GlbMesh, ROOT_NODE_NAME, write_glb};
 pub use image::Image;
+pub use obj::write_obj;
 pub use palette::palette;
 pub use raster::{Light, RenderOptions, Shading, render};
 pub use scene::{MeshInstance, Scene, vertex_normals};

@@ -5,8 +5,6 @@
 //! and exports the body-model code, its tests and the demo need: closedness of a mesh, its
 //! volume, its bounding box and a Wavefront OBJ writer matching what the official demo writes.
 
-use std::io::Write;
-
 /// Whether every undirected edge of `faces` is used by exactly two faces, traversed in opposite
 /// directions by them (so the winding is consistent across every edge).
 ///
@@ -102,27 +100,6 @@ pub fn connected_components(num_vertices: usize, faces: &[[u32; 3]]) -> usize {
     (0..num_vertices).filter(|&i| find(&mut parent, i) == i).count()
 }
 
-/// Writes a Wavefront OBJ: one `v x y z` line per vertex, then one `f a b c` line per face with
-/// 1-based vertex indices — the format the official demo writes (`%f`, i.e. six decimals).
-///
-/// A trailing partial vertex (length not a multiple of 3) is an `InvalidInput` error.
-pub fn write_obj(w: &mut impl Write, vertices: &[f64], faces: &[[u32; 3]]) -> std::io::Result<()> {
-    if !vertices.len().is_multiple_of(3) {
-        return Err(std::io::Error::new(
-            std::io::ErrorKind::InvalidInput,
-            format!("vertex array of {} values is not [V, 3]", vertices.len()),
-        ));
-    }
-    for v in vertices.chunks_exact(3) {
-        writeln!(w, "v {:.6} {:.6} {:.6}", v[0], v[1], v[2])?;
-    }
-    for &[a, b, c] in faces {
-        // Widen before adding one so index u32::MAX cannot overflow.
-        writeln!(w, "f {} {} {}", u64::from(a) + 1, u64::from(b) + 1, u64::from(c) + 1)?;
-    }
-    Ok(())
-}
-
 /// Axis-aligned bounding box `(min, max)` of the vertices, per axis.
 ///
 /// For no vertices this is `([+∞; 3], [−∞; 3])` (the identity of the min/max fold), so callers
@@ -203,25 +180,6 @@ mod tests {
         doubled.extend_from_slice(&f);
         assert!(!is_closed_manifold(&doubled), "edges used by four faces");
         assert!(!is_closed_manifold(&[[0, 0, 1], [0, 1, 0]]), "repeated index");
-    }
-
-    #[test]
-    fn obj_has_one_based_indices_and_parses_back() {
-        let (v, f) = tetrahedron();
-        let mut out = Vec::new();
-        write_obj(&mut out, &v, &f).expect("writing to a Vec cannot fail");
-        let text = String::from_utf8(out).expect("OBJ is ASCII");
-        let lines: Vec<&str> = text.lines().collect();
-        assert_eq!(lines.len(), 8);
-        assert_eq!(lines[1], "v 1.000000 0.000000 0.000000");
-        assert_eq!(lines[4], "f 1 3 2");
-        let parsed: Vec<Vec<f64>> = lines[..4]
-            .iter()
-            .map(|l| l[2..].split(' ').map(|x| x.parse().expect("number")).collect())
-            .collect();
-        assert_eq!(parsed.concat(), v);
-        let err = write_obj(&mut Vec::new(), &v[..4], &f).expect_err("partial vertex");
-        assert_eq!(err.kind(), std::io::ErrorKind::InvalidInput);
     }
 
     #[test]

@@ -382,7 +382,7 @@ const PINNED: u64 = 0x7fb5_d2bf_c147_26d2;
 fn obj_export_round_trips() {
     let d = model().data;
     let mut out = Vec::new();
-    mesh::write_obj(&mut out, &d.v_template, &d.faces).expect("write to memory");
+    grouprec_render::write_obj(&mut out, &d.v_template, &d.faces).expect("write to memory");
     let text = String::from_utf8(out).expect("ASCII");
     let vs = text.lines().filter(|l| l.starts_with("v ")).count();
     let indices: Vec<usize> = text
