@@ -107,21 +107,8 @@ impl PastEncoder {
             let incidence = m.incidence_matrix(&nodes, valid);
             outputs.push(m.forward(nodes.clone(), incidence, g, self.tau));
         }
-        // Four fixed slots [V, G0, G_K1, G_K2]: missing blocks are zero, extra hyper blocks
-        // are added onto the last slot (keeps the head input at 2051,
-        // as the parameter counts need).
-        let mut slots = vec![nodes.clone()];
-        for o in &outputs {
-            if slots.len() < RELATION_SLOTS {
-                slots.push(o.clone());
-            } else if let Some(last) = slots.pop() {
-                slots.push(last + o.clone());
-            }
-        }
-        while slots.len() < RELATION_SLOTS {
-            slots.push(nodes.zeros_like());
-        }
-        let relation = Tensor::cat(slots, 2).reshape([b * n, RELATION_SLOTS * d]);
+        let relation =
+            Tensor::cat(relation_blocks(&nodes, &outputs), 2).reshape([b * n, RELATION_SLOTS * d]);
         let interaction = self.interaction.as_ref().and_then(|_| outputs.first().cloned());
         let skip = usize::from(self.interaction.is_some());
         Ok(PastEncoderOutput {
@@ -229,19 +216,7 @@ impl PastEncoder {
             };
             outputs.push(m.forward_edges(h.clone(), &edges, g, self.tau, k));
         }
-        // The same four slots as the dense path.
-        let mut slots = vec![h.clone()];
-        for o in &outputs {
-            if slots.len() < RELATION_SLOTS {
-                slots.push(o.clone());
-            } else if let Some(last) = slots.pop() {
-                slots.push(last + o.clone());
-            }
-        }
-        while slots.len() < RELATION_SLOTS {
-            slots.push(h.zeros_like());
-        }
-        let relation = scatter(Tensor::cat(slots, 1), &rows);
+        let relation = scatter(Tensor::cat(relation_blocks(&h, &outputs), 1), &rows);
         let mut graph_outputs = outputs.into_iter().map(|o| scatter(o, &rows).reshape([b, n, d]));
         let interaction = match self.interaction {
             Some(_) => graph_outputs.next(),
@@ -249,6 +224,25 @@ impl PastEncoder {
         };
         Ok(PastEncoderOutput { relation, interaction, interaction_hyper: graph_outputs.collect() })
     }
+}
+
+/// The relation feature's four fixed blocks `[V, G0, G_K1, G_K2]` from the nodes and the graph
+/// modules' outputs (dense `[B, N, d]` or sparse `[rows, d]` alike): missing blocks are zero,
+/// extra hyper blocks are added onto the last block, so the head input stays 2051 wide, as
+/// the parameter counts need. Concatenated along the feature axis by the caller.
+fn relation_blocks<const D: usize>(nodes: &Tensor<D>, outputs: &[Tensor<D>]) -> Vec<Tensor<D>> {
+    let mut blocks = vec![nodes.clone()];
+    for o in outputs {
+        if blocks.len() < RELATION_SLOTS {
+            blocks.push(o.clone());
+        } else if let Some(last) = blocks.pop() {
+            blocks.push(last + o.clone());
+        }
+    }
+    while blocks.len() < RELATION_SLOTS {
+        blocks.push(nodes.zeros_like());
+    }
+    blocks
 }
 
 /// The official attribute name of the `i`-th hyper module: `interaction_hyper`,
