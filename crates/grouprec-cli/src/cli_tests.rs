@@ -1,6 +1,6 @@
 //! The command line's one vocabulary: `--output` where a command writes, `--body-model` where
-//! it reads a body model, `--arch` for an architecture, examples in every `--help`, and the
-//! former spellings still parsing (hidden) for one release.
+//! it reads a body model, `--arch` for an architecture, examples in every `--help`, the
+//! developer tools apart from the user commands, and no second spelling of anything.
 
 #![allow(clippy::unwrap_used, clippy::panic)]
 
@@ -9,10 +9,9 @@ use std::path::{Path, PathBuf};
 use clap::{CommandFactory, Parser};
 
 use super::{Cli, Command};
-use crate::bench::BenchCommand;
 use crate::data_cmd::DataCommand;
-use crate::model_cmd::{WeightsCommand, WeightsModel};
 use crate::smpl_cmd::SmplCommand;
+use crate::weights_cmd::{WeightsCommand, WeightsModel};
 
 fn parse(line: &str) -> Command {
     match Cli::try_parse_from(line.split_whitespace()) {
@@ -31,11 +30,11 @@ fn the_command_line_is_consistent() {
     Cli::command().debug_assert();
 }
 
-/// Every shown leaf command with its full path (`["smpl", "convert"]`); hidden former
-/// spellings are left out.
+/// Every leaf command with its full path (`["smpl", "convert"]`), the developer tools
+/// included.
 fn leaves(cmd: &clap::Command, path: Vec<String>, out: &mut Vec<(Vec<String>, clap::Command)>) {
     let subs: Vec<&clap::Command> =
-        cmd.get_subcommands().filter(|c| c.get_name() != "help" && !c.is_hide_set()).collect();
+        cmd.get_subcommands().filter(|c| c.get_name() != "help").collect();
     if subs.is_empty() {
         out.push((path, cmd.clone()));
         return;
@@ -48,10 +47,48 @@ fn leaves(cmd: &clap::Command, path: Vec<String>, out: &mut Vec<(Vec<String>, cl
 }
 
 fn long_flags(cmd: &clap::Command) -> Vec<String> {
-    cmd.get_arguments()
-        .filter(|a| !a.is_hide_set())
-        .filter_map(|a| a.get_long().map(str::to_owned))
-        .collect()
+    cmd.get_arguments().filter_map(|a| a.get_long().map(str::to_owned)).collect()
+}
+
+#[test]
+fn nothing_is_hidden_but_the_developer_tools_and_nothing_has_two_names() {
+    fn walk(cmd: &clap::Command, path: &str) {
+        for a in cmd.get_arguments() {
+            assert!(!a.is_hide_set(), "`{path}` hides --{:?}", a.get_long());
+            let aliases: Vec<&str> = a.get_all_aliases().unwrap_or_default();
+            assert!(aliases.is_empty(), "`{path}` --{:?} has aliases {aliases:?}", a.get_long());
+        }
+        for sub in cmd.get_subcommands() {
+            let name = format!("{path} {}", sub.get_name());
+            let developer = path == "grouprec" && super::DEVELOPER_TOOLS.contains(&sub.get_name());
+            assert_eq!(sub.is_hide_set(), developer, "`{name}`");
+            assert_eq!(sub.get_all_aliases().count(), 0, "`{name}` has aliases");
+            walk(sub, &name);
+        }
+    }
+    walk(&Cli::command(), "grouprec");
+}
+
+#[test]
+fn the_top_level_help_lists_the_developer_tools_apart() {
+    let help = super::command().render_help().to_string();
+    let commands = help.find("Commands:").unwrap();
+    let tools = help.find("Developer tools:").unwrap();
+    let options = help.find("Options:").unwrap();
+    assert!(commands < tools && tools < options, "{help}");
+    let (users, developers) = (&help[commands..tools], &help[tools..options]);
+    for user in ["train", "eval", "infer", "weights", "smpl", "model", "data"] {
+        assert!(users.contains(&format!("\n  {user} ")), "{user} under Commands:\n{help}");
+    }
+    assert!(
+        developers.contains("\n  parity   Compare against the golden outputs of the official"),
+        "{help}"
+    );
+    assert!(!users.contains("parity"), "{help}");
+    for gone in ["bench", "import-weights", "export-weights", "cache-features"] {
+        assert!(!help.contains(gone), "{gone} in\n{help}");
+        rejects(&format!("grouprec {gone}"));
+    }
 }
 
 #[test]
@@ -59,7 +96,7 @@ fn every_command_shows_examples_and_one_vocabulary() {
     let mut all = Vec::new();
     leaves(&Cli::command(), Vec::new(), &mut all);
     let names: Vec<String> = all.iter().map(|(p, _)| p.join(" ")).collect();
-    for expected in ["smpl convert", "data cache-features", "import-weights", "bench model"] {
+    for expected in ["smpl convert", "data cache-features", "weights convert", "parity"] {
         assert!(names.iter().any(|n| n == expected), "{expected} missing from {names:?}");
     }
     for (path, cmd) in &all {
@@ -84,8 +121,7 @@ fn commands_that_write_take_output() {
     let writers = [
         "smpl convert",
         "smpl export-obj",
-        "import-weights",
-        "export-weights",
+        "weights convert",
         "train",
         "eval",
         "infer",
@@ -104,10 +140,7 @@ fn commands_that_write_take_output() {
     }
     match parse("grouprec smpl convert --body-model b.pkl --output o.safetensors") {
         Command::Smpl { command: SmplCommand::Convert { body_model, output, .. } } => {
-            assert_eq!(
-                (body_model.unwrap(), output.unwrap()),
-                ("b.pkl".into(), "o.safetensors".into())
-            );
+            assert_eq!((body_model, output.unwrap()), ("b.pkl".into(), "o.safetensors".into()));
         }
         other => panic!("{other:?}"),
     }
@@ -121,8 +154,7 @@ fn commands_that_write_take_output() {
 
 #[test]
 fn commands_that_read_a_body_model_take_body_model() {
-    let readers =
-        ["smpl convert", "smpl info", "smpl export-obj", "bench smpl", "bench model", "infer"];
+    let readers = ["smpl convert", "smpl info", "smpl export-obj", "infer"];
     let mut all = Vec::new();
     leaves(&Cli::command(), Vec::new(), &mut all);
     for (path, cmd) in &all {
@@ -134,8 +166,8 @@ fn commands_that_read_a_body_model_take_body_model() {
             "`grouprec {name}`: --body-model where (and only where) it reads one: {flags:?}"
         );
     }
-    match parse("grouprec bench model --body-model b.npz") {
-        Command::Bench { command: BenchCommand::Model { body_model, .. } } => {
+    match parse("grouprec smpl info --body-model b.npz") {
+        Command::Smpl { command: SmplCommand::Info { body_model } } => {
             assert_eq!(body_model, Some(PathBuf::from("b.npz")));
         }
         other => panic!("{other:?}"),
@@ -143,89 +175,74 @@ fn commands_that_read_a_body_model_take_body_model() {
 }
 
 #[test]
-fn the_former_spellings_still_parse() {
-    // import-weights IN --out OUT --model M
-    match parse("grouprec import-weights in.pkl --out out.bpk --model relation_joint") {
-        Command::ImportWeights(a) => {
-            assert_eq!(a.output_path(WeightsCommand::Import), Path::new("out.bpk"));
-            assert!(
-                matches!(a.arch.arch, WeightsModel::GroupRec(k) if k.name() == "relation_joint")
-            );
-        }
-        other => panic!("{other:?}"),
-    }
-    match parse("grouprec export-weights in.bpk --out out.safetensors") {
-        Command::ExportWeights(a) => {
-            assert_eq!(a.output_path(WeightsCommand::Export), Path::new("out.safetensors"));
-        }
-        other => panic!("{other:?}"),
-    }
-    // smpl convert IN OUT (positional)
-    match parse("grouprec smpl convert in.pkl out.safetensors --halpe h.npy") {
-        Command::Smpl {
-            command: SmplCommand::Convert { body_model, legacy_input, legacy_output, halpe, .. },
-        } => {
-            assert_eq!(body_model, None);
-            assert_eq!(legacy_input, Some("in.pkl".into()));
-            assert_eq!(legacy_output, Some("out.safetensors".into()));
-            assert_eq!(halpe, Some("h.npy".into()));
-        }
-        other => panic!("{other:?}"),
-    }
-    // smpl info / export-obj --model, bench smpl --model, bench model --smpl
+fn the_former_spellings_are_gone() {
     for line in [
+        "grouprec weights convert in.pkl --out out.bpk",
+        "grouprec weights convert in.pkl --model relation_joint",
+        "grouprec smpl convert in.pkl out.safetensors",
         "grouprec smpl info --model b.pkl",
         "grouprec smpl export-obj --model b.pkl",
-        "grouprec bench smpl --model b.pkl",
-        "grouprec bench model --smpl b.pkl",
+        "grouprec infer a.jpg --random-weights --boxes b.json --model relation_joint",
+        "grouprec cache-features --config c.toml",
+        "grouprec import-weights in.pkl",
+        "grouprec export-weights in.bpk",
+        "grouprec bench all",
     ] {
-        let body = match parse(line) {
-            Command::Smpl { command: SmplCommand::Info { body_model } }
-            | Command::Smpl { command: SmplCommand::ExportObj { body_model, .. } }
-            | Command::Bench { command: BenchCommand::Smpl { body_model, .. } }
-            | Command::Bench { command: BenchCommand::Model { body_model, .. } } => body_model,
-            other => panic!("{line}: {other:?}"),
-        };
-        assert_eq!(body, Some(PathBuf::from("b.pkl")), "{line}");
+        rejects(line);
     }
-    // infer --model
-    match parse("grouprec infer a.jpg --random-weights --boxes b.json --model relation_joint") {
-        Command::Infer(a) => assert_eq!(a.arch.name(), "relation_joint"),
-        other => panic!("{other:?}"),
+}
+
+#[test]
+fn weights_convert_and_inspect_take_one_set_of_options_for_every_family() {
+    for arch in ["relation_head", "relation_joint", "yolox_x"] {
+        let line = format!(
+            "grouprec weights convert in.pth --arch {arch} --format safetensors --key ema \
+             --output o.safetensors"
+        );
+        match parse(&line) {
+            Command::Weights { command: WeightsCommand::Convert(a) } => {
+                assert_eq!(a.arch.arch, arch.parse::<WeightsModel>().unwrap());
+                assert_eq!(a.layout.key.as_deref(), Some("ema"));
+                assert_eq!(
+                    a.output().unwrap(),
+                    (grouprec_store::WeightFileFormat::Safetensors, "o.safetensors".into())
+                );
+            }
+            other => panic!("{other:?}"),
+        }
+        match parse(&format!("grouprec weights inspect in.pth --arch {arch}")) {
+            Command::Weights { command: WeightsCommand::Inspect(a) } => {
+                assert_eq!(a.arch, Some(arch.parse().unwrap()));
+            }
+            other => panic!("{other:?}"),
+        }
     }
-    // top-level cache-features, hidden but working
-    match parse("grouprec cache-features --config c.toml") {
-        Command::CacheFeatures(a) => assert_eq!(a.config, PathBuf::from("c.toml")),
-        other => panic!("{other:?}"),
-    }
-    let top = Cli::command().render_long_help().to_string();
-    assert!(!top.contains("cache-features"), "the old spelling is hidden:\n{top}");
-    // the old and new spellings of one argument cannot both be given
-    rejects("grouprec smpl convert in.pkl --body-model b.pkl");
-    rejects("grouprec smpl convert in.pkl out.st --output o.st");
-    rejects("grouprec smpl convert");
+    rejects("grouprec weights convert in.pth --format npz");
+    rejects("grouprec weights convert in.pth --arch yolox_q");
 }
 
 #[test]
 fn default_outputs_share_one_root() {
-    let import = |line: &str, command| match parse(line) {
-        Command::ImportWeights(a) | Command::ExportWeights(a) => a.output_path(command),
+    let convert = |line: &str| match parse(line) {
+        Command::Weights { command: WeightsCommand::Convert(a) } => a.output().unwrap().1,
         other => panic!("{other:?}"),
     };
     assert_eq!(
-        import("grouprec import-weights data/relation_head_checkpoint.pkl", WeightsCommand::Import),
+        convert("grouprec weights convert data/relation_head_checkpoint.pkl"),
         Path::new("output/weights/relation_head_checkpoint.bpk")
     );
     assert_eq!(
-        import("grouprec export-weights output/weights/head.bpk", WeightsCommand::Export),
+        convert("grouprec weights convert output/weights/head.bpk"),
         Path::new("output/weights/head.safetensors")
     );
+    // a detector takes the same rule: the other format than the input's
     assert_eq!(
-        import(
-            "grouprec import-weights bytetrack_x_mot17.pth.tar --arch yolox_x",
-            WeightsCommand::Import
-        ),
-        Path::new("output/weights/bytetrack_x_mot17.safetensors")
+        convert("grouprec weights convert bytetrack_x_mot17.pth.tar --arch yolox_x"),
+        Path::new("output/weights/bytetrack_x_mot17.bpk")
+    );
+    assert_eq!(
+        convert("grouprec weights convert yolox_x.bpk --arch yolox_x"),
+        Path::new("output/weights/yolox_x.safetensors")
     );
     match parse("grouprec infer a.jpg --random-weights --boxes b.json") {
         Command::Infer(a) => assert_eq!(a.output, Path::new("output/infer")),
@@ -253,14 +270,12 @@ fn commands_that_decode_images_take_image_max_bytes() {
         "grouprec eval --config c.toml",
         "grouprec infer a.jpg --random-weights --boxes b.json",
         "grouprec data cache-features --config c.toml",
-        "grouprec cache-features --config c.toml",
     ] {
         let limit = |command: Command| match command {
             Command::Train(a) => a.image_limit,
             Command::Eval(a) => a.image_limit,
             Command::Infer(a) => a.image_limit,
-            Command::Data { command: DataCommand::CacheFeatures(a) }
-            | Command::CacheFeatures(a) => a.image_limit,
+            Command::Data { command: DataCommand::CacheFeatures(a) } => a.image_limit,
             other => panic!("{line}: {other:?}"),
         };
         assert_eq!(limit(parse(line)).image_max_bytes, None, "{line}");
@@ -282,12 +297,12 @@ fn commands_that_decode_images_take_image_max_bytes() {
     let keys = |d: &grouprec_data::config::DataConfig| -> Vec<u64> {
         d.datasets.iter().map(|d| d.image_max_bytes).collect()
     };
-    crate::data_cmd::ImageLimitArgs::default().apply(&mut data.datasets);
+    crate::args::ImageLimitArgs::default().apply(&mut data.datasets);
     assert_eq!(keys(&data), [grouprec_image::DECODE_MAX_ALLOC, 1000]);
     assert_eq!(
-        crate::data_cmd::ImageLimitArgs::default().read_options(),
+        crate::args::ImageLimitArgs::default().read_options(),
         grouprec_image::decode::ReadOptions::default()
     );
-    crate::data_cmd::ImageLimitArgs { image_max_bytes: Some(gib8) }.apply(&mut data.datasets);
+    crate::args::ImageLimitArgs { image_max_bytes: Some(gib8) }.apply(&mut data.datasets);
     assert_eq!(keys(&data), [gib8, gib8]);
 }

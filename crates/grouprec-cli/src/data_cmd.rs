@@ -11,7 +11,6 @@ use grouprec_data::config::{DataConfig, DatasetConfig, DatasetFormat, open_datas
 use grouprec_data::features::{CacheJob, CacheProgress, write_feature_cache};
 use grouprec_data::groups::CropStyle;
 use grouprec_data::stats::dataset_stats;
-use grouprec_image::ReadOptions;
 use grouprec_model::full::GroupRec;
 use grouprec_model::model::{ModelConfig, ModelKind};
 use grouprec_train::config::DataSourceKind;
@@ -48,40 +47,7 @@ pub struct CacheFeaturesArgs {
     #[arg(long)]
     pub output: Option<PathBuf>,
     #[command(flatten)]
-    pub image_limit: ImageLimitArgs,
-}
-
-/// `--image-max-bytes`, on the commands that decode images (`train`, `eval`, `infer`,
-/// `data cache-features`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Args)]
-pub struct ImageLimitArgs {
-    /// Most bytes the image decoder may allocate for one image (a dataset image, replacing
-    /// every dataset's `image_max_bytes` key; a photo of `infer`). Default 4294967296 = 4 GiB,
-    /// enough for a gigapixel panorama; an image whose header declares more is refused before
-    /// decoding.
-    #[arg(long, value_name = "BYTES", value_parser = clap::value_parser!(u64).range(1..))]
-    pub image_max_bytes: Option<u64>,
-}
-
-impl ImageLimitArgs {
-    /// Sets the flag's limit, when given, on each of `datasets`.
-    pub fn apply<'a>(&self, datasets: impl IntoIterator<Item = &'a mut DatasetConfig>) {
-        if let Some(limit) = self.image_max_bytes {
-            for d in datasets {
-                d.image_max_bytes = limit;
-            }
-        }
-    }
-
-    /// The decoding options of an image outside any dataset (`infer`'s photos): `cv2.imread`
-    /// with the flag's limit.
-    pub fn read_options(&self) -> ReadOptions {
-        let mut options = ReadOptions::default();
-        if let Some(limit) = self.image_max_bytes {
-            options.max_alloc = limit;
-        }
-        options
-    }
+    pub image_limit: crate::args::ImageLimitArgs,
 }
 
 pub fn run(command: DataCommand) -> anyhow::Result<()> {

@@ -5,10 +5,13 @@
 //! by `{:#}`), and messages that span lines (toml's parse errors quote the offending line
 //! under a `|` gutter; weight mismatches list keys on indented lines).
 
-/// `err` and its causes as one line, each cause once.
-pub fn one_line(err: &anyhow::Error) -> String {
+/// `err` and its causes as one line, each cause once (an `anyhow::Error` passes as
+/// `err.as_ref()`).
+pub fn one_line(err: &(dyn std::error::Error + 'static)) -> String {
     let mut parts: Vec<String> = Vec::new();
-    for cause in err.chain() {
+    let mut next = Some(err);
+    while let Some(cause) = next {
+        next = cause.source();
         let text = flatten(&cause.to_string());
         match parts.last_mut() {
             Some(last) if last.ends_with(&text) => {}
@@ -61,11 +64,11 @@ mod tests {
     fn causes_already_in_the_message_are_not_repeated() {
         let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file or directory");
         let err = anyhow::Error::new(Io { path: "a.toml".into(), source: io });
-        assert_eq!(one_line(&err), "a.toml: No such file or directory");
+        assert_eq!(one_line(err.as_ref()), "a.toml: No such file or directory");
         let err = err.context("a.toml");
-        assert_eq!(one_line(&err), "a.toml: No such file or directory");
+        assert_eq!(one_line(err.as_ref()), "a.toml: No such file or directory");
         let err = anyhow::anyhow!("inner").context("outer");
-        assert_eq!(one_line(&err), "outer: inner");
+        assert_eq!(one_line(err.as_ref()), "outer: inner");
     }
 
     #[test]

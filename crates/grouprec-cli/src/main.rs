@@ -1,21 +1,18 @@
 //! `grouprec`: the command-line front end — the only crate that parses arguments or picks a
 //! backend.
 
-mod bench;
-mod bench_infer;
-mod bench_train;
+mod args;
 mod data_cmd;
-mod detect_cmd;
 mod error_line;
 mod eval_cmd;
 mod guards;
 mod infer_cmd;
-mod layout;
 mod model_cmd;
 mod output;
 mod progress;
 mod smpl_cmd;
 mod train_cmd;
+mod weights_cmd;
 
 #[cfg(test)]
 mod cli_tests;
@@ -29,7 +26,7 @@ use anyhow::Context;
 /// hands each back to the kernel and re-faults it in (≈40% of a SMPL forward in `perf`).
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 use grouprec_device::DeviceName;
 
 /// GroupRec in Rust: reconstruct groups of people in 3D with hypergraph relational reasoning.
@@ -54,46 +51,6 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Body-model files: convert, inspect, export meshes.
-    Smpl {
-        #[command(subcommand)]
-        command: smpl_cmd::SmplCommand,
-    },
-    /// Compare against the golden outputs of the official PyTorch code.
-    #[command(after_help = "Examples:\n  \
-        grouprec parity\n  \
-        grouprec parity --reference tests/fixtures/reference --device ndarray")]
-    Parity {
-        /// Directory holding `*_golden.safetensors` (and the body-model files they need).
-        #[arg(long, default_value_os_t = grouprec_parity::reference_dir())]
-        reference: PathBuf,
-        /// Device to compute on (cpu, ndarray, flex, wgpu).
-        #[arg(long, default_value = "cpu")]
-        device: DeviceName,
-    },
-    /// Benchmarks, printed as tables.
-    Bench {
-        #[command(subcommand)]
-        command: bench::BenchCommand,
-    },
-    /// Model architectures: parameter counts of the presets.
-    Model {
-        #[command(subcommand)]
-        command: model_cmd::ModelCommand,
-    },
-    /// Read official weights strictly and write burn's native record (.bpk; a YOLOX detector:
-    /// official-key .safetensors).
-    #[command(after_help = "Examples:\n  \
-        grouprec import-weights relation_head_checkpoint.pkl --output output/weights/head.bpk\n  \
-        grouprec import-weights relation_joint.pkl --arch relation_joint\n  \
-        grouprec import-weights bytetrack_x_mot17.pth.tar --arch yolox_x --output output/weights/yolox_x.safetensors")]
-    ImportWeights(model_cmd::WeightsArgs),
-    /// Write safetensors with the official key names and PyTorch layouts (atomically) from a
-    /// .bpk or an official file.
-    #[command(after_help = "Examples:\n  \
-        grouprec export-weights output/weights/head.bpk --output output/weights/head.safetensors\n  \
-        grouprec export-weights output/weights/relation_joint.bpk --arch relation_joint")]
-    ExportWeights(model_cmd::WeightsArgs),
     /// Train a model from a config file (`configs/demo.toml` trains on synthetic crowds).
     #[command(after_help = "Examples:\n  \
         grouprec train --config configs/demo.toml\n  \
@@ -108,22 +65,83 @@ enum Command {
     /// Reconstruct the people of photos: JSON, smplx npz, OBJ + GLB meshes, overlay and
     /// side-view pictures per image.
     Infer(Box<infer_cmd::InferArgs>),
+    /// Weight files of GroupRec models and YOLOX detectors: convert (burnpack ↔ official-key
+    /// safetensors, from any checkpoint layout), inspect.
+    Weights {
+        #[command(subcommand)]
+        command: weights_cmd::WeightsCommand,
+    },
+    /// Body-model files: convert, inspect, export meshes.
+    Smpl {
+        #[command(subcommand)]
+        command: smpl_cmd::SmplCommand,
+    },
+    /// Model architectures: parameter counts of the presets.
+    Model {
+        #[command(subcommand)]
+        command: model_cmd::ModelCommand,
+    },
     /// Dataset tools: statistics of the configured datasets, the backbone feature cache.
     Data {
         #[command(subcommand)]
         command: data_cmd::DataCommand,
     },
-    /// Former spelling of `grouprec data cache-features` (kept for one release).
-    #[command(hide = true)]
-    CacheFeatures(data_cmd::CacheFeaturesArgs),
+    /// Compare against the golden outputs of the official PyTorch code.
+    #[command(
+        hide = true,
+        after_help = "Examples:\n  \
+        grouprec parity\n  \
+        grouprec parity --reference tests/fixtures/reference --device ndarray"
+    )]
+    Parity {
+        /// Directory holding `*_golden.safetensors` (and the body-model files they need).
+        #[arg(long, default_value_os_t = grouprec_parity::reference_dir())]
+        reference: PathBuf,
+        /// Device to compute on (cpu, ndarray, flex, wgpu).
+        #[arg(long, default_value = "cpu")]
+        device: DeviceName,
+    },
+}
+
+/// Subcommands for the project's developers (checks against the reference implementation),
+/// listed apart from the user commands in `grouprec --help`; each is hidden from the main list.
+const DEVELOPER_TOOLS: [&str; 1] = ["parity"];
+
+/// The command line with the developer tools under their own heading.
+fn command() -> clap::Command {
+    let cmd = Cli::command();
+    let width = cmd
+        .get_subcommands()
+        .map(|c| c.get_name().len())
+        .chain(std::iter::once("help".len()))
+        .max()
+        .unwrap_or(0);
+    let tools: Vec<String> = cmd
+        .get_subcommands()
+        .filter(|c| DEVELOPER_TOOLS.contains(&c.get_name()))
+        .map(|c| {
+            let about = c.get_about().map(ToString::to_string).unwrap_or_default();
+            format!("  {:<width$}  {about}", c.get_name())
+        })
+        .collect();
+    let template = format!(
+        "{{before-help}}{{about-with-newline}}\n{{usage-heading}} {{usage}}\n\nCommands:\n\
+         {{subcommands}}\n\nDeveloper tools:\n{}\n\nOptions:\n{{options}}{{after-help}}",
+        tools.join("\n")
+    );
+    cmd.help_template(template)
 }
 
 fn main() -> ExitCode {
     quiet_on_closed_stdout();
-    match run(Cli::parse()) {
+    let cli = command()
+        .try_get_matches()
+        .and_then(|m| <Cli as clap::FromArgMatches>::from_arg_matches(&m))
+        .unwrap_or_else(|e| e.exit());
+    match run(cli) {
         Ok(code) => code,
         Err(err) => {
-            eprintln!("error: {}", error_line::one_line(&err));
+            eprintln!("error: {}", error_line::one_line(err.as_ref()));
             ExitCode::FAILURE
         }
     }
@@ -150,7 +168,13 @@ fn quiet_on_closed_stdout() {
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
+        Command::Train(a) => train_cmd::run(&a).map(|()| ExitCode::SUCCESS),
+        Command::Eval(a) => eval_cmd::run(&a).map(|()| ExitCode::SUCCESS),
+        Command::Infer(a) => infer_cmd::run(&a),
+        Command::Weights { command } => weights_cmd::run(&command).map(|()| ExitCode::SUCCESS),
         Command::Smpl { command } => smpl_cmd::run(command).map(|()| ExitCode::SUCCESS),
+        Command::Model { command } => model_cmd::run(command).map(|()| ExitCode::SUCCESS),
+        Command::Data { command } => data_cmd::run(command).map(|()| ExitCode::SUCCESS),
         Command::Parity { reference, device } => {
             let dev = grouprec_device::device(device)?;
             let report = grouprec_parity::run(&reference, &dev)
@@ -158,43 +182,6 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             println!("parity against {} on {device}", reference.display());
             println!("{report}");
             Ok(if report.all_pass() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
-        }
-        Command::Bench { command } => bench::run(command).map(|()| ExitCode::SUCCESS),
-        Command::Model { command } => model_cmd::run(command).map(|()| ExitCode::SUCCESS),
-        // A detector file takes the same path either way: strict import, official keys out.
-        Command::ImportWeights(a) => {
-            let out = a.output_path(model_cmd::WeightsCommand::Import);
-            match a.arch.arch {
-                model_cmd::WeightsModel::Yolox(size) => {
-                    detect_cmd::import_detector(&a.input, &a.layout, &out, size)
-                        .map(|()| ExitCode::SUCCESS)
-                }
-                model_cmd::WeightsModel::GroupRec(_) => {
-                    model_cmd::import_weights(&a.layout.spec(&a.input), &out, &a.arch)
-                        .map(|_| ExitCode::SUCCESS)
-                }
-            }
-        }
-        Command::ExportWeights(a) => {
-            let out = a.output_path(model_cmd::WeightsCommand::Export);
-            match a.arch.arch {
-                model_cmd::WeightsModel::Yolox(size) => {
-                    detect_cmd::import_detector(&a.input, &a.layout, &out, size)
-                        .map(|()| ExitCode::SUCCESS)
-                }
-                model_cmd::WeightsModel::GroupRec(_) => {
-                    model_cmd::export_weights(&a.layout.spec(&a.input), &out, &a.arch)
-                        .map(|_| ExitCode::SUCCESS)
-                }
-            }
-        }
-        Command::Train(a) => train_cmd::run(&a).map(|()| ExitCode::SUCCESS),
-        Command::Eval(a) => eval_cmd::run(&a).map(|()| ExitCode::SUCCESS),
-        Command::Infer(a) => infer_cmd::run(&a),
-        Command::Data { command } => data_cmd::run(command).map(|()| ExitCode::SUCCESS),
-        Command::CacheFeatures(a) => {
-            eprintln!("note: `grouprec cache-features` is now `grouprec data cache-features`");
-            data_cmd::cache_features(&a).map(|()| ExitCode::SUCCESS)
         }
     }
 }

@@ -37,6 +37,19 @@ pub fn create_parent(path: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `n` with thousands separators (`5,435,686`).
+pub fn thousands(n: usize) -> String {
+    let s = n.to_string();
+    let mut out = String::new();
+    for (i, c) in s.chars().enumerate() {
+        if i > 0 && (s.len() - i).is_multiple_of(3) {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -48,5 +61,6 @@ mod tests {
         assert_eq!(bare_stem(Path::new("a.b/head.v2.bpk")), "head.v2");
         assert_eq!(bare_stem(Path::new(".pkl")), ".pkl");
         assert_eq!(default_path(&["weights", "x.bpk"]), Path::new("output/weights/x.bpk"));
+        assert_eq!((thousands(5_435_686), thousands(999)), ("5,435,686".into(), "999".into()));
     }
 }

@@ -2,12 +2,11 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use clap::Subcommand;
 use grouprec_io::write_atomic;
 use grouprec_render::write_obj;
 use grouprec_smpl::BodyModel;
-use grouprec_smpl::load::{load_body_model, load_regressor_npy, save_safetensors};
+use grouprec_smpl::load::{BodyModelSpec, save_safetensors};
 use grouprec_smpl::mesh::{bounding_box, is_closed_manifold, signed_volume};
 
 #[derive(Debug, Subcommand)]
@@ -19,8 +18,8 @@ pub enum SmplCommand {
         grouprec smpl convert --body-model SMPL_NEUTRAL.pkl --output data/smpl_neutral.safetensors")]
     Convert {
         /// Input body model.
-        #[arg(long, required_unless_present = "legacy_input")]
-        body_model: Option<PathBuf>,
+        #[arg(long)]
+        body_model: PathBuf,
         /// Output `.safetensors` file (written atomically); default
         /// `output/smpl/<input name>.safetensors`.
         #[arg(long)]
@@ -31,11 +30,6 @@ pub enum SmplCommand {
         /// `J_regressor_h36m.npy` to bundle.
         #[arg(long)]
         h36m: Option<PathBuf>,
-        /// Former spelling `smpl convert IN OUT` (kept for one release).
-        #[arg(hide = true, conflicts_with = "body_model")]
-        legacy_input: Option<PathBuf>,
-        #[arg(hide = true, conflicts_with = "output", requires = "legacy_input")]
-        legacy_output: Option<PathBuf>,
     },
     /// Print a body model's statistics (the bundled surrogate when no file is given).
     #[command(after_help = "Examples:\n  \
@@ -43,7 +37,7 @@ pub enum SmplCommand {
         grouprec smpl info --body-model SMPL_NEUTRAL.pkl")]
     Info {
         /// Body model file; omit for the surrogate.
-        #[arg(long, alias = "model")]
+        #[arg(long)]
         body_model: Option<PathBuf>,
     },
     /// Write a body model's rest pose (T-pose) as a Wavefront OBJ.
@@ -52,7 +46,7 @@ pub enum SmplCommand {
         grouprec smpl export-obj --body-model SMPL_NEUTRAL.pkl --output output/smpl/smpl_tpose.obj")]
     ExportObj {
         /// Body model file; omit for the surrogate.
-        #[arg(long, alias = "model")]
+        #[arg(long)]
         body_model: Option<PathBuf>,
         /// Output `.obj` file; default `output/smpl/<body model name>_tpose.obj`
         /// (`surrogate_tpose.obj` for the surrogate).
@@ -62,11 +56,9 @@ pub enum SmplCommand {
 }
 
 /// The body model at `path`, or the bundled surrogate.
-pub fn body_model(path: Option<&Path>) -> anyhow::Result<BodyModel> {
-    match path {
-        Some(p) => Ok(load_body_model(p)?),
-        None => Ok(BodyModel::surrogate()),
-    }
+fn body_model(path: Option<&Path>) -> anyhow::Result<BodyModel> {
+    let spec = BodyModelSpec { body_model: path.map(Path::to_path_buf), ..Default::default() };
+    Ok(spec.load()?)
 }
 
 fn print_stats(name: &str, model: &BodyModel) {
@@ -97,20 +89,13 @@ fn print_stats(name: &str, model: &BodyModel) {
 
 pub fn run(command: SmplCommand) -> anyhow::Result<()> {
     match command {
-        SmplCommand::Convert { body_model, output, halpe, h36m, legacy_input, legacy_output } => {
-            let input = body_model.or(legacy_input).context("no --body-model given")?;
-            let output = output.or(legacy_output).unwrap_or_else(|| {
+        SmplCommand::Convert { body_model: input, output, halpe, h36m } => {
+            let output = output.unwrap_or_else(|| {
                 let name = format!("{}.safetensors", crate::output::bare_stem(&input));
                 crate::output::default_path(&["smpl", &name])
             });
-            let mut model = load_body_model(&input)?;
-            let nv = model.data.num_vertices;
-            if let Some(p) = halpe {
-                model.halpe = Some(load_regressor_npy(&p, nv)?);
-            }
-            if let Some(p) = h36m {
-                model.h36m = Some(load_regressor_npy(&p, nv)?);
-            }
+            let spec = BodyModelSpec { body_model: Some(input.clone()), halpe, h36m };
+            let model = spec.load()?;
             crate::output::create_parent(&output)?;
             save_safetensors(&model, &output)?;
             println!("wrote {}", output.display());

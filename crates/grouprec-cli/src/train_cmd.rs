@@ -50,12 +50,12 @@ pub struct TrainArgs {
     #[arg(long, requires = "init")]
     pub init_backbone_only: bool,
     #[command(flatten)]
-    pub layout: crate::layout::LayoutArgs,
+    pub layout: crate::args::LayoutArgs,
     /// Train an ablation instead of the configured model.
     #[arg(long, value_enum)]
     pub ablation: Option<Ablation>,
     #[command(flatten)]
-    pub image_limit: crate::data_cmd::ImageLimitArgs,
+    pub image_limit: crate::args::ImageLimitArgs,
     /// Print the effective config (every default filled in) and exit.
     #[arg(long)]
     pub print_config: bool,
@@ -78,7 +78,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     if let Some(path) = &args.init {
         let into = args.init_backbone_only.then(|| "backbone".to_owned());
         config.model.init = Some(grouprec_io::CheckpointSpec { into, ..args.layout.spec(path) });
-    } else if args.layout != crate::layout::LayoutArgs::default() {
+    } else if args.layout != crate::args::LayoutArgs::default() {
         anyhow::bail!(
             "--key / --strip-prefix / --add-prefix describe the --init checkpoint: give --init"
         );

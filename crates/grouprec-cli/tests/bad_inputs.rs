@@ -1,5 +1,5 @@
 //! The bad-input matrix: every command that reads files from users (`train`, `eval`, `infer`,
-//! `import-weights`, `smpl convert`, `data stats`) against a missing file, an empty file, a
+//! `weights convert`, `weights inspect`, `smpl convert`, `data stats`) against a missing file, an empty file, a
 //! truncated file, a directory where a file belongs, a file of the wrong kind, NaN / inf inside
 //! tensors, weights of another architecture, an output that cannot be written (a path under a
 //! regular file, a file-size limit standing in for a full disk), and an interrupted checkpoint
@@ -192,10 +192,11 @@ fn config_files() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// `import-weights`: every kind of bad input file, weights of another architecture, NaN / inf,
-/// an output that cannot be created or written.
+/// `weights convert` (and `weights inspect`, which reads the same way): every kind of bad
+/// input file, weights of another architecture, NaN / inf, an output that cannot be created or
+/// written.
 #[test]
-fn import_weights() {
+fn weights_convert() {
     let dir = scratch("import");
     bad_files(&dir);
     truncated(
@@ -205,10 +206,11 @@ fn import_weights() {
     );
     truncated(&fixture("relation_head_checkpoint.pkl"), &dir.join("truncated.pkl"), 5000);
     let import = |input: &str, extra: &[&str]| {
-        let mut args = vec!["import-weights", input, "--output", "w/x.bpk"];
+        let mut args = vec!["weights", "convert", input, "--output", "w/x.bpk"];
         args.extend(extra);
         run_in(&dir, &args)
     };
+    let inspect = |input: &str| run_in(&dir, &["weights", "inspect", input]);
     assert_fails(&import("missing.pkl", &[]), &["missing.pkl", "No such file"]);
     assert_fails(&import("empty.pkl", &[]), &["empty.pkl", "empty file"]);
     assert_fails(&import("empty.safetensors", &[]), &["empty.safetensors", "empty file"]);
@@ -217,6 +219,9 @@ fn import_weights() {
     assert_fails(&import("adir.pkl", &[]), &["adir.pkl", "directory"]);
     assert_fails(&import("picture.safetensors", &[]), &["picture.safetensors", "header"]);
     assert_fails(&import("picture.pkl", &[]), &["picture.pkl"]);
+    assert_fails(&inspect("missing.pkl"), &["missing.pkl", "No such file"]);
+    assert_fails(&inspect("truncated.safetensors"), &["truncated.safetensors", "header"]);
+    assert_fails(&inspect("adir.pkl"), &["adir.pkl", "directory"]);
     let official = fixture("relation_head_checkpoint.pkl");
     let official = official.to_str().unwrap();
     assert_fails(
@@ -225,17 +230,19 @@ fn import_weights() {
     );
     let out = run_in(
         &dir,
-        &["import-weights", official, "--arch", "yolox_s", "--output", "w/y.safetensors"],
+        &["weights", "convert", official, "--arch", "yolox_s", "--output", "w/y.safetensors"],
     );
     assert_fails(&out, &["not a YOLOX"]);
+    // A format the output's name contradicts.
+    assert_fails(&import(official, &["--format", "safetensors"]), &["--format", ".bpk"]);
     assert!(tree(&dir.join("w")).is_empty(), "{:?}", tree(&dir.join("w")));
     // An output that cannot be created: a path under a regular file.
-    let out = run_in(&dir, &["import-weights", official, "--output", "afile/x.bpk"]);
+    let out = run_in(&dir, &["weights", "convert", official, "--output", "afile/x.bpk"]);
     assert_fails(&out, &["afile"]);
     // A full disk: the write fails part-way; nothing is left under the output name, and no
     // temporary either.
     std::fs::create_dir_all(dir.join("full")).unwrap();
-    let out = run_limited(&dir, 64, &["import-weights", official, "--output", "full/x.bpk"]);
+    let out = run_limited(&dir, 64, &["weights", "convert", official, "--output", "full/x.bpk"]);
     assert_fails(&out, &["full/x.bpk", "too large"]);
     assert!(tree(&dir.join("full")).is_empty(), "{:?}", tree(&dir.join("full")));
     let _ = std::fs::remove_dir_all(&dir);
@@ -251,7 +258,7 @@ fn non_finite_weights() {
         poisoned(&weights, "cam_head.0.bias", f32::INFINITY),
     )
     .unwrap();
-    let out = run_in(&dir, &["import-weights", "inf.safetensors", "--output", "w/x.bpk"]);
+    let out = run_in(&dir, &["weights", "convert", "inf.safetensors", "--output", "w/x.bpk"]);
     assert_fails(&out, &["inf.safetensors", "cam_head.0.bias"]);
     assert!(!dir.join("w/x.bpk").exists());
     let _ = std::fs::remove_dir_all(&dir);
@@ -475,6 +482,25 @@ fn infer_inputs() {
     assert_fails(&infer("empty.png", &random), &["empty.png", "cannot decode"]);
     assert_fails(&infer("truncated.png", &random), &["truncated.png", "cannot decode"]);
     assert_fails(&infer("config.png", &random), &["config.png", "cannot decode"]);
+    // A truncated JPEG: the photo named once, the decoder's cause once.
+    truncated(&fixture("images/rgb.jpg"), &dir.join("truncated.jpg"), 2000);
+    std::fs::write(
+        dir.join("jpeg_boxes.json"),
+        br#"[{"image_id": "truncated.jpg", "bbox": [1, 2, 20, 30], "score": 0.9}]"#,
+    )
+    .unwrap();
+    let out = infer("truncated.jpg", &["--random-weights", "--boxes", "jpeg_boxes.json"]);
+    let line = assert_fails(&out, &["truncated.jpg", "cannot decode image"]);
+    assert_eq!(line.matches("truncated.jpg").count(), 1, "{line}");
+    let cause = "the file ends before its EOI marker (truncated)";
+    assert_eq!(line.matches(cause).count(), 1, "{line}");
+    assert_eq!(
+        line,
+        format!("error: truncated.jpg: cannot decode image: Format error decoding Jpeg: {cause}")
+    );
+    // The summary on stdout names it the same way.
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains(&format!("  failed: {}", &line["error: ".len()..])), "{stdout}");
     assert_fails(&infer("no_images", &random), &["no_images", "no images"]);
     assert_fails(
         &infer("photo.png", &["--weights", "missing.pkl", "--boxes", "boxes.json"]),

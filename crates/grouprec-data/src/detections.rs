@@ -11,7 +11,10 @@
 //! in the file are read from the image header. Image paths are relative to the image directory
 //! (default: the JSON's directory).
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+
+use grouprec_image::PersonBox;
 
 use crate::DataError;
 use crate::annotation::{FrameAnnotation, PersonAnnotation, Split};
@@ -179,6 +182,33 @@ pub fn parse_detections(file: &Path) -> Result<Vec<ImageDetections>, DataError> 
         .collect())
 }
 
+/// A detections file's person boxes per image file name (the name alone: boxes are matched to
+/// photos wherever the file lives), each image's boxes sorted by score, highest first (ties
+/// keep file order), those below `min_score` dropped; a record without a score counts as 1.
+pub fn person_boxes_by_file_name(
+    file: &Path,
+    min_score: f64,
+) -> Result<BTreeMap<String, Vec<PersonBox>>, DataError> {
+    let mut by_name: BTreeMap<String, Vec<PersonBox>> = BTreeMap::new();
+    for image in parse_detections(file)? {
+        let name = Path::new(&image.file_name)
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let entry = by_name.entry(name).or_default();
+        for p in image.people {
+            let (Some(bbox), score) = (p.bbox, p.score.unwrap_or(1.0)) else { continue };
+            if score >= min_score {
+                entry.push(PersonBox { bbox, score });
+            }
+        }
+    }
+    for boxes in by_name.values_mut() {
+        boxes.sort_by(|a, b| b.score.total_cmp(&a.score));
+    }
+    Ok(by_name)
+}
+
 impl Detections {
     /// Reads and groups the detections; image sizes not in the file are read from the image
     /// headers.
@@ -220,3 +250,34 @@ impl Detections {
 }
 
 frames_dataset!(Detections);
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn boxes_by_file_name_are_sorted_by_score_and_filtered() {
+        let dir = std::env::temp_dir().join(format!("grouprec-boxes-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("boxes.json");
+        std::fs::write(
+            &file,
+            br#"[{"image_id": "sub/a.png", "bbox": [1, 2, 10, 20], "score": 0.4},
+                {"image_id": "sub/a.png", "bbox": [5, 5, 10, 10], "score": 0.9},
+                {"image_id": "a.png", "bbox": [0, 0, 4, 4], "score": 0.1},
+                {"image_id": "b.jpg", "bbox": [3, 3, 3, 3]}]"#,
+        )
+        .unwrap();
+        let by_name = person_boxes_by_file_name(&file, 0.2).unwrap();
+        let a = &by_name["a.png"];
+        assert_eq!(a.len(), 2, "{a:?}");
+        assert_eq!((a[0].bbox, a[0].score), ([5.0, 5.0, 15.0, 15.0], 0.9));
+        assert_eq!((a[1].bbox, a[1].score), ([1.0, 2.0, 11.0, 22.0], 0.4));
+        // no score: kept as 1
+        assert_eq!(by_name["b.jpg"][0].score, 1.0);
+        let err = person_boxes_by_file_name(&dir.join("missing.json"), 0.0).unwrap_err();
+        assert!(err.to_string().contains("missing.json"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -8,7 +8,7 @@ use grouprec_image::RgbImage;
 use grouprec_image::letterbox::letterbox;
 
 use crate::postprocess::{DEMO_CONF_THRESHOLD, DEMO_NMS_THRESHOLD, postprocess};
-use crate::weights::{Checkpoint, CheckpointFormat, DetectorKind};
+use crate::weights::{CheckpointFormat, DetectorKind};
 use crate::{DetectError, Detection, Preprocessing, Yolox, YoloxConfig, person_filter};
 
 /// The official demo's network input, `(H, W)`.
@@ -17,6 +17,20 @@ pub const DEMO_INPUT_HW: [usize; 2] = [800, 1440];
 /// Input sizes must be multiples of the coarsest stride: the top-down path concatenates
 /// upsampled stride-32 maps with stride-16 ones (PyTorch fails on other sizes too).
 pub const INPUT_MULTIPLE: usize = 32;
+
+/// A network input size as written on a command line, `HxW` (height first, as the official
+/// demo's `test_size`), e.g. `800x1440`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct InputSize(pub [usize; 2]);
+
+impl std::str::FromStr for InputSize {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (h, w) = s.split_once(['x', 'X']).ok_or_else(|| format!("{s}: expected HxW"))?;
+        let parse = |v: &str| v.trim().parse::<usize>().map_err(|e| format!("{s}: {e}"));
+        Ok(Self([parse(h)?, parse(w)?]))
+    }
+}
 
 /// A person found by [`Detector::detect`].
 pub use grouprec_image::PersonBox;
@@ -43,6 +57,25 @@ pub struct DetectorImport {
     pub preprocessing_overridden: bool,
     /// The strict import's counts.
     pub weights: grouprec_store::ImportReport,
+}
+
+impl DetectorImport {
+    /// One line: size, classes, family, preprocessing, input size, import counts.
+    pub fn describe(&self, detector: &Detector) -> String {
+        let c = &self.config;
+        let [h, w] = detector.input_hw;
+        format!(
+            "yolox (depth {}, width {}, {} classes; {:?}), {:?} preprocessing{}, input {h}x{w}; \
+             {} tensors imported",
+            c.depth,
+            c.width,
+            c.num_classes,
+            self.kind,
+            detector.preprocessing,
+            if self.preprocessing_overridden { " (overridden)" } else { "" },
+            self.weights.applied
+        )
+    }
 }
 
 /// A YOLOX person detector with its preprocessing and input size.
@@ -124,18 +157,16 @@ impl Detector {
     ) -> Result<(Self, DetectorImport), DetectError> {
         let input_hw = options.input_hw.unwrap_or(DEMO_INPUT_HW);
         check_input_hw(input_hw)?;
-        let checkpoint = Checkpoint::open_spec(spec)?;
-        let config = checkpoint.config()?;
-        let kind = DetectorKind::from_num_classes(config.num_classes);
-        let (model, weights) = Yolox::from_checkpoint(&checkpoint, device)?;
+        let (model, read) = Yolox::read(spec, device)?;
+        let kind = DetectorKind::from_num_classes(read.config.num_classes);
         let preprocessing = options.preprocessing.unwrap_or(kind.preprocessing());
         let detector = Self::new(model, preprocessing, input_hw, device)?;
         let import = DetectorImport {
-            format: checkpoint.format,
-            config,
+            format: read.format,
+            config: read.config,
             kind,
             preprocessing_overridden: options.preprocessing.is_some(),
-            weights,
+            weights: read.weights,
         };
         Ok((detector, import))
     }

@@ -36,16 +36,17 @@ mod weights;
 
 pub use blocks::{BN_EPS, BaseConv, Bottleneck, Conv, CspLayer, DwConv, Focus, SppBottleneck};
 pub use detector::{
-    DEMO_INPUT_HW, Detector, DetectorImport, DetectorOptions, INPUT_MULTIPLE, PersonBox,
+    DEMO_INPUT_HW, Detector, DetectorImport, DetectorOptions, INPUT_MULTIPLE, InputSize, PersonBox,
     check_input_hw,
 };
 /// How an image becomes network input (`legacy` or raw `preproc`), re-exported from
-/// `grouprec-data`, the crate that decodes and resizes images.
+/// `grouprec-image`, the crate that decodes and resizes images.
 pub use grouprec_image::letterbox::Preprocessing;
-pub use model::{CspDarknet, STRIDES, YoloPafpn, Yolox, YoloxConfig, YoloxHead, decode};
+pub use model::{CspDarknet, STRIDES, YoloPafpn, Yolox, YoloxConfig, YoloxHead, YoloxSize, decode};
 pub use postprocess::{Detection, batched_nms, nms, person_filter, postprocess};
 pub use weights::{
-    CLASSES_KEY, Checkpoint, CheckpointFormat, DetectorKind, STEM_KEY, config_from_shapes,
+    CLASSES_KEY, Checkpoint, CheckpointFormat, DetectorKind, STEM_KEY, YoloxRead,
+    config_from_shapes, fits,
 };
 
 use std::path::PathBuf;
@@ -76,6 +77,14 @@ pub enum DetectError {
         origin: String,
         /// The mismatch, by official key.
         source: grouprec_store::WeightsError,
+    },
+    /// A file of another architecture or size than asked for.
+    #[error("{path}: {reason}")]
+    Size {
+        /// The file.
+        path: PathBuf,
+        /// What it holds instead.
+        reason: String,
     },
     /// A network input size the architecture cannot take.
     #[error("network input {h}x{w}: {reason}", h = hw[0], w = hw[1])]

@@ -105,6 +105,72 @@ impl YoloxConfig {
     }
 }
 
+/// The four official sizes (`yolox/exp/default/yolox_{s,m,l,x}.py`), by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum YoloxSize {
+    /// 0.33 / 0.50.
+    S,
+    /// 0.67 / 0.75.
+    M,
+    /// 1.0 / 1.0.
+    L,
+    /// 1.33 / 1.25 (the official demo's ByteTrack weights).
+    X,
+}
+
+impl YoloxSize {
+    /// Every size, smallest first.
+    pub const ALL: [Self; 4] = [Self::S, Self::M, Self::L, Self::X];
+
+    /// The size's configuration with `num_classes`.
+    pub fn config(self, num_classes: usize) -> YoloxConfig {
+        let c = match self {
+            Self::S => YoloxConfig::yolox_s(),
+            Self::M => YoloxConfig::yolox_m(),
+            Self::L => YoloxConfig::yolox_l(),
+            Self::X => YoloxConfig::yolox_x(),
+        };
+        c.with_num_classes(num_classes)
+    }
+
+    /// `yolox_s` … `yolox_x`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::S => "yolox_s",
+            Self::M => "yolox_m",
+            Self::L => "yolox_l",
+            Self::X => "yolox_x",
+        }
+    }
+
+    /// The size whose multipliers `config` has (any class count), if it is one of these.
+    pub fn of(config: &YoloxConfig) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| {
+            let c = s.config(config.num_classes);
+            (c.depth, c.width, c.depthwise) == (config.depth, config.width, config.depthwise)
+        })
+    }
+}
+
+impl std::fmt::Display for YoloxSize {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for YoloxSize {
+    type Err = String;
+    /// `yolox_x` or just `x` (any case).
+    fn from_str(s: &str) -> Result<Self, String> {
+        let lower = s.to_ascii_lowercase();
+        let bare = lower.strip_prefix("yolox_").unwrap_or(&lower);
+        Self::ALL
+            .into_iter()
+            .find(|z| z.name().strip_prefix("yolox_") == Some(bare))
+            .ok_or_else(|| format!("unknown YOLOX size {s:?} (yolox_s, yolox_m, yolox_l, yolox_x)"))
+    }
+}
+
 /// `CSPDarknet` with `out_features = ("dark3", "dark4", "dark5")`.
 #[derive(Module, Debug)]
 pub struct CspDarknet {

@@ -261,3 +261,35 @@ fn person_filter_tiers_boundaries_and_ratio() {
     let (boxes, scores) = person_filter(&[], 1.0);
     assert!(boxes.is_empty() && scores.is_empty());
 }
+
+#[test]
+fn burnpack_records_read_back_as_the_same_detector_and_sizes_are_checked() {
+    let d = flex();
+    d.seed(3);
+    let dir = std::env::temp_dir().join(format!("grouprec-detect-bpk-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = YoloxSize::S.config(80);
+    let a = config.init(&d);
+    let bpk = dir.join("yolox_s.bpk");
+    a.save_burnpack(&bpk).unwrap();
+    let (b, read) = Yolox::read(&grouprec_io::CheckpointSpec::new(&bpk), &d).unwrap();
+    assert_eq!((read.format, read.config), (CheckpointFormat::Burnpack, config));
+    assert_eq!(read.weights.applied, a.state_dict_shapes().len());
+    let x = Tensor::<4>::random([1, 3, 64, 64], Distribution::Normal(0.0, 1.0), &d);
+    assert_eq!(values(a.forward(x.clone())), values(b.forward(x)));
+    // The detector takes the record as it takes a checkpoint: family from the classes.
+    let (det, import) = Detector::from_checkpoint(&bpk, DetectorOptions::default(), &d).unwrap();
+    assert_eq!((det.preprocessing, import.kind), (Preprocessing::Raw, DetectorKind::Coco));
+    assert!(import.describe(&det).contains("80 classes"), "{}", import.describe(&det));
+    // Another size is refused naming the file and both sizes.
+    let err = Yolox::read_sized(&grouprec_io::CheckpointSpec::new(&bpk), YoloxSize::X, &d)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("yolox_s.bpk") && err.contains("not yolox_x"), "{err}");
+    assert_eq!(YoloxSize::of(&config), Some(YoloxSize::S));
+    assert_eq!(YoloxSize::of(&tiny()), None);
+    assert_eq!("yolox_x".parse::<YoloxSize>(), Ok(YoloxSize::X));
+    assert_eq!("M".parse::<YoloxSize>(), Ok(YoloxSize::M));
+    assert!("yolox_q".parse::<YoloxSize>().unwrap_err().contains("yolox_s"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -13,9 +13,12 @@ use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
 use grouprec_io::{CheckpointSpec, Resolved};
-use grouprec_store::{WeightSource, export_safetensors, load_weights, state_dict_shapes};
+use grouprec_store::{
+    WeightSource, burnpack_entries, export_safetensors, load_burnpack, load_weights, save_burnpack,
+    state_dict_shapes,
+};
 
-use crate::{DetectError, Preprocessing, Yolox, YoloxConfig};
+use crate::{DetectError, Preprocessing, Yolox, YoloxConfig, YoloxSize};
 
 /// Key whose output channels give the width (`int(64 · width)`).
 pub const STEM_KEY: &str = "backbone.backbone.stem.conv.conv.weight";
@@ -67,6 +70,8 @@ pub enum CheckpointFormat {
         /// See above.
         top_level_key: Option<String>,
     },
+    /// burn's native burnpack record (`.bpk`), burn paths and layouts.
+    Burnpack,
 }
 
 /// A checkpoint's keys and PyTorch shapes, read without loading tensor data.
@@ -113,6 +118,32 @@ impl Checkpoint {
         config_from_shapes(&self.shapes)
             .map_err(|reason| DetectError::Architecture { path: self.path.clone(), reason })
     }
+}
+
+/// Whether a weight file is a YOLOX, without reading tensor data: the architecture its
+/// shapes imply and whether every tensor of that model is there with its shape (`Ok`:
+/// tensors matched; `Err`: what differs). `Err` outright when the shapes imply no YOLOX.
+pub fn fits(
+    file: &grouprec_store::WeightFile,
+    device: &Device,
+) -> Result<(YoloxConfig, Result<usize, String>), String> {
+    let shapes: BTreeMap<String, Vec<usize>> =
+        file.entries().into_iter().map(|e| (e.key, e.shape)).collect();
+    let config = config_from_shapes(&shapes)?;
+    let model = config.init(device);
+    let ignorable = |k: &str| grouprec_store::IGNORED_KEY_SUFFIXES.iter().any(|s| k.ends_with(s));
+    Ok((config, file.fits(&model, &model.state_dict_shapes(), &ignorable)))
+}
+
+/// What [`Yolox::read`] found in a file.
+#[derive(Debug, Clone)]
+pub struct YoloxRead {
+    /// The container.
+    pub format: CheckpointFormat,
+    /// The architecture read from the shapes.
+    pub config: YoloxConfig,
+    /// The strict import's counts.
+    pub weights: grouprec_store::ImportReport,
 }
 
 /// The resolver's messages start with the path, which [`DetectError::Checkpoint`] prints too.
@@ -171,6 +202,65 @@ impl Yolox {
     pub fn export_safetensors(&self) -> Result<Vec<u8>, DetectError> {
         export_safetensors(self, "")
             .map_err(|e| DetectError::Weights { origin: "export".into(), source: e })
+    }
+
+    /// Writes burn's native burnpack record (burn paths and layouts), atomically;
+    /// [`Yolox::read`] reads it back.
+    pub fn save_burnpack(&self, path: &Path) -> Result<(), DetectError> {
+        save_burnpack(self, path)
+            .map_err(|e| DetectError::Weights { origin: path.display().to_string(), source: e })
+    }
+
+    /// Builds the model a weight file describes and imports it strictly: a checkpoint in any
+    /// layout the resolver finds, or a burnpack record (`.bpk`, whose burn paths are the
+    /// official keys but for BatchNorm's `gamma`/`beta`, which the size inference does not
+    /// read). Returns the file's container and architecture with the import's counts.
+    pub fn read(spec: &CheckpointSpec, device: &Device) -> Result<(Self, YoloxRead), DetectError> {
+        let path = spec.path.as_path();
+        let is_burnpack = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| e.eq_ignore_ascii_case("bpk"));
+        if !is_burnpack {
+            let checkpoint = Checkpoint::open_spec(spec)?;
+            let config = checkpoint.config()?;
+            let (model, weights) = Self::from_checkpoint(&checkpoint, device)?;
+            return Ok((model, YoloxRead { format: checkpoint.format, config, weights }));
+        }
+        let origin = || path.display().to_string();
+        let entries = burnpack_entries(path)
+            .map_err(|e| DetectError::Weights { origin: origin(), source: e })?;
+        let shapes: BTreeMap<String, Vec<usize>> =
+            entries.into_iter().map(|e| (e.key, e.shape)).collect();
+        let config = config_from_shapes(&shapes)
+            .map_err(|reason| DetectError::Architecture { path: path.to_owned(), reason })?;
+        let mut model = config.init(device);
+        let weights = load_burnpack(&mut model, path)
+            .map_err(|e| DetectError::Weights { origin: origin(), source: e })?;
+        Ok((model, YoloxRead { format: CheckpointFormat::Burnpack, config, weights }))
+    }
+
+    /// [`Self::read`] into a given size: the file's own size must be `size` (any class count).
+    pub fn read_sized(
+        spec: &CheckpointSpec,
+        size: YoloxSize,
+        device: &Device,
+    ) -> Result<(Self, YoloxRead), DetectError> {
+        let (model, read) = Self::read(spec, device)?;
+        let wanted = size.config(read.config.num_classes);
+        let found = read.config;
+        if (found.depth, found.width, found.depthwise)
+            != (wanted.depth, wanted.width, wanted.depthwise)
+        {
+            return Err(DetectError::Size {
+                path: spec.path.clone(),
+                reason: format!(
+                    "the file holds a YOLOX of depth {} / width {}, not {size} ({} / {})",
+                    found.depth, found.width, wanted.depth, wanted.width
+                ),
+            });
+        }
+        Ok((model, read))
     }
 
     /// The state-dict entries an official checkpoint of this model has (official key,

@@ -2,7 +2,7 @@
 //! (`cpu`, `ndarray`, `flex`, `wgpu`) to backends; libraries just take `&Device`.
 //!
 //! `cpu` means the faster of the two CPU backends **as measured on the project's 2-core
-//! reference machine** (`grouprec bench smpl`; see the README): currently [`FASTEST_CPU`].
+//! reference machine** (`grouprec-bench all --rows smpl --device …`; see the README): currently [`FASTEST_CPU`].
 #![warn(missing_docs)]
 
 use std::fmt;
@@ -45,7 +45,7 @@ pub enum DeviceName {
 }
 
 /// The CPU backend `cpu` resolves to: flex measured faster than ndarray for SMPL forward
-/// (`grouprec bench smpl`, numbers in the README).
+/// (`grouprec-bench all --rows smpl --device …`, numbers in the README).
 pub const FASTEST_CPU: DeviceName = DeviceName::Flex;
 
 /// All names, in the order help texts list them.

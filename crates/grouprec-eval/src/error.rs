@@ -34,6 +34,34 @@ pub enum EvalError {
     /// The report could not be serialised.
     #[error("report: {0}")]
     Json(#[from] serde_json::Error),
+    /// An evaluation config that cannot be read or is invalid (the message names the file).
+    #[error("{0}")]
+    Config(String),
+    /// The body model could not be read (the source names the file).
+    #[error("body model: {0}")]
+    BodyModel(#[from] grouprec_smpl::SmplError),
+    /// A weights path that is not a file (nor a checkpoint directory holding one).
+    #[error("weights {}: no such file", path.display())]
+    NoWeights {
+        /// The file looked for.
+        path: PathBuf,
+    },
+    /// The weights do not import (the source names the file).
+    #[error("weights: {0}")]
+    Weights(#[source] grouprec_model::WeightsError),
+    /// Weights of a model with a backbone that fit neither the full model nor its head.
+    #[error("neither the full {model} model ({full}) nor its head: {source}")]
+    NeitherFullNorHead {
+        /// The architecture.
+        model: grouprec_model::ModelKind,
+        /// Why the full import failed.
+        full: String,
+        /// Why the head import failed (naming the file).
+        source: grouprec_model::WeightsError,
+    },
+    /// A synthetic split could not be generated.
+    #[error("synthetic split: {0}")]
+    Synthetic(String),
 }
 
 impl EvalError {

@@ -9,6 +9,8 @@
 //! - [`BatchInput`]: a `grouprec_data` batch as the model's input tensors.
 //! - [`Evaluator`] / [`evaluate_batches`]: a model's outputs on `grouprec_data` batches →
 //!   frames → report (the trainer's validation table and `grouprec eval`).
+//! - [`run`]: a whole evaluation from its config file ([`run::EvalRun`]), what `grouprec
+//!   eval` runs.
 //!
 //! Every metric works on host arrays in `f64` ([`Poses`], [`AnnotatedPoses`], plain slices):
 //! evaluation is never differentiated, and the official code runs its Procrustes step on the CPU
@@ -71,6 +73,7 @@ pub mod metrics;
 mod poses;
 pub mod protocol;
 pub mod report;
+pub mod run;
 mod runner;
 
 pub use error::EvalError;
@@ -90,5 +93,7 @@ pub use runner::evaluate;
 mod fidelity_tests;
 #[cfg(test)]
 mod native_tests;
+#[cfg(test)]
+mod run_tests;
 #[cfg(test)]
 mod runner_tests;

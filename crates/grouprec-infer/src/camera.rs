@@ -59,6 +59,13 @@ pub fn intrinsics_from_json(text: &str) -> Result<Intrinsics, String> {
     Ok(k)
 }
 
+/// Reads an intrinsics JSON file ([`intrinsics_from_json`]).
+pub fn intrinsics_from_file(path: &std::path::Path) -> Result<Intrinsics, InferError> {
+    let text = std::fs::read_to_string(path).map_err(|e| InferError::io(path, "reading", e))?;
+    intrinsics_from_json(&text)
+        .map_err(|reason| InferError::Intrinsics { path: path.to_owned(), reason })
+}
+
 fn validate(k: &Intrinsics) -> Result<(), String> {
     let v = [k.fx, k.fy, k.cx, k.cy];
     if v.iter().any(|x| !x.is_finite()) || k.fx <= 0.0 || k.fy <= 0.0 {

@@ -1,4 +1,4 @@
-//! Photos in, people out: boxes → crops → the GroupRec model → per-person results and their exports (JSON schema, npz, meshes, pictures) as in-memory values — no argument parsing, no file writes.
+//! Photos in, people out: boxes → crops → the GroupRec model → per-person results and their exports (JSON schema, npz, meshes, pictures); [`Pipeline`] runs the whole of it, files included, for `grouprec infer` and library users alike — no argument parsing.
 //!
 //! | official demo (`demo.py`, `demo_data.py`, `save_demo_results`) | here |
 //! |---|---|
@@ -6,20 +6,30 @@
 //! | 8 people per sample in detection order | [`reconstruct::Reconstructor::reconstruct`] |
 //! | fixed JTA camera | [`camera::CameraChoice::Jta`]; the default is CLIFF's image diagonal |
 //! | OBJ per person, overlay render | [`scene`] (through `grouprec-render`) |
+//! | `demo.py` as a whole (detector, model, outputs per image) | [`Pipeline`] |
 #![warn(missing_docs)]
 
 pub mod camera;
 pub mod export;
+pub mod pipeline;
 pub mod reconstruct;
 pub mod scene;
 pub mod schema;
 
-pub use camera::{CameraChoice, ImageCamera, intrinsics_from_json};
+pub use camera::{CameraChoice, ImageCamera, intrinsics_from_file, intrinsics_from_json};
 pub use grouprec_geometry::Intrinsics;
+pub use pipeline::{
+    BoxSource, ImageList, ImageOutput, InferSummary, ModelWeights, Pipeline, PipelineOptions,
+    list_images,
+};
 pub use reconstruct::{ImageJob, Person, PersonBox, Reconstruction, Reconstructor, joint_names};
 pub use schema::{ImageResult, SCHEMA_VERSION};
 
-/// Why an image could not be reconstructed.
+use std::path::PathBuf;
+
+/// Why a run or an image could not be reconstructed. Every variant names its file once:
+/// those of one image name the image (decoding errors through `grouprec-image`, the others
+/// through [`InferError::InImage`]).
 #[derive(Debug, thiserror::Error)]
 pub enum InferError {
     /// The camera choice is invalid.
@@ -31,7 +41,69 @@ pub enum InferError {
     /// An output could not be encoded.
     #[error("encoding: {0}")]
     Encode(String),
+    /// Options that cannot work together (an architecture without a backbone, a body model
+    /// without the regressor the model needs).
+    #[error("{0}")]
+    Options(String),
+    /// A weights path that is not a file (nor a checkpoint directory holding one).
+    #[error("weights {}: no such file", path.display())]
+    NoWeights {
+        /// The file looked for.
+        path: PathBuf,
+    },
+    /// The weights do not import into the architecture (the source names the file).
+    #[error("weights for {arch}: {source}")]
+    Weights {
+        /// The architecture.
+        arch: grouprec_model::ModelKind,
+        /// Why, naming the file.
+        source: grouprec_model::WeightsError,
+    },
+    /// The detector could not be read or run (the source names the file).
+    #[error("detector: {0}")]
+    Detector(#[from] grouprec_detect::DetectError),
+    /// The body model could not be read (the source names the file).
+    #[error("body model: {0}")]
+    BodyModel(#[from] grouprec_smpl::SmplError),
+    /// A photo could not be read or decoded (the source names it).
+    #[error(transparent)]
+    Image(#[from] grouprec_image::Error),
+    /// An intrinsics file that cannot be read or is not intrinsics.
+    #[error("intrinsics {}: {reason}", path.display())]
+    Intrinsics {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A file or folder could not be listed, created or written.
+    #[error("{what} {}: {source}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// `listing`, `creating`, `writing`, `reading`.
+        what: &'static str,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+    /// One image's failure that its cause does not name the image in.
+    #[error("{}: {source}", path.display())]
+    InImage {
+        /// The photo.
+        path: PathBuf,
+        /// What went wrong.
+        source: Box<InferError>,
+    },
 }
 
+impl InferError {
+    /// An IO error on `path` while `what`-ing it.
+    pub fn io(path: &std::path::Path, what: &'static str, source: std::io::Error) -> Self {
+        Self::Io { path: path.to_owned(), what, source }
+    }
+}
+
+#[cfg(test)]
+mod pipeline_tests;
 #[cfg(test)]
 mod tests;

@@ -19,8 +19,8 @@ pub mod torch_save;
 
 pub use atomic::{AtomicWriteError, write_atomic, write_atomic_with};
 pub use checkpoint::{
-    CheckpointError, CheckpointSpec, Container, Expected, KeyCheck, Location, Mismatch, Resolved,
-    resolve,
+    CHECKPOINT_WEIGHTS, CheckpointError, CheckpointSpec, Container, Expected, KeyCheck, Location,
+    Mismatch, Resolved, resolve, weights_file,
 };
 
 #[cfg(test)]

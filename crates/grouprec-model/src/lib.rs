@@ -21,10 +21,13 @@
 //! | `torch.load` / `load_state_dict` (strict, any shared layout) | [`RelationHead::import_checkpoint`], [`GroupRec::import_checkpoint`], [`GroupRec::import_backbone_checkpoint`] |
 //!
 //! The files form layers, each importing only those before it: `config` → `input` → `mlp` →
-//! `relation` → `output` → `decode` → `head` → `model` → `full` → `weights`.
+//! `relation` → `output` → `decode` → `head` → `model` → `full` → `weights` → `convert`,
+//! `counts`.
 #![warn(missing_docs)]
 
 pub mod config;
+pub mod convert;
+pub mod counts;
 pub mod decode;
 pub mod full;
 pub mod head;

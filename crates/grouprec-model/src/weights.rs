@@ -173,9 +173,32 @@ pub enum WeightsError {
     /// them).
     #[error("unexpected keys: {}", .0.join(", "))]
     Unexpected(Vec<String>),
+    /// The architecture to read into is invalid.
+    #[error("model config: {0}")]
+    Config(String),
+    /// A full model's file (`backbone.*` keys) that does not import as the full model.
+    #[error(
+        "the file holds a full model ({backbone_keys} backbone.* keys) that does not import as \
+         the full {model} model: {source}"
+    )]
+    NotFull {
+        /// `backbone.*` keys of the file.
+        backbone_keys: usize,
+        /// The architecture tried.
+        model: crate::ModelKind,
+        /// Why the full import failed.
+        source: Box<WeightsError>,
+    },
 }
 
-fn is_ignored(key: &str) -> bool {
+impl WeightsError {
+    /// A configuration error (e.g. `ModelConfigError`) as a weights error.
+    pub fn config(e: impl std::fmt::Display) -> Self {
+        Self::Config(e.to_string())
+    }
+}
+
+pub(crate) fn is_ignored(key: &str) -> bool {
     IGNORED_KEYS.contains(&key) || key.ends_with(IGNORED_SUFFIX)
 }
 

@@ -54,4 +54,7 @@ pub enum SmplError {
         /// Why it is rejected.
         reason: String,
     },
+    /// Options that do not go together.
+    #[error("{0}")]
+    Options(String),
 }

@@ -5,7 +5,7 @@
 
 use std::collections::HashMap;
 use std::io::{Read, Seek};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use grouprec_pickle::Value;
 use safetensors::{Dtype, SafeTensors};
@@ -604,6 +604,51 @@ pub fn load_body_model(path: &Path) -> Result<crate::BodyModel, SmplError> {
     Ok(crate::BodyModel { data, halpe: None, h36m: None })
 }
 
+/// The name reports print for the bundled surrogate.
+pub const SURROGATE_NAME: &str = "surrogate (licence-free; not SMPL)";
+
+/// Where a body model comes from: a file (`.pkl` as distributed, `.npz`, `.safetensors`) with
+/// optional extra regressors, or — no file — the bundled surrogate, which has its own.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct BodyModelSpec {
+    /// The body-model file; `None` = the surrogate.
+    pub body_model: Option<PathBuf>,
+    /// `J_regressor_halpe.npy`, replacing the file's Halpe-26 regressor (or giving it one).
+    pub halpe: Option<PathBuf>,
+    /// `J_regressor_h36m.npy`, replacing the file's H36M-17 regressor (or giving it one).
+    pub h36m: Option<PathBuf>,
+}
+
+impl BodyModelSpec {
+    /// The name every report prints: the file, or [`SURROGATE_NAME`].
+    pub fn name(&self) -> String {
+        self.body_model.as_ref().map_or(SURROGATE_NAME.to_owned(), |p| display(p))
+    }
+
+    /// Loads the body model and its regressors. A regressor without a body-model file is
+    /// refused rather than ignored: the surrogate's regressors belong to its own mesh.
+    pub fn load(&self) -> Result<crate::BodyModel, SmplError> {
+        let Some(path) = &self.body_model else {
+            if self.halpe.is_some() || self.h36m.is_some() {
+                return Err(SmplError::Options(
+                    "a regressor was given without a body model file (the surrogate has its own)"
+                        .to_owned(),
+                ));
+            }
+            return Ok(crate::BodyModel::surrogate());
+        };
+        let mut body = load_body_model(path)?;
+        let nv = body.data.num_vertices;
+        if let Some(p) = &self.halpe {
+            body.halpe = Some(load_regressor_npy(p, nv)?);
+        }
+        if let Some(p) = &self.h36m {
+            body.h36m = Some(load_regressor_npy(p, nv)?);
+        }
+        Ok(body)
+    }
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
@@ -721,5 +766,31 @@ mod tests {
         let data: Vec<f64> = (0..8).map(f64::from).collect();
         let rm = fortran_to_row_major(&data, &[2, 2, 2]);
         assert_eq!(rm, vec![0.0, 4.0, 2.0, 6.0, 1.0, 5.0, 3.0, 7.0]);
+    }
+
+    #[test]
+    fn a_body_model_spec_loads_the_file_with_its_regressors_or_the_surrogate() {
+        let surrogate = BodyModelSpec::default();
+        assert_eq!(surrogate.name(), SURROGATE_NAME);
+        let body = surrogate.load().unwrap();
+        assert!(body.halpe.is_some() && body.h36m.is_some());
+        let stray = BodyModelSpec { halpe: Some("J_regressor_halpe.npy".into()), ..surrogate };
+        let err = stray.load().unwrap_err().to_string();
+        assert!(err.contains("without a body model file"), "{err}");
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/reference");
+        let spec = BodyModelSpec {
+            body_model: Some(dir.join("smpl_synthetic.npz")),
+            halpe: Some(dir.join("J_regressor_halpe.npy")),
+            h36m: None,
+        };
+        let body = spec.load().unwrap();
+        assert_eq!(body.data.num_vertices, 6890);
+        assert_eq!(body.halpe.as_ref().map(|r| r.num_joints), Some(26));
+        assert!(body.h36m.is_none());
+        assert!(spec.name().ends_with("smpl_synthetic.npz"));
+        // A missing file is named once, by the loader.
+        let missing = BodyModelSpec { body_model: Some(dir.join("nope.npz")), ..spec };
+        let err = missing.load().unwrap_err().to_string();
+        assert_eq!(err.matches("nope.npz").count(), 1, "{err}");
     }
 }

@@ -10,11 +10,13 @@
 #![warn(missing_docs)]
 
 use std::fmt;
+use std::path::Path;
 
 use burn::module::Module;
 use burn::store::{
-    ApplyError, ApplyResult, BurnToPyTorchAdapter, FloatCastAdapter, KeyRemapper, ModuleAdapter,
-    ModuleSnapshot, ModuleStore, PyTorchToBurnAdapter, PytorchStore, SafetensorsStore,
+    ApplyError, ApplyResult, BurnToPyTorchAdapter, BurnpackStore, FloatCastAdapter, KeyRemapper,
+    ModuleAdapter, ModuleSnapshot, ModuleStore, PyTorchToBurnAdapter, PytorchStore,
+    SafetensorsStore,
 };
 use burn::tensor::DType;
 use grouprec_io::{CheckpointError, CheckpointSpec, Expected, Resolved};
@@ -435,6 +437,212 @@ pub fn state_dict_shapes<M: Module>(model: &M, prefix: &str) -> Vec<(String, Vec
         .into_iter()
         .map(|t| (format!("{prefix}{}", t.name), t.shape.to_vec()))
         .collect()
+}
+
+/// One tensor of a weight file as it declares it: key, shape, element type (safetensors
+/// spelling: `F32`, `F16`, `I64`, …).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TensorEntry {
+    /// The key (a burnpack's burn path, a checkpoint's key after renaming).
+    pub key: String,
+    /// Shape.
+    pub shape: Vec<usize>,
+    /// Element type.
+    pub dtype: String,
+}
+
+/// The tensors a burnpack record (`.bpk`) holds, sorted by burn path. Errors do not name the
+/// file: the caller knows it.
+pub fn burnpack_entries(path: &Path) -> Result<Vec<TensorEntry>, WeightsError> {
+    let mut store = BurnpackStore::from_file(path).auto_extension(false);
+    let tensors = store.get_all_tensors().map_err(|e| WeightsError::Store(e.to_string()))?;
+    Ok(tensors
+        .iter()
+        .map(|(key, t)| TensorEntry {
+            key: key.clone(),
+            shape: t.shape.to_vec(),
+            dtype: format!("{:?}", t.dtype).to_ascii_uppercase(),
+        })
+        .collect())
+}
+
+/// Writes `model` as burn's native burnpack record (burn paths and layouts), atomically.
+pub fn save_burnpack<M: Module>(model: &M, path: &Path) -> Result<(), WeightsError> {
+    let mut store = BurnpackStore::from_file(path).auto_extension(false).overwrite(true);
+    model.save_into(&mut store).map_err(|e| WeightsError::Store(e.to_string()))
+}
+
+/// Loads a burnpack record written by [`save_burnpack`] into `model`, strictly: every model
+/// tensor with its shape, every record tensor used.
+pub fn load_burnpack<M: Module>(model: &mut M, path: &Path) -> Result<ImportReport, WeightsError> {
+    let mut store =
+        BurnpackStore::from_file(path).auto_extension(false).validate(false).allow_partial(true);
+    let result = model.load_from(&mut store).map_err(|e| WeightsError::Store(e.to_string()))?;
+    let mut report = check(result, "", &|_| false)?;
+    report.source = "burnpack record".to_owned();
+    Ok(report)
+}
+
+/// The formats weights are written in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WeightFileFormat {
+    /// burn's native burnpack record (`.bpk`): burn paths and layouts, the fastest to load.
+    Burnpack,
+    /// Safetensors with the official keys and PyTorch layouts (PyTorch's strict
+    /// `load_state_dict` takes it).
+    Safetensors,
+}
+
+impl WeightFileFormat {
+    /// Both formats.
+    pub const ALL: [Self; 2] = [Self::Burnpack, Self::Safetensors];
+
+    /// The file extension (`bpk`, `safetensors`).
+    pub fn extension(self) -> &'static str {
+        match self {
+            Self::Burnpack => "bpk",
+            Self::Safetensors => "safetensors",
+        }
+    }
+
+    /// The format a file name's extension names, if it names one.
+    pub fn from_path(path: &Path) -> Option<Self> {
+        let ext = path.extension()?.to_str()?.to_ascii_lowercase();
+        Self::ALL.into_iter().find(|f| f.extension() == ext)
+    }
+}
+
+impl fmt::Display for WeightFileFormat {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.extension())
+    }
+}
+
+impl std::str::FromStr for WeightFileFormat {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.to_ascii_lowercase().as_str() {
+            "bpk" | "burnpack" => Ok(Self::Burnpack),
+            "safetensors" => Ok(Self::Safetensors),
+            _ => Err(format!("unknown weight format {s:?} (bpk, safetensors)")),
+        }
+    }
+}
+
+/// A weight file's tensors as it declares them, read without tensor data: a checkpoint found
+/// by the resolver (official keys after renaming), or a burnpack record (burn paths).
+#[derive(Debug, Clone)]
+pub enum WeightFile {
+    /// A checkpoint in any layout the resolver finds.
+    Checkpoint(Box<Resolved>),
+    /// A burnpack record (`.bpk`, chosen by extension as the importers choose it).
+    Burnpack {
+        /// The file.
+        path: std::path::PathBuf,
+        /// Its tensors, sorted by burn path.
+        entries: Vec<TensorEntry>,
+    },
+}
+
+impl WeightFile {
+    /// Lists the tensors of `spec`'s file.
+    pub fn open(spec: &CheckpointSpec) -> Result<Self, WeightsError> {
+        if WeightFileFormat::from_path(&spec.path) == Some(WeightFileFormat::Burnpack) {
+            let entries = burnpack_entries(&spec.path).map_err(|e| {
+                WeightsError::Store(format!("{}: {}", spec.path.display(), store_reason(&e)))
+            })?;
+            return Ok(Self::Burnpack { path: spec.path.clone(), entries });
+        }
+        Ok(Self::Checkpoint(Box::new(grouprec_io::resolve(spec)?)))
+    }
+
+    /// Every tensor, sorted by key.
+    pub fn entries(&self) -> Vec<TensorEntry> {
+        match self {
+            Self::Checkpoint(r) => r
+                .tensors
+                .iter()
+                .map(|(key, t)| TensorEntry {
+                    key: key.clone(),
+                    shape: t.shape.clone(),
+                    dtype: t.dtype.clone(),
+                })
+                .collect(),
+            Self::Burnpack { entries, .. } => entries.clone(),
+        }
+    }
+
+    /// How the file was read: container, where the state dict was, renaming.
+    pub fn describe(&self) -> String {
+        match self {
+            Self::Checkpoint(r) => r.describe(),
+            Self::Burnpack { entries, .. } => {
+                format!("burnpack record, {} tensors (burn paths and layouts)", entries.len())
+            }
+        }
+    }
+
+    /// Whether the file holds exactly `model`'s tensors, before any data is read: a checkpoint
+    /// against `official` (official key, PyTorch shape; keys `ignorable` says may stay unused),
+    /// a burnpack record against the model's burn paths and shapes. `Ok`: tensors matched;
+    /// `Err`: a one-line account of the difference.
+    pub fn fits<M: Module>(
+        &self,
+        model: &M,
+        official: &[(String, Vec<usize>)],
+        ignorable: &dyn Fn(&str) -> bool,
+    ) -> Result<usize, String> {
+        match self {
+            Self::Checkpoint(r) => {
+                let expected = Expected { shapes: official, ignorable, scope: None };
+                match r.check_keys(&expected) {
+                    Ok(check) => Ok(check.matched),
+                    Err(CheckpointError::Mismatch { mismatch, .. }) => Err(format!(
+                        "{} of {} keys missing, {} unexpected, {} with other shapes{}",
+                        mismatch.missing.len(),
+                        mismatch.expected,
+                        mismatch.unexpected.len(),
+                        mismatch.wrong_shape.len(),
+                        mismatch.cause.as_ref().map_or(String::new(), |c| format!(" ({c})"))
+                    )),
+                    Err(e) => Err(e.to_string()),
+                }
+            }
+            Self::Burnpack { entries, .. } => {
+                let wanted: std::collections::BTreeMap<String, Vec<usize>> = model
+                    .collect(None, None, false)
+                    .into_iter()
+                    .map(|t| (t.name.clone(), t.shape.to_vec()))
+                    .collect();
+                let found: std::collections::BTreeMap<&str, &[usize]> =
+                    entries.iter().map(|e| (e.key.as_str(), e.shape.as_slice())).collect();
+                let missing = wanted.keys().filter(|k| !found.contains_key(k.as_str())).count();
+                let unexpected = found.keys().filter(|k| !wanted.contains_key(**k)).count();
+                let shapes = wanted
+                    .iter()
+                    .filter(|(k, s)| found.get(k.as_str()).is_some_and(|f| *f != s.as_slice()))
+                    .count();
+                if missing + unexpected + shapes == 0 {
+                    Ok(wanted.len())
+                } else {
+                    Err(format!(
+                        "{missing} of {} tensors missing, {unexpected} unexpected, {shapes} with \
+                         other shapes",
+                        wanted.len()
+                    ))
+                }
+            }
+        }
+    }
+}
+
+/// A store error's reason without its `cannot read weights:` preamble (the caller names the
+/// file and the situation).
+fn store_reason(e: &WeightsError) -> String {
+    match e {
+        WeightsError::Store(reason) => reason.clone(),
+        other => other.to_string(),
+    }
 }
 
 /// Trainable parameters (conv/linear weights and biases, BN γ/β; not the running statistics),

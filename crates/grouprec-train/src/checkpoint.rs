@@ -25,7 +25,7 @@ use crate::schedule::{CyclicLrWithRestarts, ScheduleError, StepParams};
 /// Version of [`TrainState`]'s layout.
 pub const STATE_FORMAT: u32 = 1;
 /// File names inside a checkpoint directory.
-pub const MODEL_FILE: &str = "model.safetensors";
+pub const MODEL_FILE: &str = grouprec_io::CHECKPOINT_WEIGHTS;
 /// See [`MODEL_FILE`].
 pub const OPTIMIZER_FILE: &str = "optimizer.safetensors";
 /// See [`MODEL_FILE`].

@@ -15,6 +15,7 @@
 //! - [`adamw`]: the project's AdamW step with per-step lr and weight decay, optional gradient
 //!   clipping, host snapshots of its moments.
 //! - [`rng`]: the serialisable host RNG (xoshiro256**) every random draw comes from.
+//! - [`eval_split`]: the synthetic crowds as an evaluation split ([`SyntheticEvalSplit`]).
 //! - [`synthetic`]: seeded synthetic crowds (groups sharing pose and yaw on a ground plane) as
 //!   official-format group samples.
 #![warn(missing_docs)]
@@ -22,6 +23,7 @@
 pub mod adamw;
 pub mod checkpoint;
 pub mod config;
+pub mod eval_split;
 pub mod features;
 pub mod log;
 pub mod plot;
@@ -40,6 +42,7 @@ use std::path::PathBuf;
 
 pub use adamw::{AdamW, AdamWConfig, AdamWError, AdamWSnapshot, StepReport};
 pub use config::{ConfigError, Overrides, TrainConfig};
+pub use eval_split::SyntheticEvalSplit;
 pub use rng::{HostRng, HostRngState};
 pub use schedule::{CyclicLrWithRestarts, ScheduleConfig, ScheduleError, StepParams};
 pub use synthetic::{

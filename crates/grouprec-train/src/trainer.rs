@@ -261,16 +261,17 @@ pub fn synthetic_scenes(
 /// The body model of a config: the file it names with the `[run] halpe` / `h36m` regressors
 /// added, or the bundled surrogate.
 pub fn body_model(config: &TrainConfig) -> Result<BodyModel, TrainError> {
-    let Some(path) = &config.run.body_model else { return Ok(BodyModel::surrogate()) };
-    let mut body = grouprec_smpl::load::load_body_model(path)?;
-    let nv = body.data.num_vertices;
-    if let Some(p) = &config.run.halpe {
-        body.halpe = Some(grouprec_smpl::load::load_regressor_npy(p, nv)?);
+    // A config's regressors apply to its body-model file; with none they are left unused and
+    // the surrogate keeps its own.
+    if config.run.body_model.is_none() {
+        return Ok(BodyModel::surrogate());
     }
-    if let Some(p) = &config.run.h36m {
-        body.h36m = Some(grouprec_smpl::load::load_regressor_npy(p, nv)?);
-    }
-    Ok(body)
+    let spec = grouprec_smpl::load::BodyModelSpec {
+        body_model: config.run.body_model.clone(),
+        halpe: config.run.halpe.clone(),
+        h36m: config.run.h36m.clone(),
+    };
+    Ok(spec.load()?)
 }
 
 /// What [`Trainer::fit`] ends with.

@@ -40,6 +40,16 @@ pub const STATE_DICT_KEYS: [&str; 3] = ["model", "state_dict", "model_state_dict
 /// The prefix `nn.DataParallel` and `DistributedDataParallel` put on every key.
 pub const DATA_PARALLEL_PREFIX: &str = "module.";
 
+/// The weights file inside a training checkpoint directory (what `grouprec-train` writes and
+/// every command that takes a checkpoint directory reads).
+pub const CHECKPOINT_WEIGHTS: &str = "model.safetensors";
+
+/// The weights file `path` names: `path` itself, or a training checkpoint directory's
+/// [`CHECKPOINT_WEIGHTS`].
+pub fn weights_file(path: &Path) -> PathBuf {
+    if path.is_dir() { path.join(CHECKPOINT_WEIGHTS) } else { path.to_owned() }
+}
+
 /// A checkpoint and how to read it: the `[model.init]` table of a training config, and what
 /// the `--key` / `--strip-prefix` / `--add-prefix` options of the commands build.
 ///

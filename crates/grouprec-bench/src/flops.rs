@@ -1,4 +1,4 @@
-//! Analytic FLOP counts of the convolutional rows of `grouprec bench all`: every convolution
+//! Analytic FLOP counts of the convolutional rows of `grouprec-bench all`: every convolution
 //! of HRNet-W48-C, ResNet-50 and YOLOX enumerated with its output size, from the same
 //! configuration the burn modules are built from.
 //!

@@ -1,34 +1,41 @@
-//! `grouprec bench all [--torch]`: every CPU workload of the performance table in one run and
-//! one Markdown table — PyTorch and grouprec side by side, the ratio of their throughputs,
-//! achieved GFLOP/s of the convolutional rows against the machine's FP32 peak, and the peak
-//! resident memory of each side.
+//! `grouprec-bench all [--torch] [--rows …]`: every CPU workload of the performance table in
+//! one run and one Markdown table — PyTorch and grouprec side by side where PyTorch has the
+//! workload, the ratio of their throughputs, achieved GFLOP/s of the convolutional rows against
+//! the machine's FP32 peak, and the peak resident memory of each side.
 //!
 //! Every row and side runs in its own process, so no peak carries over: the grouprec side
-//! re-invokes this executable with the hidden `--row KEY` (peak = `VmHWM` of
-//! `/proc/self/status`), the PyTorch side runs the row's script from `benches/` (peak =
-//! `ru_maxrss`). PyTorch runs twice, before and after the grouprec rows, to bracket the
-//! machine's drift; both figures are printed and the ratio takes the faster one.
+//! re-invokes this executable with the internal `--row KEY` (peak = `VmHWM` of
+//! `/proc/self/status`), the PyTorch side runs the row's script in
+//! `scripts/torch_reference/` (peak = `ru_maxrss`). PyTorch runs twice, before and after the
+//! grouprec rows, to bracket the machine's drift; both figures are printed and the ratio takes
+//! the faster one.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use anyhow::Context;
 use burn::prelude::*;
 use burn::tensor::Distribution;
 use clap::{Args, ValueEnum};
 use grouprec_detect::{Detector, YoloxConfig};
 use grouprec_device::DeviceName;
+use grouprec_image::crops::cliff_crop;
 use grouprec_model::model::BackboneKind;
-use grouprec_model::{Backbone, GumbelNoise, GumbelRng, RelationHeadConfig, RelationHeadInput};
-use grouprec_smpl::{BodyModel, Smpl};
+use grouprec_model::{Backbone, GumbelNoise, GumbelRng, RelationHeadConfig};
+use grouprec_render::Shading;
+use grouprec_smpl::Smpl;
 
-use super::bench_flops;
+use crate::common::{
+    PEOPLE, SAMPLES, head_input, reference_body, smpl_forward_once, smpl_inputs, time_it,
+};
+use crate::flops;
+use crate::render::{Crowd, View};
 
-/// Arguments of `bench all`.
+/// Arguments of `all`.
 #[derive(Debug, Args)]
 pub struct AllArgs {
-    /// Also run the PyTorch side of every row (needs `python3` with torch; 2 threads), twice:
-    /// before and after the grouprec rows. The ratio uses the faster PyTorch run.
+    /// Also run the PyTorch side of every row that has one (needs `python3` with torch and
+    /// numpy; 2 threads), twice: before and after the grouprec rows. The ratio uses the
+    /// faster PyTorch run.
     #[arg(long)]
     pub torch: bool,
     /// Timed iterations per row and side (after one warm-up iteration).
@@ -69,19 +76,39 @@ pub enum Row {
     /// Relation head + SMPL decode, 32 samples × 8 people.
     #[value(name = "head")]
     Head,
+    /// CLIFF crops (256×192) of 32 boxes from a 1920×1080 image, one thread.
+    #[value(name = "crops")]
+    Crops,
+    /// The same crops on every available thread.
+    #[value(name = "crops-parallel")]
+    CropsParallel,
+    /// The overlay of 10 SMPL-sized meshes on a 1920×1080 photo, no supersampling, flat.
+    #[value(name = "overlay-flat")]
+    OverlayFlat,
+    /// The same, smooth shading.
+    #[value(name = "overlay-smooth")]
+    OverlaySmooth,
+    /// The same as `infer` draws it: 2×2 supersampling, smooth.
+    #[value(name = "overlay")]
+    Overlay,
+    /// The side view of the 10 meshes (2×2 supersampling, smooth, white canvas).
+    #[value(name = "side-view")]
+    SideView,
+    /// One GLB scene of the 10 meshes.
+    #[value(name = "glb")]
+    Glb,
 }
 
-/// Crops per backbone batch; samples and people of the head rows; SMPL batch.
+/// Crops per backbone batch; SMPL batch; boxes of the crop rows.
 const CROP_BATCH: usize = 8;
-const SAMPLES: usize = 32;
-const PEOPLE: usize = 8;
 const SMPL_BATCH: usize = 64;
+const CROP_BOXES: usize = 32;
 /// Threads of the PyTorch side.
 const TORCH_THREADS: usize = 2;
 
 impl Row {
     /// Every row, in table order.
-    pub const ALL: [Row; 7] = [
+    pub const ALL: [Row; 14] = [
         Row::Hrnet,
         Row::Resnet50,
         Row::YoloxLarge,
@@ -89,6 +116,13 @@ impl Row {
         Row::Train,
         Row::Smpl,
         Row::Head,
+        Row::Crops,
+        Row::CropsParallel,
+        Row::OverlayFlat,
+        Row::OverlaySmooth,
+        Row::Overlay,
+        Row::SideView,
+        Row::Glb,
     ];
 
     /// The `--rows` / `--row` name.
@@ -101,6 +135,13 @@ impl Row {
             Row::Train => "train",
             Row::Smpl => "smpl",
             Row::Head => "head",
+            Row::Crops => "crops",
+            Row::CropsParallel => "crops-parallel",
+            Row::OverlayFlat => "overlay-flat",
+            Row::OverlaySmooth => "overlay-smooth",
+            Row::Overlay => "overlay",
+            Row::SideView => "side-view",
+            Row::Glb => "glb",
         }
     }
 
@@ -114,6 +155,13 @@ impl Row {
             Row::Train => "head training step, 32 × 8 people, AdamW",
             Row::Smpl => "SMPL forward, batch 64",
             Row::Head => "relation head + SMPL decode, 32 × 8",
+            Row::Crops => "CLIFF crops of 32 boxes, 1920×1080, 1 thread",
+            Row::CropsParallel => "CLIFF crops of 32 boxes, 1920×1080, all threads",
+            Row::OverlayFlat => "overlay of 10 meshes, 1920×1080, no SSAA, flat",
+            Row::OverlaySmooth => "overlay of 10 meshes, 1920×1080, no SSAA, smooth",
+            Row::Overlay => "overlay of 10 meshes, 1920×1080, 2×2 SSAA, smooth",
+            Row::SideView => "side view of 10 meshes, 2×2 SSAA, smooth",
+            Row::Glb => "GLB scene of 10 meshes",
         }
     }
 
@@ -125,6 +173,9 @@ impl Row {
             Row::Train => "samples/s",
             Row::Smpl => "meshes/s",
             Row::Head => "people/s",
+            Row::Crops | Row::CropsParallel => "crops/s",
+            Row::OverlayFlat | Row::OverlaySmooth | Row::Overlay | Row::SideView => "images/s",
+            Row::Glb => "scenes/s",
         }
     }
 
@@ -136,6 +187,8 @@ impl Row {
             Row::Train => SAMPLES,
             Row::Smpl => SMPL_BATCH,
             Row::Head => SAMPLES * PEOPLE,
+            Row::Crops | Row::CropsParallel => CROP_BOXES,
+            Row::OverlayFlat | Row::OverlaySmooth | Row::Overlay | Row::SideView | Row::Glb => 1,
         }
     }
 
@@ -146,18 +199,32 @@ impl Row {
             Row::Resnet50 => Some(BackboneKind::Resnet50.input_hw()),
             Row::YoloxLarge => Some([800, 1440]),
             Row::YoloxSmall => Some([384, 640]),
-            Row::Train | Row::Smpl | Row::Head => None,
+            _ => None,
         }
     }
 
+    /// Whether a PyTorch script times the same workload.
+    fn has_torch(self) -> bool {
+        matches!(
+            self,
+            Row::Hrnet
+                | Row::Resnet50
+                | Row::YoloxLarge
+                | Row::YoloxSmall
+                | Row::Train
+                | Row::Smpl
+                | Row::Head
+        )
+    }
+
     /// Multiply-accumulates of convolutions and linears per timed iteration (convolutional
-    /// rows only), from the layer shapes ([`bench_flops`]).
+    /// rows only), from the layer shapes ([`flops`]).
     pub fn macs(self) -> Option<u64> {
         let hw = self.input_hw()?;
         let per_image = match self {
-            Row::Hrnet => bench_flops::hrnet(&bench_flops::HrnetShape::W48, hw).macs(),
-            Row::Resnet50 => bench_flops::resnet50(hw).macs(),
-            _ => bench_flops::yolox(&YoloxConfig::yolox_x(), hw).macs(),
+            Row::Hrnet => flops::hrnet(&flops::HrnetShape::W48, hw).macs(),
+            Row::Resnet50 => flops::resnet50(hw).macs(),
+            _ => flops::yolox(&YoloxConfig::yolox_x(), hw).macs(),
         };
         Some(per_image * self.items() as u64)
     }
@@ -384,35 +451,6 @@ fn peak_rss_mib() -> f64 {
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
-/// The SMPL-sized synthetic body model of the reference fixtures with the Halpe regressor,
-/// the body of the SMPL, head and training rows on both sides.
-fn reference_body() -> anyhow::Result<(PathBuf, PathBuf, BodyModel)> {
-    let dir = grouprec_parity::reference_dir();
-    let pkl = grouprec_parity::reference_file(&dir, "smpl_synthetic.pkl")?;
-    let halpe = dir.join("J_regressor_halpe.npy");
-    let mut body = crate::smpl_cmd::body_model(Some(&pkl))
-        .with_context(|| format!("reference body model {}", pkl.display()))?;
-    body.halpe = Some(grouprec_smpl::load::load_regressor_npy(&halpe, body.data.num_vertices)?);
-    Ok((pkl, halpe, body))
-}
-
-/// The head input of the head row: every slot a person (as `bench model`).
-fn head_input(device: &Device) -> RelationHeadInput {
-    let (b, n) = (SAMPLES, PEOPLE);
-    let ones = Tensor::<2>::ones([b, n], device);
-    RelationHeadInput {
-        features: Tensor::random([b, n, 2048], Distribution::Uniform(0.0, 2.0), device),
-        slots: grouprec_model::Slots {
-            valid: ones.clone(),
-            center: Tensor::random([b, n, 2], Distribution::Uniform(300.0, 900.0), device),
-            scale: Tensor::random([b, n], Distribution::Uniform(0.5, 2.0), device),
-            img_h: ones.clone() * 1080.0,
-            img_w: ones.clone() * 1920.0,
-            focal: ones * 2202.9,
-        },
-    }
-}
-
 /// Runs one grouprec row here; prints `seconds_per_iteration peak_MiB`.
 fn run_row(row: Row, iters: usize, device_name: DeviceName) -> anyhow::Result<()> {
     let device = grouprec_device::device(device_name)?;
@@ -424,7 +462,7 @@ fn run_row(row: Row, iters: usize, device_name: DeviceName) -> anyhow::Result<()
             let [h, w] = kind.input_hw();
             let crops =
                 Tensor::<4>::random([CROP_BATCH, 3, h, w], Distribution::Normal(0.0, 1.0), &device);
-            super::time_it(iters, || {
+            time_it(iters, || {
                 let _: f32 = backbone.forward(crops.clone()).sum().into_scalar();
             })
         }
@@ -432,19 +470,19 @@ fn run_row(row: Row, iters: usize, device_name: DeviceName) -> anyhow::Result<()
             let det = Detector::random(&YoloxConfig::yolox_x(), &device);
             let [h, w] = row.input_hw().unwrap_or([800, 1440]);
             let x = Tensor::<4>::random([1, 3, h, w], Distribution::Normal(0.0, 1.0), &device);
-            super::time_it(iters, || {
+            time_it(iters, || {
                 let _: Vec<f32> = det.model.forward(x.clone()).into_data().iter::<f32>().collect();
             })
         }
         Row::Train => {
             let (pkl, halpe, _) = reference_body()?;
-            crate::bench_train::step_seconds(iters, device_name, Some((pkl, halpe)))?
+            crate::common::train_step_seconds(iters, device_name, (pkl, halpe))?
         }
         Row::Smpl => {
             let (_, _, body) = reference_body()?;
             let smpl = Smpl::new(&body, &device);
-            let (betas, pose) = super::smpl_inputs(&smpl, SMPL_BATCH, &device);
-            super::time_it(iters, || super::smpl_forward_once(&smpl, &betas, &pose))
+            let (betas, pose) = smpl_inputs(&smpl, SMPL_BATCH, &device);
+            time_it(iters, || smpl_forward_once(&smpl, &betas, &pose))
         }
         Row::Head => {
             let (_, _, body) = reference_body()?;
@@ -453,7 +491,7 @@ fn run_row(row: Row, iters: usize, device_name: DeviceName) -> anyhow::Result<()
             let input = head_input(&device);
             let mut rng = GumbelRng::seeded(0);
             let mut failure = None;
-            let secs = super::time_it(iters, || {
+            let secs = time_it(iters, || {
                 match head.predict(&input, GumbelNoise::Sampled(&mut rng), &smpl) {
                     Ok(p) => {
                         let _: f32 = (p.pred_verts.sum() + p.pred_keypoints_2d.sum()).into_scalar();
@@ -463,6 +501,63 @@ fn run_row(row: Row, iters: usize, device_name: DeviceName) -> anyhow::Result<()
             });
             if let Some(e) = failure {
                 anyhow::bail!("relation head: {e}");
+            }
+            secs
+        }
+        Row::Crops | Row::CropsParallel => {
+            let img = crate::common::image();
+            let boxes = crate::common::boxes(CROP_BOXES);
+            let threads = match row {
+                Row::Crops => 1,
+                _ => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            };
+            let chunk = boxes.len().div_ceil(threads).max(1);
+            let pass = |part: &[[f64; 4]]| -> Result<f32, grouprec_image::Error> {
+                part.iter().map(|b| Ok(cliff_crop(&img, *b)?.data[0])).sum()
+            };
+            let mut failure = None;
+            let secs = time_it(iters, || {
+                let results: Vec<_> = std::thread::scope(|s| {
+                    let handles: Vec<_> =
+                        boxes.chunks(chunk).map(|c| s.spawn(move || pass(c))).collect();
+                    handles.into_iter().map(|h| h.join()).collect()
+                });
+                for r in results {
+                    match r {
+                        Ok(Ok(_)) => {}
+                        Ok(Err(e)) => failure = Some(e.to_string()),
+                        Err(_) => failure = Some("a crop thread panicked".to_owned()),
+                    }
+                }
+            });
+            if let Some(e) = failure {
+                anyhow::bail!("crops: {e}");
+            }
+            secs
+        }
+        Row::OverlayFlat | Row::OverlaySmooth | Row::Overlay | Row::SideView | Row::Glb => {
+            let crowd = Crowd::new()?;
+            let mut failure = None;
+            let mut step = |r: Result<usize, grouprec_render::Error>| {
+                if let Err(e) = r {
+                    failure = Some(e);
+                }
+            };
+            let secs = match row {
+                Row::OverlayFlat => {
+                    time_it(iters, || step(crowd.draw(View::Front(1, Shading::Flat))))
+                }
+                Row::OverlaySmooth => {
+                    time_it(iters, || step(crowd.draw(View::Front(1, Shading::Smooth))))
+                }
+                Row::Overlay => {
+                    time_it(iters, || step(crowd.draw(View::Front(2, Shading::Smooth))))
+                }
+                Row::SideView => time_it(iters, || step(crowd.draw(View::Side))),
+                _ => time_it(iters, || step(crowd.glb())),
+            };
+            if let Some(e) = failure {
+                anyhow::bail!("render: {e}");
             }
             secs
         }
@@ -506,7 +601,7 @@ fn failure(output: &std::process::Output) -> String {
 fn rust_subprocess(row: Row, iters: usize, device: DeviceName) -> Result<Measurement, String> {
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
     let output = Command::new(exe)
-        .args(["bench", "all", "--row", row.key(), "--iters", &iters.to_string()])
+        .args(["all", "--row", row.key(), "--iters", &iters.to_string()])
         .args(["--device", device.as_str()])
         .output()
         .map_err(|e| e.to_string())?;
@@ -517,13 +612,18 @@ fn rust_subprocess(row: Row, iters: usize, device: DeviceName) -> Result<Measure
     }
 }
 
-/// The PyTorch scripts, written next to each other (the head script imports the SMPL one).
-const SCRIPTS: [(&str, &str); 5] = [
-    ("hrnet_torch.py", include_str!("../benches/hrnet_torch.py")),
-    ("resnet_torch.py", include_str!("../benches/resnet_torch.py")),
-    ("yolox_torch.py", include_str!("../benches/yolox_torch.py")),
-    ("smpl_torch.py", include_str!("../benches/smpl_torch.py")),
-    ("relation_head_torch.py", include_str!("../benches/relation_head_torch.py")),
+/// The PyTorch scripts of the rows, run in place (the head script imports the SMPL one).
+pub fn scripts_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/torch_reference")
+}
+
+/// The script of every row that has one.
+const SCRIPTS: [&str; 5] = [
+    "hrnet_torch.py",
+    "resnet_torch.py",
+    "yolox_torch.py",
+    "smpl_torch.py",
+    "relation_head_torch.py",
 ];
 
 /// The PyTorch script of `row` and its arguments.
@@ -571,6 +671,7 @@ fn torch_command(row: Row, iters: usize, dir: &Path) -> Result<(PathBuf, Vec<Str
                 ],
             )
         }
+        _ => return Err("no PyTorch counterpart".to_owned()),
     };
     Ok((dir.join(script), args))
 }
@@ -599,14 +700,13 @@ fn torch_available() -> Result<(), String> {
     if output.status.success() { Ok(()) } else { Err(failure(&output)) }
 }
 
-/// Writes the scripts to a fresh temporary directory.
-fn write_scripts() -> Result<PathBuf, String> {
-    let dir = std::env::temp_dir().join(format!("grouprec-bench-all-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
-    for (name, text) in SCRIPTS {
-        std::fs::write(dir.join(name), text).map_err(|e| e.to_string())?;
+/// The scripts' directory, when every script is there; why not otherwise.
+fn find_scripts() -> Result<PathBuf, String> {
+    let dir = scripts_dir();
+    match SCRIPTS.iter().find(|name| !dir.join(name).is_file()) {
+        Some(missing) => Err(format!("{} not found", dir.join(missing).display())),
+        None => Ok(dir),
     }
-    Ok(dir)
 }
 
 /// One PyTorch pass over `rows`.
@@ -619,6 +719,9 @@ fn torch_pass(
 ) -> Vec<Result<Measurement, String>> {
     rows.iter()
         .map(|&row| {
+            if !row.has_torch() {
+                return Err("no PyTorch counterpart".to_owned());
+            }
             eprintln!("bench all: {} — PyTorch, run {pass} of 2", row.key());
             torch_subprocess(row, iters, dir).map(|(m, v)| {
                 version.get_or_insert(v);
@@ -628,7 +731,7 @@ fn torch_pass(
         .collect()
 }
 
-/// `grouprec bench all`.
+/// `grouprec-bench all`.
 pub fn run(args: &AllArgs) -> anyhow::Result<()> {
     if let Some(row) = args.row {
         return run_row(row, args.iters, args.device);
@@ -636,7 +739,7 @@ pub fn run(args: &AllArgs) -> anyhow::Result<()> {
     let rows: Vec<Row> = if args.rows.is_empty() { Row::ALL.to_vec() } else { args.rows.clone() };
     let peak = this_machine_peak();
     let torch: Result<PathBuf, String> = if args.torch {
-        torch_available().and_then(|()| write_scripts())
+        torch_available().and_then(|()| find_scripts())
     } else {
         Err("no --torch".to_owned())
     };
@@ -656,9 +759,6 @@ pub fn run(args: &AllArgs) -> anyhow::Result<()> {
         Ok(dir) => torch_pass(&rows, args.iters, dir, 2, &mut version),
         Err(_) => Vec::new(),
     };
-    if let Ok(dir) = &torch {
-        let _ = std::fs::remove_dir_all(dir);
-    }
     let results: Vec<RowResult> = rows
         .iter()
         .enumerate()
@@ -666,6 +766,7 @@ pub fn run(args: &AllArgs) -> anyhow::Result<()> {
             row,
             rust: rust[i].clone(),
             torch: match &torch {
+                Ok(_) if !row.has_torch() => TorchSide::NotRun("no PyTorch counterpart".into()),
                 Ok(_) => TorchSide::Runs([before[i].clone(), after[i].clone()]),
                 Err(why) => TorchSide::NotRun(why.clone()),
             },
@@ -748,14 +849,20 @@ mod tests {
     }
 
     #[test]
-    fn every_row_has_a_script_and_conv_rows_have_flops() {
-        let dir = Path::new("/tmp/scripts");
+    fn every_torch_row_has_its_script_and_conv_rows_have_flops() {
+        let dir = find_scripts().expect("scripts/torch_reference");
         for row in Row::ALL {
-            let (script, args) = torch_command(row, 2, dir).expect("the reference weights");
-            let name = script.file_name().and_then(|n| n.to_str()).unwrap_or("");
-            assert!(SCRIPTS.iter().any(|(s, _)| *s == name), "{row:?}: {name}");
-            assert!(args.contains(&"2".to_owned()), "{row:?}: {args:?}");
             assert_eq!(row.macs().is_some(), row.input_hw().is_some(), "{row:?}");
+            let Ok((script, args)) = torch_command(row, 2, &dir) else {
+                assert!(!row.has_torch(), "{row:?}");
+                continue;
+            };
+            assert!(row.has_torch() && script.is_file(), "{row:?}: {}", script.display());
+            assert!(args.contains(&"2".to_owned()), "{row:?}: {args:?}");
+        }
+        // every key parses back to its row
+        for row in Row::ALL {
+            assert_eq!(<Row as ValueEnum>::from_str(row.key(), false), Ok(row));
         }
         // 8 crops of 4.09 GMAC
         assert_eq!(Row::Resnet50.macs(), Some(8 * 4_087_136_256));

@@ -1,6 +1,6 @@
 """HRNet-W48-C, the classification HRNet of the official `relation` model
 (model/backbones/hrnet/cls_hrnet.py, config cls_hrnet_w48), re-typed for
-`grouprec bench all --torch`: stem, layer1, transitions and stages 2-4 (HR-modules of
+`grouprec-bench all --torch`: stem, layer1, transitions and stages 2-4 (HR-modules of
 BasicBlocks, SUM fusion), incre_modules / downsamp_modules / final_layer, global average pool,
 no classifier -> 2048-d features. Random weights, fp32, eval mode, no conv-BN fusion.
 

@@ -1,4 +1,4 @@
-"""Times a PyTorch ResNet-50 trunk (no fc, 224x224 crops) so `grouprec bench model --torch` can
+"""Times a PyTorch ResNet-50 trunk (no fc, 224x224 crops) so `grouprec-bench all --torch` can
 print PyTorch and burn in one run: torchvision's `resnet50()` when torchvision is installed,
 else the same architecture re-typed below (torchvision's Bottleneck layout, stride on the 3x3).
 

@@ -1,6 +1,6 @@
 """The official GroupRec relation head (model/relation_head.py with MS_HGNN_oridinary and
 MS_HGNN_hyper, re-typed from the reference specification) and its SMPL decode, for
-`grouprec bench all --torch`.
+`grouprec-bench all --torch`.
 
 Module names and nesting follow the official state dict, so
 `relation_head_weights.safetensors` loads with `strict=True`. Before anything is timed, every

@@ -1,44 +1,38 @@
-//! `grouprec bench detect` and `grouprec bench infer`: the inference path stage by stage on a
-//! synthetic 1920×1080 photo, random weights (speed does not depend on their values).
-//!
-//! `detect`: YOLOX letterbox, network and postprocess (NMS + person filter) at each input
-//! size, with `--torch` timing a PyTorch YOLOX of the same architecture in the same run.
-//! `infer`: the detector at each size, then — for 8 fixed boxes, so every later row does the
-//! same work whatever the random detector finds — crops, HRNet-W48 backbone, relation head +
-//! SMPL decode, and encoding + writing every output file; the last row is the whole image.
+//! `grouprec-bench infer`: the inference path stage by stage on a synthetic 1920×1080 photo,
+//! random weights (speed does not depend on their values): YOLOX letterbox, network and
+//! postprocess (NMS + person filter) at each input size and YOLOX size, then — for 8 fixed
+//! boxes, so every later row does the same work whatever the random detector finds — crops,
+//! HRNet-W48 backbone, relation head + SMPL decode, and encoding + writing every output file;
+//! the last rows are the whole image. `--detector-only` stops after the detector rows.
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use burn::prelude::*;
 use clap::Args;
-use grouprec_detect::{Detector, person_filter, postprocess};
+use grouprec_detect::{Detector, InputSize, YoloxSize, person_filter, postprocess};
 use grouprec_device::DeviceName;
 use grouprec_image::crops::{RgbImage, cliff_crop};
 use grouprec_image::letterbox::letterbox;
 use grouprec_infer::export::{ResultContext, image_result};
+use grouprec_infer::pipeline::{result_files, write_files};
 use grouprec_infer::schema::{CameraInfo, DetectorInfo, ImageInfo, ModelInfo};
 use grouprec_infer::{CameraChoice, ImageJob, PersonBox, Reconstructor, joint_names};
 use grouprec_model::full::{Appearance, GroupRecInput};
 use grouprec_model::{GroupRec, GumbelNoise, ModelKind};
 use grouprec_smpl::{BodyModel, Smpl};
 
-use crate::detect_cmd::{InputSize, YoloxSize};
-
-/// A PyTorch YOLOX, run by `bench detect --torch`.
-const TORCH_YOLOX_SCRIPT: &str = include_str!("../benches/yolox_torch.py");
-
 /// People of the stages after the detector.
 const BOXES: usize = 8;
 
-/// Arguments of both commands.
+/// Arguments of `infer`.
 #[derive(Debug, Args)]
 pub struct InferBenchArgs {
     /// Detector input sizes HxW (the official demo's 800x1440 and a smaller one).
     #[arg(long, value_delimiter = ',', default_value = "800x1440,384x640")]
     pub sizes: Vec<InputSize>,
-    /// YOLOX size.
-    #[arg(long, value_enum, default_value = "x")]
+    /// YOLOX size (s, m, l, x).
+    #[arg(long, default_value = "x")]
     pub yolox: YoloxSize,
     /// Timed iterations per row (after one warm-up).
     #[arg(long, default_value_t = 2)]
@@ -46,10 +40,9 @@ pub struct InferBenchArgs {
     /// Device.
     #[arg(long, default_value = "cpu")]
     pub device: DeviceName,
-    /// Also time a PyTorch YOLOX of the same architecture (`detect` only; needs `python3`
-    /// with torch), 2 threads, in the same run.
+    /// The detector's rows only (letterbox, network, NMS + person filter, whole detector).
     #[arg(long)]
-    pub torch: bool,
+    pub detector_only: bool,
 }
 
 /// Mean seconds of `step` over `iters` calls after one warm-up call; the last result.
@@ -98,74 +91,31 @@ fn detector_rows(
     Ok(t_pre + t_net + t_post)
 }
 
-/// Runs the PyTorch YOLOX at `size`; its table row, or why it could not run.
-fn torch_row(args: &InferBenchArgs, size: InputSize) -> Result<String, String> {
-    let script =
-        std::env::temp_dir().join(format!("grouprec-yolox-torch-{}.py", std::process::id()));
-    std::fs::write(&script, TORCH_YOLOX_SCRIPT).map_err(|e| e.to_string())?;
-    let c = args.yolox.config(1);
-    let [h, w] = size.0;
-    let output = std::process::Command::new("python3")
-        .arg(&script)
-        .args([c.depth.to_string(), c.width.to_string(), "1".into()])
-        .args([h.to_string(), w.to_string(), args.iters.to_string(), "2".into()])
-        .output();
-    let _ = std::fs::remove_file(&script);
-    let output = output.map_err(|e| format!("python3: {e}"))?;
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    match stdout.split_whitespace().collect::<Vec<_>>()[..] {
-        ["torch", ms, rate, version, ..] => Ok(format!(
-            "| torch {version} (2 threads) {} network {h}×{w} | {ms:>10} | {rate:>10} images/s |",
-            args.yolox.name()
-        )),
-        _ => Err(String::from_utf8_lossy(&output.stderr)
-            .lines()
-            .last()
-            .unwrap_or("no output")
-            .to_owned()),
-    }
-}
-
 fn header(title: &str) {
     println!("{title}\n\n| stage | ms | throughput |\n|---|---:|---:|");
 }
 
-/// `grouprec bench detect`.
-pub fn run_detect(args: &InferBenchArgs) -> anyhow::Result<()> {
+/// `grouprec-bench infer`.
+pub fn run(args: &InferBenchArgs) -> anyhow::Result<()> {
     let device = grouprec_device::device(args.device)?;
-    let img = crate::bench::bench_crops::image();
+    let img = crate::common::image();
     header(&format!(
-        "bench detect: {} (1 class, random weights) on {}, 1920×1080 image",
+        "bench infer: {} (1 class), 1920×1080 image on {}, random weights, surrogate body \
+         model; {BOXES} fixed boxes after the detector",
         args.yolox.name(),
-        args.device
-    ));
-    for &size in &args.sizes {
-        let total = detector_rows(args, size, &img, &device)?;
-        let [h, w] = size.0;
-        row(&format!("{} whole detector {h}×{w}", args.yolox.name()), total, "images", 1.0);
-        if args.torch {
-            match torch_row(args, size) {
-                Ok(line) => println!("{line}"),
-                Err(why) => println!("| torch {h}×{w} | not run: {why} | |"),
-            }
-        }
-    }
-    Ok(())
-}
-
-/// `grouprec bench infer`.
-pub fn run_infer(args: &InferBenchArgs) -> anyhow::Result<()> {
-    let device = grouprec_device::device(args.device)?;
-    let img = crate::bench::bench_crops::image();
-    header(&format!(
-        "bench infer: 1920×1080 image on {}, random weights, surrogate body model; {BOXES} fixed boxes after the detector",
         args.device
     ));
     let mut detect_seconds = Vec::new();
     for &size in &args.sizes {
-        detect_seconds.push((size, detector_rows(args, size, &img, &device)?));
+        let seconds = detector_rows(args, size, &img, &device)?;
+        let [h, w] = size.0;
+        row(&format!("{} whole detector {h}×{w}", args.yolox.name()), seconds, "images", 1.0);
+        detect_seconds.push((size, seconds));
     }
-    let boxes: Vec<PersonBox> = crate::bench::bench_crops::boxes(BOXES)
+    if args.detector_only {
+        return Ok(());
+    }
+    let boxes: Vec<PersonBox> = crate::common::boxes(BOXES)
         .into_iter()
         .map(|bbox| PersonBox { bbox, score: 1.0 })
         .collect();
@@ -242,9 +192,8 @@ pub fn run_infer(args: &InferBenchArgs) -> anyhow::Result<()> {
     };
     let result = image_result(context, &rec);
     let (t_write, _) = time(args.iters, || {
-        let files =
-            crate::infer_cmd::result_files("bench", &result, &rec, &img, smpl.faces(), true)?;
-        crate::infer_cmd::write_files(&dir, &files)
+        let files = result_files("bench", &result, &rec, &img, smpl.faces(), true)?;
+        Ok(write_files(&dir, &files)?)
     })?;
     let _ = std::fs::remove_dir_all(&dir);
     row("outputs: JSON, npz, 8 OBJ, GLB, overlay + side PNG", t_write, "images", 1.0);

@@ -1,31 +1,35 @@
-//! `cargo bench -p grouprec-kernels [-- LABEL…]`: the 3×3 stride-1 and the strided layers of
-//! HRNet-W48, ResNet-50 and YOLOX-X, timed through burn's `Conv2d::forward` (burn-flex) and
-//! through `grouprec_kernels::conv2d` (Winograd F(4×4, 3×3) / im2col + GEMM), on the flex
-//! device, with the direct convolution's GFLOP/s (2·K·C·kh·kw·outputs, whatever the
-//! algorithm) for both; then the whole conv → BatchNorm → activation unit (ReLU, SiLU for
-//! YOLOX) as burn's three operations and as `grouprec_kernels::conv_bn_act`.
-#![allow(clippy::unwrap_used)]
-
-use std::time::Instant;
+//! `grouprec-bench kernels [LABEL…]`: the 3×3 stride-1 and the strided layers of HRNet-W48,
+//! ResNet-50 and YOLOX-X, timed through burn's `Conv2d::forward` (burn-flex) and through
+//! `grouprec_kernels::conv2d` (Winograd F(4×4, 3×3) / im2col + GEMM), on the flex device, with
+//! the direct convolution's GFLOP/s (2·K·C·kh·kw·outputs, whatever the algorithm) for both;
+//! then the whole conv → BatchNorm → activation unit (ReLU, SiLU for YOLOX) as burn's three
+//! operations and as `grouprec_kernels::conv_bn_act`. Its sides are burn and the project's
+//! kernels, not PyTorch, so it is a table of its own rather than rows of `all`.
 
 use burn::nn::conv::Conv2dConfig;
 use burn::nn::{BatchNormConfig, PaddingConfig2d};
 use burn::prelude::*;
+use clap::Args;
 use grouprec_kernels::Activation;
 
-#[global_allocator]
-static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
-
-fn time_ms(iters: usize, mut f: impl FnMut()) -> f64 {
-    f(); // warm-up: page faults, thread pool, allocator
-    let start = Instant::now();
-    for _ in 0..iters {
-        f();
-    }
-    start.elapsed().as_secs_f64() * 1e3 / iters as f64
+/// Arguments of `kernels`.
+#[derive(Debug, Args)]
+pub struct KernelsArgs {
+    /// Only the layers whose label contains one of these (e.g. `HRNet`, `YOLOX stem`).
+    pub labels: Vec<String>,
+    /// Time the project's kernels alone, not burn's side (for profiling a kernel).
+    #[arg(long)]
+    pub kernels_only: bool,
 }
 
-fn main() {
+/// Mean milliseconds of `f` over `iters` calls after one warm-up call (page faults, thread
+/// pool, allocator).
+fn time_ms(iters: usize, f: impl FnMut()) -> f64 {
+    crate::common::time_it(iters, f) * 1e3
+}
+
+/// `grouprec-bench kernels`.
+pub fn run(args: &KernelsArgs) -> anyhow::Result<()> {
     let device = grouprec_device::flex();
     // (label, batch, channels in, channels out, height, width, kernel, stride)
     let layers = [
@@ -55,8 +59,7 @@ fn main() {
         "| layer | N×C×H×W → K | burn ms | grouprec-kernels ms | speed-up | GFLOP/s burn · grouprec-kernels | + BN + act: burn ms | conv_bn_act ms | speed-up |"
     );
     println!("|---|---|---:|---:|---:|---|---:|---:|---:|");
-    // `cargo bench -p grouprec-kernels -- HRNet`: only the layers whose label contains it.
-    let filter: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with('-')).collect();
+    let filter = &args.labels;
     for (label, n, c, k, h, w, kernel, stride) in layers {
         if !filter.is_empty() && !filter.iter().any(|f| label.contains(f.as_str())) {
             continue;
@@ -71,8 +74,7 @@ fn main() {
         let (ho, wo) = ((h + 2 * pad - kernel) / stride + 1, (w + 2 * pad - kernel) / stride + 1);
         let flops = 2.0 * (k * c * kernel * kernel * n * ho * wo) as f64;
         let iters = ((2e10 / flops) as usize).clamp(3, 50);
-        // CONV_BENCH_ONLY=winograd: skip burn's side (for profiling the kernel alone).
-        let burn_ms = if std::env::var("CONV_BENCH_ONLY").is_ok_and(|v| v == "winograd") {
+        let burn_ms = if args.kernels_only {
             f64::NAN
         } else {
             time_ms(iters, || {
@@ -104,4 +106,5 @@ fn main() {
             burn_unit_ms / fused_ms,
         );
     }
+    Ok(())
 }

@@ -1,4 +1,4 @@
-"""YOLOX (Megvii-BaseDetection/YOLOX, Apache-2.0) re-typed for `grouprec bench detect --torch`:
+"""YOLOX (Megvii-BaseDetection/YOLOX, Apache-2.0) re-typed for `grouprec-bench all --torch`:
 the same architecture as the Rust detector (CSPDarknet + PAFPN + decoupled head, SiLU, BN eps
 1e-3), random weights, fp32, eval mode, no conv-BN fusion, decode as `decode_in_inference`.
 

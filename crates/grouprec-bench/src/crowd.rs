@@ -1,4 +1,4 @@
-//! `grouprec bench crowd`: one relational pass (relation head + SMPL decode on the bundled
+//! `grouprec-bench crowd`: one relational pass (relation head + SMPL decode on the bundled
 //! surrogate body model, backbone features given) over a crowd of N people, in the
 //! whole-crowd neighbourhood mode and in the official chunks of 8, with time and peak memory
 //! per N. Each row runs in its own subprocess so that peaks do not carry over.
@@ -140,7 +140,7 @@ fn subprocess_row(
 ) -> anyhow::Result<(f64, f64, f64, f64)> {
     let exe = std::env::current_exe()?;
     let out = std::process::Command::new(exe)
-        .args(["bench", "crowd", "--row", &format!("{mode}:{n}")])
+        .args(["crowd", "--row", &format!("{mode}:{n}")])
         .args(["--iters", &iters.to_string(), "--device", device.as_str()])
         .output()?;
     if !out.status.success() {

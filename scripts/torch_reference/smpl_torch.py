@@ -1,5 +1,5 @@
 """Times the official GroupRec SMPL layer (utils/smpl_torch_batch.py, re-typed here with the
-same tensor operations) so `grouprec bench smpl --torch` can print PyTorch and burn in one run.
+same tensor operations) so `grouprec-bench all --torch` can print PyTorch and burn in one run.
 
 Usage: python3 smpl_torch.py NPZ HALPE_NPY BATCH ITERS THREADS
 Prints one line: `torch <ms per batch> <meshes per second> <torch version> <peak RSS MiB>`.

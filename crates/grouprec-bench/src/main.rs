@@ -1,0 +1,83 @@
+//! `grouprec-bench`: the project's benchmark harness, apart from the user binary —
+//! `cargo run --release -p grouprec-bench -- all --torch`.
+//!
+//! - `all`: every CPU workload in one table, each row and side in its own process, beside the
+//!   PyTorch reference scripts of `scripts/torch_reference/` (`--torch`) — backbones, YOLOX,
+//!   head training step, SMPL, relation head, crops, the renderer's pictures and the GLB.
+//! - `crowd`: one relational pass over a crowd of N people, whole-crowd neighbourhoods against
+//!   the official chunks of 8.
+//! - `infer`: the inference path stage by stage on a 1920×1080 photo (any YOLOX size).
+//! - `kernels`: the host convolution kernels against burn's, layer by layer.
+
+mod all;
+mod common;
+mod crowd;
+mod flops;
+mod infer;
+mod kernels;
+mod render;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// The benchmarks allocate and free multi-megabyte buffers at every step, as the user binary
+/// does; they time what it runs, so they allocate through the same allocator.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+/// GroupRec in Rust: throughput tables measured on this machine.
+#[derive(Debug, Parser)]
+#[command(name = "grouprec-bench", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Every CPU workload of the performance table in one table: throughput, the PyTorch side
+    /// with `--torch` and the ratio, GFLOP/s against the FP32 peak, peak memory; every row and
+    /// side in its own process.
+    #[command(after_help = "Examples:\n  \
+        grouprec-bench all --torch\n  \
+        grouprec-bench all --torch --rows smpl,head --iters 5\n  \
+        grouprec-bench all --rows crops,crops-parallel,overlay,glb --device ndarray")]
+    All(all::AllArgs),
+    /// One relational pass over a crowd of N people (head + SMPL decode, features given):
+    /// time and peak memory of the whole-crowd neighbourhood mode and of the official chunks
+    /// of 8, per N, each row in its own process.
+    #[command(after_help = "Examples:\n  \
+        grouprec-bench crowd\n  \
+        grouprec-bench crowd --sizes 8,1000 --iters 5")]
+    Crowd(crowd::CrowdArgs),
+    /// The inference path stage by stage on a 1920×1080 photo: detector (letterbox, network,
+    /// NMS), crops, backbone, head + SMPL, output files; images / s.
+    #[command(after_help = "Examples:\n  \
+        grouprec-bench infer\n  \
+        grouprec-bench infer --sizes 800x1440 --iters 3\n  \
+        grouprec-bench infer --yolox s --sizes 384x640 --detector-only")]
+    Infer(infer::InferBenchArgs),
+    /// The host convolution kernels (Winograd, im2col + GEMM, fused conv + BN + activation)
+    /// against burn's operations, per layer of HRNet-W48, ResNet-50 and YOLOX-X.
+    #[command(after_help = "Examples:\n  \
+        grouprec-bench kernels\n  \
+        grouprec-bench kernels HRNet 'YOLOX stem'")]
+    Kernels(kernels::KernelsArgs),
+}
+
+fn main() -> ExitCode {
+    let result = match Cli::parse().command {
+        Command::All(args) => all::run(&args),
+        Command::Crowd(args) => crowd::run(&args),
+        Command::Infer(args) => infer::run(&args),
+        Command::Kernels(args) => kernels::run(&args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

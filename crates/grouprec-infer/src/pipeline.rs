@@ -1,0 +1,547 @@
+//! Photos in, files out: the whole inference run as one type — [`Pipeline::load`] reads the
+//! detector (or takes given boxes), the model and the body model once; [`Pipeline::run`] (or
+//! [`Pipeline::run_images`] and [`Pipeline::write_outputs`] one batch at a time) decodes,
+//! detects, reconstructs and writes every image's files.
+//!
+//! Per image `<stem>` (SMPL models): `<stem>.json` (the [`crate::schema`] record),
+//! `<stem>_smpl.npz`, `<stem>/person_NNN.obj`, `<stem>.glb`, `<stem>_overlay.png`,
+//! `<stem>_side.png`. The joint model (`relation_joint`, no mesh) writes `<stem>.json`,
+//! `<stem>_joints.npz` and `<stem>_skeleton.png`. Every file is written atomically. An image
+//! that cannot be read, detected or written fails alone, with an error naming it once; the
+//! others go on.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use burn::prelude::*;
+use grouprec_detect::{Detector, DetectorOptions};
+use grouprec_image::RgbImage;
+use grouprec_image::decode::{ReadOptions, read_rgb_with};
+use grouprec_io::{CheckpointSpec, write_atomic};
+use grouprec_model::{GroupRec, HeadKind, ImportReport, ModelConfig, ModelKind, RelationMode};
+use grouprec_smpl::Smpl;
+use grouprec_smpl::load::BodyModelSpec;
+
+use crate::InferError;
+use crate::camera::{CameraChoice, ImageCamera};
+use crate::export::{ResultContext, image_result, joints_npz, smplx_npz};
+use crate::reconstruct::{ImageJob, PersonBox, Reconstruction, Reconstructor, joint_names};
+use crate::scene;
+use crate::schema::{CameraInfo, DetectorInfo, ImageInfo, ImageResult, ModelInfo};
+
+/// Image file extensions a folder is searched for.
+pub const IMAGE_EXTENSIONS: [&str; 7] = ["jpg", "jpeg", "png", "webp", "bmp", "tif", "tiff"];
+
+/// Where the model's weights come from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ModelWeights {
+    /// Random initialisation (pipeline checks; the people are meaningless).
+    Random,
+    /// A checkpoint in any layout the resolver finds, a burnpack, or a training checkpoint
+    /// directory (its [`grouprec_io::CHECKPOINT_WEIGHTS`]); it must hold the backbone.
+    Checkpoint(CheckpointSpec),
+}
+
+/// Where the people's boxes come from.
+#[derive(Debug, Clone)]
+pub enum BoxSource {
+    /// The YOLOX detector of this checkpoint, with these options.
+    Detector {
+        /// The detector checkpoint (ByteTrack, COCO YOLOX, official-key safetensors, burnpack).
+        spec: CheckpointSpec,
+        /// Preprocessing and input size overrides.
+        options: DetectorOptions,
+    },
+    /// Given boxes per image file name (in detection order), e.g. a detections file read by
+    /// `grouprec_data::detections::person_boxes_by_file_name`.
+    Given {
+        /// Where they came from, for the results' `detector.weights`.
+        origin: String,
+        /// The score below which boxes were dropped, for the results' `detector.min_score`.
+        min_score: f64,
+        /// File name → boxes.
+        by_name: BTreeMap<String, Vec<PersonBox>>,
+    },
+}
+
+/// Everything a run is configured by.
+#[derive(Debug, Clone)]
+pub struct PipelineOptions {
+    /// The model's weights.
+    pub weights: ModelWeights,
+    /// Architecture: `relation` (HRNet-W48 + SMPL) or `relation_joint` (ResNet-50, 3D joints).
+    pub arch: ModelKind,
+    /// Who reasons with whom.
+    pub relation: RelationMode,
+    /// Where boxes come from.
+    pub boxes: BoxSource,
+    /// The body model the SMPL models decode with (needs a Halpe-26 regressor).
+    pub body: BodyModelSpec,
+    /// The camera of every image.
+    pub camera: CameraChoice,
+    /// `Some(seed)`: the official test-time Gumbel noise; `None`: deterministic.
+    pub gumbel_seed: Option<u64>,
+    /// How photos are decoded.
+    pub read: ReadOptions,
+    /// Whether the PNG pictures (overlay, side view, skeleton) are written.
+    pub pictures: bool,
+    /// Most group samples per forward pass (the memory bound).
+    pub samples_per_forward: usize,
+}
+
+impl PipelineOptions {
+    /// The defaults of `grouprec infer` for `arch` with `weights` and `boxes`: official
+    /// chunks, the surrogate body model, the diagonal camera, no noise, pictures on.
+    pub fn new(arch: ModelKind, weights: ModelWeights, boxes: BoxSource) -> Self {
+        Self {
+            weights,
+            arch,
+            relation: RelationMode::Chunks,
+            boxes,
+            body: BodyModelSpec::default(),
+            camera: CameraChoice::Diagonal,
+            gumbel_seed: None,
+            read: ReadOptions::default(),
+            pictures: true,
+            samples_per_forward: 4,
+        }
+    }
+}
+
+/// The boxes' source, loaded.
+#[derive(Debug)]
+enum Boxes {
+    Detector(Box<Detector>),
+    Given(BTreeMap<String, Vec<PersonBox>>),
+}
+
+/// A loaded inference pipeline: detector, model and body model, read once.
+#[derive(Debug)]
+pub struct Pipeline {
+    model: GroupRec,
+    smpl: Smpl,
+    boxes: Boxes,
+    detector_info: DetectorInfo,
+    model_info: ModelInfo,
+    joint_names: Vec<String>,
+    camera: CameraChoice,
+    read: ReadOptions,
+    pictures: bool,
+    samples_per_forward: usize,
+    noise_seed: Option<u64>,
+    device: Device,
+    loaded: Vec<String>,
+}
+
+/// One image's reconstruction with what its files are made of.
+#[derive(Debug, Clone)]
+pub struct ImageOutput {
+    /// The photo's path.
+    pub path: PathBuf,
+    /// The decoded photo.
+    pub image: RgbImage,
+    /// The people.
+    pub reconstruction: Reconstruction,
+    /// The schema record (`<stem>.json`).
+    pub result: ImageResult,
+}
+
+/// What [`Pipeline::run`] did.
+#[derive(Debug, Default)]
+pub struct InferSummary {
+    /// Images whose files were written.
+    pub written: usize,
+    /// Images that failed, each error naming its image.
+    pub failed: Vec<(PathBuf, InferError)>,
+    /// People reconstructed over the written images.
+    pub people: usize,
+}
+
+/// The images named by inputs: files as given (a missing one fails when it is read), folders
+/// listed (not recursively) for [`IMAGE_EXTENSIONS`], sorted by name.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ImageList {
+    /// Every image, in input order.
+    pub images: Vec<PathBuf>,
+    /// Folders in which no image was found.
+    pub empty_folders: Vec<PathBuf>,
+}
+
+/// Lists the images of `inputs` (see [`ImageList`]).
+pub fn list_images(inputs: &[PathBuf]) -> Result<ImageList, InferError> {
+    let mut out = ImageList::default();
+    for input in inputs {
+        if !input.is_dir() {
+            out.images.push(input.clone());
+            continue;
+        }
+        let entries = std::fs::read_dir(input).map_err(|e| InferError::io(input, "listing", e))?;
+        let mut found: Vec<PathBuf> = entries
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| {
+                p.is_file()
+                    && p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                        IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str())
+                    })
+            })
+            .collect();
+        found.sort();
+        if found.is_empty() {
+            out.empty_folders.push(input.clone());
+        }
+        out.images.extend(found);
+    }
+    Ok(out)
+}
+
+/// Output stems, made unique when two inputs share a file stem (`a/x.jpg`, `b/x.png` →
+/// `x`, `x_1`).
+pub fn unique_stems(images: &[PathBuf]) -> Vec<String> {
+    let mut seen: BTreeMap<String, usize> = BTreeMap::new();
+    images
+        .iter()
+        .map(|p| {
+            let stem = p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+            let n = seen.entry(stem.clone()).or_insert(0);
+            let out = if *n == 0 { stem } else { format!("{stem}_{n}") };
+            *n += 1;
+            out
+        })
+        .collect()
+}
+
+/// The name boxes are matched to photos by.
+pub fn file_name(path: &Path) -> String {
+    path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
+}
+
+/// The official relation description of the results' `model.relation`.
+fn relation_text(config: &ModelConfig) -> String {
+    match config.relation {
+        RelationMode::Chunks => format!("chunks of {} in detection order (official)", config.slots),
+        RelationMode::Neighbourhoods => format!(
+            "neighbourhoods: the whole crowd in one sample, each person over its {} nearest",
+            config.slots
+        ),
+    }
+}
+
+/// Builds the model and reads its weights strictly; the file read and its report.
+fn load_model(
+    options: &PipelineOptions,
+    device: &Device,
+) -> Result<(GroupRec, Option<(PathBuf, ImportReport)>), InferError> {
+    let config = ModelConfig { relation: options.relation, ..ModelConfig::official(options.arch) };
+    let model = GroupRec::new(&config, device).map_err(|e| InferError::Options(e.to_string()))?;
+    if model.backbone.is_none() {
+        return Err(InferError::Options(format!(
+            "{}: inference from photos needs a model with an image backbone (relation or \
+             relation_joint)",
+            options.arch
+        )));
+    }
+    let spec = match &options.weights {
+        ModelWeights::Random => return Ok((model, None)),
+        ModelWeights::Checkpoint(spec) => spec,
+    };
+    let file = grouprec_io::weights_file(&spec.path);
+    if !file.is_file() {
+        return Err(InferError::NoWeights { path: file });
+    }
+    let spec = CheckpointSpec { path: file.clone(), ..spec.clone() };
+    let (model, report) = model
+        .import_checkpoint(&spec)
+        .map_err(|source| InferError::Weights { arch: options.arch, source })?;
+    Ok((model, Some((file, report))))
+}
+
+impl Pipeline {
+    /// Loads the model, the body model and the detector once. Fails on anything that would
+    /// fail every image: weights that do not fit, a body model without the Halpe regressor an
+    /// SMPL model needs, a detector checkpoint that does not read.
+    pub fn load(options: PipelineOptions, device: &Device) -> Result<Self, InferError> {
+        let mut loaded = Vec::new();
+        let (model, weights) = load_model(&options, device)?;
+        let weights_name = weights.map(|(file, report)| {
+            loaded.push(format!("read {}: {report}", file.display()));
+            file.display().to_string()
+        });
+        let head = model.head.config.head_kind;
+        let body = options.body.load()?;
+        let body_name = options.body.name();
+        let smpl = Smpl::new(&body, device);
+        if head == HeadKind::Smpl && !smpl.has_halpe() {
+            return Err(InferError::Options(format!(
+                "body model {body_name} has no Halpe-26 regressor: give J_regressor_halpe.npy \
+                 with it"
+            )));
+        }
+        let (boxes, detector_info) = match options.boxes {
+            BoxSource::Detector { spec, options: detector_options } => {
+                let (detector, import) = Detector::from_spec(&spec, detector_options, device)?;
+                let source = import.describe(&detector);
+                loaded.push(format!("read {}: {source}", spec.path.display()));
+                let info = DetectorInfo {
+                    source,
+                    weights: Some(spec.path.display().to_string()),
+                    min_score: f64::from(grouprec_detect::postprocess::DEMO_LOW_SCORE),
+                };
+                (Boxes::Detector(Box::new(detector)), info)
+            }
+            BoxSource::Given { origin, min_score, by_name } => {
+                let info =
+                    DetectorInfo { source: "boxes".into(), weights: Some(origin), min_score };
+                (Boxes::Given(by_name), info)
+            }
+        };
+        let model_info = ModelInfo {
+            kind: options.arch.to_string(),
+            weights: weights_name,
+            body_model: (head == HeadKind::Smpl).then_some(body_name),
+            relation: relation_text(&model.config),
+            gumbel_noise: options
+                .gumbel_seed
+                .map_or_else(|| "off".into(), |s| format!("sampled, seed {s}")),
+        };
+        Ok(Self {
+            joint_names: joint_names(head).into_iter().map(str::to_owned).collect(),
+            model,
+            smpl,
+            boxes,
+            detector_info,
+            model_info,
+            camera: options.camera,
+            read: options.read,
+            pictures: options.pictures,
+            samples_per_forward: options.samples_per_forward.max(1),
+            noise_seed: options.gumbel_seed,
+            device: device.clone(),
+            loaded,
+        })
+    }
+
+    /// What loading read, one line per file (`read <file>: <import report>`).
+    pub fn loaded(&self) -> &[String] {
+        &self.loaded
+    }
+
+    /// The loaded model.
+    pub fn model(&self) -> &GroupRec {
+        &self.model
+    }
+
+    /// The results' `model` record.
+    pub fn model_info(&self) -> &ModelInfo {
+        &self.model_info
+    }
+
+    /// Decodes, detects and cameras one photo.
+    fn prepare(&self, path: &Path) -> Result<(RgbImage, Vec<PersonBox>, ImageCamera), InferError> {
+        let image = read_rgb_with(path, &self.read)?;
+        let in_image = |source: InferError| InferError::InImage {
+            path: path.to_owned(),
+            source: Box::new(source),
+        };
+        let boxes = match &self.boxes {
+            Boxes::Detector(d) => d.detect(&image).map_err(|e| in_image(e.into()))?,
+            Boxes::Given(by_name) => by_name.get(&file_name(path)).cloned().unwrap_or_default(),
+        };
+        let camera = self.camera.resolve(image.width(), image.height()).map_err(in_image)?;
+        Ok((image, boxes, camera))
+    }
+
+    /// Reconstructs the people of several photos, their samples sharing forward passes. Each
+    /// image's result or its own failure (decoding, detection), in input order; the outer
+    /// error is a failure of the model itself, which would fail every image.
+    pub fn run_images(
+        &self,
+        paths: &[PathBuf],
+    ) -> Result<Vec<Result<ImageOutput, InferError>>, InferError> {
+        let prepared: Vec<_> = paths.iter().map(|p| self.prepare(p)).collect();
+        let ready: Vec<(usize, &RgbImage, &[PersonBox], ImageCamera)> = prepared
+            .iter()
+            .enumerate()
+            .filter_map(|(i, p)| p.as_ref().ok().map(|(img, b, c)| (i, img, b.as_slice(), *c)))
+            .collect();
+        let jobs: Vec<ImageJob<'_>> = ready
+            .iter()
+            .map(|&(_, image, boxes, camera)| ImageJob { image, boxes, camera })
+            .collect();
+        let reconstructor = Reconstructor {
+            model: &self.model,
+            smpl: &self.smpl,
+            device: self.device.clone(),
+            samples_per_forward: self.samples_per_forward,
+            noise_seed: self.noise_seed,
+        };
+        let mut recs = reconstructor.reconstruct(&jobs)?.into_iter();
+        let mut out = Vec::with_capacity(paths.len());
+        for (path, prepared) in paths.iter().zip(prepared) {
+            out.push(prepared.map(|(image, _, camera)| {
+                let reconstruction = recs.next().unwrap_or_default();
+                let result = image_result(self.context(path, &image, camera), &reconstruction);
+                ImageOutput { path: path.clone(), image, reconstruction, result }
+            }));
+        }
+        Ok(out)
+    }
+
+    /// [`Self::run_images`] of one photo.
+    pub fn run_image(&self, path: &Path) -> Result<ImageOutput, InferError> {
+        let mut out = self.run_images(&[path.to_owned()])?;
+        out.pop().unwrap_or_else(|| Err(InferError::Model("no result".into())))
+    }
+
+    fn context(&self, path: &Path, image: &RgbImage, camera: ImageCamera) -> ResultContext {
+        ResultContext {
+            image: ImageInfo {
+                path: path.display().to_string(),
+                width: image.width(),
+                height: image.height(),
+            },
+            camera: CameraInfo {
+                source: self.camera.name().into(),
+                focal: camera.focal,
+                principal_point: camera.principal_point,
+            },
+            model: self.model_info.clone(),
+            detector: self.detector_info.clone(),
+            joint_names: self.joint_names.clone(),
+        }
+    }
+
+    /// The files of one image's result (names relative to the output folder) and their bytes.
+    pub fn output_files(
+        &self,
+        output: &ImageOutput,
+        stem: &str,
+    ) -> Result<Vec<(PathBuf, Vec<u8>)>, InferError> {
+        result_files(
+            stem,
+            &output.result,
+            &output.reconstruction,
+            &output.image,
+            self.smpl.faces(),
+            self.pictures,
+        )
+    }
+
+    /// Writes one image's files under `dir` as `<stem>…`; an error names the image and the
+    /// file.
+    pub fn write_outputs(
+        &self,
+        output: &ImageOutput,
+        dir: &Path,
+        stem: &str,
+    ) -> Result<(), InferError> {
+        self.output_files(output, stem).and_then(|files| write_files(dir, &files)).map_err(
+            |source| InferError::InImage { path: output.path.clone(), source: Box::new(source) },
+        )
+    }
+
+    /// Runs every image, `batch_images` per forward pass, and writes their files under `dir`
+    /// (created if missing). `on_image` hears of each image once it is done: its people, or
+    /// its error. A failure of the model itself stops the run.
+    pub fn run(
+        &self,
+        images: &[PathBuf],
+        dir: &Path,
+        batch_images: usize,
+        mut on_image: impl FnMut(&Path, Result<usize, &InferError>),
+    ) -> Result<InferSummary, InferError> {
+        std::fs::create_dir_all(dir).map_err(|e| InferError::io(dir, "creating", e))?;
+        let stems = unique_stems(images);
+        let mut summary = InferSummary::default();
+        let indices: Vec<usize> = (0..images.len()).collect();
+        for batch in indices.chunks(batch_images.max(1)) {
+            let paths: Vec<PathBuf> = batch.iter().map(|&i| images[i].clone()).collect();
+            for (&i, outcome) in batch.iter().zip(self.run_images(&paths)?) {
+                let written = outcome.and_then(|output| {
+                    self.write_outputs(&output, dir, &stems[i])?;
+                    Ok(output.reconstruction.people.len())
+                });
+                match written {
+                    Ok(people) => {
+                        on_image(&images[i], Ok(people));
+                        summary.written += 1;
+                        summary.people += people;
+                    }
+                    Err(e) => {
+                        on_image(&images[i], Err(&e));
+                        summary.failed.push((images[i].clone(), e));
+                    }
+                }
+            }
+        }
+        Ok(summary)
+    }
+}
+
+/// The files of one image's result, by name relative to the output folder (the module docs'
+/// layout): the JSON record, the npz, meshes and, with `pictures`, the PNGs.
+pub fn result_files(
+    stem: &str,
+    result: &ImageResult,
+    rec: &Reconstruction,
+    image: &RgbImage,
+    faces: &[[u32; 3]],
+    pictures: bool,
+) -> Result<Vec<(PathBuf, Vec<u8>)>, InferError> {
+    // NaN would be written as JSON `null` and break every reader of the schema.
+    if let Some(i) = rec.people.iter().position(|p| !p.is_finite()) {
+        return Err(InferError::Model(format!(
+            "the model predicted non-finite values for person {i} (broken weights?)"
+        )));
+    }
+    let named = |suffix: &str| PathBuf::from(format!("{stem}{suffix}"));
+    let json = serde_json::to_vec_pretty(result).map_err(|e| InferError::Encode(e.to_string()))?;
+    let mut files = vec![(named(".json"), json)];
+    let camera = result.camera.camera();
+    if result.model.body_model.is_some() {
+        files.push((named("_smpl.npz"), smplx_npz(rec)?));
+        for (i, p) in rec.people.iter().enumerate() {
+            if let Some(v) = &p.vertices {
+                let obj = scene::obj(v, faces)?;
+                files.push((Path::new(stem).join(format!("person_{i:03}.obj")), obj));
+            }
+        }
+        files.push((named(".glb"), scene::glb(rec, faces)?));
+        if pictures {
+            files.push((
+                named("_overlay.png"),
+                scene::png(&scene::overlay(image, rec, faces, camera)?)?,
+            ));
+            files.push((
+                named("_side.png"),
+                scene::png(&scene::side_view(image, rec, faces, camera)?)?,
+            ));
+        }
+    } else {
+        files.push((named("_joints.npz"), joints_npz(rec)?));
+        if pictures {
+            let names: Vec<&str> = result.joint_names.iter().map(String::as_str).collect();
+            files.push((
+                named("_skeleton.png"),
+                scene::png(&scene::skeleton_overlay(image, rec, &names)?)?,
+            ));
+        }
+    }
+    Ok(files)
+}
+
+/// Writes `files` (names relative to `root`) atomically, creating their folders.
+pub fn write_files(root: &Path, files: &[(PathBuf, Vec<u8>)]) -> Result<(), InferError> {
+    for (rel, bytes) in files {
+        let path = root.join(rel);
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).map_err(|e| InferError::io(dir, "creating", e))?;
+        }
+        write_atomic(&path, bytes).map_err(|e| InferError::Io {
+            path: e.path,
+            what: "writing",
+            source: e.source,
+        })?;
+    }
+    Ok(())
+}
