@@ -1,5 +1,6 @@
-//! `grouprec-bench`: the project's benchmark harness, apart from the user binary —
-//! `cargo run --release -p grouprec-bench -- all --torch`.
+//! `grouprec-bench`: the project's benchmark harness — it measures and prints tables, never
+//! asserts — kept apart so the user binary carries no benchmark or PyTorch code
+//! (`cargo run --release -p grouprec-bench -- all --torch`).
 //!
 //! - `all`: every CPU workload in one table, each row and side in its own process, beside the
 //!   PyTorch reference scripts of `scripts/torch_reference/` (`--torch`) — backbones, YOLOX,
