@@ -45,9 +45,11 @@ fn eval_writes_the_report_of_the_library_run() {
         .output()
         .unwrap();
     assert!(cli.status.success(), "{}", String::from_utf8_lossy(&cli.stderr));
-    let written: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
-    assert_eq!(written, serde_json::to_value(&report).unwrap());
+    // Compared as text: serde_json's default float parser may land one ulp off the shortest
+    // representation it wrote (409.67716897524923 read back as 409.6771689752492), so a
+    // parsed comparison can fail for equal reports.
+    let written = std::fs::read_to_string(out.join("report.json")).unwrap();
+    assert_eq!(written, serde_json::to_string_pretty(&report).unwrap());
     let markdown = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert_eq!(markdown, report.to_markdown());
     let stderr = String::from_utf8_lossy(&cli.stderr);
