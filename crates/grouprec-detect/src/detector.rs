@@ -5,9 +5,10 @@ use std::path::Path;
 
 use burn::prelude::*;
 use grouprec_image::RgbImage;
-use grouprec_image::letterbox::letterbox;
+use grouprec_image::letterbox::{LetterboxError, letterbox};
 
 use crate::postprocess::{DEMO_CONF_THRESHOLD, DEMO_NMS_THRESHOLD, postprocess};
+use crate::tiles::{SliceBox, TileOptions, merge, slice_boxes};
 use crate::weights::{CheckpointFormat, DetectorKind};
 use crate::{DetectError, Detection, Preprocessing, Yolox, YoloxConfig, person_filter};
 
@@ -179,17 +180,52 @@ impl Detector {
     /// Letterbox, network and `postprocess` of one image: every detection of every class, in
     /// NMS order, in network-input pixels, with the letterbox ratio that maps them back.
     pub fn predict(&self, img: &RgbImage) -> Result<(Vec<Detection>, f64), DetectError> {
+        let mut out = self.predict_batch(&[img])?;
+        out.pop().ok_or_else(|| DetectError::Prediction("no output for the image".into()))
+    }
+
+    /// [`Self::predict`] of several images in one forward pass: each letterboxed alone, the
+    /// inputs stacked into one batch, each image's predictions post-processed alone (batch
+    /// normalisation uses running statistics, so no image changes another's result).
+    ///
+    /// # Shapes
+    /// - output: one `(detections, ratio)` per image, in input order
+    pub fn predict_batch(
+        &self,
+        images: &[&RgbImage],
+    ) -> Result<Vec<(Vec<Detection>, f64)>, DetectError> {
         check_input_hw(self.input_hw)?;
-        let input = letterbox(img, self.input_hw, self.preprocessing)?;
-        let x = input.to_tensor(&self.device);
-        let prediction: Vec<f32> = self.model.forward(x).into_data().iter::<f32>().collect();
-        let dets = postprocess(
-            &prediction,
-            self.model.num_classes(),
-            self.conf_threshold,
-            self.nms_threshold,
-        )?;
-        Ok((dets, input.ratio))
+        if images.is_empty() {
+            return Ok(Vec::new());
+        }
+        let inputs = images
+            .iter()
+            .map(|img| letterbox(img, self.input_hw, self.preprocessing))
+            .collect::<Result<Vec<_>, _>>()?;
+        let [h, w] = self.input_hw;
+        let data: Vec<f32> = inputs.iter().flat_map(|i| i.data.iter().copied()).collect();
+        let x = Tensor::<1>::from_floats(data.as_slice(), &self.device).reshape([
+            inputs.len(),
+            3,
+            h,
+            w,
+        ]);
+        let output = self.model.forward(x);
+        let [_, anchors, width] = output.dims();
+        let prediction: Vec<f32> = output.into_data().iter::<f32>().collect();
+        prediction
+            .chunks_exact(anchors * width)
+            .zip(&inputs)
+            .map(|(rows, input)| {
+                let dets = postprocess(
+                    rows,
+                    self.model.num_classes(),
+                    self.conf_threshold,
+                    self.nms_threshold,
+                )?;
+                Ok((dets, input.ratio))
+            })
+            .collect()
     }
 
     /// The demo's detection of one image: [`Self::predict`], then the person filter; boxes in
@@ -197,11 +233,82 @@ impl Detector {
     /// score).
     pub fn detect(&self, img: &RgbImage) -> Result<Vec<PersonBox>, DetectError> {
         let (dets, ratio) = self.predict(img)?;
-        let (boxes, scores) = person_filter(&dets, ratio);
-        Ok(boxes
-            .into_iter()
-            .zip(scores)
-            .map(|(b, s)| PersonBox { bbox: b.map(f64::from), score: f64::from(s) })
-            .collect())
+        Ok(people(&dets, ratio))
     }
+
+    /// Slicing-aided detection (`sahi`'s `get_sliced_prediction`, see [`crate::tiles`]): the
+    /// image cut by [`slice_boxes`], every slice detected as [`Self::detect`] detects a photo
+    /// (letterbox, network, official NMS, person filter), [`TileOptions::batch`] slices per
+    /// forward pass, each slice's boxes shifted back by its corner; with
+    /// [`TileOptions::full_image_pass`] and more than one slice, the boxes of [`Self::detect`]
+    /// on the whole image added; then, when there is more than one box, all of them merged by
+    /// [`merge`] with [`TileOptions::merge`].
+    ///
+    /// # Shapes
+    /// - output: boxes in original-image pixels (not clipped), in descending score
+    ///
+    /// # Errors
+    /// [`DetectError::Tiles`] for invalid options ([`TileOptions::validate`]); an empty image
+    /// as [`Self::detect`].
+    pub fn detect_tiled(
+        &self,
+        img: &RgbImage,
+        options: &TileOptions,
+    ) -> Result<Vec<PersonBox>, DetectError> {
+        options.validate(self.input_hw)?;
+        let (width, height) = img.dimensions();
+        if width == 0 || height == 0 {
+            return Err(LetterboxError::EmptyImage { width, height }.into());
+        }
+        let slices =
+            slice_boxes(height as usize, width as usize, options.slice_spec(self.input_hw))?;
+        let mut found = Vec::new();
+        for chunk in slices.chunks(options.batch) {
+            let crops = chunk.iter().map(|s| crop(img, s)).collect::<Result<Vec<_>, _>>()?;
+            let refs: Vec<&RgbImage> = crops.iter().collect();
+            for (slice, (dets, ratio)) in chunk.iter().zip(self.predict_batch(&refs)?) {
+                let (dx, dy) = (slice.x1 as f64, slice.y1 as f64);
+                found.extend(people(&dets, ratio).into_iter().map(|p| {
+                    let [x1, y1, x2, y2] = p.bbox;
+                    PersonBox { bbox: [x1 + dx, y1 + dy, x2 + dx, y2 + dy], ..p }
+                }));
+            }
+        }
+        if slices.len() > 1 && options.full_image_pass {
+            found.extend(self.detect(img)?);
+        }
+        if found.len() > 1 { merge(&found, &options.merge) } else { Ok(found) }
+    }
+}
+
+/// The person filter's boxes in original-image pixels as [`PersonBox`]es.
+fn people(dets: &[Detection], ratio: f64) -> Vec<PersonBox> {
+    let (boxes, scores) = person_filter(dets, ratio);
+    boxes
+        .into_iter()
+        .zip(scores)
+        .map(|(b, s)| PersonBox { bbox: b.map(f64::from), score: f64::from(s) })
+        .collect()
+}
+
+/// The pixels of `slice` (inside `img`) as an image of their own.
+fn crop(img: &RgbImage, slice: &SliceBox) -> Result<RgbImage, DetectError> {
+    let stride = img.width() as usize * 3;
+    let (row, raw) = (slice.width() * 3, img.as_raw());
+    let mut data = Vec::with_capacity(row * slice.height());
+    for y in slice.y1..slice.y2 {
+        let start = y * stride + slice.x1 * 3;
+        let pixels = raw.get(start..start + row).ok_or_else(|| outside(img, slice))?;
+        data.extend_from_slice(pixels);
+    }
+    RgbImage::from_raw(slice.width() as u32, slice.height() as u32, data)
+        .ok_or_else(|| outside(img, slice))
+}
+
+fn outside(img: &RgbImage, slice: &SliceBox) -> DetectError {
+    DetectError::Tiles(format!(
+        "slice {slice:?} is not inside the {}x{} image",
+        img.width(),
+        img.height()
+    ))
 }

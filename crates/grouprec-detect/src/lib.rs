@@ -13,6 +13,7 @@
 //! | `yolox/data/data_augment.py::preproc` | `grouprec_image::letterbox` ([`Preprocessing`]) |
 //! | `yolox/utils/boxes.py::postprocess` | [`postprocess()`], [`batched_nms`], [`nms`] |
 //! | demo `Predictor.predict` (person filter) | [`person_filter`], [`Detector::detect`] |
+//! | `sahi` (slicing-aided hyper inference: slices, `GREEDYNMM` / `NMM` / `NMS` merge) | [`tiles`], [`Detector::detect_tiled`] |
 //!
 //! A module path is the official key: `backbone.backbone.dark5.1.conv1.bn.running_var`,
 //! `head.cls_convs.2.1.conv.weight`. `nn.Sequential`s are tuples or `Vec`s (members named
@@ -32,6 +33,7 @@ mod blocks;
 mod detector;
 mod model;
 pub mod postprocess;
+pub mod tiles;
 mod weights;
 
 pub use blocks::{BN_EPS, BaseConv, Bottleneck, Conv, CspLayer, DwConv, Focus, SppBottleneck};
@@ -100,7 +102,14 @@ pub enum DetectError {
     /// Predictions that are not rows of `5 + classes` values.
     #[error("predictions: {0}")]
     Prediction(String),
+    /// Tiled-detection options that cannot work (a slice of no pixels, an overlap ratio
+    /// outside `[0, 1)`, a match threshold outside `[0, 1]`, no slice per batch) or boxes
+    /// that cannot be merged (not finite).
+    #[error("tiled detection: {0}")]
+    Tiles(String),
 }
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tiles_tests;
