@@ -13,6 +13,7 @@ mod metrics;
 mod parity;
 mod relation_head;
 mod relation_joint;
+mod sahi;
 mod smpl_golden;
 mod smpl_grad;
 mod smpl_loaders;

@@ -12,7 +12,14 @@ fn every_known_golden_passes_on_each_cpu_backend() {
 
 fn assert_every_golden_passes(name: &str, report: &grouprec_parity::ParityReport) {
     println!("{name}:\n{report}");
-    for golden in ["smpl_golden[pkl]", "smpl_golden[npz]", "geometry_golden", "training_golden"] {
+    let expected = [
+        "smpl_golden[pkl]",
+        "smpl_golden[npz]",
+        "geometry_golden",
+        "training_golden",
+        "sahi_golden",
+    ];
+    for golden in expected {
         assert!(report.rows.iter().any(|r| r.golden == golden), "{name}: no rows for {golden}");
     }
     assert!(report.all_pass(), "{name}: failures {:?}", report.failures());

@@ -10,6 +10,7 @@ mod check_images;
 mod check_losses;
 mod check_metrics;
 mod check_relation_head;
+mod check_sahi;
 mod check_smpl;
 mod check_training;
 mod check_yolox;
@@ -19,6 +20,7 @@ mod report;
 
 pub use check_full_models::{FULL_MODEL_TOLERANCE, formula_model, manifest};
 pub use check_images::IMAGE_TOLERANCE;
+pub use check_sahi::SAHI_TOLERANCE;
 pub use check_yolox::{
     YOLOX_MANIFEST, YOLOX_NETWORK_TOLERANCE, YOLOX_NMS_TOLERANCE, YOLOX_PREPROC_TOLERANCE,
     yolox_formula_model,
@@ -78,7 +80,7 @@ struct Check {
     run: fn(&Golden, &Path, &Device) -> Result<Vec<ParityRow>, ParityError>,
 }
 
-const CHECKS: [Check; 11] = [
+const CHECKS: [Check; 12] = [
     Check { stem: "smpl_golden", run: check_smpl::check },
     Check { stem: "geometry_golden", run: check_geometry::check },
     Check { stem: "losses_golden", run: check_losses::check },
@@ -88,6 +90,7 @@ const CHECKS: [Check; 11] = [
     Check { stem: "metrics_golden", run: check_metrics::check },
     Check { stem: "crops_golden", run: check_crops::check },
     Check { stem: "yolox_golden", run: check_yolox::check },
+    Check { stem: "sahi_golden", run: check_sahi::check },
     Check { stem: "image_decode_golden", run: check_images::check },
     Check { stem: "training_golden", run: check_training::check },
 ];
