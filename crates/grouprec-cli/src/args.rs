@@ -7,6 +7,9 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use grouprec_data::config::DatasetConfig;
+use grouprec_detect::tiles::{
+    MatchMetric, MergeKind, MergeSpec, SAHI_MATCH_THRESHOLD, SAHI_OVERLAP, SliceSize, TileOptions,
+};
 use grouprec_detect::{DetectorOptions, InputSize, Preprocessing};
 use grouprec_image::ReadOptions;
 use grouprec_io::CheckpointSpec;
@@ -79,6 +82,28 @@ pub enum PreprocessingArg {
     Raw,
 }
 
+/// `--tile-merge`: SAHI's postprocess types.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TileMergeArg {
+    /// Greedy non-maximum merging (SAHI's default): each best remaining box absorbs the boxes
+    /// that overlap it; the merged box is their union.
+    Greedynmm,
+    /// Non-maximum merging: as greedy, but merged boxes bring their own overlaps along.
+    Nmm,
+    /// Non-maximum suppression: the best box is kept, the ones overlapping it dropped.
+    Nms,
+}
+
+/// `--tile-metric`: SAHI's match metrics.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TileMetricArg {
+    /// Intersection over the smaller box (SAHI's default): a person cut by a slice edge
+    /// matches the whole person.
+    Ios,
+    /// Intersection over union.
+    Iou,
+}
+
 /// The detector's options on the command line (`infer`).
 #[derive(Debug, Clone, Args)]
 pub struct DetectorArgs {
@@ -95,6 +120,28 @@ pub struct DetectorArgs {
     pub detector_preprocessing: PreprocessingArg,
     #[command(flatten)]
     pub detector_layout: DetectorLayoutArgs,
+    /// Slicing-aided detection (SAHI) for large crowd photos: the detector runs on
+    /// overlapping slices and on the whole photo, and their boxes are merged. `auto`: slices of
+    /// the detector input size (no slice is shrunk); or a slice size in pixels, `SIZE` or
+    /// `HxW` (SAHI's default is 512).
+    #[arg(long, value_name = "auto|SIZE")]
+    pub tiles: Option<SliceSize>,
+    /// Overlap of neighbouring slices, a fraction of the slice size in [0, 1).
+    #[arg(long, value_name = "RATIO", default_value_t = SAHI_OVERLAP, requires = "tiles")]
+    pub tile_overlap: f64,
+    /// How the boxes of the slices and of the whole photo are merged.
+    #[arg(long, value_enum, default_value = "greedynmm", requires = "tiles")]
+    pub tile_merge: TileMergeArg,
+    /// How the overlap of two boxes is measured for the merge.
+    #[arg(long, value_enum, default_value = "ios", requires = "tiles")]
+    pub tile_metric: TileMetricArg,
+    /// Boxes overlapping by at least this much (`--tile-metric`) are merged, in [0, 1].
+    #[arg(long, value_name = "T", default_value_t = SAHI_MATCH_THRESHOLD, requires = "tiles")]
+    pub tile_threshold: f64,
+    /// With `--tiles`, detect on the slices only (SAHI also detects on the whole photo, which
+    /// finds the people larger than a slice).
+    #[arg(long, requires = "tiles")]
+    pub no_full_image_pass: bool,
 }
 
 impl DetectorArgs {
@@ -108,6 +155,31 @@ impl DetectorArgs {
             },
             input_hw: Some(self.detector_size.0),
         }
+    }
+
+    /// The tiled detection of `--tiles` and its flags, checked against the detector size;
+    /// `None` without `--tiles`.
+    pub fn tiles(&self) -> anyhow::Result<Option<TileOptions>> {
+        let Some(slice) = self.tiles else { return Ok(None) };
+        let kind = match self.tile_merge {
+            TileMergeArg::Greedynmm => MergeKind::GreedyNmm,
+            TileMergeArg::Nmm => MergeKind::Nmm,
+            TileMergeArg::Nms => MergeKind::Nms,
+        };
+        let metric = match self.tile_metric {
+            TileMetricArg::Ios => MatchMetric::Ios,
+            TileMetricArg::Iou => MatchMetric::Iou,
+        };
+        let options = TileOptions {
+            slice,
+            overlap_h: self.tile_overlap,
+            overlap_w: self.tile_overlap,
+            merge: MergeSpec { kind, metric, threshold: self.tile_threshold },
+            full_image_pass: !self.no_full_image_pass,
+            ..TileOptions::default()
+        };
+        options.validate(self.detector_size.0)?;
+        Ok(Some(options))
     }
 }
 

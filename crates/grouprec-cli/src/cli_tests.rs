@@ -306,3 +306,77 @@ fn commands_that_decode_images_take_image_max_bytes() {
     crate::args::ImageLimitArgs { image_max_bytes: Some(gib8) }.apply(&mut data.datasets);
     assert_eq!(keys(&data), [gib8, gib8]);
 }
+
+#[test]
+fn infer_takes_tiled_detection_and_refuses_it_with_given_boxes() {
+    use grouprec_detect::tiles::{
+        DEFAULT_TILE_BATCH, MatchMetric, MergeKind, MergeSpec, SliceSize, TileOptions,
+    };
+    let infer = |line: &str| match parse(line) {
+        Command::Infer(a) => a,
+        other => panic!("{other:?}"),
+    };
+    let base = "grouprec infer a.jpg --random-weights --detector-weights d.pth";
+    assert_eq!(infer(base).detector.tiles().unwrap(), None);
+    let tiled = infer(&format!(
+        "{base} --tiles 640x800 --tile-overlap 0.3 --tile-merge nms --tile-metric iou \
+         --tile-threshold 0.6 --no-full-image-pass"
+    ));
+    assert_eq!(
+        tiled.detector.tiles().unwrap(),
+        Some(TileOptions {
+            slice: SliceSize::Fixed([640, 800]),
+            overlap_h: 0.3,
+            overlap_w: 0.3,
+            merge: MergeSpec { kind: MergeKind::Nms, metric: MatchMetric::Iou, threshold: 0.6 },
+            full_image_pass: false,
+            batch: DEFAULT_TILE_BATCH,
+        })
+    );
+    // `auto` and a side alone take SAHI's defaults for the rest
+    let auto = infer(&format!("{base} --tiles auto")).detector.tiles().unwrap().unwrap();
+    assert_eq!(auto, TileOptions { slice: SliceSize::Auto, ..TileOptions::default() });
+    let side = infer(&format!("{base} --tiles 512")).detector.tiles().unwrap().unwrap();
+    assert_eq!(side, TileOptions::default());
+    // the tile flags only with --tiles; sizes and names checked when parsing
+    for flags in [
+        "--tile-overlap 0.3",
+        "--tile-merge nms",
+        "--tile-metric iou",
+        "--tile-threshold 0.6",
+        "--no-full-image-pass",
+        "--tiles",
+        "--tiles 0",
+        "--tiles 64x0",
+        "--tiles big",
+        "--tiles 512 --tile-merge lsnms",
+        "--tiles 512 --tile-metric giou",
+    ] {
+        rejects(&format!("{base} {flags}"));
+    }
+    // values out of range: one error naming the value, before anything is loaded
+    for (flags, says) in [
+        ("--tiles 512 --tile-overlap 1", "overlap height ratio 1: must be at least 0"),
+        ("--tiles 512 --tile-overlap=-0.2", "ratio -0.2"),
+        ("--tiles auto --tile-threshold 1.5", "match threshold 1.5"),
+    ] {
+        let err = infer(&format!("{base} {flags}")).detector.tiles().unwrap_err().to_string();
+        assert!(err.contains(says), "{flags}: {err}");
+    }
+    // given boxes mean no detector: --tiles with --boxes is one clear line, before the boxes
+    // file is read
+    let given = infer("grouprec infer a.jpg --random-weights --boxes missing.json --tiles auto");
+    let err = crate::error_line::one_line(given.options().unwrap_err().as_ref());
+    assert!(!err.contains('\n') && err.contains("--tiles") && err.contains("--boxes"), "{err}");
+    assert!(!err.contains("missing.json"), "{err}");
+}
+
+#[test]
+fn infer_notes_the_neighbourhoods_for_crowds_beyond_a_sample() {
+    use grouprec_model::RelationMode;
+    let note = crate::infer_cmd::crowd_note(RelationMode::Chunks, 8, 2).unwrap();
+    assert!(note.starts_with("note: 2 image(s) have more than 8 people"), "{note}");
+    assert!(note.contains("--relation neighbourhoods"), "{note}");
+    assert_eq!(crate::infer_cmd::crowd_note(RelationMode::Chunks, 8, 0), None);
+    assert_eq!(crate::infer_cmd::crowd_note(RelationMode::Neighbourhoods, 8, 3), None);
+}

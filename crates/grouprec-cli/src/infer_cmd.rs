@@ -97,7 +97,13 @@ pub struct InferArgs {
 
 impl InferArgs {
     /// The pipeline's options; the boxes file and the intrinsics file are read here.
-    fn options(&self) -> anyhow::Result<PipelineOptions> {
+    pub(crate) fn options(&self) -> anyhow::Result<PipelineOptions> {
+        if self.boxes.is_some() && self.detector.tiles.is_some() {
+            bail!(
+                "--tiles slices the photos for the detector, and --boxes replaces the detector \
+                 with given boxes: give one of them"
+            );
+        }
         let weights = match &self.weights {
             Some(path) => ModelWeights::Checkpoint(self.layout.spec(path)),
             None => ModelWeights::Random,
@@ -114,6 +120,7 @@ impl InferArgs {
             (None, Some(path)) => BoxSource::Detector {
                 spec: self.detector.detector_layout.spec(path),
                 options: self.detector.options(),
+                tiles: self.detector.tiles()?,
             },
             (None, None) => {
                 bail!("give --detector-weights (YOLOX checkpoint) or --boxes (detections file)")
@@ -146,6 +153,19 @@ impl InferArgs {
     }
 }
 
+/// The note after a run whose images hold more people than a sample of `chunks` has slots:
+/// those people were reconstructed in samples that never interact. `None` when no image was
+/// that crowded or the relation is not `chunks`.
+pub(crate) fn crowd_note(relation: RelationMode, slots: usize, crowded: usize) -> Option<String> {
+    (relation == RelationMode::Chunks && crowded > 0).then(|| {
+        format!(
+            "note: {crowded} image(s) have more than {slots} people, reconstructed in samples of \
+             {slots} in detection order that never interact; --relation neighbourhoods reasons \
+             over the whole crowd, each person with their {slots} nearest"
+        )
+    })
+}
+
 fn progress(len: u64) -> indicatif::ProgressBar {
     crate::progress::bar(len, "infer {bar:40} {pos}/{len} images [{elapsed}<{eta}] {msg}")
 }
@@ -172,13 +192,21 @@ pub fn run(args: &InferArgs) -> anyhow::Result<ExitCode> {
         eprintln!("note: no --body-model: meshes use the licence-free surrogate (not SMPL)");
     }
     let bar = progress(inputs.images.len() as u64);
+    let config = &pipeline.model().config;
+    let (relation, slots) = (config.relation, config.slots);
+    let mut crowded = 0;
     let summary = pipeline.run(&inputs.images, &args.output, args.batch_images, |_, outcome| {
-        if let Err(e) = outcome {
-            bar.suspend(|| eprintln!("error: {}", crate::error_line::one_line(e)));
+        match outcome {
+            Ok(people) if people > slots => crowded += 1,
+            Ok(_) => {}
+            Err(e) => bar.suspend(|| eprintln!("error: {}", crate::error_line::one_line(e))),
         }
         bar.inc(1);
     })?;
     bar.finish_and_clear();
+    if let Some(note) = crowd_note(relation, slots, crowded) {
+        eprintln!("{note}");
+    }
     println!(
         "{} image(s) written to {} ({} people), {} failed",
         summary.written,

@@ -531,6 +531,26 @@ fn infer_inputs() {
         &["truncated.json"],
     );
     assert_fails(&infer("photo.png", &["--random-weights", "--boxes", "adir"]), &["adir"]);
+    // Given boxes mean no detector to tile; out-of-range tile options fail before any load.
+    assert_fails(
+        &infer("photo.png", &["--random-weights", "--boxes", "boxes.json", "--tiles", "auto"]),
+        &["--tiles", "--boxes", "give one of them"],
+    );
+    assert_fails(
+        &infer(
+            "photo.png",
+            &[
+                "--random-weights",
+                "--detector-weights",
+                "missing.pth",
+                "--tiles",
+                "512",
+                "--tile-overlap",
+                "1",
+            ],
+        ),
+        &["tiled detection: overlap height ratio 1"],
+    );
     assert!(tree(&dir.join("out")).is_empty(), "{:?}", tree(&dir.join("out")));
     let out = run_in(
         &dir,

@@ -14,6 +14,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
+use grouprec_detect::tiles::TileOptions;
 use grouprec_detect::{Detector, DetectorOptions};
 use grouprec_image::RgbImage;
 use grouprec_image::decode::{ReadOptions, read_rgb_with};
@@ -51,6 +52,9 @@ pub enum BoxSource {
         spec: CheckpointSpec,
         /// Preprocessing and input size overrides.
         options: DetectorOptions,
+        /// `Some`: slicing-aided detection ([`Detector::detect_tiled`]) with these options;
+        /// `None`: the whole photo in one letterboxed input, as the official demo.
+        tiles: Option<TileOptions>,
     },
     /// Given boxes per image file name (in detection order), e.g. a detections file read by
     /// `grouprec_data::detections::person_boxes_by_file_name`.
@@ -111,7 +115,7 @@ impl PipelineOptions {
 /// The boxes' source, loaded.
 #[derive(Debug)]
 enum Boxes {
-    Detector(Box<Detector>),
+    Detector(Box<Detector>, Option<TileOptions>),
     Given(BTreeMap<String, Vec<PersonBox>>),
 }
 
@@ -278,16 +282,20 @@ impl Pipeline {
             )));
         }
         let (boxes, detector_info) = match options.boxes {
-            BoxSource::Detector { spec, options: detector_options } => {
+            BoxSource::Detector { spec, options: detector_options, tiles } => {
                 let (detector, import) = Detector::from_spec(&spec, detector_options, device)?;
-                let source = import.describe(&detector);
+                let mut source = import.describe(&detector);
+                if let Some(tiles) = &tiles {
+                    tiles.validate(detector.input_hw)?;
+                    source.push_str(&format!("; {}", tiles.describe(detector.input_hw)));
+                }
                 loaded.push(format!("read {}: {source}", spec.path.display()));
                 let info = DetectorInfo {
                     source,
                     weights: Some(spec.path.display().to_string()),
                     min_score: f64::from(grouprec_detect::postprocess::DEMO_LOW_SCORE),
                 };
-                (Boxes::Detector(Box::new(detector)), info)
+                (Boxes::Detector(Box::new(detector), tiles), info)
             }
             BoxSource::Given { origin, min_score, by_name } => {
                 let info =
@@ -344,7 +352,11 @@ impl Pipeline {
             source: Box::new(source),
         };
         let boxes = match &self.boxes {
-            Boxes::Detector(d) => d.detect(&image).map_err(|e| in_image(e.into()))?,
+            Boxes::Detector(d, tiles) => match tiles {
+                Some(tiles) => d.detect_tiled(&image, tiles),
+                None => d.detect(&image),
+            }
+            .map_err(|e| in_image(e.into()))?,
             Boxes::Given(by_name) => by_name.get(&file_name(path)).cloned().unwrap_or_default(),
         };
         let camera = self.camera.resolve(image.width(), image.height()).map_err(in_image)?;

@@ -211,3 +211,62 @@ fn stems_stay_unique_and_folders_list_images_only() {
     assert_eq!(found.empty_folders, [empty]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A one-class YOLOX of Nano's multipliers (random weights) written as official-key
+/// safetensors.
+fn tiny_detector_file(dir: &Path) -> PathBuf {
+    let config =
+        grouprec_detect::YoloxConfig { depth: 0.33, width: 0.25, num_classes: 1, depthwise: false };
+    let path = dir.join("yolox_tiny.safetensors");
+    let model = config.init(&grouprec_device::flex());
+    std::fs::write(&path, model.export_safetensors().unwrap()).unwrap();
+    path
+}
+
+#[test]
+fn tiled_detection_is_what_the_pipeline_reconstructs() {
+    use grouprec_detect::tiles::{SliceSize, TileOptions};
+    use grouprec_detect::{Detector, DetectorOptions};
+
+    let device = grouprec_device::flex();
+    let dir = scratch("tiles");
+    let photo = dir.join("wide.png");
+    write_photo(&photo, 160, 64);
+    let spec = grouprec_io::CheckpointSpec::new(tiny_detector_file(&dir));
+    let detector_options = DetectorOptions { preprocessing: None, input_hw: Some([64, 64]) };
+    let tiles = TileOptions { slice: SliceSize::Auto, ..TileOptions::default() };
+    let source = |tiles| BoxSource::Detector {
+        spec: spec.clone(),
+        options: detector_options,
+        tiles: Some(tiles),
+    };
+    let options =
+        PipelineOptions::new(ModelKind::RelationJoint, ModelWeights::Random, source(tiles));
+    let pipeline = Pipeline::load(options, &device).unwrap();
+    let line = &pipeline.loaded()[0];
+    let described =
+        "; SAHI tiles auto = 64x64, overlap 0.2, greedynmm ios 0.5, with the full-image pass";
+    assert!(line.ends_with(described), "{line}");
+    let (detector, _) = Detector::from_spec(&spec, detector_options, &device).unwrap();
+    let image = grouprec_image::read_rgb(&photo).unwrap();
+    let expected = detector.detect_tiled(&image, &tiles).unwrap();
+    let output = pipeline.run_image(&photo).unwrap();
+    // every tiled box is a person, in detection order, or (degenerate) a skipped box
+    let r = &output.result;
+    assert!(!r.people.is_empty(), "the random detector finds someone");
+    let skipped: Vec<[f64; 4]> = r.skipped.iter().map(|s| s.bbox).collect();
+    let kept: Vec<[f64; 4]> =
+        expected.iter().map(|p| p.bbox).filter(|b| !skipped.contains(b)).collect();
+    assert_eq!(r.people.iter().map(|p| p.bbox).collect::<Vec<_>>(), kept);
+    assert_eq!(r.people.len() + skipped.len(), expected.len());
+    assert!(output.result.detector.source.contains("SAHI tiles auto = 64x64"));
+    // options that would fail every image fail the load
+    let bad = PipelineOptions::new(
+        ModelKind::RelationJoint,
+        ModelWeights::Random,
+        source(TileOptions { overlap_h: 1.0, ..tiles }),
+    );
+    let err = Pipeline::load(bad, &device).unwrap_err().to_string();
+    assert!(err.contains("tiled detection: overlap height ratio 1"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
