@@ -1,4 +1,4 @@
-//! The YOLOX person detector as burn-nn modules whose parameter paths are the official state-dict keys, with its decoding, NMS and the demo's person filter as pure functions — no image decoding, no file IO beyond weight import.
+//! The YOLOX person detector as burn-nn modules whose parameter paths are the official state-dict keys, with its decoding, NMS, the demo's person filter and SAHI's slicing and merging as pure functions — no image decoding, no file IO beyond weight import.
 //!
 //! The official GroupRec demo detects people with ByteTrack's YOLOX-X
 //! (`bytetrack_x_mot17.pth.tar`) before anything else; this crate is that step.
