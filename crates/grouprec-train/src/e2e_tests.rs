@@ -64,13 +64,15 @@ fn data(c: &TrainConfig) -> TrainData {
     TrainData::synthetic(c, &body_model(c).expect("body"), &device).expect("data")
 }
 
-/// Held by every test that trains: burn initialises parameters lazily, at their first use,
-/// from a device generator the whole process shares, so a run overlapping another run's first
-/// steps gets other initial weights — the straight and the resumed run of the resume test then
-/// differ from step 0 (observed when the test binary runs its tests in parallel).
+/// Held by every test of this binary that draws from burn's device generator — each that
+/// trains or initialises a model: burn initialises parameters lazily, at their first use, from
+/// a generator the whole process shares, so a draw of another test during a run's first step
+/// gives that run other initial weights. Landing between the first forward pass and the first
+/// optimizer step, it changes only the parameters no loss reaches (the optimizer is their
+/// first use): the resume test's final tensors then differ while every logged loss agrees.
 static RUNS: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-fn run_lock() -> std::sync::MutexGuard<'static, ()> {
+pub(crate) fn run_lock() -> std::sync::MutexGuard<'static, ()> {
     RUNS.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
@@ -140,7 +142,22 @@ fn training_lowers_the_loss_and_resume_is_bit_for_bit() {
     for file in [MODEL_FILE, OPTIMIZER_FILE] {
         let (ta, tb) = (tensors(&last_a.join(file)), tensors(&last_b.join(file)));
         assert!(ta.len() > 10, "{file}: {} tensors", ta.len());
-        assert!(ta == tb, "{file}: resumed tensors differ");
+        let differ: Vec<String> = ta
+            .iter()
+            .filter(|(k, a)| tb.get(*k) != Some(*a))
+            .map(|(k, (_, shape, a))| {
+                let f = |b: &[u8]| -> Vec<f32> {
+                    b.chunks_exact(4)
+                        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                        .collect()
+                };
+                let (x, y) = (f(a), tb.get(k).map(|t| f(&t.2)).unwrap_or_default());
+                let n = x.iter().zip(&y).filter(|(p, q)| p != q).count();
+                let d = x.iter().zip(&y).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
+                format!("{k} {shape:?}: {n} elements differ, max |d| {d:e}")
+            })
+            .collect();
+        assert!(ta == tb, "{file}: resumed tensors differ: {differ:#?}");
     }
     assert_eq!(r.test_last, r2.test_last);
     let _ = std::fs::remove_dir_all(&straight);

@@ -82,6 +82,8 @@ mod tests {
 
     #[test]
     fn the_synthetic_split_evaluates_in_chunks_and_whole_frames() {
+        // Its models draw from the generator the training tests share.
+        let _run = crate::e2e_tests::run_lock();
         // Tiny split, random weights: the run completes, counts add up, numbers are finite.
         let text = SYNTHETIC
             .replace("scenes = 16", "scenes = 2")
