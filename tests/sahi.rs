@@ -4,8 +4,7 @@
 use std::path::PathBuf;
 
 use grouprec_detect::tiles::{MergeSpec, SliceSpec, merge, slice_boxes};
-use grouprec_image::PersonBox;
-use grouprec_parity::{Golden, SAHI_TOLERANCE};
+use grouprec_parity::{Golden, SAHI_TOLERANCE, golden_boxes};
 use grouprec_tests::fixture;
 
 /// A fresh directory under the system temp dir, unique to this process and `name`.
@@ -49,14 +48,7 @@ fn the_golden_inputs_through_the_public_functions() {
     let last = slices.last().unwrap();
     assert_eq!([last.x1, last.y1, last.x2, last.y2], [25729, 14028, 26753, 15052]);
     let input = golden.get("merge.crowd.input").unwrap();
-    let boxes: Vec<PersonBox> = input
-        .data
-        .chunks_exact(5)
-        .map(|r| PersonBox {
-            bbox: [r[0], r[1], r[2], r[3]].map(f64::from),
-            score: f64::from(r[4]),
-        })
-        .collect();
+    let boxes = golden_boxes(&input.data);
     let merged = merge(&boxes, &MergeSpec::default()).unwrap();
     assert_eq!((boxes.len(), merged.len()), (109, 58));
     let best = boxes.iter().map(|b| b.score).fold(0.0, f64::max);

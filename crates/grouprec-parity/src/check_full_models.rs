@@ -63,17 +63,9 @@ pub fn formula_model(
 
 /// The golden's `input.*` tensors with its crops `input.img` (B, N, 3, H, W).
 fn golden_input(golden: &Golden, device: &Device) -> Result<GroupRecInput, ParityError> {
-    let t2 = |key: &str| golden.tensor::<2>(key, device);
     Ok(GroupRecInput {
         appearance: Appearance::Crops(golden.tensor::<5>("input.img", device)?),
-        slots: grouprec_model::Slots {
-            valid: t2("input.valid")?,
-            center: golden.tensor::<3>("input.center", device)?,
-            scale: t2("input.scale")?,
-            img_h: t2("input.img_h")?,
-            img_w: t2("input.img_w")?,
-            focal: t2("input.focal_length")?,
-        },
+        slots: crate::check_relation_head::golden_slots(golden, device)?,
     })
 }
 

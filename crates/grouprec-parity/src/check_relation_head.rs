@@ -34,17 +34,26 @@ pub(crate) fn golden_input(
     golden: &Golden,
     device: &Device,
 ) -> Result<RelationHeadInput, ParityError> {
-    let t2 = |key: &str| golden.tensor::<2>(key, device);
     Ok(RelationHeadInput {
         features: golden.tensor::<3>("input.features", device)?,
-        slots: grouprec_model::Slots {
-            valid: t2("input.valid")?,
-            center: golden.tensor::<3>("input.center", device)?,
-            scale: t2("input.scale")?,
-            img_h: t2("input.img_h")?,
-            img_w: t2("input.img_w")?,
-            focal: t2("input.focal_length")?,
-        },
+        slots: golden_slots(golden, device)?,
+    })
+}
+
+/// The golden's per-slot `input.*` tensors (mask, box centre and scale, image size, focal),
+/// the part the head and full-model goldens share.
+pub(crate) fn golden_slots(
+    golden: &Golden,
+    device: &Device,
+) -> Result<grouprec_model::Slots, ParityError> {
+    let t2 = |key: &str| golden.tensor::<2>(key, device);
+    Ok(grouprec_model::Slots {
+        valid: t2("input.valid")?,
+        center: golden.tensor::<3>("input.center", device)?,
+        scale: t2("input.scale")?,
+        img_h: t2("input.img_h")?,
+        img_w: t2("input.img_w")?,
+        focal: t2("input.focal_length")?,
     })
 }
 

@@ -19,6 +19,16 @@ use crate::{Golden, GoldenTensor, ParityError, ParityRow, relative_l2};
 /// are exact.
 pub const SAHI_TOLERANCE: f64 = 0.0;
 
+/// The golden's detection rows `x1, y1, x2, y2, score` (a flat `(n, 5)` tensor) as boxes.
+pub fn golden_boxes(rows: &[f32]) -> Vec<PersonBox> {
+    rows.chunks_exact(5)
+        .map(|r| PersonBox {
+            bbox: [r[0], r[1], r[2], r[3]].map(f64::from),
+            score: f64::from(r[4]),
+        })
+        .collect()
+}
+
 fn golden_error(golden: &Golden, reason: impl std::fmt::Display) -> ParityError {
     ParityError::Golden { file: golden.name.clone(), reason: reason.to_string() }
 }
@@ -107,14 +117,7 @@ pub(crate) fn check(
         if input.shape.len() != 2 || input.shape[1] != 5 {
             return Err(golden_error(golden, format!("`{input_key}` is {:?}", input.shape)));
         }
-        let boxes: Vec<PersonBox> = input
-            .data
-            .chunks_exact(5)
-            .map(|r| PersonBox {
-                bbox: [r[0], r[1], r[2], r[3]].map(f64::from),
-                score: f64::from(r[4]),
-            })
-            .collect();
+        let boxes = golden_boxes(&input.data);
         let prefix = format!("merge.{case}.");
         let outputs: Vec<String> = golden
             .keys()

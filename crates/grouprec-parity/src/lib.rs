@@ -20,7 +20,7 @@ mod report;
 
 pub use check_full_models::{FULL_MODEL_TOLERANCE, formula_model, manifest};
 pub use check_images::IMAGE_TOLERANCE;
-pub use check_sahi::SAHI_TOLERANCE;
+pub use check_sahi::{SAHI_TOLERANCE, golden_boxes};
 pub use check_yolox::{
     YOLOX_MANIFEST, YOLOX_NETWORK_TOLERANCE, YOLOX_NMS_TOLERANCE, YOLOX_PREPROC_TOLERANCE,
     yolox_formula_model,
