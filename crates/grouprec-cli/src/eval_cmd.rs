@@ -26,7 +26,7 @@ pub struct EvalArgs {
     /// default `output/eval/<protocol>`).
     #[arg(long)]
     pub output: Option<PathBuf>,
-    /// Device (cpu, ndarray, flex, wgpu); overrides the config's `device`.
+    /// Device (cpu, ndarray, flex, wgpu, cuda); overrides the config's `device`.
     #[arg(long)]
     pub device: Option<DeviceName>,
     /// Relation mode, overriding the config's `[model] relation`: `chunks` (official: samples

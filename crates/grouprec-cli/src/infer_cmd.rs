@@ -70,7 +70,7 @@ pub struct InferArgs {
     /// Output folder (default `output/infer`).
     #[arg(long, default_value = DEFAULT_OUTPUT)]
     pub output: PathBuf,
-    /// Device (cpu, ndarray, flex, wgpu).
+    /// Device (cpu, ndarray, flex, wgpu, cuda).
     #[arg(long, default_value = "cpu")]
     pub device: DeviceName,
     /// Focal length in pixels (principal point at the image centre).

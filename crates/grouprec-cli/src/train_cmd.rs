@@ -26,7 +26,7 @@ pub struct TrainArgs {
     /// `output/<run name>`.
     #[arg(long)]
     pub output: Option<PathBuf>,
-    /// Device (cpu, ndarray, flex, wgpu); default `[run] device`.
+    /// Device (cpu, ndarray, flex, wgpu, cuda); default `[run] device`.
     #[arg(long)]
     pub device: Option<DeviceName>,
     /// Epochs to train (a resumed run continues up to this many).

@@ -1,5 +1,9 @@
 //! Chooses a burn [`Device`] by name — the only place that maps the project's device names
-//! (`cpu`, `ndarray`, `flex`, `wgpu`) to backends; libraries just take `&Device`.
+//! (`cpu`, `ndarray`, `flex`, `wgpu`, `cuda`) to backends; libraries just take `&Device`.
+//!
+//! The GPU backends are cargo features (`wgpu`, `cuda`); a name whose backend is not compiled
+//! in, or whose driver this machine lacks (`cuda` without `libcuda.so.1`), is an error here
+//! rather than a panic at the first tensor.
 //!
 //! `cpu` means the faster of the two CPU backends **as measured on the project's 2-core
 //! reference machine** (`grouprec-bench all --rows smpl --device …`; see the README): currently [`FASTEST_CPU`].
@@ -42,6 +46,9 @@ pub enum DeviceName {
     Flex,
     /// wgpu (Vulkan/Metal/DX12; needs the `wgpu` cargo feature).
     Wgpu,
+    /// burn's CUDA backend on the first NVIDIA GPU (needs the `cuda` cargo feature and the
+    /// NVIDIA driver at run time; no CUDA toolkit is needed to build).
+    Cuda,
 }
 
 /// The CPU backend `cpu` resolves to: flex measured faster than ndarray for SMPL forward
@@ -49,8 +56,8 @@ pub enum DeviceName {
 pub const FASTEST_CPU: DeviceName = DeviceName::Flex;
 
 /// All names, in the order help texts list them.
-pub const ALL_DEVICE_NAMES: [DeviceName; 4] =
-    [DeviceName::Cpu, DeviceName::Ndarray, DeviceName::Flex, DeviceName::Wgpu];
+pub const ALL_DEVICE_NAMES: [DeviceName; 5] =
+    [DeviceName::Cpu, DeviceName::Ndarray, DeviceName::Flex, DeviceName::Wgpu, DeviceName::Cuda];
 
 impl DeviceName {
     /// The spelling used in configs and flags.
@@ -60,6 +67,7 @@ impl DeviceName {
             DeviceName::Ndarray => "ndarray",
             DeviceName::Flex => "flex",
             DeviceName::Wgpu => "wgpu",
+            DeviceName::Cuda => "cuda",
         }
     }
 
@@ -81,12 +89,83 @@ impl fmt::Display for DeviceName {
 /// A device name that is not known, or a backend that is not compiled in.
 #[derive(Debug, thiserror::Error)]
 pub enum DeviceError {
-    /// The name is none of `cpu`, `ndarray`, `flex`, `wgpu`.
-    #[error("unknown device `{0}` (expected one of: cpu, ndarray, flex, wgpu)")]
+    /// The name is none of `cpu`, `ndarray`, `flex`, `wgpu`, `cuda`.
+    #[error("unknown device `{0}` (expected one of: cpu, ndarray, flex, wgpu, cuda)")]
     Unknown(String),
     /// `wgpu` was asked for but the binary was built without the `wgpu` feature.
     #[error("device `wgpu` is not available: rebuild with `--features wgpu`")]
     WgpuNotCompiled,
+    /// `cuda` was asked for but the binary was built without the `cuda` feature.
+    #[error("device `cuda` is not available: rebuild with `--features cuda`")]
+    CudaNotCompiled,
+    /// `cuda` is compiled in but this machine has no NVIDIA driver to run it.
+    #[error("device `cuda` cannot start: {0}")]
+    CudaUnavailable(String),
+    /// The precision is not one the device computes in, or the device already made tensors in
+    /// another (burn fixes a device's float type at its first tensor).
+    #[error("device `{device}` cannot compute in {precision}: {reason}")]
+    Precision {
+        /// The device name.
+        device: DeviceName,
+        /// The precision asked for.
+        precision: FloatPrecision,
+        /// Why not.
+        reason: String,
+    },
+}
+
+/// The float type a device computes in: `f32` everywhere (the goldens' precision), `f16` /
+/// `bf16` where the backend and adapter support them (the GPU check's half-precision rows).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum FloatPrecision {
+    /// 32-bit IEEE floats.
+    #[default]
+    F32,
+    /// 16-bit IEEE half floats.
+    F16,
+    /// bfloat16.
+    Bf16,
+}
+
+impl FloatPrecision {
+    /// The spelling used on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FloatPrecision::F32 => "f32",
+            FloatPrecision::F16 => "f16",
+            FloatPrecision::Bf16 => "bf16",
+        }
+    }
+
+    fn dtype(self) -> burn::tensor::FloatDType {
+        match self {
+            FloatPrecision::F32 => burn::tensor::FloatDType::F32,
+            FloatPrecision::F16 => burn::tensor::FloatDType::F16,
+            FloatPrecision::Bf16 => burn::tensor::FloatDType::BF16,
+        }
+    }
+}
+
+impl fmt::Display for FloatPrecision {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl FromStr for FloatPrecision {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "f32" => Ok(FloatPrecision::F32),
+            "f16" => Ok(FloatPrecision::F16),
+            "bf16" => Ok(FloatPrecision::Bf16),
+            other => Err(format!("unknown precision `{other}` (expected f32, f16 or bf16)")),
+        }
+    }
 }
 
 impl FromStr for DeviceName {
@@ -120,7 +199,110 @@ pub fn device(name: DeviceName) -> Result<Device, DeviceError> {
         DeviceName::Ndarray => Ok(ndarray()),
         DeviceName::Flex | DeviceName::Cpu => Ok(flex()),
         DeviceName::Wgpu => wgpu_device(),
+        DeviceName::Cuda => cuda_device(),
     }
+}
+
+/// [`device`] computing in `precision`: the device's float type is set before its first
+/// tensor, so every tensor and parameter made on it (weights imported from f32 files included)
+/// is of that type. `F32` is [`device`] itself.
+pub fn device_in(name: DeviceName, precision: FloatPrecision) -> Result<Device, DeviceError> {
+    let mut device = device(name)?;
+    if precision == FloatPrecision::F32 {
+        return Ok(device);
+    }
+    let refuse = |reason: String| DeviceError::Precision { device: name, precision, reason };
+    let dtype = precision.dtype();
+    if !device.supports_dtype(dtype) {
+        return Err(refuse("the backend or adapter does not support it".to_owned()));
+    }
+    device.configure(dtype).map_err(|e| refuse(e.to_string()))?;
+    Ok(device)
+}
+
+/// Whether `name` computes here in `precision`: the device is made and one small sum is read
+/// back and checked; `Err` says why not (not compiled in, no driver, no adapter, the precision
+/// unsupported, a wrong result). A backend that panics while it starts (a broken adapter) is
+/// reported, not propagated. Burn fixes a device's float type at its first tensor, so probe a
+/// backend in one precision per process.
+pub fn probe(name: DeviceName, precision: FloatPrecision) -> Result<(), String> {
+    let device = device_in(name, precision).map_err(|e| e.to_string())?;
+    let sum = std::panic::catch_unwind(|| {
+        let t = burn::prelude::Tensor::<1>::from_floats([1.0, 2.0, 3.0], &device);
+        t.sum().into_data().iter::<f32>().next()
+    });
+    match sum {
+        Ok(Some(6.0)) => Ok(()),
+        Ok(v) => Err(format!("1 + 2 + 3 computed as {v:?}")),
+        Err(panic) => {
+            let why = panic
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| panic.downcast_ref::<&str>().map(|s| (*s).to_owned()))
+                .unwrap_or_else(|| "unknown".to_owned());
+            Err(format!("the backend failed to start: {}", why.lines().next().unwrap_or("")))
+        }
+    }
+}
+
+#[cfg(feature = "cuda")]
+fn cuda_device() -> Result<Device, DeviceError> {
+    // cudarc loads the driver lazily and panics at the first tensor when it is missing; the
+    // check here turns that into an error at the name.
+    match cuda_driver_missing() {
+        Some(why) => Err(DeviceError::CudaUnavailable(why)),
+        None => Ok(Device::cuda(0usize)),
+    }
+}
+
+#[cfg(not(feature = "cuda"))]
+fn cuda_device() -> Result<Device, DeviceError> {
+    Err(DeviceError::CudaNotCompiled)
+}
+
+/// Whether this binary was built with burn's CUDA backend.
+pub const fn cuda_compiled() -> bool {
+    cfg!(feature = "cuda")
+}
+
+/// The NVIDIA driver library cudarc opens at run time.
+const CUDA_DRIVER_LIBRARY: &str = "libcuda.so.1";
+
+/// Why the NVIDIA driver library cannot be found, or `None` when it is there: the directories
+/// of `LD_LIBRARY_PATH` and the usual system and container locations.
+fn cuda_driver_missing() -> Option<String> {
+    let from_env: Vec<std::path::PathBuf> = std::env::var_os("LD_LIBRARY_PATH")
+        .map(|v| std::env::split_paths(&v).collect())
+        .unwrap_or_default();
+    let system = [
+        "/usr/lib/x86_64-linux-gnu",
+        "/usr/lib/aarch64-linux-gnu",
+        "/usr/lib64",
+        "/usr/lib",
+        "/usr/local/nvidia/lib64",
+        "/usr/lib/wsl/lib",
+    ];
+    let found = from_env
+        .iter()
+        .map(|d| d.as_path())
+        .chain(system.iter().map(std::path::Path::new))
+        .any(|d| d.join(CUDA_DRIVER_LIBRARY).exists());
+    if found {
+        None
+    } else {
+        Some(format!(
+            "no NVIDIA driver found ({CUDA_DRIVER_LIBRARY} is in none of LD_LIBRARY_PATH, /usr/lib*, /usr/local/nvidia/lib64)"
+        ))
+    }
+}
+
+/// Why a CUDA run cannot happen on this machine, or `None` when it can be tried: the backend
+/// must be compiled in and the NVIDIA driver installed.
+pub fn cuda_unavailable_reason() -> Option<String> {
+    if !cuda_compiled() {
+        return Some("built without the `cuda` feature".to_owned());
+    }
+    cuda_driver_missing()
 }
 
 #[cfg(feature = "wgpu")]
@@ -209,6 +391,15 @@ fn skip_decision(
     }
 }
 
+/// [`skip_or_fail`] for CUDA, with [`cuda_unavailable_reason`].
+///
+/// # Panics
+///
+/// As [`skip_or_fail`].
+pub fn skip_or_fail_cuda(what: &str) -> bool {
+    skip_or_fail("cuda", what, cuda_unavailable_reason())
+}
+
 /// The two CPU backends the numeric tests run on, named.
 pub fn cpu_test_devices() -> [(DeviceName, Device); 2] {
     [(DeviceName::Ndarray, ndarray()), (DeviceName::Flex, flex())]
@@ -224,12 +415,23 @@ mod tests {
             assert_eq!(name.as_str().parse::<DeviceName>().ok(), Some(name));
         }
         assert_eq!(" FLEX ".parse::<DeviceName>().ok(), Some(DeviceName::Flex));
-        let err = "cuda".parse::<DeviceName>().err().map(|e| e.to_string());
+        let err = "metal".parse::<DeviceName>().err().map(|e| e.to_string());
         assert_eq!(
             err.as_deref(),
-            Some("unknown device `cuda` (expected one of: cpu, ndarray, flex, wgpu)")
+            Some("unknown device `metal` (expected one of: cpu, ndarray, flex, wgpu, cuda)")
         );
         assert_eq!(DeviceName::Cpu.resolved(), FASTEST_CPU);
+    }
+
+    #[test]
+    fn probes_say_what_runs_and_why_not() {
+        assert_eq!(probe(DeviceName::Ndarray, FloatPrecision::F32), Ok(()));
+        if !cuda_compiled() {
+            assert_eq!(
+                probe(DeviceName::Cuda, FloatPrecision::F32),
+                Err("device `cuda` is not available: rebuild with `--features cuda`".to_owned())
+            );
+        }
     }
 
     #[test]
@@ -264,6 +466,38 @@ mod tests {
             );
         }
         assert!(!skip_or_fail("wgpu", "a test that can run", None));
+    }
+
+    #[cfg(not(feature = "cuda"))]
+    #[test]
+    fn cuda_without_feature_is_a_clear_error() {
+        let err = device(DeviceName::Cuda).err().map(|e| e.to_string());
+        assert_eq!(
+            err.as_deref(),
+            Some("device `cuda` is not available: rebuild with `--features cuda`")
+        );
+        assert_eq!(cuda_unavailable_reason().as_deref(), Some("built without the `cuda` feature"));
+    }
+
+    /// Without the driver the name is refused with the reason, not a panic at the first tensor;
+    /// with it, the device computes.
+    #[cfg(feature = "cuda")]
+    #[test]
+    fn cuda_is_refused_without_a_driver_and_computes_with_one() {
+        match cuda_driver_missing() {
+            Some(why) => {
+                assert!(why.starts_with("no NVIDIA driver found (libcuda.so.1"), "{why}");
+                let err = device(DeviceName::Cuda).err().map(|e| e.to_string());
+                assert_eq!(err, Some(format!("device `cuda` cannot start: {why}")));
+                assert_eq!(cuda_unavailable_reason(), Some(why));
+            }
+            None => {
+                let device = device(DeviceName::Cuda).expect("cuda");
+                let t = burn::prelude::Tensor::<1>::from_floats([1.0, 2.0, 3.0], &device);
+                let s: f32 = t.sum().into_scalar();
+                assert_eq!(s, 6.0);
+            }
+        }
     }
 
     #[cfg(not(feature = "wgpu"))]

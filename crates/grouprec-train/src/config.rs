@@ -502,7 +502,7 @@ impl TrainConfig {
         }
         if self.run.device.parse::<grouprec_device::DeviceName>().is_err() {
             return bad(format!(
-                "[run] device = {:?}: expected cpu, ndarray, flex or wgpu",
+                "[run] device = {:?}: expected cpu, ndarray, flex, wgpu or cuda",
                 self.run.device
             ));
         }
