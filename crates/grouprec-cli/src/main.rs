@@ -3,6 +3,7 @@
 
 mod args;
 mod data_cmd;
+mod devices_cmd;
 mod error_line;
 mod eval_cmd;
 mod guards;
@@ -86,20 +87,38 @@ enum Command {
         #[command(subcommand)]
         command: data_cmd::DataCommand,
     },
+    /// The devices this binary can compute on (cpu, ndarray, flex, wgpu, cuda): each name, and
+    /// whether it runs on this machine or why not.
+    #[command(after_help = "Examples:\n  \
+        grouprec devices\n  \
+        grouprec devices --float f16")]
+    Devices {
+        /// Probe in this float type (f32; f16 / bf16: whether the backend and adapter support it).
+        #[arg(long, default_value = "f32")]
+        float: grouprec_device::FloatPrecision,
+    },
     /// Compare against the golden outputs of the official PyTorch code.
     #[command(
         hide = true,
         after_help = "Examples:\n  \
         grouprec parity\n  \
-        grouprec parity --reference tests/fixtures/reference --device ndarray"
+        grouprec parity --reference tests/fixtures/reference --device ndarray\n  \
+        grouprec parity --device wgpu --float f16"
     )]
     Parity {
         /// Directory holding `*_golden.safetensors` (and the body-model files they need).
         #[arg(long, default_value_os_t = grouprec_parity::reference_dir())]
         reference: PathBuf,
-        /// Device to compute on (cpu, ndarray, flex, wgpu).
+        /// Device to compute on (cpu, ndarray, flex, wgpu, cuda).
         #[arg(long, default_value = "cpu")]
         device: DeviceName,
+        /// Float type to compute in: f32 (the goldens'), or f16 / bf16 where the device supports
+        /// them, each row then held to at least 40 unit roundoffs of that type.
+        #[arg(long, default_value = "f32")]
+        float: grouprec_device::FloatPrecision,
+        /// Only these goldens (file stems, comma-separated, e.g. `smpl_golden,yolox_golden`).
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
     },
 }
 
@@ -172,14 +191,26 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Eval(a) => eval_cmd::run(&a).map(|()| ExitCode::SUCCESS),
         Command::Infer(a) => infer_cmd::run(&a),
         Command::Weights { command } => weights_cmd::run(&command).map(|()| ExitCode::SUCCESS),
+        Command::Devices { float } => devices_cmd::run(float).map(|()| ExitCode::SUCCESS),
         Command::Smpl { command } => smpl_cmd::run(command).map(|()| ExitCode::SUCCESS),
         Command::Model { command } => model_cmd::run(command).map(|()| ExitCode::SUCCESS),
         Command::Data { command } => data_cmd::run(command).map(|()| ExitCode::SUCCESS),
-        Command::Parity { reference, device } => {
-            let dev = grouprec_device::device(device)?;
-            let report = grouprec_parity::run(&reference, &dev)
-                .with_context(|| format!("parity against {}", reference.display()))?;
-            println!("parity against {} on {device}", reference.display());
+        Command::Parity { reference, device, float, only } => {
+            let dev = grouprec_device::device_in(device, float)?;
+            let floor = grouprec_parity::precision_floor(float);
+            let options = grouprec_parity::RunOptions { precision: float, only };
+            let report = grouprec_parity::run_in(&reference, &dev, &options)
+                .with_context(|| format!("parity against {}", reference.display()))?
+                .with_tolerance_floor(floor);
+            match float {
+                grouprec_device::FloatPrecision::F32 => {
+                    println!("parity against {} on {device}", reference.display());
+                }
+                _ => println!(
+                    "parity against {} on {device} in {float} (every tolerance at least {floor:.1e})",
+                    reference.display()
+                ),
+            }
             println!("{report}");
             Ok(if report.all_pass() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
         }

@@ -29,9 +29,10 @@ pub use check_yolox::{
 use std::path::{Path, PathBuf};
 
 use burn::prelude::Device;
+use grouprec_device::FloatPrecision;
 
 pub use golden::{Golden, GoldenTensor};
-pub use report::{ParityReport, ParityRow, relative_l2};
+pub use report::{ParityReport, ParityRow, precision_floor, relative_l2};
 
 pub use grouprec_reference::{
     REFERENCE_DIR_ENV, ReferenceError, reference_dir, reference_file, workspace_reference_dir,
@@ -104,6 +105,42 @@ const CHECKS: [Check; 12] = [
 /// Golden files (`*_golden.safetensors`) that are not known yet are listed in
 /// [`ParityReport::skipped`] (with their subfolder).
 pub fn run(dir: &Path, device: &Device) -> Result<ParityReport, ParityError> {
+    run_in(dir, device, &RunOptions::default())
+}
+
+/// What [`run_in`] checks and how.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RunOptions {
+    /// The float type `device` computes in ([`grouprec_device::device_in`]).
+    pub precision: FloatPrecision,
+    /// Only these goldens (file stems, e.g. `smpl_golden`); empty: every golden.
+    pub only: Vec<String>,
+}
+
+/// Why a golden is not checked in a precision below f32, if it is not.
+fn unchecked_in(stem: &str, precision: FloatPrecision) -> Option<&'static str> {
+    (precision != FloatPrecision::F32 && stem == "training_golden").then_some(
+        "training in half precision is not supported: without loss scaling the official \
+         losses (60 × five terms) overflow it — the first gradient norm is inf",
+    )
+}
+
+/// [`run`] with options: a `device` that computes in a lower precision (the caller widens the
+/// tolerances: [`ParityReport::with_tolerance_floor`], [`precision_floor`]; below f32 the
+/// training golden is listed as skipped, with the reason), or a subset of the goldens (an
+/// unknown name in `only` is an error naming the known ones).
+pub fn run_in(
+    dir: &Path,
+    device: &Device,
+    options: &RunOptions,
+) -> Result<ParityReport, ParityError> {
+    if let Some(unknown) = options.only.iter().find(|s| !CHECKS.iter().any(|c| c.stem == **s)) {
+        let known: Vec<&str> = CHECKS.iter().map(|c| c.stem).collect();
+        return Err(ParityError::Golden {
+            file: unknown.clone(),
+            reason: format!("no such golden (known: {})", known.join(", ")),
+        });
+    }
     let list = |dir: &Path| {
         std::fs::read_dir(dir)
             .map(|entries| entries.flatten().collect::<Vec<_>>())
@@ -114,14 +151,14 @@ pub fn run(dir: &Path, device: &Device) -> Result<ParityReport, ParityError> {
     }
     let mut report = ParityReport::default();
     let entries = list(dir)?;
-    run_folder(dir, "", &entries, device, &mut report)?;
+    run_folder(dir, "", &entries, (device, options), &mut report)?;
     let mut folders: Vec<PathBuf> =
         entries.iter().map(std::fs::DirEntry::path).filter(|p| p.is_dir()).collect();
     folders.sort();
     for folder in folders {
         let prefix = folder.file_name().map(|n| n.to_string_lossy().into_owned());
         let prefix = format!("{}/", prefix.unwrap_or_default());
-        run_folder(&folder, &prefix, &list(&folder)?, device, &mut report)?;
+        run_folder(&folder, &prefix, &list(&folder)?, (device, options), &mut report)?;
     }
     Ok(report)
 }
@@ -131,24 +168,30 @@ fn run_folder(
     dir: &Path,
     prefix: &str,
     entries: &[std::fs::DirEntry],
-    device: &Device,
+    (device, options): (&Device, &RunOptions),
     report: &mut ParityReport,
 ) -> Result<(), ParityError> {
+    let precision = options.precision;
     let mut stems: Vec<String> = entries
         .iter()
         .filter(|e| !e.path().is_dir())
         .filter_map(|e| e.file_name().to_str().map(str::to_owned))
         .filter_map(|n| n.strip_suffix(".safetensors").map(str::to_owned))
         .filter(|n| n.ends_with("_golden"))
+        .filter(|n| options.only.is_empty() || options.only.contains(n))
         .collect();
     stems.sort();
     for stem in stems {
         match CHECKS.iter().find(|c| c.stem == stem) {
+            Some(_) if unchecked_in(&stem, precision).is_some() => {
+                let why = unchecked_in(&stem, precision).unwrap_or_default();
+                report.skipped.push(format!("{prefix}{stem} (in {precision}: {why})"));
+            }
             Some(check) => {
                 let golden = Golden::open(&dir.join(format!("{stem}.safetensors")))?;
                 report.rows.extend((check.run)(&golden, dir, device)?);
             }
-            None => report.skipped.push(format!("{prefix}{stem}")),
+            None => report.skipped.push(format!("{prefix}{stem} (not implemented yet)")),
         }
     }
     Ok(())
@@ -181,6 +224,25 @@ mod tests {
         if std::env::var_os(REFERENCE_DIR_ENV).is_none_or(|v| v.is_empty()) {
             assert_eq!(reference_dir(), dir);
         }
+    }
+
+    /// `only` selects goldens by stem; a name that is no golden is refused with the list.
+    #[test]
+    fn only_runs_the_named_goldens() {
+        let dir = workspace_reference_dir();
+        let only = |names: &[&str]| RunOptions {
+            only: names.iter().map(|s| (*s).to_owned()).collect(),
+            ..RunOptions::default()
+        };
+        let report = run_in(&dir, &Device::flex(), &only(&["geometry_golden"])).expect("geometry");
+        assert!(!report.rows.is_empty() && report.all_pass());
+        assert!(report.rows.iter().all(|r| r.golden.starts_with("geometry_golden")));
+        let err = run_in(&dir, &Device::flex(), &only(&["smpl"])).err().map(|e| e.to_string());
+        assert!(
+            err.as_deref()
+                .is_some_and(|e| e.starts_with("smpl: no such golden (known: smpl_golden, ")),
+            "{err:?}"
+        );
     }
 
     #[test]

@@ -61,7 +61,8 @@ impl ParityRow {
 pub struct ParityReport {
     /// Compared outputs.
     pub rows: Vec<ParityRow>,
-    /// Golden files found but not known to this version.
+    /// Golden files found but not checked, each with the reason (e.g. `x_golden (not
+    /// implemented yet)`).
     pub skipped: Vec<String>,
 }
 
@@ -74,6 +75,30 @@ impl ParityReport {
     /// The rows that fail.
     pub fn failures(&self) -> Vec<&ParityRow> {
         self.rows.iter().filter(|r| !r.pass()).collect()
+    }
+
+    /// Every tolerance raised to at least `floor` — the report of a run in a lower precision
+    /// than the goldens' f32 ([`precision_floor`]).
+    #[must_use]
+    pub fn with_tolerance_floor(mut self, floor: f64) -> Self {
+        for row in &mut self.rows {
+            row.tolerance = row.tolerance.max(floor);
+        }
+        self
+    }
+}
+
+/// The least tolerance of a parity run computed in `precision`: none in f32 (the goldens'
+/// type), else 40 unit roundoffs of the type (f16: 40 · 2⁻¹¹ ≈ 2.0e-2, bf16: 40 · 2⁻⁸ ≈
+/// 0.16). A network's relative output error in a low precision grows with its depth and the
+/// conditioning of its layers; tens of roundoffs is what a ResNet- or HRNet-deep f16 network
+/// keeps, and a bug (a wrong layer, a lost term) is far above it.
+pub fn precision_floor(precision: grouprec_device::FloatPrecision) -> f64 {
+    use grouprec_device::FloatPrecision::{Bf16, F16, F32};
+    match precision {
+        F32 => 0.0,
+        F16 => 40.0 * 2f64.powi(-11),
+        Bf16 => 40.0 * 2f64.powi(-8),
     }
 }
 
@@ -97,7 +122,7 @@ impl fmt::Display for ParityReport {
             )?;
         }
         for s in &self.skipped {
-            writeln!(f, "skipped: {s} (not implemented yet)")?;
+            writeln!(f, "skipped: {s}")?;
         }
         let failed = self.failures().len();
         write!(
@@ -130,5 +155,15 @@ mod tests {
         let report = ParityReport { rows: vec![row], skipped: vec![] };
         assert!(!report.all_pass());
         assert!(report.to_string().contains("FAIL"));
+        // an f16 run holds every row to at least its floor; f32 changes nothing
+        use grouprec_device::FloatPrecision;
+        assert_eq!(
+            report.clone().with_tolerance_floor(precision_floor(FloatPrecision::F32)),
+            report
+        );
+        let half = report.with_tolerance_floor(precision_floor(FloatPrecision::F16));
+        assert!(half.all_pass());
+        assert!((half.rows[0].tolerance - 0.01953125).abs() < 1e-12);
+        assert!((precision_floor(FloatPrecision::Bf16) - 0.15625).abs() < 1e-12);
     }
 }

@@ -102,8 +102,10 @@ impl StoreSettings {
 
 /// Applies `source` to `model` (partially: the verdict is the caller's), the resolver's key
 /// renaming first, then `rules` (official key → burn path), PyTorch layouts converted by
-/// burn-store's adapter and every float tensor cast to f32 — burn-store otherwise keeps a
-/// file's precision, and an fp16 checkpoint would leave the model computing in half precision.
+/// burn-store's adapter and every float tensor cast to the model's float type (its device's:
+/// f32 unless the device was set to half precision, `grouprec_device::device_in`) —
+/// burn-store otherwise keeps a file's precision, and an fp16 checkpoint would leave an f32
+/// model computing partly in half precision (or an f32 file an f16 model in mixed types).
 /// A [`WeightSource::Checkpoint`] is first checked for NaN/inf.
 pub fn apply_source<M: Module>(
     model: &mut M,
@@ -123,6 +125,7 @@ pub fn apply_source<M: Module>(
     )
     .map_err(|e| WeightsError::Store(format!("{name}: key rules: {e}")))?;
     let store_error = |e: &dyn fmt::Display| WeightsError::Store(format!("{name}: {e}"));
+    let float = model_float_dtype(model);
     match source {
         WeightSource::Checkpoint(r) if r.container.is_torch() => {
             let mut store = PytorchStore::from_file(&r.path)
@@ -141,24 +144,29 @@ pub fn apply_source<M: Module>(
             Ok(model.apply(
                 tensors,
                 None,
-                Some(Box::new(import_adapter())),
+                Some(Box::new(import_adapter(float))),
                 settings.skip_enum_variants,
             ))
         }
         WeightSource::Checkpoint(r) => {
             let store = SafetensorsStore::from_file(&r.path);
-            apply_safetensors(model, store, remapper, settings).map_err(|e| store_error(&e))
+            apply_safetensors(model, store, remapper, settings, float).map_err(|e| store_error(&e))
         }
         WeightSource::SafetensorsBytes(bytes) => {
             let store = SafetensorsStore::from_bytes(Some(bytes));
-            apply_safetensors(model, store, remapper, settings).map_err(|e| store_error(&e))
+            apply_safetensors(model, store, remapper, settings, float).map_err(|e| store_error(&e))
         }
     }
 }
 
-/// PyTorch layouts → burn's, then every float tensor to f32 (the models' precision).
-fn import_adapter() -> impl ModuleAdapter {
-    PyTorchToBurnAdapter.chain(FloatCastAdapter::to(DType::F32))
+/// PyTorch layouts → burn's, then every float tensor to `float` (the model's precision).
+fn import_adapter(float: DType) -> impl ModuleAdapter {
+    PyTorchToBurnAdapter.chain(FloatCastAdapter::to(float))
+}
+
+/// The float type of `model`'s device (f32 for a model without parameters).
+fn model_float_dtype<M: Module>(model: &M) -> DType {
+    model.devices().first().map_or(DType::F32, |d| d.settings().float_dtype.into())
 }
 
 fn apply_safetensors<M: Module>(
@@ -166,9 +174,10 @@ fn apply_safetensors<M: Module>(
     store: SafetensorsStore,
     remapper: KeyRemapper,
     settings: StoreSettings,
+    float: DType,
 ) -> Result<ApplyResult, burn::store::SafetensorsStoreError> {
     let mut store = store
-        .with_from_adapter(import_adapter())
+        .with_from_adapter(import_adapter(float))
         .skip_enum_variants(settings.skip_enum_variants)
         .map_indices_contiguous(settings.contiguous_indices)
         .allow_partial(true)
