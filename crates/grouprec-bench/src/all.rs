@@ -17,7 +17,7 @@ use burn::prelude::*;
 use burn::tensor::Distribution;
 use clap::{Args, ValueEnum};
 use grouprec_detect::{Detector, YoloxConfig};
-use grouprec_device::DeviceName;
+use grouprec_device::{DeviceName, FloatPrecision};
 use grouprec_image::crops::cliff_crop;
 use grouprec_model::model::BackboneKind;
 use grouprec_model::{Backbone, GumbelNoise, GumbelRng, RelationHeadConfig};
@@ -44,6 +44,9 @@ pub struct AllArgs {
     /// Device of the grouprec side.
     #[arg(long, default_value = "cpu")]
     pub device: DeviceName,
+    /// Float type the grouprec side computes in (f16 / bf16 where the device supports it).
+    #[arg(long, default_value = "f32")]
+    pub float: FloatPrecision,
     /// Rows to run, comma-separated (default: all, in table order).
     #[arg(long, value_enum, value_delimiter = ',')]
     pub rows: Vec<Row>,
@@ -237,6 +240,9 @@ pub struct Measurement {
     pub secs: f64,
     /// Peak resident set of the process, MiB.
     pub peak_mib: f64,
+    /// Bytes the device's allocator holds at the end of the row (its pools keep what the
+    /// peak needed), MiB; `None` on backends that do not report it (the CPU ones).
+    pub device_mib: Option<f64>,
 }
 
 impl Measurement {
@@ -427,6 +433,9 @@ pub fn table(results: &[RowResult], backend: &str, peak_gflops: f64) -> String {
         let mut rss = Vec::new();
         if let Ok(m) = &r.rust {
             rss.push(format!("grouprec {:.0}", m.peak_mib));
+            if let Some(d) = m.device_mib {
+                rss.push(format!("device {d:.0}"));
+            }
         }
         if !torch_ok.is_empty() {
             let v: Vec<String> = torch_ok.iter().map(|m| format!("{:.0}", m.peak_mib)).collect();
@@ -451,9 +460,19 @@ fn peak_rss_mib() -> f64 {
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
-/// Runs one grouprec row here; prints `seconds_per_iteration peak_MiB`.
-fn run_row(row: Row, iters: usize, device_name: DeviceName) -> anyhow::Result<()> {
-    let device = grouprec_device::device(device_name)?;
+/// What the device's allocator holds now, MiB (`None`: not reported).
+fn device_reserved_mib(device: &Device) -> Option<f64> {
+    device.memory_pool_usage().map(|u| u.bytes_reserved as f64 / (1024.0 * 1024.0))
+}
+
+/// Runs one grouprec row here; prints `seconds_per_iteration peak_MiB device_MiB|-`.
+fn run_row(
+    row: Row,
+    iters: usize,
+    device_name: DeviceName,
+    float: FloatPrecision,
+) -> anyhow::Result<()> {
+    let device = grouprec_device::device_in(device_name, float)?;
     let secs = match row {
         Row::Hrnet | Row::Resnet50 => {
             let kind =
@@ -476,7 +495,7 @@ fn run_row(row: Row, iters: usize, device_name: DeviceName) -> anyhow::Result<()
         }
         Row::Train => {
             let (pkl, halpe, _) = reference_body()?;
-            crate::common::train_step_seconds(iters, device_name, (pkl, halpe))?
+            crate::common::train_step_seconds(iters, &device, (pkl, halpe))?
         }
         Row::Smpl => {
             let (_, _, body) = reference_body()?;
@@ -562,7 +581,8 @@ fn run_row(row: Row, iters: usize, device_name: DeviceName) -> anyhow::Result<()
             secs
         }
     };
-    println!("{secs} {}", peak_rss_mib());
+    let device_mib = device_reserved_mib(&device).map_or("-".to_owned(), |v| v.to_string());
+    println!("{secs} {} {device_mib}", peak_rss_mib());
     Ok(())
 }
 
@@ -572,16 +592,25 @@ fn parse_line(stdout: &str, torch: bool) -> Option<(Measurement, Option<String>)
     if torch {
         match fields[..] {
             ["torch", ms, _, version, .., peak] => Some((
-                Measurement { secs: ms.parse::<f64>().ok()? / 1e3, peak_mib: peak.parse().ok()? },
+                Measurement {
+                    secs: ms.parse::<f64>().ok()? / 1e3,
+                    peak_mib: peak.parse().ok()?,
+                    device_mib: None,
+                },
                 Some(version.to_owned()),
             )),
             _ => None,
         }
     } else {
         match fields[..] {
-            [secs, peak] => {
-                Some((Measurement { secs: secs.parse().ok()?, peak_mib: peak.parse().ok()? }, None))
-            }
+            [secs, peak, device] => Some((
+                Measurement {
+                    secs: secs.parse().ok()?,
+                    peak_mib: peak.parse().ok()?,
+                    device_mib: if device == "-" { None } else { Some(device.parse().ok()?) },
+                },
+                None,
+            )),
             _ => None,
         }
     }
@@ -598,11 +627,16 @@ fn failure(output: &std::process::Output) -> String {
 }
 
 /// The grouprec side of `row` in a fresh process.
-fn rust_subprocess(row: Row, iters: usize, device: DeviceName) -> Result<Measurement, String> {
+fn rust_subprocess(
+    row: Row,
+    iters: usize,
+    device: DeviceName,
+    float: FloatPrecision,
+) -> Result<Measurement, String> {
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
     let output = Command::new(exe)
         .args(["all", "--row", row.key(), "--iters", &iters.to_string()])
-        .args(["--device", device.as_str()])
+        .args(["--device", device.as_str(), "--float", float.as_str()])
         .output()
         .map_err(|e| e.to_string())?;
     let stdout = String::from_utf8_lossy(&output.stdout);
@@ -734,7 +768,7 @@ fn torch_pass(
 /// `grouprec-bench all`.
 pub fn run(args: &AllArgs) -> anyhow::Result<()> {
     if let Some(row) = args.row {
-        return run_row(row, args.iters, args.device);
+        return run_row(row, args.iters, args.device, args.float);
     }
     let rows: Vec<Row> = if args.rows.is_empty() { Row::ALL.to_vec() } else { args.rows.clone() };
     let peak = this_machine_peak();
@@ -752,7 +786,7 @@ pub fn run(args: &AllArgs) -> anyhow::Result<()> {
         .iter()
         .map(|&row| {
             eprintln!("bench all: {} — grouprec", row.key());
-            rust_subprocess(row, args.iters, args.device)
+            rust_subprocess(row, args.iters, args.device, args.float)
         })
         .collect();
     let after = match &torch {
@@ -772,7 +806,10 @@ pub fn run(args: &AllArgs) -> anyhow::Result<()> {
             },
         })
         .collect();
-    let backend = args.device.resolved().as_str();
+    let backend = match args.float {
+        FloatPrecision::F32 => args.device.resolved().as_str().to_owned(),
+        float => format!("{} {float}", args.device.resolved()),
+    };
     println!(
         "bench all: {} timed iterations per row and side after 1 warm-up; random weights; every \
          row and side in its own process (peak RSS = VmHWM / ru_maxrss of that process)",
@@ -802,7 +839,7 @@ pub fn run(args: &AllArgs) -> anyhow::Result<()> {
          fixtures (6890 vertices, Halpe regressor) on both sides"
     );
     println!();
-    print!("{}", table(&results, backend, peak.gflops()));
+    print!("{}", table(&results, &backend, peak.gflops()));
     Ok(())
 }
 
@@ -842,8 +879,11 @@ mod tests {
             panic!("resnet line");
         });
         assert_eq!((m.secs, m.peak_mib), (0.5, 900.0));
-        let (m, _) = parse_line("0.125 640.25\n", false).unwrap_or_else(|| panic!("row line"));
-        assert_eq!((m.secs, m.peak_mib), (0.125, 640.25));
+        let (m, _) = parse_line("0.125 640.25 -\n", false).unwrap_or_else(|| panic!("row line"));
+        assert_eq!((m.secs, m.peak_mib, m.device_mib), (0.125, 640.25, None));
+        let (m, _) = parse_line("0.125 640.25 96.5", false).unwrap_or_else(|| panic!("gpu line"));
+        assert_eq!(m.device_mib, Some(96.5));
+        assert!(parse_line("0.125 640.25", false).is_none());
         assert!(parse_line("golden check FAILED", true).is_none());
         assert!(parse_line("0.1", false).is_none());
     }

@@ -9,7 +9,6 @@ use anyhow::Context;
 use burn::prelude::*;
 use burn::tensor::Distribution;
 use grouprec_data::sample::{GroupSample, collate};
-use grouprec_device::DeviceName;
 use grouprec_image::crops::RgbImage;
 use grouprec_model::RelationHeadInput;
 use grouprec_smpl::load::BodyModelSpec;
@@ -116,14 +115,14 @@ pub fn head_input(device: &Device) -> RelationHeadInput {
 
 /// Mean seconds of one head-only training step — the official head (2048-d features, scales
 /// 1, 3, 5), batch [`SAMPLES`] × [`PEOPLE`], official losses, AdamW under the SGDR schedule,
-/// forward, SMPL decode, losses, backward, update — on `name` after one warm-up step; `body`:
-/// the body model file and Halpe regressor.
+/// forward, SMPL decode, losses, backward, update — on `device` after one warm-up step;
+/// `body`: the body model file and Halpe regressor.
 pub fn train_step_seconds(
     iters: usize,
-    name: DeviceName,
+    device: &Device,
     (model, halpe): (PathBuf, PathBuf),
 ) -> anyhow::Result<f64> {
-    let device = grouprec_device::device(name)?;
+    let device = device.clone();
     let mut config = TrainConfig::default();
     config.run.batch_size = SAMPLES;
     config.run.body_model = Some(model);

@@ -9,7 +9,7 @@ use anyhow::Context;
 use burn::prelude::*;
 use burn::tensor::Distribution;
 use clap::Args;
-use grouprec_device::DeviceName;
+use grouprec_device::{DeviceName, FloatPrecision};
 use grouprec_model::{GumbelNoise, RelationHeadConfig, RelationHeadInput, RelationMode};
 use grouprec_smpl::Smpl;
 
@@ -25,6 +25,9 @@ pub struct CrowdArgs {
     /// Device.
     #[arg(long, default_value = "cpu")]
     pub device: DeviceName,
+    /// Float type to compute in (f16 / bf16 where the device supports it).
+    #[arg(long, default_value = "f32")]
+    pub float: FloatPrecision,
     /// Internal: run one row (`MODE:N`) in this process and print its measurement.
     #[arg(long, hide = true)]
     pub row: Option<String>,
@@ -98,12 +101,18 @@ fn memory_mib() -> (f64, f64) {
     (field("VmHWM:"), field("VmRSS:"))
 }
 
-/// One row in this process: prints `ms_per_pass peak_mib before_mib head_ms`.
-fn run_row(spec: &str, iters: usize, device_name: DeviceName) -> anyhow::Result<()> {
+/// One row in this process: prints `ms_per_pass peak_mib before_mib head_ms device_mib|-`
+/// (the last: what the device's allocator holds after the passes, where it reports it).
+fn run_row(
+    spec: &str,
+    iters: usize,
+    device_name: DeviceName,
+    float: FloatPrecision,
+) -> anyhow::Result<()> {
     let (mode, n) = spec.split_once(':').context("--row MODE:N")?;
     let mode: RelationMode = mode.parse().map_err(anyhow::Error::msg)?;
     let n: usize = n.parse().context("--row MODE:N")?;
-    let device = grouprec_device::device(device_name)?;
+    let device = grouprec_device::device_in(device_name, float)?;
     let head = RelationHeadConfig::official().with_relation(mode, SLOTS).init(&device);
     let smpl = Smpl::new(&grouprec_smpl::BodyModel::surrogate(), &device);
     let x = input(&crowd(n), mode, &device);
@@ -127,43 +136,66 @@ fn run_row(spec: &str, iters: usize, device_name: DeviceName) -> anyhow::Result<
         let _: f32 = raw.pose6d.sum().into_scalar();
     }
     let head_secs = start.elapsed().as_secs_f64() / iters.max(1) as f64;
-    println!("{:.3} {peak:.1} {before:.1} {:.3}", secs * 1e3, head_secs * 1e3);
+    let device_mib = device
+        .memory_pool_usage()
+        .map_or("-".to_owned(), |u| format!("{:.1}", u.bytes_reserved as f64 / 1048576.0));
+    println!("{:.3} {peak:.1} {before:.1} {:.3} {device_mib}", secs * 1e3, head_secs * 1e3);
     Ok(())
 }
 
-/// Runs one row in a subprocess: `(ms, peak MiB, MiB before the pass, head-only ms)`.
+/// What one row measured.
+struct RowMeasurement {
+    ms: f64,
+    peak_mib: f64,
+    before_mib: f64,
+    head_ms: f64,
+    device_mib: Option<f64>,
+}
+
+/// Runs one row in a subprocess.
 fn subprocess_row(
     mode: RelationMode,
     n: usize,
-    iters: usize,
-    device: DeviceName,
-) -> anyhow::Result<(f64, f64, f64, f64)> {
+    args: &CrowdArgs,
+) -> anyhow::Result<RowMeasurement> {
     let exe = std::env::current_exe()?;
     let out = std::process::Command::new(exe)
         .args(["crowd", "--row", &format!("{mode}:{n}")])
-        .args(["--iters", &iters.to_string(), "--device", device.as_str()])
+        .args(["--iters", &args.iters.to_string(), "--device", args.device.as_str()])
+        .args(["--float", args.float.as_str()])
         .output()?;
     if !out.status.success() {
         anyhow::bail!("{mode} N = {n}: {}", String::from_utf8_lossy(&out.stderr).trim());
     }
     let text = String::from_utf8_lossy(&out.stdout);
-    let v: Vec<f64> = text.split_whitespace().filter_map(|t| t.parse().ok()).collect();
-    match v.as_slice() {
-        [ms, peak, before, head] => Ok((*ms, *peak, *before, *head)),
+    let fields: Vec<&str> = text.split_whitespace().collect();
+    let num = |t: &str| t.parse::<f64>().ok();
+    match fields[..] {
+        [ms, peak, before, head, device] => Ok(RowMeasurement {
+            ms: num(ms).context("ms")?,
+            peak_mib: num(peak).context("peak")?,
+            before_mib: num(before).context("before")?,
+            head_ms: num(head).context("head")?,
+            device_mib: num(device),
+        }),
         _ => anyhow::bail!("{mode} N = {n}: unexpected output {text:?}"),
     }
 }
 
 pub fn run(args: &CrowdArgs) -> anyhow::Result<()> {
     if let Some(spec) = &args.row {
-        return run_row(spec, args.iters, args.device);
+        return run_row(spec, args.iters, args.device, args.float);
     }
     println!(
         "one relational pass (relation head + SMPL decode, surrogate body model, random \
          weights, features given, no Gumbel noise) on {}, {} timed passes after 1 warm-up, \
          each row in its own process; memory = peak resident set of that process (and its \
-         increase over the level before the first pass); CPU GEMM kernels {}",
-        args.device.resolved().as_str(),
+         increase over the level before the first pass; on a GPU, `device` is what its \
+         allocator holds); CPU GEMM kernels {}",
+        match args.float {
+            FloatPrecision::F32 => args.device.resolved().as_str().to_owned(),
+            float => format!("{} in {float}", args.device.resolved()),
+        },
         args.iters,
         grouprec_device::cpu_gemm_kernels()
     );
@@ -176,11 +208,16 @@ pub fn run(args: &CrowdArgs) -> anyhow::Result<()> {
     for &n in &args.sizes {
         let mut cells = vec![n.to_string()];
         for mode in [RelationMode::Neighbourhoods, RelationMode::Chunks] {
-            match subprocess_row(mode, n, args.iters, args.device) {
-                Ok((ms, peak, before, head)) => {
-                    cells.push(format!("{ms:.1} ({head:.1})"));
-                    cells.push(format!("{:.0}", n as f64 / (ms / 1e3)));
-                    cells.push(format!("{peak:.0} (+{:.0})", peak - before));
+            match subprocess_row(mode, n, args) {
+                Ok(m) => {
+                    cells.push(format!("{:.1} ({:.1})", m.ms, m.head_ms));
+                    cells.push(format!("{:.0}", n as f64 / (m.ms / 1e3)));
+                    let device = m.device_mib.map_or(String::new(), |d| format!(", device {d:.0}"));
+                    cells.push(format!(
+                        "{:.0} (+{:.0}){device}",
+                        m.peak_mib,
+                        m.peak_mib - m.before_mib
+                    ));
                 }
                 Err(e) => {
                     cells.push(format!("failed: {e}"));

@@ -11,7 +11,7 @@ use std::time::Instant;
 use burn::prelude::*;
 use clap::Args;
 use grouprec_detect::{Detector, InputSize, YoloxSize, person_filter, postprocess};
-use grouprec_device::DeviceName;
+use grouprec_device::{DeviceName, FloatPrecision};
 use grouprec_image::crops::{RgbImage, cliff_crop};
 use grouprec_image::letterbox::letterbox;
 use grouprec_infer::export::{ResultContext, image_result};
@@ -40,6 +40,9 @@ pub struct InferBenchArgs {
     /// Device.
     #[arg(long, default_value = "cpu")]
     pub device: DeviceName,
+    /// Float type to compute in (f16 / bf16 where the device supports it).
+    #[arg(long, default_value = "f32")]
+    pub float: FloatPrecision,
     /// The detector's rows only (letterbox, network, NMS + person filter, whole detector).
     #[arg(long)]
     pub detector_only: bool,
@@ -97,13 +100,14 @@ fn header(title: &str) {
 
 /// `grouprec-bench infer`.
 pub fn run(args: &InferBenchArgs) -> anyhow::Result<()> {
-    let device = grouprec_device::device(args.device)?;
+    let device = grouprec_device::device_in(args.device, args.float)?;
     let img = crate::common::image();
     header(&format!(
-        "bench infer: {} (1 class), 1920×1080 image on {}, random weights, surrogate body \
-         model; {BOXES} fixed boxes after the detector",
+        "bench infer: {} (1 class), 1920×1080 image on {} in {}, random weights, surrogate \
+         body model; {BOXES} fixed boxes after the detector",
         args.yolox.name(),
-        args.device
+        args.device,
+        args.float
     ));
     let mut detect_seconds = Vec::new();
     for &size in &args.sizes {
@@ -152,7 +156,13 @@ pub fn run(args: &InferBenchArgs) -> anyhow::Result<()> {
             focal: t2(vec![camera.focal as f32; slots]),
         },
     };
-    let (t_backbone, prepared) = time(args.iters, || Ok(model.prepare(&input)?))?;
+    // The features are read back so that a lazy (GPU) device finishes the backbone inside
+    // its own row, not in the head's.
+    let (t_backbone, prepared) = time(args.iters, || {
+        let prepared = model.prepare(&input)?;
+        let _: f32 = prepared.head_input.features.clone().sum().into_scalar();
+        Ok(prepared)
+    })?;
     row(&format!("HRNet-W48 backbone ×{BOXES}"), t_backbone, "images", 1.0);
     let (t_head, _) = time(args.iters, || {
         let p = model.head.predict(&prepared.head_input, GumbelNoise::Off, &smpl)?;
@@ -197,14 +207,27 @@ pub fn run(args: &InferBenchArgs) -> anyhow::Result<()> {
     })?;
     let _ = std::fs::remove_dir_all(&dir);
     row("outputs: JSON, npz, 8 OBJ, GLB, overlay + side PNG", t_write, "images", 1.0);
-    let after = t_crop + t_backbone + t_head + t_write;
+    let model_only = t_crop + t_backbone + t_head;
     for (size, t_det) in detect_seconds {
         let [h, w] = size.0;
+        // The paper's frame rate (23.2 FPS on an RTX 3090) counts detector and model, no files.
         row(
-            &format!("whole image (detector {h}×{w} + {BOXES} people)"),
-            t_det + after,
+            &format!("whole image, no files (detector {h}×{w} + {BOXES} people)"),
+            t_det + model_only,
             "images",
             1.0,
+        );
+        row(
+            &format!("whole image (detector {h}×{w} + {BOXES} people + outputs)"),
+            t_det + model_only + t_write,
+            "images",
+            1.0,
+        );
+    }
+    if let Some(usage) = device.memory_pool_usage() {
+        println!(
+            "\ndevice memory held by the allocator at the end: {:.0} MiB",
+            usage.bytes_reserved as f64 / 1048576.0
         );
     }
     Ok(())
