@@ -7,6 +7,7 @@ mod crops;
 mod full_models;
 mod fuzz_replay;
 mod geometry;
+mod gpu_check;
 mod images;
 mod losses;
 mod metrics;
