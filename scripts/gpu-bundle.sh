@@ -4,8 +4,9 @@
 #
 #   scripts/gpu-bundle.sh [OUT_DIR]        (default: target/gpu-bundle)
 #
-# OUT_DIR/gpu-bundle/ holds bin/grouprec and bin/grouprec-bench (release, stripped, x86-64,
-# `--features wgpu`), fixtures/reference/ (the goldens and body-model files the parity rows
+# OUT_DIR/gpu-bundle/ holds bin/grouprec-bench (release, stripped, x86-64, `--features wgpu`;
+# it has `grouprec`'s `parity` and `devices`, so one ≈ 100 MB binary travels, not two),
+# fixtures/reference/ (the goldens and body-model files the parity rows
 # read), lib/libvulkan.so.1 (the Vulkan loader, for a machine that has the NVIDIA driver but not
 # the loader), icd/nvidia_icd.json (the NVIDIA Vulkan driver's manifest, used only where the
 # machine has none), gpu-check.sh and MANIFEST; OUT_DIR/gpu-bundle.tar.xz is the same packed.
@@ -23,18 +24,16 @@ bundle=$out/gpu-bundle
 limit=$((64 * 1024 * 1024))
 
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/grouprec-target}"
-features=grouprec-cli/wgpu,grouprec-bench/wgpu
+features=wgpu
 if [ "${GPU_BUNDLE_CUDA:-0}" = 1 ]; then
-  features=$features,grouprec-cli/cuda,grouprec-bench/cuda
+  features=$features,cuda
 fi
-echo "[gpu-bundle] cargo build --release --locked -p grouprec-cli -p grouprec-bench --features $features" >&2
-cargo build --release --locked -p grouprec-cli -p grouprec-bench --features "$features"
+echo "[gpu-bundle] cargo build --release --locked -p grouprec-bench --features $features" >&2
+cargo build --release --locked -p grouprec-bench --features "$features"
 
 rm -rf "$bundle" "$out/gpu-bundle.tar.xz"
 mkdir -p "$bundle/bin" "$bundle/fixtures" "$bundle/lib" "$bundle/icd"
-for exe in grouprec grouprec-bench; do
-  objcopy --strip-all "$CARGO_TARGET_DIR/release/$exe" "$bundle/bin/$exe"
-done
+objcopy --strip-all "$CARGO_TARGET_DIR/release/grouprec-bench" "$bundle/bin/grouprec-bench"
 cp -r tests/fixtures/reference "$bundle/fixtures/reference"
 cp scripts/gpu-check.sh "$bundle/gpu-check.sh"
 
@@ -64,7 +63,7 @@ JSON
   echo "features: $features"
 } >"$bundle/MANIFEST"
 
-tar -C "$out" -cJf "$out/gpu-bundle.tar.xz" gpu-bundle
+XZ_OPT=-9 tar -C "$out" -cJf "$out/gpu-bundle.tar.xz" gpu-bundle
 size=$(stat -c %s "$out/gpu-bundle.tar.xz")
 echo "[gpu-bundle] $out/gpu-bundle.tar.xz: $((size / 1024 / 1024)) MiB ($(du -sh "$bundle" | cut -f1) unpacked)" >&2
 if [ "$size" -gt "$limit" ]; then

@@ -12,6 +12,9 @@
 # driver: SMPL, the small goldens, the detector alone, 8 people). Without a GPU the GPU half is
 # refused with the reason and the script still exits 0 after the CPU half; GPU_CHECK_SOFTWARE=1
 # runs the GPU half on a software Vulkan driver (lavapipe), to test the script itself.
+# GPU_CHECK_BUDGET_S (default 540) bounds the whole run: each step's time limit is cut to what
+# is left, and steps that find under 10 s left are listed as not run. The order puts first what
+# matters most: the CPU parity, the GPU backends in f32, the CPU benchmarks, then f16.
 # Exit status: 0 when every step that ran passed (parity rows included), 1 otherwise.
 set -uo pipefail
 
@@ -31,7 +34,7 @@ out=$(cd "$out" && pwd)
 here=$(cd "$(dirname "$0")" && pwd)
 
 # The bundle's layout, else a source tree (this script in scripts/).
-if [ -x "$here/bin/grouprec" ]; then
+if [ -x "$here/bin/grouprec-bench" ]; then
   bin=$here/bin
   reference=$here/fixtures/reference
   [ -d "$here/lib" ] && export LD_LIBRARY_PATH="$here/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
@@ -47,21 +50,22 @@ else
 fi
 export GROUPREC_REFERENCE_DIR=$reference
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}"
-grouprec=$bin/grouprec
+# One binary: grouprec-bench also has `parity` and `devices` (those of `grouprec`), so the
+# bundle carries one ≈ 100 MB executable instead of two.
 bench=$bin/grouprec-bench
+grouprec=$bench
 log=$out/check.log
 : >"$log"
 failures=0
 start=$(date +%s)
+deadline=$((start + ${GPU_CHECK_BUDGET_S:-540}))
 
 say() { echo "[gpu-check $(( $(date +%s) - start ))s] $*" | tee -a "$log" >&2; }
 
-for exe in "$grouprec" "$bench"; do
-  if [ ! -x "$exe" ]; then
-    say "missing $exe: build with scripts/gpu-bundle.sh (or cargo build --release -p grouprec-cli -p grouprec-bench)"
-    exit 2
-  fi
-done
+if [ ! -x "$bench" ]; then
+  say "missing $bench: build with scripts/gpu-bundle.sh (or cargo build --release -p grouprec-bench --features wgpu)"
+  exit 2
+fi
 
 # GPU memory in use (MiB) sampled every 100 ms while a step runs, where nvidia-smi exists.
 sampler=""
@@ -85,6 +89,13 @@ stop_sampler() {
 step() {
   local name=$1 limit=$2
   shift 2
+  local left=$((deadline - $(date +%s)))
+  if [ "$left" -lt 10 ]; then
+    say "$name: not run (the ${GPU_CHECK_BUDGET_S:-540} s budget is spent)"
+    echo "| $name | not run (budget spent) | |" >>"$out/.steps"
+    return 0
+  fi
+  [ "$left" -lt "$limit" ] && limit=$left
   local file=$out/$name.txt mem=$out/.$name.mem base=0
   if command -v nvidia-smi >/dev/null 2>&1; then
     base=$(nvidia-smi --query-gpu=memory.used --format=csv,noheader,nounits 2>/dev/null | head -1)
@@ -180,28 +191,36 @@ for backend in wgpu cuda; do
   esac
 done
 
-# --- the CPU half: flex on this machine's cores, the baseline of the same run --------------
-step parity-flex 400 "$grouprec" parity --device flex --reference "$reference"
-step bench-all-flex 600 "$bench" all --device flex --rows "$rows" --iters "$iters"
-step bench-infer-flex 400 "$bench" infer --device flex "${infer[@]}" --iters 1
-step bench-crowd-flex 300 "$bench" crowd --device flex --sizes "$crowd" --iters 2
+# --- the steps -------------------------------------------------------------------------
+# The CPU half is flex on this machine's cores: the same-run baseline of the GPU rows.
+cpu_benches() {
+  step bench-all-flex 300 "$bench" all --device flex --rows "$rows" --iters "$iters"
+  step bench-infer-flex 200 "$bench" infer --device flex "${infer[@]}" --iters 1
+  step bench-crowd-flex 120 "$bench" crowd --device flex --sizes "$crowd" --iters 2
+}
 
-# --- the GPU half ------------------------------------------------------------------------
+# gpu_half FLOAT: every GPU backend in that precision, where the adapter supports it.
+gpu_half() {
+  local float=$1 backend
+  for backend in "${gpu_backends[@]}"; do
+    if ! "$grouprec" devices --float "$float" | awk -v b="$backend" '$1 == b' | grep -q available; then
+      say "$backend $float: not supported by the adapter (devices --float $float)"
+      continue
+    fi
+    step "parity-$backend-$float" 300 "$grouprec" parity --device "$backend" --float "$float" --reference "$reference" "${only[@]}"
+    step "bench-all-$backend-$float" 300 "$bench" all --device "$backend" --float "$float" --rows "$gpu_rows" --iters "$gpu_iters"
+    step "bench-infer-$backend-$float" 200 "$bench" infer --device "$backend" --float "$float" "${gpu_infer[@]}" --iters "$gpu_iters"
+    step "bench-crowd-$backend-$float" 200 "$bench" crowd --device "$backend" --float "$float" --sizes "$gpu_crowd" --iters "$((gpu_iters * 2))"
+  done
+}
+
+step parity-flex 200 "$grouprec" parity --device flex --reference "$reference"
 if [ ${#gpu_backends[@]} -eq 0 ]; then
   say "GPU half refused: ${gpu_refusal%; }"
 fi
-for backend in "${gpu_backends[@]}"; do
-  for float in f32 f16; do
-    if ! "$grouprec" devices --float "$float" | awk -v b="$backend" '$1 == b' | grep -q available; then
-      say "$backend $float: not supported by the adapter (grouprec devices --float $float)"
-      continue
-    fi
-    step "parity-$backend-$float" 400 "$grouprec" parity --device "$backend" --float "$float" --reference "$reference" "${only[@]}"
-    step "bench-all-$backend-$float" 400 "$bench" all --device "$backend" --float "$float" --rows "$gpu_rows" --iters "$gpu_iters"
-    step "bench-infer-$backend-$float" 300 "$bench" infer --device "$backend" --float "$float" "${gpu_infer[@]}" --iters "$gpu_iters"
-    step "bench-crowd-$backend-$float" 300 "$bench" crowd --device "$backend" --float "$float" --sizes "$gpu_crowd" --iters "$((gpu_iters * 2))"
-  done
-done
+gpu_half f32
+cpu_benches
+gpu_half f16
 
 # --- summary -----------------------------------------------------------------------------
 {

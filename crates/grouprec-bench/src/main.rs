@@ -9,6 +9,9 @@
 //!   the official chunks of 8.
 //! - `infer`: the inference path stage by stage on a 1920×1080 photo (any YOLOX size).
 //! - `kernels`: the host convolution kernels against burn's, layer by layer.
+//! - `parity`, `devices`: the same as `grouprec parity` / `grouprec devices`, so that the GPU
+//!   check's bundle (`scripts/gpu-bundle.sh`, docs/gpu.md) carries one binary, not two — each
+//!   is ≈ 100 MB with the GPU backends, and the bundle must fit in 64 MiB with the fixtures.
 
 mod all;
 mod common;
@@ -65,6 +68,43 @@ enum Command {
         grouprec-bench kernels\n  \
         grouprec-bench kernels HRNet 'YOLOX stem'")]
     Kernels(kernels::KernelsArgs),
+    /// The golden comparisons of `grouprec parity` (every golden, or `--only`), on any device
+    /// and precision; exit status 1 when a row fails.
+    #[command(after_help = "Examples:\n  \
+        grouprec-bench parity --device wgpu\n  \
+        grouprec-bench parity --device wgpu --float f16 --only smpl_golden")]
+    Parity {
+        /// Directory holding `*_golden.safetensors` (and the body-model files they need).
+        #[arg(long, default_value_os_t = grouprec_parity::reference_dir())]
+        reference: std::path::PathBuf,
+        /// Device to compute on (cpu, ndarray, flex, wgpu, cuda).
+        #[arg(long, default_value = "cpu")]
+        device: grouprec_device::DeviceName,
+        /// Float type to compute in (f32; f16 / bf16 with every tolerance at least 40 unit
+        /// roundoffs of the type).
+        #[arg(long, default_value = "f32")]
+        float: grouprec_device::FloatPrecision,
+        /// Only these goldens (file stems, comma-separated).
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
+    },
+    /// Which device names compute on this machine, and why not (`grouprec devices`).
+    Devices {
+        /// Probe in this float type.
+        #[arg(long, default_value = "f32")]
+        float: grouprec_device::FloatPrecision,
+    },
+}
+
+/// `parity`: prints the run; `Ok(false)` when a row fails.
+fn parity(
+    reference: &std::path::Path,
+    device: grouprec_device::DeviceName,
+    options: &grouprec_parity::RunOptions,
+) -> anyhow::Result<bool> {
+    let run = grouprec_parity::run_named(reference, device, options)?;
+    println!("{}\n{}", run.heading, run.report);
+    Ok(run.report.all_pass())
 }
 
 fn main() -> ExitCode {
@@ -73,6 +113,18 @@ fn main() -> ExitCode {
         Command::Crowd(args) => crowd::run(&args),
         Command::Infer(args) => infer::run(&args),
         Command::Kernels(args) => kernels::run(&args),
+        Command::Parity { reference, device, float, only } => {
+            let options = grouprec_parity::RunOptions { precision: float, only };
+            match parity(&reference, device, &options) {
+                Ok(true) => Ok(()),
+                Ok(false) => return ExitCode::FAILURE,
+                Err(e) => Err(e),
+            }
+        }
+        Command::Devices { float } => {
+            print!("{}", grouprec_device::availability(float));
+            Ok(())
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

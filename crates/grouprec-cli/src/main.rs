@@ -3,7 +3,6 @@
 
 mod args;
 mod data_cmd;
-mod devices_cmd;
 mod error_line;
 mod eval_cmd;
 mod guards;
@@ -191,26 +190,19 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Eval(a) => eval_cmd::run(&a).map(|()| ExitCode::SUCCESS),
         Command::Infer(a) => infer_cmd::run(&a),
         Command::Weights { command } => weights_cmd::run(&command).map(|()| ExitCode::SUCCESS),
-        Command::Devices { float } => devices_cmd::run(float).map(|()| ExitCode::SUCCESS),
+        Command::Devices { float } => {
+            print!("{}", grouprec_device::availability(float));
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Smpl { command } => smpl_cmd::run(command).map(|()| ExitCode::SUCCESS),
         Command::Model { command } => model_cmd::run(command).map(|()| ExitCode::SUCCESS),
         Command::Data { command } => data_cmd::run(command).map(|()| ExitCode::SUCCESS),
         Command::Parity { reference, device, float, only } => {
-            let dev = grouprec_device::device_in(device, float)?;
-            let floor = grouprec_parity::precision_floor(float);
             let options = grouprec_parity::RunOptions { precision: float, only };
-            let report = grouprec_parity::run_in(&reference, &dev, &options)
-                .with_context(|| format!("parity against {}", reference.display()))?
-                .with_tolerance_floor(floor);
-            match float {
-                grouprec_device::FloatPrecision::F32 => {
-                    println!("parity against {} on {device}", reference.display());
-                }
-                _ => println!(
-                    "parity against {} on {device} in {float} (every tolerance at least {floor:.1e})",
-                    reference.display()
-                ),
-            }
+            let run = grouprec_parity::run_named(&reference, device, &options)
+                .with_context(|| format!("parity against {}", reference.display()))?;
+            let report = run.report;
+            println!("{}", run.heading);
             println!("{report}");
             Ok(if report.all_pass() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
         }

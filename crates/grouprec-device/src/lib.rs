@@ -245,6 +245,35 @@ pub fn probe(name: DeviceName, precision: FloatPrecision) -> Result<(), String> 
     }
 }
 
+/// `grouprec devices`: one line per name, `NAME available in F32 (…)` or `NAME unavailable:
+/// REASON`. `cpu` shares its backend's probe (burn fixes a device's float type once per
+/// process, so every backend is probed once).
+pub fn availability(precision: FloatPrecision) -> String {
+    let mut probed: Vec<(DeviceName, Result<(), String>)> = Vec::new();
+    let mut out = String::new();
+    for name in ALL_DEVICE_NAMES {
+        let backend = name.resolved();
+        let result = match probed.iter().find(|(n, _)| *n == backend) {
+            Some((_, r)) => r.clone(),
+            None => {
+                let r = probe(backend, precision);
+                probed.push((backend, r.clone()));
+                r
+            }
+        };
+        let detail = match name {
+            DeviceName::Cpu => format!(" (= {backend}; GEMM kernels {})", cpu_gemm_kernels()),
+            _ => String::new(),
+        };
+        let line = match result {
+            Ok(()) => format!("{:<8} available in {precision}{detail}\n", name.as_str()),
+            Err(why) => format!("{:<8} unavailable: {why}\n", name.as_str()),
+        };
+        out.push_str(&line);
+    }
+    out
+}
+
 #[cfg(feature = "cuda")]
 fn cuda_device() -> Result<Device, DeviceError> {
     // cudarc loads the driver lazily and panics at the first tensor when it is missing; the
@@ -426,6 +455,14 @@ mod tests {
     #[test]
     fn probes_say_what_runs_and_why_not() {
         assert_eq!(probe(DeviceName::Ndarray, FloatPrecision::F32), Ok(()));
+        let table = availability(FloatPrecision::F32);
+        let lines: Vec<&str> = table.lines().collect();
+        assert_eq!(lines.len(), ALL_DEVICE_NAMES.len(), "{table}");
+        assert!(
+            lines[0].starts_with("cpu      available in f32 (= flex; GEMM kernels "),
+            "{table}"
+        );
+        assert_eq!(lines[1], "ndarray  available in f32");
         if !cuda_compiled() {
             assert_eq!(
                 probe(DeviceName::Cuda, FloatPrecision::F32),

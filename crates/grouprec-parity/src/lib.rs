@@ -73,6 +73,9 @@ pub enum ParityError {
     /// A fixture the clone does not carry could not be rebuilt.
     #[error(transparent)]
     Reference(#[from] ReferenceError),
+    /// The device cannot be made (not compiled in, no driver, precision unsupported).
+    #[error("{0}")]
+    Device(String),
 }
 
 /// A golden this crate knows how to check, by file stem.
@@ -115,6 +118,37 @@ pub struct RunOptions {
     pub precision: FloatPrecision,
     /// Only these goldens (file stems, e.g. `smpl_golden`); empty: every golden.
     pub only: Vec<String>,
+}
+
+/// A parity run on a named device, as `grouprec parity` prints it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NamedRun {
+    /// `parity against DIR on DEVICE [in PRECISION (every tolerance at least FLOOR)]`.
+    pub heading: String,
+    /// The rows, tolerances already raised to the precision's floor ([`precision_floor`]).
+    pub report: ParityReport,
+}
+
+/// [`run_in`] on the device `name` made in `options.precision`
+/// ([`grouprec_device::device_in`]), with the precision's tolerance floor applied — the whole
+/// of `grouprec parity` (and of `grouprec-bench parity`, which the GPU bundle carries).
+pub fn run_named(
+    dir: &Path,
+    name: grouprec_device::DeviceName,
+    options: &RunOptions,
+) -> Result<NamedRun, ParityError> {
+    let device = grouprec_device::device_in(name, options.precision)
+        .map_err(|e| ParityError::Device(e.to_string()))?;
+    let floor = precision_floor(options.precision);
+    let report = run_in(dir, &device, options)?.with_tolerance_floor(floor);
+    let heading = match options.precision {
+        FloatPrecision::F32 => format!("parity against {} on {name}", dir.display()),
+        float => format!(
+            "parity against {} on {name} in {float} (every tolerance at least {floor:.1e})",
+            dir.display()
+        ),
+    };
+    Ok(NamedRun { heading, report })
 }
 
 /// Why a golden is not checked in a precision below f32, if it is not.
