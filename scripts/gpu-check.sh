@@ -53,7 +53,6 @@ export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}"
 # One binary: grouprec-bench also has `parity` and `devices` (those of `grouprec`), so the
 # bundle carries one ≈ 100 MB executable instead of two.
 bench=$bin/grouprec-bench
-grouprec=$bench
 log=$out/check.log
 : >"$log"
 failures=0
@@ -154,13 +153,15 @@ else
 fi
 
 # --- the machine --------------------------------------------------------------------------
+# Each `devices` starts every backend (seconds for a GPU adapter): once per precision.
+devices_f32=$("$bench" devices 2>&1)
 {
   echo "date: $(date -u +%Y-%m-%dT%H:%M:%SZ)"
   echo "host: $(uname -srm)"
   lscpu 2>/dev/null | grep -E '^(Model name|CPU\(s\)|Flags)' | cut -c1-200
   [ -f "$here/MANIFEST" ] && cat "$here/MANIFEST"
-  "$grouprec" --version
-  "$grouprec" devices
+  "$bench" --version
+  echo "$devices_f32"
   if command -v nvidia-smi >/dev/null 2>&1; then
     nvidia-smi --query-gpu=name,driver_version,memory.total,clocks.max.sm --format=csv
   fi
@@ -178,7 +179,7 @@ else
   gpu_present=0
 fi
 for backend in wgpu cuda; do
-  status=$("$grouprec" devices | awk -v b="$backend" '$1 == b { $1 = ""; print substr($0, 2) }')
+  status=$(echo "$devices_f32" | awk -v b="$backend" '$1 == b { $1 = ""; print substr($0, 2) }')
   case "$status" in
     available*)
       if [ "$gpu_present" -eq 1 ] || { [ "$backend" = wgpu ] && [ "${GPU_CHECK_SOFTWARE:-0}" = 1 ]; }; then
@@ -201,20 +202,22 @@ cpu_benches() {
 
 # gpu_half FLOAT: every GPU backend in that precision, where the adapter supports it.
 gpu_half() {
-  local float=$1 backend
+  local float=$1 backend listing
+  [ ${#gpu_backends[@]} -eq 0 ] && return 0
+  if [ "$float" = f32 ]; then listing=$devices_f32; else listing=$("$bench" devices --float "$float" 2>&1); fi
   for backend in "${gpu_backends[@]}"; do
-    if ! "$grouprec" devices --float "$float" | awk -v b="$backend" '$1 == b' | grep -q available; then
+    if ! echo "$listing" | awk -v b="$backend" '$1 == b' | grep -q available; then
       say "$backend $float: not supported by the adapter (devices --float $float)"
       continue
     fi
-    step "parity-$backend-$float" 300 "$grouprec" parity --device "$backend" --float "$float" --reference "$reference" "${only[@]}"
+    step "parity-$backend-$float" 300 "$bench" parity --device "$backend" --float "$float" --reference "$reference" "${only[@]}"
     step "bench-all-$backend-$float" 300 "$bench" all --device "$backend" --float "$float" --rows "$gpu_rows" --iters "$gpu_iters"
     step "bench-infer-$backend-$float" 200 "$bench" infer --device "$backend" --float "$float" "${gpu_infer[@]}" --iters "$gpu_iters"
     step "bench-crowd-$backend-$float" 200 "$bench" crowd --device "$backend" --float "$float" --sizes "$gpu_crowd" --iters "$((gpu_iters * 2))"
   done
 }
 
-step parity-flex 200 "$grouprec" parity --device flex --reference "$reference"
+step parity-flex 200 "$bench" parity --device flex --reference "$reference"
 if [ ${#gpu_backends[@]} -eq 0 ]; then
   say "GPU half refused: ${gpu_refusal%; }"
 fi

@@ -3,21 +3,12 @@
 //! tensors; DataParallel prefixes, named keys and explicit prefixes are reported; a file of
 //! another architecture or a partial dict gets a hint. No Python at test time.
 
-use std::path::PathBuf;
-
 use burn::prelude::*;
 use burn::tensor::f16;
 use grouprec_io::torch_save::{Dtype, Tensor, TorchFormat, Value, save};
 use grouprec_io::{CheckpointError, CheckpointSpec};
 use grouprec_model::{RelationHead, RelationHeadConfig, WeightsError};
 use grouprec_tests::{Entry, entries_of};
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("grouprec-ckpt-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 fn tiny_config() -> RelationHeadConfig {
     RelationHeadConfig { feature_dim: 24, hidden_dim: 16, appearance_dim: 20, ..Default::default() }
@@ -26,7 +17,7 @@ fn tiny_config() -> RelationHeadConfig {
 /// A tiny head whose weights are all exact in f16 (so an fp16 file imports to the same f32
 /// tensors), and its official-key entries.
 fn tiny_head(device: &Device, test: &str) -> (RelationHead, Vec<Entry>) {
-    let dir = scratch(&format!("{test}-base"));
+    let dir = grouprec_tests::scratch("ckpt", &format!("{test}-base"));
     let random = tiny_config().init(device);
     let path = dir.join("random.safetensors");
     random.save_safetensors(&path).unwrap();
@@ -82,7 +73,7 @@ fn wrap(key: &str, sd: Value) -> Value {
 #[test]
 fn every_layout_of_the_table_imports_to_identical_tensors() {
     let device = grouprec_device::flex();
-    let dir = scratch("layouts");
+    let dir = grouprec_tests::scratch("ckpt", "layouts");
     let (reference, entries) = tiny_head(&device, "layouts");
     let arch = tiny_config().init(&device);
     assert_ne!(export(&arch), entries, "a fresh head differs until the import");
@@ -148,7 +139,7 @@ fn every_layout_of_the_table_imports_to_identical_tensors() {
 fn export(head: &RelationHead) -> Vec<Entry> {
     static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
     let n = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let dir = scratch(&format!("export-{n}"));
+    let dir = grouprec_tests::scratch("ckpt", &format!("export-{n}"));
     let path = dir.join("h.safetensors");
     head.save_safetensors(&path).unwrap();
     let entries = entries_of(&std::fs::read(&path).unwrap());
@@ -159,7 +150,7 @@ fn export(head: &RelationHead) -> Vec<Entry> {
 #[test]
 fn named_keys_and_explicit_prefixes() {
     let device = grouprec_device::flex();
-    let dir = scratch("named");
+    let dir = grouprec_tests::scratch("ckpt", "named");
     let (_, entries) = tiny_head(&device, "named");
     let arch = tiny_config().init(&device);
     let path = dir.join("ema.pth");
@@ -187,7 +178,7 @@ fn named_keys_and_explicit_prefixes() {
 #[test]
 fn wrong_architecture_and_partial_dicts_get_a_hint() {
     let device = grouprec_device::flex();
-    let dir = scratch("hints");
+    let dir = grouprec_tests::scratch("ckpt", "hints");
     let (_, entries) = tiny_head(&device, "hints");
     // The official-width head cannot take the tiny one's weights: same keys, other sizes.
     let path = dir.join("tiny.pth");

@@ -3,7 +3,6 @@
 //! goldens end to end, and the valid-crops-only backbone.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 
 use burn::prelude::*;
 use burn::tensor::Distribution;
@@ -24,14 +23,6 @@ const RESNET_GOLDEN: &str = "relation_joint_resnet50_golden";
 
 fn flex() -> Device {
     grouprec_device::flex()
-}
-
-fn scratch(test: &str) -> PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("grouprec-full-models-{}-{test}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }
 
 fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
@@ -116,7 +107,7 @@ fn joint_outputs(model: &GroupRec, input: &GroupRecInput) -> (Vec<f32>, Vec<f32>
 #[test]
 fn relation_joint_export_then_strict_import_gives_identical_outputs() {
     let device = flex();
-    let dir = scratch("roundtrip");
+    let dir = grouprec_tests::scratch("full-models", "roundtrip");
     let model = GroupRec::official(ModelKind::RelationJoint, &device);
     let input = random_input(ModelKind::RelationJoint, 2, 8, &device);
     let reference = joint_outputs(&model, &input);
@@ -219,7 +210,7 @@ fn full_torch_checkpoint_imports_like_safetensors() {
         return;
     }
     let device = flex();
-    let dir = scratch("torch");
+    let dir = grouprec_tests::scratch("full-models", "torch");
     let model = GroupRec::official(ModelKind::RelationJoint, &device);
     let st = dir.join("w.safetensors");
     model.save_safetensors(&st).unwrap();
@@ -313,7 +304,7 @@ fn relation_joint_predict_matches_the_golden_on_each_cpu_backend() {
 /// runs it on both backends): every `noisy.*` / `zero.*` key of the file is a passing row.
 #[test]
 fn relation_hrnet_golden_checks_every_output_key_on_flex() {
-    let dir = scratch("hrnet-golden");
+    let dir = grouprec_tests::scratch("full-models", "hrnet-golden");
     let file = format!("{HRNET_GOLDEN}.safetensors");
     std::os::unix::fs::symlink(fixture(&file), dir.join(&file)).unwrap();
     let report = grouprec_parity::run(&dir, &flex()).unwrap();
@@ -390,7 +381,7 @@ fn inputs_that_do_not_fit_the_model_are_errors() {
 fn imagenet_backbone_checkpoints_load_into_the_backbone_alone() {
     use grouprec_io::torch_save::{Dtype as TorchDtype, Tensor as TorchTensor, TorchFormat, Value};
     let device = flex();
-    let dir = scratch("imagenet");
+    let dir = grouprec_tests::scratch("full-models", "imagenet");
     let donor = GroupRec::official(ModelKind::RelationJoint, &device);
     let backbone = entries_of(&grouprec_store::export_safetensors(&donor.backbone, "").unwrap());
     let mut sd: Vec<(String, Value)> = backbone

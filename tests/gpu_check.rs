@@ -29,8 +29,7 @@ fn gpu_scripts_parse_and_refuse_what_they_cannot_run() {
         assert!(String::from_utf8_lossy(&out.stderr).starts_with("usage: "), "{args:?}");
     }
     // from a source tree whose release binaries are not built: exit 2, naming the fix
-    let empty = std::env::temp_dir().join(format!("grouprec-gpu-check-{}", std::process::id()));
-    std::fs::create_dir_all(&empty).unwrap();
+    let empty = grouprec_tests::scratch("gpu-check", "no-binaries");
     let out = Command::new("bash")
         .arg(script("gpu-check.sh"))
         .arg(empty.join("out"))

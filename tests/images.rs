@@ -4,7 +4,7 @@
 //! error naming them.
 
 use std::io::Cursor;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use grouprec_image::Error as ImageError;
 use grouprec_image::crops::{Rgb, RgbImage};
@@ -16,12 +16,6 @@ use image::codecs::jpeg::JpegEncoder;
 use image::codecs::png::PngEncoder;
 use image::codecs::webp::WebPEncoder;
 use image::{ExtendedColorType, ImageEncoder};
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("grouprec-images-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 /// `(file name, height, width, RGB bytes)` of every golden key.
 fn golden_images() -> Vec<(String, [usize; 3], Vec<u8>)> {
@@ -73,7 +67,7 @@ fn image_decode_golden_in_parity_one_row_per_file_from_any_folder_laid_out_so() 
     // The fixture folder itself, and a copy one level below a parity directory.
     let (_, device) = &devices()[0];
     let direct = grouprec_parity::run(&fixture("images"), device).unwrap();
-    let dir = scratch("parity");
+    let dir = grouprec_tests::scratch("images", "parity");
     let sub = dir.join("pictures");
     std::fs::create_dir_all(&sub).unwrap();
     for entry in std::fs::read_dir(fixture("images")).unwrap() {
@@ -226,7 +220,7 @@ fn decode_error(path: &Path) -> String {
 
 #[test]
 fn truncated_and_non_image_files_give_a_decode_error_naming_them() {
-    let dir = scratch("broken");
+    let dir = grouprec_tests::scratch("images", "broken");
     for file in [
         "rgb.jpg",
         "progressive.jpg",

@@ -1,8 +1,6 @@
 //! The relation head (`grouprec-model`): golden parity, strict weight import, export round
 //! trips, the official padding behaviour and edge cases of the valid mask.
 
-use std::path::PathBuf;
-
 use burn::prelude::*;
 use grouprec_model::decode::decode;
 use grouprec_model::{
@@ -17,15 +15,6 @@ use safetensors::Dtype;
 const GOLDEN: &str = "relation_head_golden.safetensors";
 const CHECKPOINT: &str = "relation_head_checkpoint.pkl";
 const WEIGHTS: &str = "relation_head_weights.safetensors";
-
-/// A fresh scratch directory for one test.
-fn scratch(test: &str) -> PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("grouprec-relation-head-{}-{test}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 fn official_head(device: &Device) -> RelationHead {
     RelationHeadConfig::official().init(device).load_checkpoint(&fixture(CHECKPOINT)).unwrap()
@@ -111,7 +100,7 @@ fn all_finite(p: &Prediction) -> bool {
 
 #[test]
 fn relation_head_golden_passes_on_each_cpu_backend() {
-    let dir = scratch("golden");
+    let dir = grouprec_tests::scratch("relation-head", "golden");
     std::fs::copy(fixture(GOLDEN), dir.join(GOLDEN)).unwrap();
     for (name, device) in devices() {
         let report = grouprec_parity::run(&dir, &device).unwrap();
@@ -143,7 +132,7 @@ fn mismatch_of(err: &WeightsError) -> &grouprec_io::Mismatch {
 fn import_is_strict_and_names_the_offending_keys() {
     let (_, device) = devices().into_iter().next().unwrap();
     let arch = RelationHeadConfig::official().init(&device);
-    let dir = scratch("strict");
+    let dir = grouprec_tests::scratch("relation-head", "strict");
     let base = read_entries(&fixture(WEIGHTS));
     assert_eq!(base.len(), 216);
     let try_load = |name: &str, entries: &[Entry]| {
@@ -195,7 +184,7 @@ fn import_is_strict_and_names_the_offending_keys() {
 #[test]
 fn pkl_and_safetensors_imports_give_identical_parameters_and_export_is_official() {
     let (_, device) = devices().into_iter().next().unwrap();
-    let dir = scratch("export");
+    let dir = grouprec_tests::scratch("relation-head", "export");
     let arch = RelationHeadConfig::official().init(&device);
     let from_pkl = arch.load_checkpoint(&fixture(CHECKPOINT)).unwrap();
     let from_st = arch.load_safetensors(&fixture(WEIGHTS)).unwrap();
@@ -217,7 +206,7 @@ fn pkl_and_safetensors_imports_give_identical_parameters_and_export_is_official(
 #[test]
 fn export_then_import_gives_identical_outputs() {
     for (name, device) in devices() {
-        let dir = scratch(&format!("roundtrip-{name}"));
+        let dir = grouprec_tests::scratch("relation-head", &format!("roundtrip-{name}"));
         let head = official_head(&device);
         let input = golden_input(&device);
         let reference = values(head.forward(&input, GumbelNoise::Off, false).unwrap().pose6d);

@@ -2,8 +2,6 @@
 //! parameter count, strict import, the decoded output layout, and the head part of the
 //! `relation_joint` golden run on the golden's own recorded backbone features.
 
-use std::path::PathBuf;
-
 use burn::module::Module;
 use burn::prelude::*;
 use burn::tensor::Distribution;
@@ -21,14 +19,6 @@ const MANIFEST: &str = "relation_joint_resnet50_keys.json";
 const GOLDEN: &str = "relation_joint_resnet50_golden.safetensors";
 /// README tolerance of the two full-model goldens.
 const TOLERANCE: f64 = 1e-3;
-
-fn scratch(test: &str) -> PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("grouprec-relation-joint-{}-{test}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data().iter::<f32>().collect()
@@ -166,7 +156,7 @@ fn joint_head_keys_and_shapes_are_the_official_manifest_minus_the_backbone() {
     let keys = official_keys(&head).unwrap();
     assert_eq!(keys, expected.iter().map(|e| e.key.clone()).collect::<Vec<_>>());
     // Shapes in PyTorch layout, as written by the export.
-    let dir = scratch("manifest");
+    let dir = grouprec_tests::scratch("relation-joint", "manifest");
     let path = dir.join("joint.safetensors");
     head.save_safetensors(&path).unwrap();
     let exported: Vec<(String, Vec<usize>)> =
@@ -192,7 +182,7 @@ fn joint_head_has_5_435_686_parameters_as_its_manifest() {
 #[test]
 fn joint_export_then_strict_import_gives_identical_outputs() {
     for (name, device) in devices() {
-        let dir = scratch(&format!("roundtrip-{name}"));
+        let dir = grouprec_tests::scratch("relation-joint", &format!("roundtrip-{name}"));
         let head = joint_arch(&device);
         let input = random_input(&[5, 3], 8, &device);
         let run = |h: &RelationHead| {
@@ -219,7 +209,7 @@ fn joint_export_then_strict_import_gives_identical_outputs() {
 #[test]
 fn joint_import_is_strict() {
     let (_, device) = devices().into_iter().next().unwrap();
-    let dir = scratch("strict");
+    let dir = grouprec_tests::scratch("relation-joint", "strict");
     let arch = joint_arch(&device);
     let base = read_entries(&{
         let p = dir.join("base.safetensors");
@@ -378,7 +368,7 @@ fn check<const D: usize>(g: &Golden, key: &str, ours: Tensor<D>) -> ParityRow {
 #[test]
 fn joint_head_on_the_goldens_backbone_features_matches_the_official_head() {
     let g = Golden::open(&fixture(GOLDEN)).unwrap();
-    let dir = scratch("golden");
+    let dir = grouprec_tests::scratch("relation-joint", "golden");
     let weights = dir.join("formula_head.safetensors");
     write_entries(&weights, &formula_entries());
     for (name, device) in devices() {

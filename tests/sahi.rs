@@ -1,22 +1,13 @@
 //! Tiled detection (`grouprec_detect::tiles`): the `sahi_golden` rows through
 //! `grouprec parity`'s entry point, and the golden's own inputs through the public functions.
 
-use std::path::PathBuf;
-
 use grouprec_detect::tiles::{MergeSpec, SliceSpec, merge, slice_boxes};
 use grouprec_parity::{Golden, SAHI_TOLERANCE, golden_boxes};
 use grouprec_tests::fixture;
 
-/// A fresh directory under the system temp dir, unique to this process and `name`.
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("grouprec-sahi-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
 #[test]
 fn sahi_golden_rows_pass_exactly() {
-    let dir = temp_dir("golden");
+    let dir = grouprec_tests::scratch("sahi", "golden");
     std::fs::copy(fixture("sahi_golden.safetensors"), dir.join("sahi_golden.safetensors")).unwrap();
     let report = grouprec_parity::run(&dir, &grouprec_device::flex()).unwrap();
     println!("{report}");

@@ -21,6 +21,15 @@ pub fn fixture(name: &str) -> PathBuf {
     path
 }
 
+/// A fresh, empty directory under the system temp dir for one test: `grouprec-GROUP-PID-NAME`,
+/// unique to this process, emptied first if a test of this process made it before.
+pub fn scratch(group: &str, name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("grouprec-{group}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    dir
+}
+
 /// The CPU devices every numeric test runs on.
 pub fn devices() -> [(grouprec_device::DeviceName, burn::prelude::Device); 2] {
     grouprec_device::cpu_test_devices()

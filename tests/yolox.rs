@@ -3,7 +3,6 @@
 //! and size / class / preprocessing inference from checkpoints.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 use std::time::Instant;
 
 use burn::prelude::*;
@@ -20,13 +19,6 @@ use grouprec_tests::{assert_keys_match_manifest, fixture};
 
 fn flex() -> Device {
     grouprec_device::flex()
-}
-
-/// A fresh directory under the system temp dir, unique to this process and `name`.
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("grouprec-yolox-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }
 
 #[test]
@@ -51,7 +43,7 @@ fn yolox_x_paths_are_the_official_keys_and_the_size_is_upstream() {
 
 #[test]
 fn yolox_golden_rows_pass() {
-    let dir = temp_dir("golden");
+    let dir = grouprec_tests::scratch("yolox", "golden");
     std::fs::copy(fixture("yolox_golden.safetensors"), dir.join("yolox_golden.safetensors"))
         .unwrap();
     let start = Instant::now();
@@ -188,7 +180,7 @@ fn import_is_strict_and_names_keys() {
 
 #[test]
 fn detector_infers_size_classes_and_preprocessing_from_checkpoints() {
-    let dir = temp_dir("checkpoints");
+    let dir = grouprec_tests::scratch("yolox", "checkpoints");
     let config = YoloxConfig::yolox_s().with_num_classes(80);
     let path = dir.join("yolox_s_coco.bin");
     std::fs::write(&path, formula_state_dict(&entries_of(&config)).unwrap()).unwrap();

@@ -25,7 +25,8 @@ use grouprec_render::Shading;
 use grouprec_smpl::Smpl;
 
 use crate::common::{
-    PEOPLE, SAMPLES, head_input, reference_body, smpl_forward_once, smpl_inputs, time_it,
+    PEOPLE, SAMPLES, device_reserved_mib, head_input, reference_body, smpl_forward_once,
+    smpl_inputs, time_it,
 };
 use crate::flops;
 use crate::render::{Crowd, View};
@@ -458,11 +459,6 @@ fn peak_rss_mib() -> f64 {
         .find_map(|l| l.strip_prefix("VmHWM:"))
         .and_then(|v| v.split_whitespace().next()?.parse::<f64>().ok())
         .map_or(f64::NAN, |kb| kb / 1024.0)
-}
-
-/// What the device's allocator holds now, MiB (`None`: not reported).
-fn device_reserved_mib(device: &Device) -> Option<f64> {
-    device.memory_pool_usage().map(|u| u.bytes_reserved as f64 / (1024.0 * 1024.0))
 }
 
 /// Runs one grouprec row here; prints `seconds_per_iteration peak_MiB device_MiB|-`.

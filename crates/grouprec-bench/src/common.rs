@@ -32,6 +32,13 @@ pub fn time_it(iters: usize, mut step: impl FnMut()) -> f64 {
     start.elapsed().as_secs_f64() / iters.max(1) as f64
 }
 
+/// What the device's allocator holds now, MiB (its pools keep what the peak needed, so after
+/// a workload this is its device-memory peak); `None` on backends that do not report it (the
+/// CPU ones).
+pub fn device_reserved_mib(device: &Device) -> Option<f64> {
+    device.memory_pool_usage().map(|u| u.bytes_reserved as f64 / (1024.0 * 1024.0))
+}
+
 /// A deterministic 1920×1080 test image (smooth gradients plus a checker, so that the
 /// interpolation reads varied values).
 pub fn image() -> RgbImage {
@@ -122,7 +129,6 @@ pub fn train_step_seconds(
     device: &Device,
     (model, halpe): (PathBuf, PathBuf),
 ) -> anyhow::Result<f64> {
-    let device = device.clone();
     let mut config = TrainConfig::default();
     config.run.batch_size = SAMPLES;
     config.run.body_model = Some(model);
@@ -136,7 +142,7 @@ pub fn train_step_seconds(
         feature_dim: config.model.feature_dim,
         ..SyntheticConfig::default()
     };
-    let generator = CrowdGenerator::new(gen_config, &body, &device)?;
+    let generator = CrowdGenerator::new(gen_config, &body, device)?;
     let mut rng = HostRng::seeded(1);
     let samples: Vec<GroupSample> = (0..SAMPLES)
         .flat_map(|i| generator.scene(&mut rng).to_samples(PEOPLE, "bench", &i.to_string()))
@@ -148,7 +154,7 @@ pub fn train_step_seconds(
         "batch of {} people",
         batch.num_people()
     );
-    let mut trainer = Trainer::new(config, &device, SAMPLES * (iters + 2))?;
+    let mut trainer = Trainer::new(config, device, SAMPLES * (iters + 2))?;
     trainer.quiet = true;
     trainer.start_epoch();
     trainer.step(&batch)?; // warm-up

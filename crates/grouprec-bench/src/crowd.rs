@@ -136,9 +136,8 @@ fn run_row(
         let _: f32 = raw.pose6d.sum().into_scalar();
     }
     let head_secs = start.elapsed().as_secs_f64() / iters.max(1) as f64;
-    let device_mib = device
-        .memory_pool_usage()
-        .map_or("-".to_owned(), |u| format!("{:.1}", u.bytes_reserved as f64 / 1048576.0));
+    let device_mib =
+        crate::common::device_reserved_mib(&device).map_or("-".to_owned(), |m| format!("{m:.1}"));
     println!("{:.3} {peak:.1} {before:.1} {:.3} {device_mib}", secs * 1e3, head_secs * 1e3);
     Ok(())
 }

@@ -224,11 +224,8 @@ pub fn run(args: &InferBenchArgs) -> anyhow::Result<()> {
             1.0,
         );
     }
-    if let Some(usage) = device.memory_pool_usage() {
-        println!(
-            "\ndevice memory held by the allocator at the end: {:.0} MiB",
-            usage.bytes_reserved as f64 / 1048576.0
-        );
+    if let Some(mib) = crate::common::device_reserved_mib(&device) {
+        println!("\ndevice memory held by the allocator at the end: {mib:.0} MiB");
     }
     Ok(())
 }

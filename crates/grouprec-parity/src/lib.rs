@@ -185,14 +185,14 @@ pub fn run_in(
     }
     let mut report = ParityReport::default();
     let entries = list(dir)?;
-    run_folder(dir, "", &entries, (device, options), &mut report)?;
+    run_folder(dir, "", &entries, device, options, &mut report)?;
     let mut folders: Vec<PathBuf> =
         entries.iter().map(std::fs::DirEntry::path).filter(|p| p.is_dir()).collect();
     folders.sort();
     for folder in folders {
         let prefix = folder.file_name().map(|n| n.to_string_lossy().into_owned());
         let prefix = format!("{}/", prefix.unwrap_or_default());
-        run_folder(&folder, &prefix, &list(&folder)?, (device, options), &mut report)?;
+        run_folder(&folder, &prefix, &list(&folder)?, device, options, &mut report)?;
     }
     Ok(report)
 }
@@ -202,7 +202,8 @@ fn run_folder(
     dir: &Path,
     prefix: &str,
     entries: &[std::fs::DirEntry],
-    (device, options): (&Device, &RunOptions),
+    device: &Device,
+    options: &RunOptions,
     report: &mut ParityReport,
 ) -> Result<(), ParityError> {
     let precision = options.precision;
@@ -216,16 +217,15 @@ fn run_folder(
         .collect();
     stems.sort();
     for stem in stems {
-        match CHECKS.iter().find(|c| c.stem == stem) {
-            Some(_) if unchecked_in(&stem, precision).is_some() => {
-                let why = unchecked_in(&stem, precision).unwrap_or_default();
+        match (CHECKS.iter().find(|c| c.stem == stem), unchecked_in(&stem, precision)) {
+            (Some(_), Some(why)) => {
                 report.skipped.push(format!("{prefix}{stem} (in {precision}: {why})"));
             }
-            Some(check) => {
+            (Some(check), None) => {
                 let golden = Golden::open(&dir.join(format!("{stem}.safetensors")))?;
                 report.rows.extend((check.run)(&golden, dir, device)?);
             }
-            None => report.skipped.push(format!("{prefix}{stem} (not implemented yet)")),
+            (None, _) => report.skipped.push(format!("{prefix}{stem} (not implemented yet)")),
         }
     }
     Ok(())
