@@ -228,6 +228,51 @@ pub fn spin_crop_with_pixel_noise(
     })
 }
 
+/// Which of the two official crops a backbone reads: checked without pixels first, cut later,
+/// so that a crowd's crops need not all be held at once (1,000 CLIFF crops are 590 MB).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum CropKind {
+    /// [`cliff_crop`] (`relation`, 256×192).
+    Cliff,
+    /// [`spin_crop`] (`relation_joint`, 224×224).
+    Spin,
+}
+
+impl CropKind {
+    /// Output `(rows, cols)`.
+    pub fn size(self) -> (usize, usize) {
+        match self {
+            Self::Cliff => (CliffCrop::ROWS, CliffCrop::COLS),
+            Self::Spin => (SpinCrop::SIZE, SpinCrop::SIZE),
+        }
+    }
+
+    /// The crop's `(center, scale)`, or the error [`Self::cut`] would return for `bbox` (its
+    /// checks need no pixels).
+    pub fn check(self, bbox: [f64; 4]) -> Result<([f64; 2], f64), Error> {
+        match self {
+            Self::Cliff => {
+                let geom = CliffCrop::from_box(bbox)?;
+                box_window(bbox, geom.window())?;
+                Ok((geom.center, geom.scale))
+            }
+            Self::Spin => {
+                let geom = SpinCrop::from_box(bbox)?;
+                box_window(bbox, geom.window())?;
+                Ok((geom.center, geom.scale))
+            }
+        }
+    }
+
+    /// The crop of `bbox` in `img`.
+    pub fn cut(self, img: &RgbImage, bbox: [f64; 4]) -> Result<Crop, Error> {
+        match self {
+            Self::Cliff => cliff_crop(img, bbox),
+            Self::Spin => spin_crop(img, bbox),
+        }
+    }
+}
+
 /// Stacks crops of one size into a `[N, 3, rows, cols]` tensor on `device`.
 pub fn crops_to_tensor(crops: &[Crop], device: &Device) -> Result<Tensor<4>, Error> {
     let first = crops.first().ok_or_else(|| Error::Batch("no crops".into()))?;
@@ -407,5 +452,29 @@ mod tests {
         let t = taps(3, 3, Kernel::Cubic);
         assert_eq!(&t.index[..4], &[0, 0, 1, 2]);
         assert_eq!(&t.index[8..], &[1, 2, 2, 2]);
+    }
+
+    #[test]
+    fn crop_kind_check_returns_the_cut_crops_geometry_or_its_error() {
+        let img = RgbImage::from_fn(40, 30, |x, y| Rgb([x as u8, y as u8, 7]));
+        let boxes = [
+            [5.0, 4.0, 25.0, 28.0],
+            [-30.0, -10.0, 5.0, 12.0],
+            [10.0, 10.0, 10.0, 20.0],
+            [0.0, 0.0, f64::NAN, 3.0],
+            [1.0, 1.0, 1.0 + 1e-9, 1.0 + 1e-9],
+        ];
+        for kind in [CropKind::Cliff, CropKind::Spin] {
+            for b in boxes {
+                match (kind.check(b), kind.cut(&img, b)) {
+                    (Ok((center, scale)), Ok(crop)) => {
+                        assert_eq!((center, scale), (crop.center, crop.scale));
+                        assert_eq!(kind.size(), (crop.rows, crop.cols));
+                    }
+                    (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+                    (a, c) => panic!("{kind:?} {b:?}: check {a:?}, cut ok {}", c.is_ok()),
+                }
+            }
+        }
     }
 }

@@ -92,6 +92,13 @@ pub fn read_rgb(path: &Path) -> Result<RgbImage, Error> {
     read_rgb_with(path, &ReadOptions::default())
 }
 
+/// The stored `(width, height)` of an image file, from its header alone (no pixels are
+/// decoded): what a caller needs to plan memory before [`read_rgb_with`]. `None` when the
+/// header cannot be read (the decoding then says why).
+pub fn stored_dimensions(path: &Path) -> Option<(u32, u32)> {
+    ImageReader::open(path).ok()?.with_guessed_format().ok()?.into_dimensions().ok()
+}
+
 /// Decoder memory limit of [`read_rgb`]: 4 GiB.
 ///
 /// `image`'s default (512 MiB) refuses the gigapixel Panda images (about 26 000 × 15 000 RGB8 =
@@ -132,6 +139,18 @@ fn jpeg_error(message: impl Into<String>) -> ImageError {
 
 fn over_limit() -> ImageError {
     ImageError::Limits(LimitError::from_kind(LimitErrorKind::InsufficientMemory))
+}
+
+/// The refusal of an image whose decoded pixels would pass the decoder limit, with the numbers
+/// and the knob (the default limit takes 1.43 gigapixels of RGB).
+fn over_limit_of(format: ImageFormat, w: u64, h: u64, bytes: u64, limit: u64) -> ImageError {
+    ImageError::Decoding(DecodingError::new(
+        ImageFormatHint::Exact(format),
+        format!(
+            "{w} × {h} pixels need {bytes} bytes decoded, over the decoder limit of {limit} \
+             bytes (raise it with --image-max-bytes or the dataset's image_max_bytes)"
+        ),
+    ))
 }
 
 /// The file's bytes for libjpeg, remembering whether it asked for more than there is (a
@@ -205,8 +224,9 @@ fn decode_jpeg(bytes: &[u8], max_alloc: u64) -> Result<(RgbImage, ExifOrientatio
         let cmyk = matches!(decoder.color_space(), ColorSpace::JCS_CMYK | ColorSpace::JCS_YCCK);
         let (w, h) = decoder.size();
         let channels = if cmyk { 4u64 } else { 3 };
-        if (w as u64) * (h as u64) * channels > max_alloc {
-            return Err(over_limit());
+        let need = (w as u64) * (h as u64) * channels;
+        if need > max_alloc {
+            return Err(over_limit_of(ImageFormat::Jpeg, w as u64, h as u64, need, max_alloc));
         }
         let out = if cmyk { ColorSpace::JCS_CMYK } else { ColorSpace::JCS_RGB };
         let mut started = decoder.to_colorspace(out).map_err(|e| jpeg_error(e.to_string()))?;
@@ -248,7 +268,8 @@ fn decode_other(bytes: &[u8], max_alloc: u64) -> Result<(RgbImage, ExifOrientati
     let mut limits = Limits::default();
     limits.max_alloc = Some(max_alloc);
     reader.limits(limits.clone());
-    let png = reader.format() == Some(ImageFormat::Png);
+    let reader_format = reader.format();
+    let png = reader_format == Some(ImageFormat::Png);
     let mut decoder = reader.into_decoder()?;
     let orientation = decoder.orientation()?;
     if png && decoder.total_bytes() > (bytes.len() as u64).saturating_mul(PNG_MAX_EXPANSION) {
@@ -263,6 +284,11 @@ fn decode_other(bytes: &[u8], max_alloc: u64) -> Result<(RgbImage, ExifOrientati
                 bytes.len()
             ),
         )));
+    }
+    if decoder.total_bytes() > max_alloc {
+        let (w, h) = decoder.dimensions();
+        let format = reader_format.unwrap_or(ImageFormat::Png);
+        return Err(over_limit_of(format, w.into(), h.into(), decoder.total_bytes(), max_alloc));
     }
     limits.reserve(decoder.total_bytes())?;
     decoder.set_limits(limits)?;

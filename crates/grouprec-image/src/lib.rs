@@ -14,8 +14,11 @@ pub mod decode;
 mod error;
 pub mod letterbox;
 
-pub use crops::{Crop, Rgb, RgbImage, cliff_crop, crops_to_tensor, spin_crop};
-pub use decode::{DECODE_MAX_ALLOC, Orientation, ReadOptions, decode_rgb, read_rgb, read_rgb_with};
+pub use crops::{Crop, CropKind, Rgb, RgbImage, cliff_crop, crops_to_tensor, spin_crop};
+pub use decode::{
+    DECODE_MAX_ALLOC, Orientation, ReadOptions, decode_rgb, read_rgb, read_rgb_with,
+    stored_dimensions,
+};
 pub use error::Error;
 pub use letterbox::{Letterboxed, Preprocessing, letterbox};
 

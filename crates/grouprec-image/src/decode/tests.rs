@@ -94,7 +94,27 @@ fn declared_sizes_are_checked_against_the_file_and_the_limit() {
     assert!(e.contains("60000 × 60000") && e.contains("more than"), "{e}");
     let small = png_header_only(64, 48);
     let limited = ReadOptions { max_alloc: 1000, ..Default::default() };
-    let e = decode_rgb(&small, &limited).expect_err("limit");
-    assert!(matches!(e, ImageError::Limits(_)), "{e}");
+    let e = decode_rgb(&small, &limited).expect_err("limit").to_string();
+    assert!(
+        e.contains("64 × 48 pixels need 9216 bytes decoded, over the decoder limit of 1000 bytes")
+            && e.contains("--image-max-bytes"),
+        "{e}"
+    );
     assert_eq!(ReadOptions::default().max_alloc, DECODE_MAX_ALLOC);
+}
+
+/// A JPEG over the limit is refused from its header with the numbers and the knob.
+#[test]
+fn a_jpeg_over_the_limit_is_refused_with_its_size() {
+    let img = RgbImage::from_fn(32, 16, |x, y| image::Rgb([x as u8 * 8, y as u8 * 16, 90]));
+    let mut jpeg = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new(&mut jpeg).encode_image(&img).expect("encode");
+    let limited = ReadOptions { max_alloc: 1000, ..Default::default() };
+    let e = decode_rgb(&jpeg, &limited).expect_err("limit").to_string();
+    assert!(
+        e.contains("32 × 16 pixels need 1536 bytes decoded, over the decoder limit of 1000 bytes"),
+        "{e}"
+    );
+    let fits = ReadOptions { max_alloc: 1536, ..Default::default() };
+    assert_eq!(decode_rgb(&jpeg, &fits).expect("fits").dimensions(), (32, 16));
 }
