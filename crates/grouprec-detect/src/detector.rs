@@ -2,6 +2,7 @@
 //! filter, with the checkpoint deciding size, classes and preprocessing.
 
 use std::path::Path;
+use std::time::Instant;
 
 use burn::prelude::*;
 use grouprec_image::RgbImage;
@@ -255,6 +256,17 @@ impl Detector {
         img: &RgbImage,
         options: &TileOptions,
     ) -> Result<Vec<PersonBox>, DetectError> {
+        Ok(self.detect_tiled_with(img, options, &mut |_, _| {})?.boxes)
+    }
+
+    /// [`Self::detect_tiled`], telling `on_slices(done, total)` after each forward pass over
+    /// slices (a gigapixel frame has hundreds), with what the run cost.
+    pub fn detect_tiled_with(
+        &self,
+        img: &RgbImage,
+        options: &TileOptions,
+        on_slices: &mut dyn FnMut(usize, usize),
+    ) -> Result<TiledDetection, DetectError> {
         options.validate(self.input_hw)?;
         let (width, height) = img.dimensions();
         if width == 0 || height == 0 {
@@ -263,6 +275,8 @@ impl Detector {
         let slices =
             slice_boxes(height as usize, width as usize, options.slice_spec(self.input_hw))?;
         let mut found = Vec::new();
+        let started = Instant::now();
+        let mut done = 0;
         for chunk in slices.chunks(options.batch) {
             let crops = chunk.iter().map(|s| crop(img, s)).collect::<Result<Vec<_>, _>>()?;
             let refs: Vec<&RgbImage> = crops.iter().collect();
@@ -273,12 +287,48 @@ impl Detector {
                     PersonBox { bbox: [x1 + dx, y1 + dy, x2 + dx, y2 + dy], ..p }
                 }));
             }
+            done += chunk.len();
+            on_slices(done, slices.len());
         }
-        if slices.len() > 1 && options.full_image_pass {
+        let slice_seconds = started.elapsed().as_secs_f64();
+        let started = Instant::now();
+        let full_image_pass = slices.len() > 1 && options.full_image_pass;
+        if full_image_pass {
             found.extend(self.detect(img)?);
         }
-        if found.len() > 1 { merge(&found, &options.merge) } else { Ok(found) }
+        let full_image_seconds = started.elapsed().as_secs_f64();
+        let started = Instant::now();
+        let before_merge = found.len();
+        let boxes = if found.len() > 1 { merge(&found, &options.merge)? } else { found };
+        Ok(TiledDetection {
+            boxes,
+            slices: slices.len(),
+            full_image_pass,
+            before_merge,
+            slice_seconds,
+            full_image_seconds,
+            merge_seconds: started.elapsed().as_secs_f64(),
+        })
     }
+}
+
+/// What [`Detector::detect_tiled_with`] found and what it cost.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TiledDetection {
+    /// The merged boxes ([`Detector::detect_tiled`]'s result).
+    pub boxes: Vec<PersonBox>,
+    /// Slices the image was cut into.
+    pub slices: usize,
+    /// Whether the whole image was detected too.
+    pub full_image_pass: bool,
+    /// Boxes of every slice and of the full-image pass, before the merge.
+    pub before_merge: usize,
+    /// Wall time of the slices: cropping, letterbox, network, NMS, shift.
+    pub slice_seconds: f64,
+    /// Wall time of the full-image pass (0 without it).
+    pub full_image_seconds: f64,
+    /// Wall time of the merge.
+    pub merge_seconds: f64,
 }
 
 /// The person filter's boxes in original-image pixels as [`PersonBox`]es.

@@ -39,7 +39,7 @@ mod weights;
 pub use blocks::{BN_EPS, BaseConv, Bottleneck, Conv, CspLayer, DwConv, Focus, SppBottleneck};
 pub use detector::{
     DEMO_INPUT_HW, Detector, DetectorImport, DetectorOptions, INPUT_MULTIPLE, InputSize, PersonBox,
-    check_input_hw,
+    TiledDetection, check_input_hw,
 };
 /// How an image becomes network input (`legacy` or raw `preproc`), re-exported from
 /// `grouprec-image`, the crate that decodes and resizes images.

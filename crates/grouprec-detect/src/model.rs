@@ -332,6 +332,24 @@ impl YoloxHead {
         }
     }
 
+    /// The official `YOLOXHead.initialize_biases(prior_prob)` (`yolox_base.py::get_model`
+    /// calls it with 0.01 on every freshly built model): each class and objectness logit's bias
+    /// set to `−ln((1 − p) / p)`, so an untrained detector scores about `p²` everywhere and
+    /// finds no one, where burn's default bias init gives scores near 0.25.
+    pub fn initialize_biases(&mut self, prior_prob: f64) {
+        let bias = -((1.0 - prior_prob) / prior_prob).ln();
+        for conv in self.cls_preds.iter_mut().chain(self.obj_preds.iter_mut()) {
+            if let Some(b) = conv.bias.take() {
+                let (shape, device) = (b.shape(), b.device());
+                conv.bias = Some(burn::module::Param::from_tensor(Tensor::full(
+                    shape,
+                    bias as f32,
+                    &device,
+                )));
+            }
+        }
+    }
+
     /// Raw (undecoded) predictions, levels concatenated: rows `reg(4), sigmoid(obj),
     /// sigmoid(cls…)` as the official inference forward builds them before `decode_outputs`.
     ///

@@ -293,3 +293,30 @@ fn burnpack_records_read_back_as_the_same_detector_and_sizes_are_checked() {
     assert!("yolox_q".parse::<YoloxSize>().unwrap_err().contains("yolox_s"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `initialize_biases(0.01)`: every class and objectness bias is `−ln 99`, the rest of the
+/// model untouched, and the untrained detector's scores fall from ≈ 0.25 to ≈ 1e-4: it finds
+/// no one on a photo where burn's default init finds many.
+#[test]
+fn the_official_prior_bias_init_leaves_an_untrained_detector_finding_no_one() {
+    let d = flex();
+    let config = YoloxConfig { num_classes: 1, ..tiny() };
+    let mut det = Detector::random(&config, &d);
+    det.input_hw = [64, 96];
+    let img = grouprec_image::RgbImage::from_fn(96, 64, |x, y| {
+        grouprec_image::Rgb([(x * 7 % 256) as u8, (y * 5 % 256) as u8, 90])
+    });
+    let before = det.detect(&img).unwrap();
+    assert!(before.len() > 3, "burn's default init: {} boxes", before.len());
+    let reg_bias = values(det.model.head.reg_preds[0].bias.as_ref().unwrap().val());
+    det.model.head.initialize_biases(0.01);
+    let prior = -(99.0f64.ln()) as f32;
+    for conv in det.model.head.cls_preds.iter().chain(&det.model.head.obj_preds) {
+        let b = values(conv.bias.as_ref().unwrap().val());
+        assert!(b.iter().all(|&v| v == prior), "{b:?}");
+    }
+    assert_eq!(values(det.model.head.reg_preds[0].bias.as_ref().unwrap().val()), reg_bias);
+    assert!(det.detect(&img).unwrap().is_empty());
+    let (dets, _) = det.predict(&img).unwrap();
+    assert!(dets.is_empty());
+}
