@@ -22,7 +22,9 @@ pub use pipeline::{
     BoxSource, ImageList, ImageOutput, InferSummary, ModelWeights, Pipeline, PipelineOptions,
     list_images,
 };
-pub use reconstruct::{ImageJob, Person, PersonBox, Reconstruction, Reconstructor, joint_names};
+pub use reconstruct::{
+    ImageJob, Person, PersonBox, Progress, Reconstruction, Reconstructor, StageSeconds, joint_names,
+};
 pub use schema::{ImageResult, SCHEMA_VERSION};
 
 use std::path::PathBuf;

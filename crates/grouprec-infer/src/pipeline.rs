@@ -6,9 +6,16 @@
 //! Per image `<stem>` (SMPL models): `<stem>.json` (the [`crate::schema`] record),
 //! `<stem>_smpl.npz`, `<stem>/person_NNN.obj`, `<stem>.glb`, `<stem>_overlay.png`,
 //! `<stem>_side.png`. The joint model (`relation_joint`, no mesh) writes `<stem>.json`,
-//! `<stem>_joints.npz` and `<stem>_skeleton.png`. Every file is written atomically. An image
-//! that cannot be read, detected or written fails alone, with an error naming it once; the
-//! others go on.
+//! `<stem>_joints.npz` and `<stem>_skeleton.png`. Every file is written atomically, each as
+//! soon as it is encoded (a crowd of 1,000 has 1,000 OBJ files: they are never all held at
+//! once). An image that cannot be read, detected or written fails alone, with an error naming
+//! it once; the others go on.
+//!
+//! **Memory.** Images share forward passes in batches of up to `batch_images`, but a batch
+//! also closes when its decoded pixels would pass [`BATCH_IMAGE_BYTES`], so a gigapixel frame
+//! (1.2 GB as RGB) is always alone in its batch; its crops are cut per backbone pass
+//! ([`crate::reconstruct`]) and its pictures drawn at most [`scene::DEFAULT_PICTURE_MAX_SIDE`]
+//! on a side.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -26,9 +33,11 @@ use grouprec_smpl::load::BodyModelSpec;
 use crate::InferError;
 use crate::camera::{CameraChoice, ImageCamera};
 use crate::export::{ResultContext, image_result, joints_npz, smplx_npz};
-use crate::reconstruct::{ImageJob, PersonBox, Reconstruction, Reconstructor, joint_names};
+use crate::reconstruct::{
+    ImageJob, PersonBox, Progress, Reconstruction, Reconstructor, joint_names,
+};
 use crate::scene;
-use crate::schema::{CameraInfo, DetectorInfo, ImageInfo, ImageResult, ModelInfo};
+use crate::schema::{CameraInfo, DetectorInfo, ImageInfo, ImageResult, ModelInfo, TileCounts};
 
 /// Image file extensions a folder is searched for.
 pub const IMAGE_EXTENSIONS: [&str; 7] = ["jpg", "jpeg", "png", "webp", "bmp", "tif", "tiff"];
@@ -91,6 +100,9 @@ pub struct PipelineOptions {
     pub pictures: bool,
     /// Most group samples per forward pass (the memory bound).
     pub samples_per_forward: usize,
+    /// Longest side of the pictures (`None`: the photo's own size); larger photos are drawn
+    /// on downscaled ([`scene::picture_frame`]).
+    pub picture_max_side: Option<u32>,
 }
 
 impl PipelineOptions {
@@ -108,8 +120,30 @@ impl PipelineOptions {
             read: ReadOptions::default(),
             pictures: true,
             samples_per_forward: 4,
+            picture_max_side: Some(scene::DEFAULT_PICTURE_MAX_SIDE),
         }
     }
+}
+
+/// Decoded bytes (RGB8) past which a batch of images closes: 256 MiB, about 40 full-HD
+/// photos — a batch of four gigapixel frames would hold 4.8 GB.
+pub const BATCH_IMAGE_BYTES: u64 = 256 << 20;
+
+/// Where a run's progress goes ([`Pipeline::set_progress`]).
+struct ProgressHook(Box<dyn Fn(Progress)>);
+
+impl std::fmt::Debug for ProgressHook {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("ProgressHook")
+    }
+}
+
+/// One photo decoded, detected and given its camera.
+struct Prepared {
+    image: RgbImage,
+    boxes: Vec<PersonBox>,
+    camera: ImageCamera,
+    tiles: Option<TileCounts>,
 }
 
 /// The boxes' source, loaded.
@@ -131,10 +165,12 @@ pub struct Pipeline {
     camera: CameraChoice,
     read: ReadOptions,
     pictures: bool,
+    picture_max_side: Option<u32>,
     samples_per_forward: usize,
     noise_seed: Option<u64>,
     device: Device,
     loaded: Vec<String>,
+    progress: Option<ProgressHook>,
 }
 
 /// One image's reconstruction with what its files are made of.
@@ -294,12 +330,17 @@ impl Pipeline {
                     source,
                     weights: Some(spec.path.display().to_string()),
                     min_score: f64::from(grouprec_detect::postprocess::DEMO_LOW_SCORE),
+                    tiles: None,
                 };
                 (Boxes::Detector(Box::new(detector), tiles), info)
             }
             BoxSource::Given { origin, min_score, by_name } => {
-                let info =
-                    DetectorInfo { source: "boxes".into(), weights: Some(origin), min_score };
+                let info = DetectorInfo {
+                    source: "boxes".into(),
+                    weights: Some(origin),
+                    min_score,
+                    tiles: None,
+                };
                 (Boxes::Given(by_name), info)
             }
         };
@@ -322,11 +363,25 @@ impl Pipeline {
             camera: options.camera,
             read: options.read,
             pictures: options.pictures,
+            picture_max_side: options.picture_max_side,
             samples_per_forward: options.samples_per_forward.max(1),
             noise_seed: options.gumbel_seed,
             device: device.clone(),
             loaded,
+            progress: None,
         })
+    }
+
+    /// Hears how far each image has got: detector slices with `--tiles`, people through the
+    /// backbone (for a progress bar inside one large image).
+    pub fn set_progress(&mut self, hook: impl Fn(Progress) + 'static) {
+        self.progress = Some(ProgressHook(Box::new(hook)));
+    }
+
+    fn tell(&self, progress: Progress) {
+        if let Some(hook) = &self.progress {
+            (hook.0)(progress);
+        }
     }
 
     /// What loading read, one line per file (`read <file>: <import report>`).
@@ -345,22 +400,31 @@ impl Pipeline {
     }
 
     /// Decodes, detects and cameras one photo.
-    fn prepare(&self, path: &Path) -> Result<(RgbImage, Vec<PersonBox>, ImageCamera), InferError> {
+    fn prepare(&self, path: &Path) -> Result<Prepared, InferError> {
         let image = read_rgb_with(path, &self.read)?;
         let in_image = |source: InferError| InferError::InImage {
             path: path.to_owned(),
             source: Box::new(source),
         };
+        let mut tiles = None;
         let boxes = match &self.boxes {
-            Boxes::Detector(d, tiles) => match tiles {
-                Some(tiles) => d.detect_tiled(&image, tiles),
-                None => d.detect(&image),
+            Boxes::Detector(d, Some(options)) => {
+                let on_slices = &mut |done, total| self.tell(Progress::Slices { done, total });
+                let found = d
+                    .detect_tiled_with(&image, options, on_slices)
+                    .map_err(|e| in_image(e.into()))?;
+                tiles = Some(TileCounts {
+                    slices: found.slices,
+                    full_image_pass: found.full_image_pass,
+                    boxes_before_merge: found.before_merge,
+                });
+                found.boxes
             }
-            .map_err(|e| in_image(e.into()))?,
+            Boxes::Detector(d, None) => d.detect(&image).map_err(|e| in_image(e.into()))?,
             Boxes::Given(by_name) => by_name.get(&file_name(path)).cloned().unwrap_or_default(),
         };
         let camera = self.camera.resolve(image.width(), image.height()).map_err(in_image)?;
-        Ok((image, boxes, camera))
+        Ok(Prepared { image, boxes, camera, tiles })
     }
 
     /// Reconstructs the people of several photos, their samples sharing forward passes. Each
@@ -371,29 +435,29 @@ impl Pipeline {
         paths: &[PathBuf],
     ) -> Result<Vec<Result<ImageOutput, InferError>>, InferError> {
         let prepared: Vec<_> = paths.iter().map(|p| self.prepare(p)).collect();
-        let ready: Vec<(usize, &RgbImage, &[PersonBox], ImageCamera)> = prepared
+        let jobs: Vec<ImageJob<'_>> = prepared
             .iter()
-            .enumerate()
-            .filter_map(|(i, p)| p.as_ref().ok().map(|(img, b, c)| (i, img, b.as_slice(), *c)))
+            .filter_map(|p| p.as_ref().ok())
+            .map(|p| ImageJob { image: &p.image, boxes: &p.boxes, camera: p.camera })
             .collect();
-        let jobs: Vec<ImageJob<'_>> = ready
-            .iter()
-            .map(|&(_, image, boxes, camera)| ImageJob { image, boxes, camera })
-            .collect();
+        let tell = |p: Progress| self.tell(p);
         let reconstructor = Reconstructor {
             model: &self.model,
             smpl: &self.smpl,
             device: self.device.clone(),
             samples_per_forward: self.samples_per_forward,
             noise_seed: self.noise_seed,
+            progress: Some(&tell),
         };
         let mut recs = reconstructor.reconstruct(&jobs)?.into_iter();
+        drop(jobs);
         let mut out = Vec::with_capacity(paths.len());
         for (path, prepared) in paths.iter().zip(prepared) {
-            out.push(prepared.map(|(image, _, camera)| {
+            out.push(prepared.map(|p| {
                 let reconstruction = recs.next().unwrap_or_default();
-                let result = image_result(self.context(path, &image, camera), &reconstruction);
-                ImageOutput { path: path.clone(), image, reconstruction, result }
+                let context = self.context(path, &p.image, p.camera, p.tiles);
+                let result = image_result(context, &reconstruction);
+                ImageOutput { path: path.clone(), image: p.image, reconstruction, result }
             }));
         }
         Ok(out)
@@ -405,7 +469,13 @@ impl Pipeline {
         out.pop().unwrap_or_else(|| Err(InferError::Model("no result".into())))
     }
 
-    fn context(&self, path: &Path, image: &RgbImage, camera: ImageCamera) -> ResultContext {
+    fn context(
+        &self,
+        path: &Path,
+        image: &RgbImage,
+        camera: ImageCamera,
+        tiles: Option<TileCounts>,
+    ) -> ResultContext {
         ResultContext {
             image: ImageInfo {
                 path: path.display().to_string(),
@@ -418,7 +488,7 @@ impl Pipeline {
                 principal_point: camera.principal_point,
             },
             model: self.model_info.clone(),
-            detector: self.detector_info.clone(),
+            detector: DetectorInfo { tiles, ..self.detector_info.clone() },
             joint_names: self.joint_names.clone(),
         }
     }
@@ -429,27 +499,44 @@ impl Pipeline {
         output: &ImageOutput,
         stem: &str,
     ) -> Result<Vec<(PathBuf, Vec<u8>)>, InferError> {
-        result_files(
-            stem,
-            &output.result,
-            &output.reconstruction,
-            &output.image,
-            self.smpl.faces(),
-            self.pictures,
-        )
+        let mut files = Vec::new();
+        self.each_output_file(output, stem, &mut |name, bytes| {
+            files.push((name, bytes));
+            Ok(())
+        })?;
+        Ok(files)
     }
 
-    /// Writes one image's files under `dir` as `<stem>…`; an error names the image and the
-    /// file.
+    fn each_output_file(
+        &self,
+        output: &ImageOutput,
+        stem: &str,
+        sink: &mut dyn FnMut(PathBuf, Vec<u8>) -> Result<(), InferError>,
+    ) -> Result<(), InferError> {
+        let files = ResultFiles {
+            stem,
+            result: &output.result,
+            rec: &output.reconstruction,
+            image: &output.image,
+            faces: self.smpl.faces(),
+            pictures: self.pictures.then_some(self.picture_max_side),
+        };
+        files.each(sink)
+    }
+
+    /// Writes one image's files under `dir` as `<stem>…`, each as soon as it is encoded; an
+    /// error names the image and the file.
     pub fn write_outputs(
         &self,
         output: &ImageOutput,
         dir: &Path,
         stem: &str,
     ) -> Result<(), InferError> {
-        self.output_files(output, stem).and_then(|files| write_files(dir, &files)).map_err(
-            |source| InferError::InImage { path: output.path.clone(), source: Box::new(source) },
-        )
+        self.each_output_file(output, stem, &mut |name, bytes| write_file(dir, &name, &bytes))
+            .map_err(|source| InferError::InImage {
+                path: output.path.clone(),
+                source: Box::new(source),
+            })
     }
 
     /// Runs every image, `batch_images` per forward pass, and writes their files under `dir`
@@ -465,10 +552,9 @@ impl Pipeline {
         std::fs::create_dir_all(dir).map_err(|e| InferError::io(dir, "creating", e))?;
         let stems = unique_stems(images);
         let mut summary = InferSummary::default();
-        let indices: Vec<usize> = (0..images.len()).collect();
-        for batch in indices.chunks(batch_images.max(1)) {
-            let paths: Vec<PathBuf> = batch.iter().map(|&i| images[i].clone()).collect();
-            for (&i, outcome) in batch.iter().zip(self.run_images(&paths)?) {
+        for batch in image_batches(images, batch_images) {
+            let paths: Vec<PathBuf> = batch.clone().map(|i| images[i].clone()).collect();
+            for (i, outcome) in batch.zip(self.run_images(&paths)?) {
                 let written = outcome.and_then(|output| {
                     self.write_outputs(&output, dir, &stems[i])?;
                     Ok(output.reconstruction.people.len())
@@ -490,8 +576,100 @@ impl Pipeline {
     }
 }
 
+/// `images` cut into consecutive batches of at most `batch_images`, each closed early when
+/// its decoded RGB bytes (from the files' headers) would pass [`BATCH_IMAGE_BYTES`]; an image
+/// larger than that alone is a batch of its own.
+pub fn image_batches(images: &[PathBuf], batch_images: usize) -> Vec<std::ops::Range<usize>> {
+    let bytes = |p: &PathBuf| {
+        grouprec_image::stored_dimensions(p).map_or(0, |(w, h)| 3 * u64::from(w) * u64::from(h))
+    };
+    let mut out = Vec::new();
+    let (mut start, mut held) = (0, 0u64);
+    for (i, path) in images.iter().enumerate() {
+        let b = bytes(path);
+        if i > start && (i - start >= batch_images.max(1) || held + b > BATCH_IMAGE_BYTES) {
+            out.push(start..i);
+            (start, held) = (i, 0);
+        }
+        held += b;
+    }
+    if start < images.len() {
+        out.push(start..images.len());
+    }
+    out
+}
+
+/// What one image's files are made of ([`ResultFiles::each`]).
+#[derive(Debug, Clone, Copy)]
+pub struct ResultFiles<'a> {
+    /// Output stem: `<stem>.json`, `<stem>/person_NNN.obj`, …
+    pub stem: &'a str,
+    /// The schema record.
+    pub result: &'a ImageResult,
+    /// The people.
+    pub rec: &'a Reconstruction,
+    /// The decoded photo (the pictures' background).
+    pub image: &'a RgbImage,
+    /// The body model's faces (meshes).
+    pub faces: &'a [[u32; 3]],
+    /// `None`: no pictures; `Some(max_side)`: the PNGs, drawn at most `max_side` on a side
+    /// (`Some(None)`: the photo's size).
+    pub pictures: Option<Option<u32>>,
+}
+
+impl ResultFiles<'_> {
+    /// Encodes the files one by one (the module docs' layout), handing each to `sink` with its
+    /// name relative to the output folder before the next is encoded.
+    pub fn each(
+        &self,
+        sink: &mut dyn FnMut(PathBuf, Vec<u8>) -> Result<(), InferError>,
+    ) -> Result<(), InferError> {
+        let (stem, result, rec, faces) = (self.stem, self.result, self.rec, self.faces);
+        // NaN would be written as JSON `null` and break every reader of the schema.
+        if let Some(i) = rec.people.iter().position(|p| !p.is_finite()) {
+            return Err(InferError::Model(format!(
+                "the model predicted non-finite values for person {i} (broken weights?)"
+            )));
+        }
+        let named = |suffix: &str| PathBuf::from(format!("{stem}{suffix}"));
+        let json =
+            serde_json::to_vec_pretty(result).map_err(|e| InferError::Encode(e.to_string()))?;
+        sink(named(".json"), json)?;
+        let camera = result.camera.camera();
+        let frame = self.pictures.map(|side| scene::picture_frame(self.image, camera, side));
+        if result.model.body_model.is_some() {
+            sink(named("_smpl.npz"), smplx_npz(rec)?)?;
+            for (i, p) in rec.people.iter().enumerate() {
+                if let Some(v) = &p.vertices {
+                    sink(
+                        Path::new(stem).join(format!("person_{i:03}.obj")),
+                        scene::obj(v, faces)?,
+                    )?;
+                }
+            }
+            sink(named(".glb"), scene::glb(rec, faces)?)?;
+            if let Some(f) = &frame {
+                let overlay = scene::overlay(&f.background, rec, faces, f.camera)?;
+                sink(named("_overlay.png"), scene::png(&overlay)?)?;
+                drop(overlay);
+                let side = scene::side_view(&f.background, rec, faces, f.camera)?;
+                sink(named("_side.png"), scene::png(&side)?)?;
+            }
+        } else {
+            sink(named("_joints.npz"), joints_npz(rec)?)?;
+            if let Some(f) = &frame {
+                let names: Vec<&str> = result.joint_names.iter().map(String::as_str).collect();
+                let skeleton = scene::skeleton_overlay(&f.background, rec, &names, f.scale)?;
+                sink(named("_skeleton.png"), scene::png(&skeleton)?)?;
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The files of one image's result, by name relative to the output folder (the module docs'
-/// layout): the JSON record, the npz, meshes and, with `pictures`, the PNGs.
+/// layout): the JSON record, the npz, meshes and, with `pictures`, the PNGs at the photo's
+/// size — [`ResultFiles::each`] collected.
 pub fn result_files(
     stem: &str,
     result: &ImageResult,
@@ -500,60 +678,29 @@ pub fn result_files(
     faces: &[[u32; 3]],
     pictures: bool,
 ) -> Result<Vec<(PathBuf, Vec<u8>)>, InferError> {
-    // NaN would be written as JSON `null` and break every reader of the schema.
-    if let Some(i) = rec.people.iter().position(|p| !p.is_finite()) {
-        return Err(InferError::Model(format!(
-            "the model predicted non-finite values for person {i} (broken weights?)"
-        )));
-    }
-    let named = |suffix: &str| PathBuf::from(format!("{stem}{suffix}"));
-    let json = serde_json::to_vec_pretty(result).map_err(|e| InferError::Encode(e.to_string()))?;
-    let mut files = vec![(named(".json"), json)];
-    let camera = result.camera.camera();
-    if result.model.body_model.is_some() {
-        files.push((named("_smpl.npz"), smplx_npz(rec)?));
-        for (i, p) in rec.people.iter().enumerate() {
-            if let Some(v) = &p.vertices {
-                let obj = scene::obj(v, faces)?;
-                files.push((Path::new(stem).join(format!("person_{i:03}.obj")), obj));
-            }
-        }
-        files.push((named(".glb"), scene::glb(rec, faces)?));
-        if pictures {
-            files.push((
-                named("_overlay.png"),
-                scene::png(&scene::overlay(image, rec, faces, camera)?)?,
-            ));
-            files.push((
-                named("_side.png"),
-                scene::png(&scene::side_view(image, rec, faces, camera)?)?,
-            ));
-        }
-    } else {
-        files.push((named("_joints.npz"), joints_npz(rec)?));
-        if pictures {
-            let names: Vec<&str> = result.joint_names.iter().map(String::as_str).collect();
-            files.push((
-                named("_skeleton.png"),
-                scene::png(&scene::skeleton_overlay(image, rec, &names)?)?,
-            ));
-        }
-    }
+    let mut files = Vec::new();
+    let spec = ResultFiles { stem, result, rec, image, faces, pictures: pictures.then_some(None) };
+    spec.each(&mut |name, bytes| {
+        files.push((name, bytes));
+        Ok(())
+    })?;
     Ok(files)
 }
 
 /// Writes `files` (names relative to `root`) atomically, creating their folders.
 pub fn write_files(root: &Path, files: &[(PathBuf, Vec<u8>)]) -> Result<(), InferError> {
-    for (rel, bytes) in files {
-        let path = root.join(rel);
-        if let Some(dir) = path.parent() {
-            std::fs::create_dir_all(dir).map_err(|e| InferError::io(dir, "creating", e))?;
-        }
-        write_atomic(&path, bytes).map_err(|e| InferError::Io {
-            path: e.path,
-            what: "writing",
-            source: e.source,
-        })?;
+    files.iter().try_for_each(|(rel, bytes)| write_file(root, rel, bytes))
+}
+
+/// Writes one file (`rel` relative to `root`) atomically, creating its folder.
+pub fn write_file(root: &Path, rel: &Path, bytes: &[u8]) -> Result<(), InferError> {
+    let path = root.join(rel);
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| InferError::io(dir, "creating", e))?;
     }
-    Ok(())
+    write_atomic(&path, bytes).map_err(|e| InferError::Io {
+        path: e.path,
+        what: "writing",
+        source: e.source,
+    })
 }

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use grouprec_image::{Rgb, RgbImage};
 use grouprec_model::ModelKind;
 
-use crate::pipeline::{list_images, unique_stems};
+use crate::pipeline::{ResultFiles, list_images, unique_stems};
 use crate::schema::SCHEMA_VERSION;
 use crate::{BoxSource, ImageResult, ModelWeights, PersonBox, Pipeline, PipelineOptions};
 
@@ -249,8 +249,23 @@ fn tiled_detection_is_what_the_pipeline_reconstructs() {
     assert!(line.ends_with(described), "{line}");
     let (detector, _) = Detector::from_spec(&spec, detector_options, &device).unwrap();
     let image = grouprec_image::read_rgb(&photo).unwrap();
-    let expected = detector.detect_tiled(&image, &tiles).unwrap();
+    let found = detector.detect_tiled_with(&image, &tiles, &mut |_, _| {}).unwrap();
+    let expected = found.boxes;
+    assert_eq!(detector.detect_tiled(&image, &tiles).unwrap(), expected);
     let output = pipeline.run_image(&photo).unwrap();
+    // 160 × 64 in 64 × 64 slices at 0.2 overlap: x = 0, 52 and 96 (pulled back inside)
+    let counts = crate::schema::TileCounts {
+        slices: 3,
+        full_image_pass: true,
+        boxes_before_merge: found.before_merge,
+    };
+    assert_eq!(output.result.detector.tiles, Some(counts));
+    assert!(
+        found.before_merge > expected.len(),
+        "{} merged into {}",
+        found.before_merge,
+        expected.len()
+    );
     // every tiled box is a person, in detection order, or (degenerate) a skipped box
     let r = &output.result;
     assert!(!r.people.is_empty(), "the random detector finds someone");
@@ -268,5 +283,191 @@ fn tiled_detection_is_what_the_pipeline_reconstructs() {
     );
     let err = Pipeline::load(bad, &device).unwrap_err().to_string();
     assert!(err.contains("tiled detection: overlap height ratio 1"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The run tells its progress: every slice batch of a tiled detection, then every backbone
+/// pass, each count rising to its total.
+#[test]
+fn a_run_tells_its_slices_and_people() {
+    use std::cell::RefCell;
+    use std::rc::Rc;
+
+    use grouprec_detect::DetectorOptions;
+    use grouprec_detect::tiles::{SliceSize, TileOptions};
+
+    use crate::Progress;
+
+    let dir = scratch("progress");
+    let photo = dir.join("wide.png");
+    write_photo(&photo, 200, 64);
+    let spec = grouprec_io::CheckpointSpec::new(tiny_detector_file(&dir));
+    let tiles = TileOptions { slice: SliceSize::Auto, batch: 2, ..TileOptions::default() };
+    let source = BoxSource::Detector {
+        spec,
+        options: DetectorOptions { preprocessing: None, input_hw: Some([64, 64]) },
+        tiles: Some(tiles),
+    };
+    let mut options = PipelineOptions::new(ModelKind::RelationJoint, ModelWeights::Random, source);
+    options.samples_per_forward = 1;
+    let mut pipeline = Pipeline::load(options, &grouprec_device::flex()).unwrap();
+    let heard = Rc::new(RefCell::new(Vec::new()));
+    let sink = Rc::clone(&heard);
+    pipeline.set_progress(move |p| sink.borrow_mut().push(p));
+    let output = pipeline.run_image(&photo).unwrap();
+    let heard = heard.borrow();
+    // 200 × 64 in 64 × 64 slices at 0.2 overlap: 4 columns, one row, 2 slices per pass
+    let slices: Vec<Progress> =
+        heard.iter().copied().filter(|p| matches!(p, Progress::Slices { .. })).collect();
+    assert_eq!(
+        slices,
+        [Progress::Slices { done: 2, total: 4 }, Progress::Slices { done: 4, total: 4 }]
+    );
+    let people = output.reconstruction.people.len();
+    assert!(people > 8, "the random detector finds a crowd: {people}");
+    let passes: Vec<(usize, usize)> = heard
+        .iter()
+        .filter_map(|p| match *p {
+            Progress::People { done, total } => Some((done, total)),
+            Progress::Slices { .. } => None,
+        })
+        .collect();
+    // one sample of 8 per forward pass
+    let expected: Vec<(usize, usize)> =
+        (1..=people.div_ceil(8)).map(|k| ((8 * k).min(people), people)).collect();
+    assert_eq!(passes, expected);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The PNG bytes of a header declaring `width × height` RGB8 pixels and an empty data chunk:
+/// what [`grouprec_image::stored_dimensions`] reads.
+fn png_header(width: u32, height: u32) -> Vec<u8> {
+    let chunk = |kind: &[u8], data: &[u8]| {
+        let body: Vec<u8> = kind.iter().chain(data).copied().collect();
+        let mut crc = 0xffff_ffffu32;
+        for &b in &body {
+            crc ^= u32::from(b);
+            for _ in 0..8 {
+                crc = if crc & 1 == 1 { (crc >> 1) ^ 0xedb8_8320 } else { crc >> 1 };
+            }
+        }
+        let mut out = (data.len() as u32).to_be_bytes().to_vec();
+        out.extend(body);
+        out.extend((!crc).to_be_bytes());
+        out
+    };
+    let mut ihdr = width.to_be_bytes().to_vec();
+    ihdr.extend(height.to_be_bytes());
+    ihdr.extend([8, 2, 0, 0, 0]);
+    let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+    png.extend(chunk(b"IHDR", &ihdr));
+    png.extend(chunk(b"IDAT", &[]));
+    png.extend(chunk(b"IEND", &[]));
+    png
+}
+
+/// Batches close at `batch_images` or when their decoded bytes would pass the bound: a
+/// gigapixel frame is alone, small photos go four at a time around it.
+#[test]
+fn a_gigapixel_frame_is_a_batch_of_its_own() {
+    use crate::pipeline::{BATCH_IMAGE_BYTES, image_batches};
+
+    let dir = scratch("batches");
+    let mut images = Vec::new();
+    for (i, (w, h)) in
+        [(640, 480), (640, 480), (26_753, 15_052), (640, 480), (9000, 9000), (9000, 1000)]
+            .into_iter()
+            .enumerate()
+    {
+        let path = dir.join(format!("{i}.png"));
+        std::fs::write(&path, png_header(w, h)).unwrap();
+        images.push(path);
+    }
+    images.push(dir.join("missing.png"));
+    assert_eq!(grouprec_image::stored_dimensions(&images[2]), Some((26_753, 15_052)));
+    assert_eq!(grouprec_image::stored_dimensions(&images[6]), None);
+    // 9000 × 9000 × 3 = 243 MB fits the 256 MiB bound with a 640 × 480 photo, not with
+    // 9000 × 1000 beside it; the unreadable header counts 0 bytes (its decoding will fail)
+    assert!(3 * (9000 * 9000 + 640 * 480) < BATCH_IMAGE_BYTES);
+    assert!(3 * 9000 * 10_000 > BATCH_IMAGE_BYTES);
+    assert_eq!(image_batches(&images, 4), [0..2, 2..3, 3..5, 5..7]);
+    assert_eq!(image_batches(&images, 1), (0..7).map(|i| i..i + 1).collect::<Vec<_>>());
+    assert!(image_batches(&[], 4).is_empty());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Pictures of a photo over `picture_max_side` are drawn on the photo downscaled with the
+/// camera scaled alike: the meshes cover where they cover at full size, scaled; the JSON,
+/// npz and meshes are the same whatever the pictures' size.
+#[test]
+fn pictures_of_a_large_photo_are_downscaled_where_the_people_are() {
+    let dir = scratch("picture-side");
+    let photo = dir.join("wide.png");
+    write_photo(&photo, 800, 320);
+    let boxes: Vec<[f64; 4]> =
+        (0..3).map(|i| [60.0 + 250.0 * i as f64, 30.0, 110.0, 270.0]).collect();
+    let options = PipelineOptions::new(
+        ModelKind::Relation,
+        ModelWeights::Random,
+        given(&[("wide.png", &boxes)]),
+    );
+    let pipeline = Pipeline::load(options, &grouprec_device::flex()).unwrap();
+    let output = pipeline.run_image(&photo).unwrap();
+    let faces = grouprec_smpl::BodyModel::surrogate().data.faces.clone();
+    let files = |side: Option<u32>| {
+        let mut out = BTreeMap::new();
+        let spec = ResultFiles {
+            stem: "wide",
+            result: &output.result,
+            rec: &output.reconstruction,
+            image: &output.image,
+            faces: &faces,
+            pictures: Some(side),
+        };
+        spec.each(&mut |name, bytes| {
+            out.insert(name, bytes);
+            Ok(())
+        })
+        .unwrap();
+        out
+    };
+    let (full, small) = (files(None), files(Some(200)));
+    // the pipeline's default (4096) leaves this photo at its size
+    let default: BTreeMap<PathBuf, Vec<u8>> =
+        pipeline.output_files(&output, "wide").unwrap().into_iter().collect();
+    assert_eq!(default, full);
+    assert_eq!(full.keys().collect::<Vec<_>>(), small.keys().collect::<Vec<_>>());
+    for (name, bytes) in &full {
+        if !name.to_string_lossy().ends_with(".png") {
+            assert_eq!(&small[name], bytes, "{}", name.display());
+        }
+    }
+    let png = |files: &BTreeMap<PathBuf, Vec<u8>>, name: &str| {
+        image::load_from_memory(&files[&PathBuf::from(name)]).unwrap().to_rgb8()
+    };
+    let photo_px = grouprec_image::read_rgb(&photo).unwrap();
+    let (overlay_full, overlay_small) =
+        (png(&full, "wide_overlay.png"), png(&small, "wide_overlay.png"));
+    assert_eq!(overlay_full.dimensions(), (800, 320));
+    assert_eq!(overlay_small.dimensions(), (200, 80));
+    assert_eq!(png(&small, "wide_side.png").dimensions(), (200, 80));
+    // the mesh mask at full size, reduced to 4 × 4 blocks, against the small mask
+    let background = image::imageops::thumbnail(&photo_px, 200, 80);
+    let (mut both, mut either) = (0, 0);
+    for y in 0..80 {
+        for x in 0..200 {
+            let small_mesh = overlay_small.get_pixel(x, y) != background.get_pixel(x, y);
+            let block = (0..16).filter(|k| {
+                let (px, py) = (4 * x + k % 4, 4 * y + k / 4);
+                overlay_full.get_pixel(px, py) != photo_px.get_pixel(px, py)
+            });
+            let full_mesh = block.count() >= 8;
+            both += usize::from(small_mesh && full_mesh);
+            either += usize::from(small_mesh || full_mesh);
+        }
+    }
+    assert!(either > 200, "the meshes cover part of the photo: {either} blocks");
+    let iou = both as f64 / either as f64;
+    assert!(iou > 0.8, "downscaled overlay vs full-size overlay: IoU {iou:.3}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -13,8 +13,10 @@
 //! `samples_per_forward × slots` crops (the memory bound of the chunked path), then the
 //! relation head reasons over the whole crowd at once (each person over its `slots` nearest).
 
+use std::time::Instant;
+
 use burn::prelude::*;
-use grouprec_image::crops::{Crop, RgbImage, cliff_crop, spin_crop};
+use grouprec_image::crops::{Crop, CropKind, RgbImage};
 use grouprec_model::full::{Appearance, GroupRecInput};
 use grouprec_model::{
     BackboneKind, GroupRec, GumbelNoise, GumbelRng, HeadKind, JointPrediction, Prediction,
@@ -96,8 +98,40 @@ pub fn joint_names(head: HeadKind) -> Vec<&'static str> {
     }
 }
 
+/// How far a run has got, for a progress bar: a gigapixel frame has hundreds of slices and
+/// a thousand people.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Progress {
+    /// Detector slices of the image being detected ([`grouprec_detect::Detector::detect_tiled_with`]).
+    Slices {
+        /// Slices detected so far.
+        done: usize,
+        /// Slices of the image.
+        total: usize,
+    },
+    /// People through the backbone, over the images of one forward group.
+    People {
+        /// People whose crops went through the backbone so far.
+        done: usize,
+        /// People of the group.
+        total: usize,
+    },
+}
+
+/// Where a reconstruction's seconds went, stage by stage (for `grouprec-bench`). On a lazy
+/// (GPU) device the backbone's work may finish only when the head's results are read back, so
+/// part of it shows under `head` there; on the CPU every stage is timed alone.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StageSeconds {
+    /// Cutting the crops from the photos and uploading them.
+    pub crops: f64,
+    /// The image backbone over the crops.
+    pub backbone: f64,
+    /// The relation head, the body model's decode and the read-back to host values.
+    pub head: f64,
+}
+
 /// Runs a model over images of people.
-#[derive(Debug)]
 pub struct Reconstructor<'a> {
     /// The model (with a backbone: `relation` or `relation_joint`).
     pub model: &'a GroupRec,
@@ -111,13 +145,29 @@ pub struct Reconstructor<'a> {
     /// `None`: deterministic (Gumbel noise off, the default); `Some(seed)`: the official
     /// stochastic behaviour with sampled noise.
     pub noise_seed: Option<u64>,
+    /// Told after each backbone pass ([`Progress::People`]).
+    pub progress: Option<&'a dyn Fn(Progress)>,
 }
 
-/// A person waiting for a slot.
+impl std::fmt::Debug for Reconstructor<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Reconstructor")
+            .field("model", &self.model.kind())
+            .field("samples_per_forward", &self.samples_per_forward)
+            .field("noise_seed", &self.noise_seed)
+            .field("progress", &self.progress.is_some())
+            .finish_non_exhaustive()
+    }
+}
+
+/// A person waiting for a slot: the crop is checked when the person is placed and cut only
+/// for the forward pass that reads it, so at most one pass's crops are held (a crowd of 1,000
+/// would hold 590 MB of CLIFF crops).
 struct Pending {
     job: usize,
     bbox: PersonBox,
-    crop: Crop,
+    center: [f64; 2],
+    scale: f64,
     group: GroupSlot,
 }
 
@@ -143,39 +193,48 @@ fn host3(t: Tensor<3>) -> Vec<f32> {
 
 impl Reconstructor<'_> {
     /// The crop kind of the model's backbone.
-    fn backbone(&self) -> Result<BackboneKind, InferError> {
-        self.model.backbone.as_ref().map(|b| b.kind()).ok_or_else(|| {
+    fn crop_kind(&self) -> Result<CropKind, InferError> {
+        let kind = self.model.backbone.as_ref().map(|b| b.kind()).ok_or_else(|| {
             InferError::Model(format!(
                 "model {} has no image backbone: inference from photos needs relation or \
                  relation_joint",
                 self.model.kind()
             ))
+        })?;
+        Ok(match kind {
+            BackboneKind::HrnetW48 => CropKind::Cliff,
+            BackboneKind::Resnet50 => CropKind::Spin,
         })
     }
 
     /// Reconstructs the people of every job.
     pub fn reconstruct(&self, jobs: &[ImageJob<'_>]) -> Result<Vec<Reconstruction>, InferError> {
-        let backbone = self.backbone()?;
+        Ok(self.reconstruct_timed(jobs)?.0)
+    }
+
+    /// [`Self::reconstruct`], with the seconds each stage took.
+    pub fn reconstruct_timed(
+        &self,
+        jobs: &[ImageJob<'_>],
+    ) -> Result<(Vec<Reconstruction>, StageSeconds), InferError> {
+        let mut seconds = StageSeconds::default();
+        let kind = self.crop_kind()?;
         let whole = self.model.config.relation.whole_frames();
         let slots = self.model.config.slots;
         let mut out: Vec<Reconstruction> = vec![Reconstruction::default(); jobs.len()];
-        // Crops and slots of everyone, in job then detection order.
+        // Slots of everyone whose crop is valid, in job then detection order.
         let mut pending: Vec<Pending> = Vec::new();
         for (j, job) in jobs.iter().enumerate() {
             let mut placed = 0usize;
             for b in job.boxes {
-                let crop = match backbone {
-                    BackboneKind::HrnetW48 => cliff_crop(job.image, b.bbox),
-                    BackboneKind::Resnet50 => spin_crop(job.image, b.bbox),
-                };
-                match crop {
-                    Ok(crop) => {
+                match kind.check(b.bbox) {
+                    Ok((center, scale)) => {
                         let group = if whole {
                             GroupSlot { sample: 0, slot: placed }
                         } else {
                             GroupSlot { sample: placed / slots, slot: placed % slots }
                         };
-                        pending.push(Pending { job: j, bbox: *b, crop, group });
+                        pending.push(Pending { job: j, bbox: *b, center, scale, group });
                         placed += 1;
                     }
                     Err(e) => {
@@ -198,19 +257,29 @@ impl Reconstructor<'_> {
             }
         }
         let mut rng = self.noise_seed.map(GumbelRng::seeded);
+        let mut done = 0;
+        let mut tell = |people: usize| {
+            done += people;
+            if let Some(progress) = self.progress {
+                progress(Progress::People { done, total: pending.len() });
+            }
+        };
         if whole {
             // One image at a time: its whole crowd in one head pass.
             for range in &samples {
-                let outputs = self.forward_whole(&pending[range.clone()], jobs, rng.as_mut())?;
-                for (row, p) in pending[range.clone()].iter().enumerate() {
+                let people = &pending[range.clone()];
+                let outputs =
+                    self.forward_whole(kind, people, jobs, rng.as_mut(), &mut tell, &mut seconds)?;
+                for (row, p) in people.iter().enumerate() {
                     let camera = jobs[p.job].camera;
                     out[p.job].people.push(person(p, &outputs, row, camera));
                 }
             }
-            return Ok(out);
+            return Ok((out, seconds));
         }
         for chunk in samples.chunks(self.samples_per_forward.max(1)) {
-            let outputs = self.forward(chunk, &pending, jobs, slots, rng.as_mut())?;
+            let outputs =
+                self.forward(kind, chunk, &pending, jobs, slots, rng.as_mut(), &mut seconds)?;
             let mut row = 0;
             for range in chunk {
                 for p in &pending[range.clone()] {
@@ -219,24 +288,25 @@ impl Reconstructor<'_> {
                     row += 1;
                 }
             }
+            tell(row);
         }
-        Ok(out)
+        Ok((out, seconds))
     }
 
     /// One forward pass over `chunk` samples.
     fn forward(
         &self,
+        kind: CropKind,
         chunk: &[std::ops::Range<usize>],
         pending: &[Pending],
         jobs: &[ImageJob<'_>],
         slots: usize,
         rng: Option<&mut GumbelRng>,
+        seconds: &mut StageSeconds,
     ) -> Result<Outputs, InferError> {
+        let started = Instant::now();
         let b = chunk.len();
-        let (rows, cols) = {
-            let first = &pending[chunk[0].start].crop;
-            (first.rows, first.cols)
-        };
+        let (rows, cols) = kind.size();
         let crop_len = 3 * rows * cols;
         let bn = b * slots;
         let mut crops = vec![0.0f32; bn * crop_len];
@@ -250,11 +320,12 @@ impl Reconstructor<'_> {
         for (s, range) in chunk.iter().enumerate() {
             for (k, p) in pending[range.clone()].iter().enumerate() {
                 let r = s * slots + k;
-                crops[r * crop_len..(r + 1) * crop_len].copy_from_slice(&p.crop.data);
+                let crop = cut(kind, jobs, p)?;
+                crops[r * crop_len..(r + 1) * crop_len].copy_from_slice(&crop.data);
                 valid[r] = 1.0;
-                center[2 * r] = p.crop.center[0] as f32;
-                center[2 * r + 1] = p.crop.center[1] as f32;
-                scale[r] = p.crop.scale as f32;
+                center[2 * r] = p.center[0] as f32;
+                center[2 * r + 1] = p.center[1] as f32;
+                scale[r] = p.scale as f32;
                 let camera = jobs[p.job].camera;
                 let [w, h] = camera.model_image_size();
                 img_w[r] = w as f32;
@@ -277,46 +348,76 @@ impl Reconstructor<'_> {
                 focal: t2(&focal),
             },
         };
+        drop(crops);
+        seconds.crops += started.elapsed().as_secs_f64();
+        let model_error = |e: grouprec_model::ConfigError| InferError::Model(e.to_string());
+        // `GroupRec::predict` split in its two halves, to time them apart.
+        let started = Instant::now();
+        let prepared = self.model.prepare(&input).map_err(model_error)?;
+        seconds.backbone += started.elapsed().as_secs_f64();
+        self.head_outputs(&prepared.head_input, rng, seconds)
+    }
+
+    /// The relation head and the body model over `input`, read back to host values.
+    fn head_outputs(
+        &self,
+        input: &RelationHeadInput,
+        rng: Option<&mut GumbelRng>,
+        seconds: &mut StageSeconds,
+    ) -> Result<Outputs, InferError> {
+        let started = Instant::now();
         let noise = match rng {
             Some(r) => GumbelNoise::Sampled(r),
             None => GumbelNoise::Off,
         };
         let model_error = |e: grouprec_model::ConfigError| InferError::Model(e.to_string());
-        match self.model.head.config.head_kind {
+        let head = &self.model.head;
+        let outputs = match head.config.head_kind {
             HeadKind::Smpl => {
-                Ok(smpl_outputs(self.model.predict(&input, noise, self.smpl).map_err(model_error)?))
+                smpl_outputs(head.predict(input, noise, self.smpl).map_err(model_error)?)
             }
             HeadKind::Joints => {
-                Ok(joint_outputs(self.model.predict_joints(&input, noise).map_err(model_error)?))
+                joint_outputs(head.predict_joints(input, noise).map_err(model_error)?)
             }
-        }
+        };
+        seconds.head += started.elapsed().as_secs_f64();
+        Ok(outputs)
     }
 
     /// The whole crowd of one image (`people`, all of one job, in detection order): the
     /// backbone over the crops in pieces, then one relation-head pass over `[1, n]`.
     fn forward_whole(
         &self,
+        kind: CropKind,
         people: &[Pending],
         jobs: &[ImageJob<'_>],
         rng: Option<&mut GumbelRng>,
+        tell: &mut dyn FnMut(usize),
+        seconds: &mut StageSeconds,
     ) -> Result<Outputs, InferError> {
         let backbone = self.model.backbone.as_ref().ok_or_else(|| {
             InferError::Model(format!("model {} has no image backbone", self.model.kind()))
         })?;
         let d = &self.device;
         let n = people.len();
-        let (rows, cols) = (people[0].crop.rows, people[0].crop.cols);
+        let (rows, cols) = kind.size();
         let crop_len = 3 * rows * cols;
         let piece = (self.samples_per_forward.max(1) * self.model.config.slots.max(1)).max(1);
         let mut features = Vec::with_capacity(n.div_ceil(piece));
         for group in people.chunks(piece) {
+            let started = Instant::now();
             let mut crops = Vec::with_capacity(group.len() * crop_len);
             for p in group {
-                crops.extend_from_slice(&p.crop.data);
+                crops.extend_from_slice(&cut(kind, jobs, p)?.data);
             }
             let x =
                 Tensor::<1>::from_floats(crops.as_slice(), d).reshape([group.len(), 3, rows, cols]);
+            drop(crops);
+            seconds.crops += started.elapsed().as_secs_f64();
+            let started = Instant::now();
             features.push(backbone.forward(x));
+            seconds.backbone += started.elapsed().as_secs_f64();
+            tell(group.len());
         }
         let features = Tensor::cat(features, 0);
         let dim = features.dims()[1];
@@ -326,36 +427,28 @@ impl Reconstructor<'_> {
             let v: Vec<f32> = people.iter().map(f).collect();
             Tensor::<1>::from_floats(v.as_slice(), d).reshape([1, n])
         };
-        let centers: Vec<f32> = people
-            .iter()
-            .flat_map(|p| [p.crop.center[0] as f32, p.crop.center[1] as f32])
-            .collect();
+        let centers: Vec<f32> =
+            people.iter().flat_map(|p| [p.center[0] as f32, p.center[1] as f32]).collect();
         let input = RelationHeadInput {
             features: features.reshape([1, n, dim]),
             slots: grouprec_model::Slots {
                 valid: column(&|_| 1.0),
                 center: Tensor::<1>::from_floats(centers.as_slice(), d).reshape([1, n, 2]),
-                scale: column(&|p| p.crop.scale as f32),
+                scale: column(&|p| p.scale as f32),
                 img_h: column(&|_| h as f32),
                 img_w: column(&|_| w as f32),
                 focal: column(&|_| camera.focal as f32),
             },
         };
-        let noise = match rng {
-            Some(r) => GumbelNoise::Sampled(r),
-            None => GumbelNoise::Off,
-        };
-        let model_error = |e: grouprec_model::ConfigError| InferError::Model(e.to_string());
-        let head = &self.model.head;
-        match head.config.head_kind {
-            HeadKind::Smpl => {
-                Ok(smpl_outputs(head.predict(&input, noise, self.smpl).map_err(model_error)?))
-            }
-            HeadKind::Joints => {
-                Ok(joint_outputs(head.predict_joints(&input, noise).map_err(model_error)?))
-            }
-        }
+        self.head_outputs(&input, rng, seconds)
     }
+}
+
+/// The pixels of a placed person's crop (checked when placed, so cutting cannot fail unless
+/// the image changed).
+fn cut(kind: CropKind, jobs: &[ImageJob<'_>], p: &Pending) -> Result<Crop, InferError> {
+    kind.cut(jobs[p.job].image, p.bbox.bbox)
+        .map_err(|e| InferError::Model(format!("crop of a checked box failed: {e}")))
 }
 
 fn smpl_outputs(p: Prediction) -> Outputs {

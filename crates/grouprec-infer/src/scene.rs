@@ -4,7 +4,12 @@
 //!
 //! Every picture uses the camera the people were placed with, so the overlay is where the
 //! network put them; colours come from [`grouprec_render::palette`] by person index, the same in
-//! every picture and in the GLB.
+//! every picture and in the GLB. A photo larger than the pictures' longest side
+//! ([`picture_frame`]) is drawn on downscaled, with the camera scaled by the same factor, so
+//! that the overlay of a gigapixel frame is a picture a viewer opens (and not 1.2 GB twice
+//! over in the renderer's buffers).
+
+use std::borrow::Cow;
 
 use grouprec_image::RgbImage;
 use grouprec_render::{
@@ -40,6 +45,51 @@ pub const BONES: [(&str, &str); 20] = [
     ("nose", "left_eye"),
     ("nose", "right_eye"),
 ];
+
+/// Default longest side of the pictures (`--picture-max-side`): 4096 px, a 4K screen.
+pub const DEFAULT_PICTURE_MAX_SIDE: u32 = 4096;
+
+/// The photo and camera the pictures of an image are drawn on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PictureFrame<'a> {
+    /// The photo, downscaled when its longest side is over the limit (else the photo).
+    pub background: Cow<'a, RgbImage>,
+    /// The image camera scaled to `background`.
+    pub camera: ImageCamera,
+    /// `background` pixels per photo pixel (1 when not downscaled).
+    pub scale: f64,
+}
+
+/// The factor that brings a `width × height` photo's longest side to at most `max_side`
+/// (`None`: full size), never above 1.
+pub fn picture_scale(width: u32, height: u32, max_side: Option<u32>) -> f64 {
+    let longest = width.max(height);
+    match max_side {
+        Some(side) if side > 0 && longest > side => f64::from(side) / f64::from(longest),
+        _ => 1.0,
+    }
+}
+
+/// The photo at [`picture_scale`] (an area-averaging downscale, `image`'s `thumbnail`) with
+/// its camera scaled: focal and principal point times the factor, so every projected point
+/// lands at its photo position times the factor.
+pub fn picture_frame(
+    image: &RgbImage,
+    camera: ImageCamera,
+    max_side: Option<u32>,
+) -> PictureFrame<'_> {
+    let scale = picture_scale(image.width(), image.height(), max_side);
+    if scale == 1.0 {
+        return PictureFrame { background: Cow::Borrowed(image), camera, scale };
+    }
+    let side = |v: u32| ((f64::from(v) * scale).round() as u32).max(1);
+    let background = image::imageops::thumbnail(image, side(image.width()), side(image.height()));
+    let camera = ImageCamera {
+        focal: camera.focal * scale,
+        principal_point: camera.principal_point.map(|c| c * scale),
+    };
+    PictureFrame { background: Cow::Owned(background), camera, scale }
+}
 
 fn render_error(e: grouprec_render::Error) -> InferError {
     InferError::Encode(format!("render: {e}"))
@@ -110,11 +160,13 @@ pub fn side_view(
     Ok(to_rgb(&render(&scene, &cam, &options, None).map_err(render_error)?))
 }
 
-/// The joint model's people as skeletons over the photo, one colour per person.
+/// The joint model's people as skeletons over the photo, one colour per person; `scale` maps
+/// the people's photo pixels onto `image` ([`PictureFrame::scale`]).
 pub fn skeleton_overlay(
     image: &RgbImage,
     rec: &Reconstruction,
     joint_names: &[&str],
+    scale: f64,
 ) -> Result<RgbImage, InferError> {
     let index = |name: &str| joint_names.iter().position(|n| *n == name);
     let edges: Vec<[usize; 2]> =
@@ -128,7 +180,10 @@ pub fn skeleton_overlay(
             thickness,
             joint_radius: thickness * 1.2,
         };
-        draw_skeleton(&mut out, &p.keypoints_2d, &edges, &style).map_err(render_error)?;
+        let s = scale as f32;
+        let keypoints: Vec<[f32; 2]> =
+            p.keypoints_2d.iter().map(|&[x, y]| [x * s, y * s]).collect();
+        draw_skeleton(&mut out, &keypoints, &edges, &style).map_err(render_error)?;
     }
     Ok(to_rgb(&out))
 }
@@ -167,4 +222,37 @@ pub fn png(img: &RgbImage) -> Result<Vec<u8>, InferError> {
     img.write_to(&mut bytes, image::ImageFormat::Png)
         .map_err(|e| InferError::Encode(format!("png: {e}")))?;
     Ok(bytes.into_inner())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_picture_scale_brings_the_longest_side_to_the_limit() {
+        assert_eq!(picture_scale(26_753, 15_052, Some(4096)), 4096.0 / 26_753.0);
+        assert_eq!(picture_scale(3000, 4000, Some(1000)), 0.25);
+        assert_eq!(picture_scale(1920, 1080, Some(4096)), 1.0);
+        assert_eq!(picture_scale(5000, 10, None), 1.0);
+        assert_eq!(picture_scale(5000, 10, Some(0)), 1.0);
+    }
+
+    #[test]
+    fn a_downscaled_frame_projects_every_point_to_its_scaled_position() {
+        let img = RgbImage::from_fn(1000, 400, |x, y| image::Rgb([x as u8, y as u8, 3]));
+        let camera = ImageCamera { focal: 1077.0, principal_point: [480.0, 210.0] };
+        let frame = picture_frame(&img, camera, Some(250));
+        assert_eq!(frame.background.dimensions(), (250, 100));
+        assert_eq!(frame.scale, 0.25);
+        for p in [[0.3f32, -0.2, 4.0], [-1.0, 0.5, 9.0]] {
+            let (full, small) = (camera.project(p), frame.camera.project(p));
+            assert!(
+                (small[0] - full[0] * 0.25).abs() < 1e-4
+                    && (small[1] - full[1] * 0.25).abs() < 1e-4
+            );
+        }
+        let same = picture_frame(&img, camera, None);
+        assert!(matches!(same.background, Cow::Borrowed(_)));
+        assert_eq!((same.camera, same.scale), (camera, 1.0));
+    }
 }

@@ -95,6 +95,21 @@ pub struct DetectorInfo {
     pub weights: Option<String>,
     /// Minimum score kept.
     pub min_score: f64,
+    /// The image's slicing-aided detection (`--tiles`); absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tiles: Option<TileCounts>,
+}
+
+/// What the tiled detection of one image did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TileCounts {
+    /// Slices the image was cut into.
+    pub slices: usize,
+    /// Whether the whole image was detected too.
+    pub full_image_pass: bool,
+    /// Boxes of all slices and the full-image pass before the merge (`people` holds the
+    /// merged ones).
+    pub boxes_before_merge: usize,
 }
 
 /// One person.

@@ -89,7 +89,14 @@ fn reconstructor<'a>(
     smpl: &'a Smpl,
     samples_per_forward: usize,
 ) -> Reconstructor<'a> {
-    Reconstructor { model, smpl, device: flex(), samples_per_forward, noise_seed: None }
+    Reconstructor {
+        model,
+        smpl,
+        device: flex(),
+        samples_per_forward,
+        noise_seed: None,
+        progress: None,
+    }
 }
 
 fn host2(t: Tensor<2>) -> Vec<f32> {
