@@ -46,6 +46,12 @@ pub struct InferBenchArgs {
     /// The detector's rows only (letterbox, network, NMS + person filter, whole detector).
     #[arg(long)]
     pub detector_only: bool,
+    /// Instead: the large-image path (tiled detection, gigapixel crowd photos) stage by stage,
+    /// with peak RSS (`crate::tiles`; its options are the `--tile-*` ones).
+    #[arg(long)]
+    pub tiles: bool,
+    #[command(flatten)]
+    pub tile_options: crate::tiles::TilesBenchArgs,
 }
 
 /// Mean seconds of `step` over `iters` calls after one warm-up call; the last result.
@@ -100,6 +106,9 @@ fn header(title: &str) {
 
 /// `grouprec-bench infer`.
 pub fn run(args: &InferBenchArgs) -> anyhow::Result<()> {
+    if args.tiles {
+        return crate::tiles::run(&args.tile_options, args.device);
+    }
     let device = grouprec_device::device_in(args.device, args.float)?;
     let img = crate::common::image();
     header(&format!(
@@ -175,6 +184,7 @@ pub fn run(args: &InferBenchArgs) -> anyhow::Result<()> {
         device: device.clone(),
         samples_per_forward: 4,
         noise_seed: None,
+        progress: None,
     };
     let job = ImageJob { image: &img, boxes: &boxes, camera };
     let rec = reconstructor.reconstruct(&[job])?.remove(0);
@@ -194,7 +204,12 @@ pub fn run(args: &InferBenchArgs) -> anyhow::Result<()> {
             relation: "chunks of 8 in detection order (official)".into(),
             gumbel_noise: "off".into(),
         },
-        detector: DetectorInfo { source: "boxes".into(), weights: None, min_score: 0.0 },
+        detector: DetectorInfo {
+            source: "boxes".into(),
+            weights: None,
+            min_score: 0.0,
+            tiles: None,
+        },
         joint_names: joint_names(model.head.config.head_kind)
             .into_iter()
             .map(str::to_owned)

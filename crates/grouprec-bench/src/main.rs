@@ -7,7 +7,8 @@
 //!   head training step, SMPL, relation head, crops, the renderer's pictures and the GLB.
 //! - `crowd`: one relational pass over a crowd of N people, whole-crowd neighbourhoods against
 //!   the official chunks of 8.
-//! - `infer`: the inference path stage by stage on a 1920×1080 photo (any YOLOX size).
+//! - `infer`: the inference path stage by stage on a 1920×1080 photo (any YOLOX size);
+//!   `--tiles`: the large-image path on generated 8,000 × 6,000 and gigapixel crowd photos.
 //! - `kernels`: the host convolution kernels against burn's, layer by layer.
 //! - `parity`, `devices`: the same as `grouprec parity` / `grouprec devices`, so that the GPU
 //!   check's bundle (`scripts/gpu-bundle.sh`, docs/gpu.md) carries one binary, not two — each
@@ -20,6 +21,7 @@ mod flops;
 mod infer;
 mod kernels;
 mod render;
+mod tiles;
 
 use std::process::ExitCode;
 
@@ -60,7 +62,8 @@ enum Command {
     #[command(after_help = "Examples:\n  \
         grouprec-bench infer\n  \
         grouprec-bench infer --sizes 800x1440 --iters 3\n  \
-        grouprec-bench infer --yolox s --sizes 384x640 --detector-only")]
+        grouprec-bench infer --yolox s --sizes 384x640 --detector-only\n  \
+        grouprec-bench infer --tiles --tile-images 8000x6000 --tile-people 1000")]
     Infer(infer::InferBenchArgs),
     /// The host convolution kernels (Winograd, im2col + GEMM, fused conv + BN + activation)
     /// against burn's operations, per layer of HRNet-W48, ResNet-50 and YOLOX-X.
@@ -132,5 +135,14 @@ fn main() -> ExitCode {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_command_line_is_well_formed() {
+        use clap::CommandFactory;
+        super::Cli::command().debug_assert();
     }
 }

@@ -8,7 +8,7 @@ use std::process::ExitCode;
 use anyhow::bail;
 use clap::{Args, ValueEnum};
 use grouprec_device::DeviceName;
-use grouprec_infer::{BoxSource, CameraChoice, ModelWeights, Pipeline, PipelineOptions};
+use grouprec_infer::{BoxSource, CameraChoice, ModelWeights, Pipeline, PipelineOptions, Progress};
 use grouprec_model::{ModelKind, RelationMode};
 use grouprec_smpl::load::BodyModelSpec;
 
@@ -91,6 +91,11 @@ pub struct InferArgs {
     /// Skip the PNG pictures (overlay, side view, skeleton).
     #[arg(long)]
     pub no_pictures: bool,
+    /// Longest side of the pictures in pixels: a larger photo (a gigapixel frame) is drawn on
+    /// downscaled, its camera scaled alike; 0 = the photo's own size. JSON, npz, OBJ and GLB
+    /// are never scaled.
+    #[arg(long, value_name = "PX", default_value_t = grouprec_infer::scene::DEFAULT_PICTURE_MAX_SIDE)]
+    pub picture_max_side: u32,
     #[command(flatten)]
     pub image_limit: crate::args::ImageLimitArgs,
 }
@@ -149,6 +154,7 @@ impl InferArgs {
             read: self.image_limit.read_options(),
             pictures: !self.no_pictures,
             samples_per_forward: 4,
+            picture_max_side: (self.picture_max_side > 0).then_some(self.picture_max_side),
         })
     }
 }
@@ -181,7 +187,7 @@ pub fn run(args: &InferArgs) -> anyhow::Result<ExitCode> {
     if inputs.images.is_empty() {
         bail!("no images to process in {:?}", args.inputs);
     }
-    let pipeline = Pipeline::load(args.options()?, &device)?;
+    let mut pipeline = Pipeline::load(args.options()?, &device)?;
     if args.weights.is_none() {
         eprintln!("warning: --random-weights: the model is randomly initialised");
     }
@@ -192,6 +198,12 @@ pub fn run(args: &InferArgs) -> anyhow::Result<ExitCode> {
         eprintln!("note: no --body-model: meshes use the licence-free surrogate (not SMPL)");
     }
     let bar = progress(inputs.images.len() as u64);
+    // Inside one image: the slices of a tiled detection, then the people through the backbone.
+    let inner = bar.clone();
+    pipeline.set_progress(move |p| match p {
+        Progress::Slices { done, total } => inner.set_message(format!("slices {done}/{total}")),
+        Progress::People { done, total } => inner.set_message(format!("people {done}/{total}")),
+    });
     let config = &pipeline.model().config;
     let (relation, slots) = (config.relation, config.slots);
     let mut crowded = 0;
@@ -201,6 +213,7 @@ pub fn run(args: &InferArgs) -> anyhow::Result<ExitCode> {
             Ok(_) => {}
             Err(e) => bar.suspend(|| eprintln!("error: {}", crate::error_line::one_line(e))),
         }
+        bar.set_message("");
         bar.inc(1);
     })?;
     bar.finish_and_clear();
