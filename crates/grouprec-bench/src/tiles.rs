@@ -4,8 +4,8 @@
 //!
 //! Each photo is generated first — a textured background with `--tile-people` surrogate
 //! bodies drawn by the project's renderer at crowd sizes (smaller towards the horizon) — and
-//! written as a JPEG; the peak-RSS counter is reset after that, so the figure is what
-//! `grouprec infer` itself needs: decoding the file, tiled detection (YOLOX with random
+//! written as a JPEG; a fresh process then measures it, so the peak RSS is what a run of
+//! `grouprec infer` on the file needs: decoding the file, tiled detection (YOLOX with random
 //! weights and the official prior-probability biases, so it finds no one: its cost does not
 //! depend on what it finds), the same detector untiled, then — from the generated people's
 //! boxes, since an untrained detector finds no one — the CLIFF crops cut from the
@@ -62,24 +62,17 @@ pub struct TilesBenchArgs {
     /// otherwise they go to a temporary folder that is removed.
     #[arg(long)]
     pub tile_keep: Option<PathBuf>,
+    /// Internal: measure this generated photo in this process (the parent generates it).
+    #[arg(long, hide = true)]
+    pub tile_measure: Option<PathBuf>,
 }
 
-/// The process's peak resident set (VmHWM) and current one (VmRSS), MiB, from
-/// `/proc/self/status`; `None` off Linux.
-fn rss_mib() -> Option<(f64, f64)> {
+/// The process's peak resident set (VmHWM of `/proc/self/status`), MiB; `None` off Linux.
+fn peak_rss_mib() -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let field = |name: &str| -> Option<f64> {
-        let line = status.lines().find(|l| l.starts_with(name))?;
-        let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-        Some(kib / 1024.0)
-    };
-    Some((field("VmHWM:")?, field("VmRSS:")?))
-}
-
-/// Resets the peak-RSS counter to the current RSS (Linux `clear_refs` 5); false where that is
-/// not possible, and the peak then includes the photo's generation.
-fn reset_peak_rss() -> bool {
-    std::fs::write("/proc/self/clear_refs", "5").is_ok()
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
 }
 
 fn parse_size(text: &str) -> anyhow::Result<(u32, u32)> {
@@ -221,10 +214,12 @@ fn slice_cut_boxes(
     out
 }
 
-/// One photo through the large-image path.
+/// Generates one photo, then measures it in a fresh process (`--tile-measure`), so that the
+/// peak RSS is what a run of `grouprec infer` on the file needs and nothing of the generation
+/// (the allocator keeps freed pages resident for reuse).
 fn bench_photo(
     args: &TilesBenchArgs,
-    device: &Device,
+    device: DeviceName,
     width: u32,
     height: u32,
 ) -> anyhow::Result<()> {
@@ -235,24 +230,45 @@ fn bench_photo(
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let path = dir.join(format!("crowd_{width}x{height}.jpg"));
     let started = Instant::now();
-    let truth = generate(&path, width, height, args.tile_people)?;
+    generate(&path, width, height, args.tile_people)?;
     let generated = started.elapsed().as_secs_f64();
     let file_mib = std::fs::metadata(&path)?.len() as f64 / (1 << 20) as f64;
-    let reset = reset_peak_rss();
-    let before = rss_mib().map_or(0.0, |(_, rss)| rss);
-
     println!(
-        "\n{width} × {height}, {} people ({} slices, {} at {}×{}); \
-         generated and written in {generated:.0} s (JPEG {file_mib:.0} MiB)\n",
+        "\n{width} × {height}, {} people ({} slices, {} at {}×{}); generated and written in \
+         {generated:.0} s (JPEG {file_mib:.0} MiB)\n",
         args.tile_people,
         args.tile_slice,
         args.tile_yolox.name(),
         args.tile_detector_size.0[0],
         args.tile_detector_size.0[1]
     );
+    let [h, w] = args.tile_detector_size.0;
+    let status = std::process::Command::new(std::env::current_exe()?)
+        .args(["infer", "--tiles", "--device", &device.to_string()])
+        .arg("--tile-measure")
+        .arg(&path)
+        .args(["--tile-people", &args.tile_people.to_string()])
+        .args(["--tile-yolox", &args.tile_yolox.name()["yolox_".len()..]])
+        .args(["--tile-detector-size", &format!("{h}x{w}")])
+        .args(["--tile-slice", &args.tile_slice.to_string()])
+        .args(["--tile-samples-per-forward", &args.tile_samples_per_forward.to_string()])
+        .status()
+        .context("starting the measuring process")?;
+    if args.tile_keep.is_none() {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    anyhow::ensure!(status.success(), "measuring {}: {status}", path.display());
+    Ok(())
+}
+
+/// The measured run over a generated photo (its people recomputed from its size).
+fn measure(args: &TilesBenchArgs, device: &Device, path: &Path) -> anyhow::Result<()> {
+    let (width, height) = grouprec_image::stored_dimensions(path)
+        .with_context(|| format!("reading the size of {}", path.display()))?;
+    let truth = crowd_boxes(width, height, args.tile_people);
     println!("| stage | value |\n|---|---:|");
     let started = Instant::now();
-    let img = read_rgb_with(&path, &ReadOptions::default())?;
+    let img = read_rgb_with(path, &ReadOptions::default())?;
     row("decode (libjpeg-turbo)", ms(started.elapsed().as_secs_f64()));
 
     let mut detector = Detector::random(&args.tile_yolox.config(1), device);
@@ -349,7 +365,7 @@ fn bench_photo(
             .collect(),
     };
     let result = image_result(context, &rec);
-    let out: PathBuf = dir.join("out");
+    let out: PathBuf = path.with_file_name("out");
     let mut bytes = 0usize;
     let mut count = 0usize;
     let started = Instant::now();
@@ -375,31 +391,26 @@ fn bench_photo(
     );
     let rgb_mib = 3.0 * f64::from(width) * f64::from(height) / (1 << 20) as f64;
     row("decoded photo (RGB8)", format!("{rgb_mib:.0} MiB"));
-    if let Some((peak, _)) = rss_mib() {
-        let what = if reset { "from the file on" } else { "whole process, generation included" };
-        row(
-            &format!("peak RSS ({what}; {before:.0} MiB resident before)"),
-            format!("{peak:.0} MiB"),
-        );
-    }
-    drop(img);
-    if args.tile_keep.is_none() {
-        let _ = std::fs::remove_dir_all(&dir);
+    if let Some(peak) = peak_rss_mib() {
+        row("peak RSS of the whole run (models included)", format!("{peak:.0} MiB"));
     }
     Ok(())
 }
 
 /// `grouprec-bench infer --tiles`.
 pub fn run(args: &TilesBenchArgs, device: DeviceName) -> anyhow::Result<()> {
-    let device = grouprec_device::device_in(device, grouprec_device::FloatPrecision::F32)?;
+    if let Some(path) = &args.tile_measure {
+        let device = grouprec_device::device_in(device, grouprec_device::FloatPrecision::F32)?;
+        return measure(args, &device, path);
+    }
     println!(
         "bench infer --tiles: random weights (the detector with the official prior biases), \
          surrogate body model, whole-crowd relation; each photo generated, then read back \
-         from its JPEG"
+         from its JPEG by a fresh process"
     );
     for size in &args.tile_images {
         let (w, h) = parse_size(size)?;
-        bench_photo(args, &device, w, h)?;
+        bench_photo(args, device, w, h)?;
     }
     Ok(())
 }

@@ -388,8 +388,8 @@ fn a_gigapixel_frame_is_a_batch_of_its_own() {
     assert_eq!(grouprec_image::stored_dimensions(&images[6]), None);
     // 9000 × 9000 × 3 = 243 MB fits the 256 MiB bound with a 640 × 480 photo, not with
     // 9000 × 1000 beside it; the unreadable header counts 0 bytes (its decoding will fail)
-    assert!(3 * (9000 * 9000 + 640 * 480) < BATCH_IMAGE_BYTES);
-    assert!(3 * 9000 * 10_000 > BATCH_IMAGE_BYTES);
+    const { assert!(3 * (9000 * 9000 + 640 * 480) < BATCH_IMAGE_BYTES) };
+    const { assert!(3 * 9000 * 10_000 > BATCH_IMAGE_BYTES) };
     assert_eq!(image_batches(&images, 4), [0..2, 2..3, 3..5, 5..7]);
     assert_eq!(image_batches(&images, 1), (0..7).map(|i| i..i + 1).collect::<Vec<_>>());
     assert!(image_batches(&[], 4).is_empty());

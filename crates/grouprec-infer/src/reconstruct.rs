@@ -278,8 +278,7 @@ impl Reconstructor<'_> {
             return Ok((out, seconds));
         }
         for chunk in samples.chunks(self.samples_per_forward.max(1)) {
-            let outputs =
-                self.forward(kind, chunk, &pending, jobs, slots, rng.as_mut(), &mut seconds)?;
+            let outputs = self.forward(kind, chunk, &pending, jobs, rng.as_mut(), &mut seconds)?;
             let mut row = 0;
             for range in chunk {
                 for p in &pending[range.clone()] {
@@ -300,11 +299,11 @@ impl Reconstructor<'_> {
         chunk: &[std::ops::Range<usize>],
         pending: &[Pending],
         jobs: &[ImageJob<'_>],
-        slots: usize,
         rng: Option<&mut GumbelRng>,
         seconds: &mut StageSeconds,
     ) -> Result<Outputs, InferError> {
         let started = Instant::now();
+        let slots = self.model.config.slots;
         let b = chunk.len();
         let (rows, cols) = kind.size();
         let crop_len = 3 * rows * cols;
