@@ -412,8 +412,20 @@ fn pictures_of_a_large_photo_are_downscaled_where_the_people_are() {
         given(&[("wide.png", &boxes)]),
     );
     let pipeline = Pipeline::load(options, &grouprec_device::flex()).unwrap();
-    let output = pipeline.run_image(&photo).unwrap();
-    let faces = grouprec_smpl::BodyModel::surrogate().data.faces.clone();
+    let mut output = pipeline.run_image(&photo).unwrap();
+    let surrogate = grouprec_smpl::BodyModel::surrogate();
+    // Random weights put the bodies anywhere (burn's initialisation is not seeded), often out
+    // of the photo: each mesh is moved into its box, 5 m away, so the pictures have people.
+    let focal = (800.0f32 * 800.0 + 320.0 * 320.0).sqrt();
+    for (i, p) in output.reconstruction.people.iter_mut().enumerate() {
+        let (u, v, z) = (115.0 + 250.0 * i as f32, 150.0, 5.0);
+        let t = [(u - 400.0) * z / focal, (v - 160.0) * z / focal, z];
+        let body = surrogate.data.v_template.chunks_exact(3);
+        p.vertices = Some(
+            body.map(|q| [q[0] as f32 + t[0], t[1] - q[1] as f32, q[2] as f32 + t[2]]).collect(),
+        );
+    }
+    let faces = surrogate.data.faces.clone();
     let files = |side: Option<u32>| {
         let mut out = BTreeMap::new();
         let spec = ResultFiles {
