@@ -151,6 +151,11 @@ fn draw_person(
     Ok(())
 }
 
+/// The body model's template (rest pose, y up) as `f32` points.
+fn rest_vertices(body: &BodyModel) -> Vec<[f32; 3]> {
+    body.data.v_template.chunks_exact(3).map(|v| [v[0] as f32, v[1] as f32, v[2] as f32]).collect()
+}
+
 /// Generates the crowd photo of `width × height` and writes it as a JPEG at `path`; the boxes
 /// of its people.
 fn generate(path: &Path, width: u32, height: u32, people: usize) -> anyhow::Result<Vec<[f64; 4]>> {
@@ -167,12 +172,7 @@ fn generate(path: &Path, width: u32, height: u32, people: usize) -> anyhow::Resu
         }
     });
     let surrogate = BodyModel::surrogate();
-    let body: Vec<[f32; 3]> = surrogate
-        .data
-        .v_template
-        .chunks_exact(3)
-        .map(|v| [v[0] as f32, v[1] as f32, v[2] as f32])
-        .collect();
+    let body = rest_vertices(&surrogate);
     let boxes = crowd_boxes(width, height, people);
     for (i, b) in boxes.iter().enumerate() {
         draw_person(&mut photo, &body, &surrogate.data.faces, *b, palette(i))?;
@@ -431,12 +431,7 @@ mod tests {
         }
         assert!(boxes.windows(2).all(|w| w[0][3] <= w[1][3]), "far people first");
         let surrogate = BodyModel::surrogate();
-        let body: Vec<[f32; 3]> = surrogate
-            .data
-            .v_template
-            .chunks_exact(3)
-            .map(|v| [v[0] as f32, v[1] as f32, v[2] as f32])
-            .collect();
+        let body = rest_vertices(&surrogate);
         let mut photo = RgbImage::from_pixel(200, 200, Rgb([0, 0, 0]));
         draw_person(
             &mut photo,
