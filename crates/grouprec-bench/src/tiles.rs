@@ -248,7 +248,7 @@ fn bench_photo(
         .arg("--tile-measure")
         .arg(&path)
         .args(["--tile-people", &args.tile_people.to_string()])
-        .args(["--tile-yolox", &args.tile_yolox.name()["yolox_".len()..]])
+        .args(["--tile-yolox", args.tile_yolox.name()])
         .args(["--tile-detector-size", &format!("{h}x{w}")])
         .args(["--tile-slice", &args.tile_slice.to_string()])
         .args(["--tile-samples-per-forward", &args.tile_samples_per_forward.to_string()])
@@ -353,11 +353,7 @@ fn measure(args: &TilesBenchArgs, device: &Device, path: &Path) -> anyhow::Resul
             source: "generated boxes".into(),
             weights: None,
             min_score: 0.0,
-            tiles: Some(TileCounts {
-                slices: found.slices,
-                full_image_pass: found.full_image_pass,
-                boxes_before_merge: found.before_merge,
-            }),
+            tiles: Some(TileCounts::from(&found)),
         },
         joint_names: joint_names(model.head.config.head_kind)
             .into_iter()

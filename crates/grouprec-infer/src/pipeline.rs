@@ -413,11 +413,7 @@ impl Pipeline {
                 let found = d
                     .detect_tiled_with(&image, options, on_slices)
                     .map_err(|e| in_image(e.into()))?;
-                tiles = Some(TileCounts {
-                    slices: found.slices,
-                    full_image_pass: found.full_image_pass,
-                    boxes_before_merge: found.before_merge,
-                });
+                tiles = Some(TileCounts::from(&found));
                 found.boxes
             }
             Boxes::Detector(d, None) => d.detect(&image).map_err(|e| in_image(e.into()))?,
@@ -499,29 +495,18 @@ impl Pipeline {
         output: &ImageOutput,
         stem: &str,
     ) -> Result<Vec<(PathBuf, Vec<u8>)>, InferError> {
-        let mut files = Vec::new();
-        self.each_output_file(output, stem, &mut |name, bytes| {
-            files.push((name, bytes));
-            Ok(())
-        })?;
-        Ok(files)
+        self.files_of(output, stem).collect()
     }
 
-    fn each_output_file(
-        &self,
-        output: &ImageOutput,
-        stem: &str,
-        sink: &mut dyn FnMut(PathBuf, Vec<u8>) -> Result<(), InferError>,
-    ) -> Result<(), InferError> {
-        let files = ResultFiles {
+    fn files_of<'a>(&'a self, output: &'a ImageOutput, stem: &'a str) -> ResultFiles<'a> {
+        ResultFiles {
             stem,
             result: &output.result,
             rec: &output.reconstruction,
             image: &output.image,
             faces: self.smpl.faces(),
             pictures: self.pictures.then_some(self.picture_max_side),
-        };
-        files.each(sink)
+        }
     }
 
     /// Writes one image's files under `dir` as `<stem>…`, each as soon as it is encoded; an
@@ -532,11 +517,9 @@ impl Pipeline {
         dir: &Path,
         stem: &str,
     ) -> Result<(), InferError> {
-        self.each_output_file(output, stem, &mut |name, bytes| write_file(dir, &name, &bytes))
-            .map_err(|source| InferError::InImage {
-                path: output.path.clone(),
-                source: Box::new(source),
-            })
+        self.files_of(output, stem).each(&mut |name, bytes| write_file(dir, &name, &bytes)).map_err(
+            |source| InferError::InImage { path: output.path.clone(), source: Box::new(source) },
+        )
     }
 
     /// Runs every image, `batch_images` per forward pass, and writes their files under `dir`
@@ -665,11 +648,21 @@ impl ResultFiles<'_> {
         }
         Ok(())
     }
+
+    /// [`Self::each`] collected: every file's name and bytes.
+    pub fn collect(&self) -> Result<Vec<(PathBuf, Vec<u8>)>, InferError> {
+        let mut files = Vec::new();
+        self.each(&mut |name, bytes| {
+            files.push((name, bytes));
+            Ok(())
+        })?;
+        Ok(files)
+    }
 }
 
 /// The files of one image's result, by name relative to the output folder (the module docs'
 /// layout): the JSON record, the npz, meshes and, with `pictures`, the PNGs at the photo's
-/// size — [`ResultFiles::each`] collected.
+/// size — [`ResultFiles::collect`].
 pub fn result_files(
     stem: &str,
     result: &ImageResult,
@@ -678,13 +671,7 @@ pub fn result_files(
     faces: &[[u32; 3]],
     pictures: bool,
 ) -> Result<Vec<(PathBuf, Vec<u8>)>, InferError> {
-    let mut files = Vec::new();
-    let spec = ResultFiles { stem, result, rec, image, faces, pictures: pictures.then_some(None) };
-    spec.each(&mut |name, bytes| {
-        files.push((name, bytes));
-        Ok(())
-    })?;
-    Ok(files)
+    ResultFiles { stem, result, rec, image, faces, pictures: pictures.then_some(None) }.collect()
 }
 
 /// Writes `files` (names relative to `root`) atomically, creating their folders.

@@ -426,8 +426,7 @@ fn pictures_of_a_large_photo_are_downscaled_where_the_people_are() {
         );
     }
     let faces = surrogate.data.faces.clone();
-    let files = |side: Option<u32>| {
-        let mut out = BTreeMap::new();
+    let files = |side: Option<u32>| -> BTreeMap<PathBuf, Vec<u8>> {
         let spec = ResultFiles {
             stem: "wide",
             result: &output.result,
@@ -436,12 +435,7 @@ fn pictures_of_a_large_photo_are_downscaled_where_the_people_are() {
             faces: &faces,
             pictures: Some(side),
         };
-        spec.each(&mut |name, bytes| {
-            out.insert(name, bytes);
-            Ok(())
-        })
-        .unwrap();
-        out
+        spec.collect().unwrap().into_iter().collect()
     };
     let (full, small) = (files(None), files(Some(200)));
     // the pipeline's default (4096) leaves this photo at its size

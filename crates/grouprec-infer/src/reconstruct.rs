@@ -349,7 +349,6 @@ impl Reconstructor<'_> {
         };
         drop(crops);
         seconds.crops += started.elapsed().as_secs_f64();
-        let model_error = |e: grouprec_model::ConfigError| InferError::Model(e.to_string());
         // `GroupRec::predict` split in its two halves, to time them apart.
         let started = Instant::now();
         let prepared = self.model.prepare(&input).map_err(model_error)?;
@@ -369,7 +368,6 @@ impl Reconstructor<'_> {
             Some(r) => GumbelNoise::Sampled(r),
             None => GumbelNoise::Off,
         };
-        let model_error = |e: grouprec_model::ConfigError| InferError::Model(e.to_string());
         let head = &self.model.head;
         let outputs = match head.config.head_kind {
             HeadKind::Smpl => {
@@ -441,6 +439,10 @@ impl Reconstructor<'_> {
         };
         self.head_outputs(&input, rng, seconds)
     }
+}
+
+fn model_error(e: grouprec_model::ConfigError) -> InferError {
+    InferError::Model(e.to_string())
 }
 
 /// The pixels of a placed person's crop (checked when placed, so cutting cannot fail unless

@@ -112,6 +112,16 @@ pub struct TileCounts {
     pub boxes_before_merge: usize,
 }
 
+impl From<&grouprec_detect::TiledDetection> for TileCounts {
+    fn from(found: &grouprec_detect::TiledDetection) -> Self {
+        Self {
+            slices: found.slices,
+            full_image_pass: found.full_image_pass,
+            boxes_before_merge: found.before_merge,
+        }
+    }
+}
+
 /// One person.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PersonResult {
