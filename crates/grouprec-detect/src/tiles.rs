@@ -199,6 +199,18 @@ impl MergeKind {
     }
 }
 
+impl std::str::FromStr for MergeKind {
+    type Err = String;
+
+    /// [`Self::name`], in any case.
+    fn from_str(s: &str) -> Result<Self, String> {
+        [Self::GreedyNmm, Self::Nmm, Self::Nms]
+            .into_iter()
+            .find(|k| k.name().eq_ignore_ascii_case(s))
+            .ok_or_else(|| format!("{s:?}: expected greedynmm, nmm or nms"))
+    }
+}
+
 /// `sahi`'s `postprocess_match_metric`: how the overlap of two boxes is measured.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum MatchMetric {
@@ -217,6 +229,18 @@ impl MatchMetric {
             Self::Ios => "ios",
             Self::Iou => "iou",
         }
+    }
+}
+
+impl std::str::FromStr for MatchMetric {
+    type Err = String;
+
+    /// [`Self::name`], in any case.
+    fn from_str(s: &str) -> Result<Self, String> {
+        [Self::Ios, Self::Iou]
+            .into_iter()
+            .find(|k| k.name().eq_ignore_ascii_case(s))
+            .ok_or_else(|| format!("{s:?}: expected ios or iou"))
     }
 }
 

@@ -126,6 +126,19 @@ fn bad_slicing_and_merging_options_are_one_clear_error() {
     assert!("0".parse::<SliceSize>().is_err());
     assert!("64x0".parse::<SliceSize>().is_err());
     assert!("big".parse::<SliceSize>().unwrap_err().contains("expected auto"));
+    assert!("nmx".parse::<MergeKind>().unwrap_err().contains("greedynmm, nmm or nms"));
+    assert!("iox".parse::<MatchMetric>().unwrap_err().contains("ios or iou"));
+}
+
+#[test]
+fn merge_names_parse_back_in_any_case() {
+    for kind in [MergeKind::GreedyNmm, MergeKind::Nmm, MergeKind::Nms] {
+        assert_eq!(kind.name().parse::<MergeKind>().unwrap(), kind);
+        assert_eq!(kind.name().to_uppercase().parse::<MergeKind>().unwrap(), kind);
+    }
+    for metric in [MatchMetric::Ios, MatchMetric::Iou] {
+        assert_eq!(metric.name().to_uppercase().parse::<MatchMetric>().unwrap(), metric);
+    }
 }
 
 #[test]
