@@ -11,16 +11,17 @@
 
 pub mod camera;
 pub mod export;
+pub mod finder;
 pub mod pipeline;
 pub mod reconstruct;
 pub mod scene;
 pub mod schema;
 
 pub use camera::{CameraChoice, ImageCamera, intrinsics_from_file, intrinsics_from_json};
+pub use finder::{BoxFinder, BoxSource, FoundBoxes};
 pub use grouprec_geometry::Intrinsics;
 pub use pipeline::{
-    BoxSource, ImageList, ImageOutput, InferSummary, ModelWeights, Pipeline, PipelineOptions,
-    list_images,
+    ImageList, ImageOutput, InferSummary, ModelWeights, Pipeline, PipelineOptions, list_images,
 };
 pub use reconstruct::{
     ImageJob, Person, PersonBox, Progress, Reconstruction, Reconstructor, StageSeconds, joint_names,

@@ -21,8 +21,6 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
-use grouprec_detect::tiles::TileOptions;
-use grouprec_detect::{Detector, DetectorOptions};
 use grouprec_image::RgbImage;
 use grouprec_image::decode::{ReadOptions, read_rgb_with};
 use grouprec_io::{CheckpointSpec, write_atomic};
@@ -33,6 +31,8 @@ use grouprec_smpl::load::BodyModelSpec;
 use crate::InferError;
 use crate::camera::{CameraChoice, ImageCamera};
 use crate::export::{ResultContext, image_result, joints_npz, smplx_npz};
+pub use crate::finder::BoxSource;
+use crate::finder::{BoxFinder, FoundBoxes};
 use crate::reconstruct::{
     ImageJob, PersonBox, Progress, Reconstruction, Reconstructor, joint_names,
 };
@@ -50,31 +50,6 @@ pub enum ModelWeights {
     /// A checkpoint in any layout the resolver finds, a burnpack, or a training checkpoint
     /// directory (its [`grouprec_io::CHECKPOINT_WEIGHTS`]); it must hold the backbone.
     Checkpoint(CheckpointSpec),
-}
-
-/// Where the people's boxes come from.
-#[derive(Debug, Clone)]
-pub enum BoxSource {
-    /// The YOLOX detector of this checkpoint, with these options.
-    Detector {
-        /// The detector checkpoint (ByteTrack, COCO YOLOX, official-key safetensors, burnpack).
-        spec: CheckpointSpec,
-        /// Preprocessing and input size overrides.
-        options: DetectorOptions,
-        /// `Some`: slicing-aided detection ([`Detector::detect_tiled`]) with these options;
-        /// `None`: the whole photo in one letterboxed input, as the official demo.
-        tiles: Option<TileOptions>,
-    },
-    /// Given boxes per image file name (in detection order), e.g. a detections file read by
-    /// `grouprec_data::detections::person_boxes_by_file_name`.
-    Given {
-        /// Where they came from, for the results' `detector.weights`.
-        origin: String,
-        /// The score below which boxes were dropped, for the results' `detector.min_score`.
-        min_score: f64,
-        /// File name → boxes.
-        by_name: BTreeMap<String, Vec<PersonBox>>,
-    },
 }
 
 /// Everything a run is configured by.
@@ -146,20 +121,12 @@ struct Prepared {
     tiles: Option<TileCounts>,
 }
 
-/// The boxes' source, loaded.
-#[derive(Debug)]
-enum Boxes {
-    Detector(Box<Detector>, Option<TileOptions>),
-    Given(BTreeMap<String, Vec<PersonBox>>),
-}
-
 /// A loaded inference pipeline: detector, model and body model, read once.
 #[derive(Debug)]
 pub struct Pipeline {
     model: GroupRec,
     smpl: Smpl,
-    boxes: Boxes,
-    detector_info: DetectorInfo,
+    boxes: BoxFinder,
     model_info: ModelInfo,
     joint_names: Vec<String>,
     camera: CameraChoice,
@@ -317,33 +284,8 @@ impl Pipeline {
                  with it"
             )));
         }
-        let (boxes, detector_info) = match options.boxes {
-            BoxSource::Detector { spec, options: detector_options, tiles } => {
-                let (detector, import) = Detector::from_spec(&spec, detector_options, device)?;
-                let mut source = import.describe(&detector);
-                if let Some(tiles) = &tiles {
-                    tiles.validate(detector.input_hw)?;
-                    source.push_str(&format!("; {}", tiles.describe(detector.input_hw)));
-                }
-                loaded.push(format!("read {}: {source}", spec.path.display()));
-                let info = DetectorInfo {
-                    source,
-                    weights: Some(spec.path.display().to_string()),
-                    min_score: f64::from(grouprec_detect::postprocess::DEMO_LOW_SCORE),
-                    tiles: None,
-                };
-                (Boxes::Detector(Box::new(detector), tiles), info)
-            }
-            BoxSource::Given { origin, min_score, by_name } => {
-                let info = DetectorInfo {
-                    source: "boxes".into(),
-                    weights: Some(origin),
-                    min_score,
-                    tiles: None,
-                };
-                (Boxes::Given(by_name), info)
-            }
-        };
+        let boxes = BoxFinder::load(options.boxes, device)?;
+        loaded.extend(boxes.loaded().map(str::to_owned));
         let model_info = ModelInfo {
             kind: options.arch.to_string(),
             weights: weights_name,
@@ -358,7 +300,6 @@ impl Pipeline {
             model,
             smpl,
             boxes,
-            detector_info,
             model_info,
             camera: options.camera,
             read: options.read,
@@ -406,19 +347,9 @@ impl Pipeline {
             path: path.to_owned(),
             source: Box::new(source),
         };
-        let mut tiles = None;
-        let boxes = match &self.boxes {
-            Boxes::Detector(d, Some(options)) => {
-                let on_slices = &mut |done, total| self.tell(Progress::Slices { done, total });
-                let found = d
-                    .detect_tiled_with(&image, options, on_slices)
-                    .map_err(|e| in_image(e.into()))?;
-                tiles = Some(TileCounts::from(&found));
-                found.boxes
-            }
-            Boxes::Detector(d, None) => d.detect(&image).map_err(|e| in_image(e.into()))?,
-            Boxes::Given(by_name) => by_name.get(&file_name(path)).cloned().unwrap_or_default(),
-        };
+        let on_slices = &mut |done, total| self.tell(Progress::Slices { done, total });
+        let FoundBoxes { boxes, tiles } =
+            self.boxes.find(&image, path, on_slices).map_err(in_image)?;
         let camera = self.camera.resolve(image.width(), image.height()).map_err(in_image)?;
         Ok(Prepared { image, boxes, camera, tiles })
     }
@@ -484,7 +415,7 @@ impl Pipeline {
                 principal_point: camera.principal_point,
             },
             model: self.model_info.clone(),
-            detector: DetectorInfo { tiles, ..self.detector_info.clone() },
+            detector: DetectorInfo { tiles, ..self.boxes.info().clone() },
             joint_names: self.joint_names.clone(),
         }
     }
