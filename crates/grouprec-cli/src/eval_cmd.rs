@@ -80,6 +80,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     };
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let mut bar = None;
+    let mut frame_bar: Option<indicatif::ProgressBar> = None;
     let report = run.run(&device, &mut |event| match event {
         EvalEvent::WeightsRead { file, report, head_only: false } => {
             eprintln!("read {}: {report}", file.display());
@@ -96,8 +97,27 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                 eprintln!("eval: batch {done}/{total}");
             }
         }
+        EvalEvent::DetectorRead { line } => eprintln!("{line}"),
+        EvalEvent::Frame { done, total } => {
+            let frames = frame_bar.get_or_insert_with(|| {
+                crate::progress::bar(
+                    total as u64,
+                    "detect {bar:40} {pos}/{len} frames {msg} [{elapsed}<{eta}]",
+                )
+            });
+            frames.set_message("");
+            frames.set_position(done as u64);
+            if !tty && done > 0 && done % (total / 10).max(1) == 0 {
+                eprintln!("eval: frame {done}/{total} detected");
+            }
+        }
+        EvalEvent::Slices { done, total } => {
+            if let Some(frames) = &frame_bar {
+                frames.set_message(format!("slices {done}/{total}"));
+            }
+        }
     })?;
-    if let Some(bar) = bar {
+    for bar in [bar, frame_bar].into_iter().flatten() {
         bar.finish_and_clear();
     }
     report.write(&dir).with_context(|| format!("writing the report to {}", dir.display()))?;

@@ -59,6 +59,10 @@ pub enum EvalError {
         /// Why the head import failed (naming the file).
         source: grouprec_model::WeightsError,
     },
+    /// Finding or reconstructing the people of an image failed (`[detector]`; the source
+    /// names the image or the detector file).
+    #[error(transparent)]
+    Infer(#[from] grouprec_infer::InferError),
     /// A synthetic split could not be generated.
     #[error("synthetic split: {0}")]
     Synthetic(String),

@@ -68,6 +68,7 @@ fn regressor_tensor(r: &JointRegressor, device: &Device) -> Tensor<2> {
 #[derive(Debug)]
 pub struct Evaluator {
     protocol: ProtocolConfig,
+    device: Device,
     regressors: Option<(Tensor<2>, Tensor<2>)>,
     keep_vertices: bool,
     frames: Vec<EvalFrame>,
@@ -114,6 +115,7 @@ impl Evaluator {
         let keep_vertices = protocol.metrics.contains(&MetricKind::Pve);
         Ok(Self {
             protocol,
+            device: device.clone(),
             regressors,
             keep_vertices,
             frames: Vec::new(),
@@ -168,44 +170,65 @@ impl Evaluator {
         output: &ModelOutput,
         smpl: &Smpl,
     ) -> Result<(), EvalError> {
+        self.add_people(batch, Some(output), smpl)
+    }
+
+    /// Adds the ground truth of one batch without predictions, for a run whose predictions
+    /// come from elsewhere ([`Self::add_predictions`]: people detected in the images).
+    pub fn add_ground_truth(&mut self, batch: &Batch, smpl: &Smpl) -> Result<(), EvalError> {
+        self.add_people(batch, None, smpl)
+    }
+
+    /// Adds predictions of one frame made without ground-truth boxes (every
+    /// [`PredPerson::gt_index`] `None`; the protocol's association pairs them), after the
+    /// frame's own: `joints`, `cam_t` and `keypoints_2d` as [`Self::add_batch`] keeps them,
+    /// `vertices` (without translation) for the metrics that read meshes — the hybrid H36M
+    /// joints are regressed from them here, and they are dropped when no metric reads them.
+    pub fn add_predictions(
+        &mut self,
+        key: &FrameKey,
+        mut preds: Vec<PredPerson>,
+    ) -> Result<(), EvalError> {
+        let input = |reason: String| EvalError::Input { frame: key.to_string(), reason };
+        if let Some(k) = preds.iter().position(|p| p.gt_index.is_some()) {
+            return Err(input(format!("prediction {k} names a ground-truth person")));
+        }
+        if let Some((halpe, h36m)) = &self.regressors {
+            for (k, p) in preds.iter_mut().enumerate().filter(|(_, p)| p.h36m.is_none()) {
+                let v = p.vertices.as_ref().ok_or_else(|| {
+                    input(format!(
+                        "protocol {} needs meshes; prediction {k} has none",
+                        self.protocol.name
+                    ))
+                })?;
+                let flat: Vec<f32> = v.iter().flatten().map(|&x| x as f32).collect();
+                let verts = Tensor::<1>::from_floats(flat.as_slice(), &self.device).reshape([
+                    1,
+                    v.len(),
+                    3,
+                ]);
+                p.h36m = Some(points3(&host(hybrid_h36m_joints(verts, halpe, h36m))));
+            }
+        }
+        if !self.keep_vertices {
+            preds.iter_mut().for_each(|p| p.vertices = None);
+        }
+        let slot = self.frame_slot(key);
+        self.frames[slot].pred.extend(preds);
+        Ok(())
+    }
+
+    /// One batch's ground truth, and the output's predictions when there is one.
+    fn add_people(
+        &mut self,
+        batch: &Batch,
+        output: Option<&ModelOutput>,
+        smpl: &Smpl,
+    ) -> Result<(), EvalError> {
         let rows = batch.valid_rows();
         let n = rows.len();
-        let (joints, cam_t, kp2d, verts) = match output {
-            ModelOutput::Smpl(p) => (
-                p.pred_joints.clone(),
-                p.pred_cam_t.clone(),
-                p.pred_keypoints_2d.clone(),
-                Some(p.pred_verts.clone()),
-            ),
-            ModelOutput::Joints(p) => {
-                (p.pred_joints.clone(), p.pred_cam_t.clone(), p.pred_keypoints_2d.clone(), None)
-            }
-        };
-        let [nj, jj, _] = joints.dims();
-        if nj != n || jj != NUM_KEYPOINTS {
-            return Err(EvalError::Model(format!(
-                "the model returned joints {:?} for a batch with {n} people (Halpe-26 expected)",
-                joints.dims()
-            )));
-        }
-        let device = joints.device();
-        let h36m = match (&self.regressors, &verts) {
-            (Some((halpe, h36m)), Some(v)) => {
-                Some(points3(&host(hybrid_h36m_joints(v.clone(), halpe, h36m))))
-            }
-            (Some(_), None) => {
-                return Err(EvalError::Model(format!(
-                    "protocol {} needs meshes; the joint model predicts none",
-                    self.protocol.name
-                )));
-            }
-            _ => None,
-        };
-        let joints = points3(&host(joints));
-        let cam_t = points3(&cam_t.into_data().iter::<f64>().collect::<Vec<_>>());
-        let kp2d: Vec<f64> = host(kp2d);
-        let verts = if self.keep_vertices { verts.map(|v| points3(&host(v))) } else { None };
-        let nv = verts.as_ref().map_or(0, |v| v.len() / n.max(1));
+        let preds = output.map(|o| self.batch_predictions(batch, o)).transpose()?;
+        let device = self.device.clone();
         let gt_verts = if self.keep_vertices && batch.has_smpl.iter().any(|h| *h > 0.5) {
             Some(points3(&host(batch.targets(&device, smpl).gt_vertices)))
         } else {
@@ -217,6 +240,7 @@ impl Evaluator {
         let gt_kp = batch.gather(&batch.gt_keypoints_2d, NUM_KEYPOINTS * 3);
         let gt_cam = batch.gather(&batch.gt_cam_t, 3);
         let has_smpl = batch.gather(&batch.has_smpl, 1);
+        let mut preds = preds.map(Vec::into_iter);
         for (i, &r) in rows.iter().enumerate() {
             let b = r / batch.slots;
             let source = &batch.sources[b];
@@ -227,7 +251,6 @@ impl Evaluator {
             };
             let center = [f64::from(batch.center[r * 2]), f64::from(batch.center[r * 2 + 1])];
             let bbox: [f64; 4] = std::array::from_fn(|c| f64::from(batch.bbox[r * 4 + c]));
-            // Normalised crop units back to pixels: px = v · 256 + centre.
             let to_px =
                 |x: f64, c: usize| x * f64::from(grouprec_data::sample::KEYPOINT_NORM) + center[c];
             let gt = GtPerson {
@@ -255,24 +278,11 @@ impl Evaluator {
                     .then(|| std::array::from_fn(|c| f64::from(batch.gt_torso[r * 4 + c]))),
                 ..Default::default()
             };
-            let pred = PredPerson {
-                gt_index: None, // set below, once the frame offset is known
-                joints: joints[i * NUM_KEYPOINTS..(i + 1) * NUM_KEYPOINTS].to_vec(),
-                cam_t: cam_t[i],
-                h36m: h36m.as_ref().map(|h| h[i * 17..(i + 1) * 17].to_vec()),
-                vertices: verts.as_ref().map(|v| v[i * nv..(i + 1) * nv].to_vec()),
-                keypoints_2d: Some(
-                    (0..NUM_KEYPOINTS)
-                        .map(|k| {
-                            let o = (i * NUM_KEYPOINTS + k) * 2;
-                            [to_px(kp2d[o], 0), to_px(kp2d[o + 1], 1)]
-                        })
-                        .collect(),
-                ),
-            };
             let slot = self.frame_slot(&key);
             let frame = &mut self.frames[slot];
-            frame.pred.push(PredPerson { gt_index: Some(frame.gt.len()), ..pred });
+            if let Some(pred) = preds.as_mut().and_then(Iterator::next) {
+                frame.pred.push(PredPerson { gt_index: Some(frame.gt.len()), ..pred });
+            }
             frame.gt.push(gt);
             // Valid people come first in each sample, in the frame's order from the sample's
             // first person (a chunk's `chunk · N`, a whole frame's 0), whatever `N` the batch
@@ -281,6 +291,78 @@ impl Evaluator {
         }
         self.next_sample += batch.batch;
         Ok(())
+    }
+
+    /// The model's predictions for a batch's valid people, in row order (their `gt_index`
+    /// set when they are added).
+    fn batch_predictions(
+        &self,
+        batch: &Batch,
+        output: &ModelOutput,
+    ) -> Result<Vec<PredPerson>, EvalError> {
+        let rows = batch.valid_rows();
+        let n = rows.len();
+        let (joints, cam_t, kp2d, verts) = match output {
+            ModelOutput::Smpl(p) => (
+                p.pred_joints.clone(),
+                p.pred_cam_t.clone(),
+                p.pred_keypoints_2d.clone(),
+                Some(p.pred_verts.clone()),
+            ),
+            ModelOutput::Joints(p) => {
+                (p.pred_joints.clone(), p.pred_cam_t.clone(), p.pred_keypoints_2d.clone(), None)
+            }
+        };
+        let [nj, jj, _] = joints.dims();
+        if nj != n || jj != NUM_KEYPOINTS {
+            return Err(EvalError::Model(format!(
+                "the model returned joints {:?} for a batch with {n} people (Halpe-26 expected)",
+                joints.dims()
+            )));
+        }
+        let h36m = match (&self.regressors, &verts) {
+            (Some((halpe, h36m)), Some(v)) => {
+                Some(points3(&host(hybrid_h36m_joints(v.clone(), halpe, h36m))))
+            }
+            (Some(_), None) => {
+                return Err(EvalError::Model(format!(
+                    "protocol {} needs meshes; the joint model predicts none",
+                    self.protocol.name
+                )));
+            }
+            _ => None,
+        };
+        let joints = points3(&host(joints));
+        let cam_t = points3(&cam_t.into_data().iter::<f64>().collect::<Vec<_>>());
+        let kp2d: Vec<f64> = host(kp2d);
+        let verts = if self.keep_vertices { verts.map(|v| points3(&host(v))) } else { None };
+        let nv = verts.as_ref().map_or(0, |v| v.len() / n.max(1));
+        Ok(rows
+            .iter()
+            .enumerate()
+            .map(|(i, &r)| {
+                let center = [f64::from(batch.center[r * 2]), f64::from(batch.center[r * 2 + 1])];
+                // Normalised crop units back to pixels: px = v · 256 + centre.
+                let to_px = |x: f64, c: usize| {
+                    x * f64::from(grouprec_data::sample::KEYPOINT_NORM) + center[c]
+                };
+                PredPerson {
+                    gt_index: None, // set by add_people, once the frame offset is known
+                    joints: joints[i * NUM_KEYPOINTS..(i + 1) * NUM_KEYPOINTS].to_vec(),
+                    cam_t: cam_t[i],
+                    h36m: h36m.as_ref().map(|h| h[i * 17..(i + 1) * 17].to_vec()),
+                    vertices: verts.as_ref().map(|v| v[i * nv..(i + 1) * nv].to_vec()),
+                    keypoints_2d: Some(
+                        (0..NUM_KEYPOINTS)
+                            .map(|k| {
+                                let o = (i * NUM_KEYPOINTS + k) * 2;
+                                [to_px(kp2d[o], 0), to_px(kp2d[o + 1], 1)]
+                            })
+                            .collect(),
+                    ),
+                }
+            })
+            .collect())
     }
 
     /// Adds the evaluation-only ground truth of one annotated frame: each person's JTA-22

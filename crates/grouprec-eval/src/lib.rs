@@ -1,4 +1,4 @@
-//! Metrics, protocols and reports; runs a model over batches, never trains.
+//! Metrics, protocols and reports; runs a model over batches, or over the people found in the images, never trains.
 //!
 //! - [`metrics`]: every metric as a pure function with named inputs (metres and confidence
 //!   masks in, millimetres or percent out).
@@ -11,6 +11,9 @@
 //!   frames → report (the trainer's validation table and `grouprec eval`).
 //! - [`run`]: a whole evaluation from its config file ([`run::EvalRun`]), what `grouprec
 //!   eval` runs.
+//! - [`detected`]: its `[detector]` section — predictions from people detected in the images
+//!   (YOLOX, whole or SAHI-tiled, or a detections file) through `grouprec_infer`, paired with
+//!   the ground truth by the protocol's association.
 //!
 //! Every metric works on host arrays in `f64` ([`Poses`], [`AnnotatedPoses`], plain slices):
 //! evaluation is never differentiated, and the official code runs its Procrustes step on the CPU
@@ -65,6 +68,7 @@
 //! public third-party reproduction, and numbers from them must be labelled unofficial.
 #![warn(missing_docs)]
 
+pub mod detected;
 mod error;
 mod evaluator;
 mod frame;

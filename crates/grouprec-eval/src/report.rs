@@ -50,6 +50,10 @@ pub struct RunInfo {
     pub dataset: String,
     /// Device name.
     pub device: String,
+    /// Where the predictions' boxes came from (`[detector]`); `None` = the annotation's
+    /// ground-truth boxes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub boxes: Option<String>,
 }
 
 /// How many of everything went in.
@@ -254,6 +258,11 @@ impl Report {
             p.association, p.aggregation, p.batch_size, p.gt_joints, p.gt_frame
         );
         let _ = writeln!(out, "- model: {}", r.model);
+        let _ = writeln!(
+            out,
+            "- boxes: {}",
+            r.boxes.as_deref().unwrap_or(crate::detected::GROUND_TRUTH_BOXES)
+        );
         let _ = writeln!(
             out,
             "- weights: {}",

@@ -33,6 +33,11 @@
 //!
 //! [protocol]                # ProtocolConfig: a preset and overrides
 //! preset = "synthetic"
+//!
+//! [detector]                # optional: predictions from people found in the images (a YOLOX
+//! weights = "yolox.pth"     # checkpoint, whole images or `tiles = "auto"`, or a detections
+//! tiles = "auto"            # file `boxes = …`) instead of the annotation's boxes; keys in
+//!                           # crate::detected
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -44,6 +49,7 @@ use grouprec_data::config::{DatasetConfig, DatasetFormat, open_dataset, open_sou
 use grouprec_data::groups::{SmplHalpe, SmplJoints, build_samples};
 use grouprec_data::loader::{CropMode, Loader, LoaderOptions};
 use grouprec_data::sample::{Batch, GroupSample, Padding, collate_padded};
+use grouprec_infer::BoxFinder;
 use grouprec_io::CheckpointSpec;
 use grouprec_model::{
     BackboneKind, GroupRec, GumbelNoise, GumbelRng, HeadKind, ImportReport, ModelConfig,
@@ -53,6 +59,7 @@ use grouprec_smpl::load::BodyModelSpec;
 use grouprec_smpl::{BodyModel, Smpl};
 use serde::Deserialize;
 
+use crate::detected::{DetectionPass, DetectorSection};
 use crate::{
     BatchInput, EvalError, Evaluator, ModelOutput, NoiseSetting, ProtocolConfig, Report, RunInfo,
 };
@@ -131,6 +138,8 @@ struct ConfigFile {
     model: ModelConfig,
     data: DataSection,
     protocol: serde_json::Value,
+    #[serde(default)]
+    detector: Option<DetectorSection>,
 }
 
 /// A parsed, checked evaluation config (the module docs' layout).
@@ -154,6 +163,9 @@ pub struct EvalConfig {
     pub data: DataSection,
     /// The protocol, resolved.
     pub protocol: ProtocolConfig,
+    /// `Some`: predictions from people found in the images ([`crate::detected`]); `None`: one
+    /// per annotated person, from its ground-truth box.
+    pub detector: Option<DetectorSection>,
 }
 
 impl EvalConfig {
@@ -167,7 +179,10 @@ impl EvalConfig {
         if file.batch_size == Some(0) {
             return Err(EvalError::Config("batch_size must be ≥ 1".into()));
         }
-        Ok(Self {
+        if let Some(detector) = &file.detector {
+            detector.validate()?;
+        }
+        let config = Self {
             device: file.device,
             noise: file.noise,
             seed: file.seed,
@@ -177,7 +192,26 @@ impl EvalConfig {
             model: file.model,
             data: file.data,
             protocol,
-        })
+            detector: file.detector,
+        };
+        config.check_detector()?;
+        Ok(config)
+    }
+
+    /// With `[detector]`: a dataset with images, a protocol that associates predictions with
+    /// the ground truth, a model that reads images.
+    pub fn check_detector(&self) -> Result<(), EvalError> {
+        if self.detector.is_none() {
+            return Ok(());
+        }
+        if matches!(self.data, DataSection::Synthetic { .. }) {
+            return Err(EvalError::Config(
+                "[detector]: synthetic splits have no images; detection needs [data] source = \
+                 \"dataset\""
+                    .into(),
+            ));
+        }
+        crate::detected::check_run(&self.protocol, &self.model)
     }
 
     /// Reads and parses a config file; errors name the file.
@@ -274,11 +308,30 @@ pub enum EvalEvent<'a> {
     },
     /// No weights: the model is randomly initialised (the report says so too).
     RandomWeights,
-    /// `done` of `total` batches evaluated.
+    /// `done` of `total` batches evaluated (with `[detector]`: their ground truth added).
     Batch {
         /// Batches done.
         done: usize,
         /// Batches in all.
+        total: usize,
+    },
+    /// The detector was read (`[detector] weights`): what its import found.
+    DetectorRead {
+        /// `read <file>: <import report>`.
+        line: &'a str,
+    },
+    /// `[detector]`: `done` of `total` frames detected and reconstructed (0 before the first).
+    Frame {
+        /// Frames done.
+        done: usize,
+        /// Frames in all.
+        total: usize,
+    },
+    /// `[detector] tiles`: `done` of `total` slices of the frame being detected.
+    Slices {
+        /// Slices done.
+        done: usize,
+        /// Slices of the frame.
         total: usize,
     },
 }
@@ -319,6 +372,7 @@ impl<'a> EvalRun<'a> {
         on_event: &mut dyn FnMut(EvalEvent<'_>),
     ) -> Result<Report, EvalError> {
         let config = &self.config;
+        config.check_detector()?;
         let protocol = &config.protocol;
         let spec = config.body_model_spec();
         let body = spec.load()?;
@@ -347,15 +401,19 @@ impl<'a> EvalRun<'a> {
             }
             DataSection::Dataset { dataset } => (
                 // A model with a backbone sees crops cut from the images; `relation_head`
-                // reads the features of the file (or of its cache_dir).
+                // reads the features of the file (or of its cache_dir); with `[detector]` the
+                // samples carry the ground truth alone.
                 match config.model.backbone().map_err(EvalError::model)? {
+                    _ if config.detector.is_some() => {
+                        dataset_samples(dataset, grouping, &body, device, false)?
+                    }
                     Some(backbone) => {
                         crop_loader = Some(dataset_crop_loader(
                             dataset, grouping, batch_size, backbone, &body, device,
                         )?);
                         Vec::new()
                     }
-                    None => dataset_samples(dataset, grouping, &body, device)?,
+                    None => dataset_samples(dataset, grouping, &body, device, true)?,
                 },
                 format!(
                     "{} ({:?}, {}, {})",
@@ -367,6 +425,16 @@ impl<'a> EvalRun<'a> {
             ),
         };
         let (model, weights_name) = load_model(&config.model, self.weights.as_ref(), device)?;
+        let finder = match &config.detector {
+            Some(section) => {
+                let finder = BoxFinder::load(section.box_source()?, device)?;
+                if let Some(line) = finder.loaded() {
+                    on_event(EvalEvent::DetectorRead { line });
+                }
+                Some(finder)
+            }
+            None => None,
+        };
         match &weights_name {
             Some((file, report, head_only)) => {
                 on_event(EvalEvent::WeightsRead { file, report, head_only: *head_only })
@@ -396,16 +464,45 @@ impl<'a> EvalRun<'a> {
         let mut evaluator = Evaluator::new(protocol.clone(), &body, device)?;
         // Ground truth the batches do not carry (JTA's evaluation skeleton, GigaCrowd's HVIP
         // depth, annotated frames without people) comes from the dataset's own frames.
+        let mut frames = None;
         if let DataSection::Dataset { dataset } = &config.data {
             let ds = open_dataset(dataset)?;
             evaluator.add_annotations(&*ds)?;
+            frames = Some((ds, dataset.read_options()));
         }
         for (i, batch) in batches.enumerate() {
             let batch = batch?;
-            let out = predict(&model, &batch, &smpl, device, rng.as_mut())?;
-            evaluator.add_batch(&batch, &out, &smpl)?;
+            if finder.is_some() {
+                evaluator.add_ground_truth(&batch, &smpl)?;
+            } else {
+                let out = predict(&model, &batch, &smpl, device, rng.as_mut())?;
+                evaluator.add_batch(&batch, &out, &smpl)?;
+            }
             on_event(EvalEvent::Batch { done: i + 1, total: count });
         }
+        let boxes = match (&finder, frames) {
+            (Some(finder), Some((ds, read))) => {
+                let pass = DetectionPass {
+                    finder,
+                    model: &model,
+                    smpl: &smpl,
+                    device,
+                    read,
+                    samples_per_forward: batch_size,
+                    noise_seed: (config.noise == NoiseMode::Sampled).then_some(config.seed),
+                };
+                // Both hooks report through the one caller's closure.
+                let events = std::cell::RefCell::new(&mut *on_event);
+                let detected = pass.run(
+                    &*ds,
+                    &mut evaluator,
+                    &mut |done, total| (events.borrow_mut())(EvalEvent::Frame { done, total }),
+                    &mut |done, total| (events.borrow_mut())(EvalEvent::Slices { done, total }),
+                )?;
+                Some(detected.describe(finder))
+            }
+            _ => None,
+        };
         let run = RunInfo {
             model: describe(&config.model),
             weights: weights_name.map(|(file, _, _)| file.display().to_string()),
@@ -413,21 +510,23 @@ impl<'a> EvalRun<'a> {
             noise,
             dataset,
             device: self.device_label.clone(),
+            boxes,
         };
         evaluator.finish(run)
     }
 }
 
 /// Every group sample of a configured dataset (chunks of `slots`, or whole frames), frames in
-/// the reader's order, with backbone features (from the file or its `cache_dir`) — the input
-/// of `relation_head`.
+/// the reader's order; with `features`, their backbone features (from the file or its
+/// `cache_dir`) — the input of `relation_head` — else the ground truth alone.
 fn dataset_samples(
     config: &DatasetConfig,
     (slots, whole_frames): (usize, bool),
     body: &BodyModel,
     device: &Device,
+    features: bool,
 ) -> Result<Vec<GroupSample>, EvalError> {
-    let mut source = open_source(config, slots, true)?;
+    let mut source = open_source(config, slots, features)?;
     source.sample.whole_frames = whole_frames;
     // The SMPL branch needs Halpe joints of the GT bodies; joint datasets do not.
     let smpl = body.halpe.is_some().then(|| SmplHalpe::new(body, device)).transpose()?;
