@@ -2,6 +2,7 @@
 #![allow(clippy::unwrap_used)]
 
 mod backbones;
+mod bytetrack;
 mod checkpoints;
 mod crops;
 mod full_models;

@@ -3,6 +3,7 @@
 //! `grouprec parity` and the test suite, so the two can never disagree.
 #![warn(missing_docs)]
 
+mod check_bytetrack;
 mod check_crops;
 mod check_full_models;
 mod check_geometry;
@@ -18,6 +19,7 @@ pub mod formula;
 mod golden;
 mod report;
 
+pub use check_bytetrack::BYTETRACK_TOLERANCE;
 pub use check_full_models::{FULL_MODEL_TOLERANCE, formula_model, manifest};
 pub use check_images::IMAGE_TOLERANCE;
 pub use check_sahi::{SAHI_TOLERANCE, golden_boxes};
@@ -84,7 +86,7 @@ struct Check {
     run: fn(&Golden, &Path, &Device) -> Result<Vec<ParityRow>, ParityError>,
 }
 
-const CHECKS: [Check; 12] = [
+const CHECKS: [Check; 13] = [
     Check { stem: "smpl_golden", run: check_smpl::check },
     Check { stem: "geometry_golden", run: check_geometry::check },
     Check { stem: "losses_golden", run: check_losses::check },
@@ -97,6 +99,7 @@ const CHECKS: [Check; 12] = [
     Check { stem: "sahi_golden", run: check_sahi::check },
     Check { stem: "image_decode_golden", run: check_images::check },
     Check { stem: "training_golden", run: check_training::check },
+    Check { stem: "bytetrack_golden", run: check_bytetrack::check },
 ];
 
 /// Runs every known golden present in `dir`, and in its immediate subfolders, on `device`.
