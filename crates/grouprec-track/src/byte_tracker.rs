@@ -121,6 +121,8 @@ pub struct TrackedBox {
     pub tlwh: [f64; 4],
     /// Score of the detection matched last.
     pub score: f64,
+    /// Position in this frame's input of the detection the track was matched with.
+    pub detection: usize,
 }
 
 /// `(x1, y1, x2, y2)` → `(cx, cy, w / h, h)`.
@@ -248,15 +250,16 @@ impl ByteTracker {
     fn associate(
         &mut self,
         ids: &[u64],
-        dets: &[Detection],
+        (dets, index): (&[Detection], &[usize]),
         (limit, fuse): (f64, bool),
-        activated: &mut Vec<u64>,
-        refind: &mut Vec<u64>,
+        (activated, refind): (&mut Vec<u64>, &mut Vec<u64>),
+        matched_with: &mut BTreeMap<u64, usize>,
     ) -> (Vec<usize>, Vec<usize>) {
         let boxes: Vec<[f64; 4]> = ids.iter().map(|id| self.tracks[id].tlbr()).collect();
         let a = linear_assignment(&costs(&boxes, dets, fuse), ids.len(), dets.len(), limit);
         for &(t, d) in &a.matches {
             let id = ids[t];
+            matched_with.insert(id, index[d]);
             if self.tracks[&id].state == TrackState::Tracked {
                 self.update_track(id, &dets[d]);
                 activated.push(id);
@@ -281,14 +284,17 @@ impl ByteTracker {
                 && d.tlbr[2] > d.tlbr[0]
                 && d.tlbr[3] > d.tlbr[1]
         };
-        let high: Vec<Detection> =
-            detections.iter().filter(usable).filter(|d| d.score > thresh).copied().collect();
-        let low: Vec<Detection> = detections
-            .iter()
-            .filter(usable)
-            .filter(|d| d.score > 0.1 && d.score < thresh)
-            .copied()
-            .collect();
+        let pick = |keep: &dyn Fn(f64) -> bool| -> (Vec<Detection>, Vec<usize>) {
+            detections
+                .iter()
+                .enumerate()
+                .filter(|(_, d)| usable(d) && keep(d.score))
+                .map(|(i, d)| (*d, i))
+                .unzip()
+        };
+        let (high, high_index) = pick(&|s| s > thresh);
+        let (low, low_index) = pick(&|s| s > 0.1 && s < thresh);
+        let mut matched_with: BTreeMap<u64, usize> = BTreeMap::new();
         let (mut activated, mut refind, mut lost_now, mut removed_now) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let (unconfirmed, confirmed): (Vec<u64>, Vec<u64>) =
@@ -307,10 +313,10 @@ impl ByteTracker {
         }
         let (u_track, u_det) = self.associate(
             &pool,
-            &high,
+            (&high, &high_index),
             (self.config.match_thresh, fuse),
-            &mut activated,
-            &mut refind,
+            (&mut activated, &mut refind),
+            &mut matched_with,
         );
 
         // Second association: low-score detections against the tracks still tracked.
@@ -319,8 +325,13 @@ impl ByteTracker {
             .map(|&i| pool[i])
             .filter(|id| self.tracks[id].state == TrackState::Tracked)
             .collect();
-        let (u_remaining, _) =
-            self.associate(&remaining, &low, (0.5, false), &mut activated, &mut refind);
+        let (u_remaining, _) = self.associate(
+            &remaining,
+            (&low, &low_index),
+            (0.5, false),
+            (&mut activated, &mut refind),
+            &mut matched_with,
+        );
         for i in u_remaining {
             let id = remaining[i];
             let t = self.get(id);
@@ -332,8 +343,14 @@ impl ByteTracker {
 
         // Unconfirmed tracks (born last frame) against the confident detections left.
         let left: Vec<Detection> = u_det.iter().map(|&i| high[i]).collect();
-        let (u_unconfirmed, u_left) =
-            self.associate(&unconfirmed, &left, (0.7, fuse), &mut activated, &mut refind);
+        let left_index: Vec<usize> = u_det.iter().map(|&i| high_index[i]).collect();
+        let (u_unconfirmed, u_left) = self.associate(
+            &unconfirmed,
+            (&left, &left_index),
+            (0.7, fuse),
+            (&mut activated, &mut refind),
+            &mut matched_with,
+        );
         for i in u_unconfirmed {
             let id = unconfirmed[i];
             self.get(id).state = TrackState::Removed;
@@ -365,6 +382,7 @@ impl ByteTracker {
                 },
             );
             activated.push(id);
+            matched_with.insert(id, left_index[i]);
         }
 
         // Lost tracks past the buffer are removed.
@@ -400,7 +418,11 @@ impl ByteTracker {
             .iter()
             .map(|id| &self.tracks[id])
             .filter(|t| t.is_activated)
-            .map(|t| TrackedBox { id: t.id, tlwh: t.tlwh(), score: t.score })
+            .filter_map(|t| {
+                // Every confirmed tracked track was matched (or born) this frame.
+                let detection = *matched_with.get(&t.id)?;
+                Some(TrackedBox { id: t.id, tlwh: t.tlwh(), score: t.score, detection })
+            })
             .collect()
     }
 
@@ -457,6 +479,11 @@ mod tests {
                 dets.truncate(1); // the second person is missed for 5 frames
             }
             let out = tracker.update(&dets);
+            for b in &out {
+                // each target names the detection it was matched with this frame
+                let d = dets[b.detection].tlbr;
+                assert!((b.tlwh[0] - d[0]).abs() < 15.0, "frame {t}: {b:?} vs {d:?}");
+            }
             if t == 0 {
                 // born on the first frame: confirmed at once
                 assert_eq!(out.iter().map(|b| b.id).collect::<Vec<_>>(), [1, 2]);

@@ -10,12 +10,14 @@
 //! | `byte_tracker.py::BYTETracker.update`, `STrack`, `joint_stracks`, `sub_stracks`, `remove_duplicate_stracks` | [`ByteTracker`], [`Track`] |
 //!
 //! Checked frame by frame against ByteTrack's own output by the `bytetrack_golden` rows of
-//! `grouprec parity`.
+//! `grouprec parity`. [`smooth`] filters what is predicted along a track (One-Euro, for
+//! scalars and rotations).
 #![warn(missing_docs)]
 
 pub mod assignment;
 mod byte_tracker;
 pub mod kalman;
+pub mod smooth;
 
 pub use byte_tracker::{
     ByteTracker, Detection, Track, TrackState, TrackedBox, TrackerConfig, iou_plus_one,
