@@ -372,6 +372,41 @@ fn infer_takes_tiled_detection_and_refuses_it_with_given_boxes() {
 }
 
 #[test]
+fn infer_tracks_a_clip_with_the_flags_of_bytetrack_and_the_smoothing() {
+    use grouprec_infer::{ClipOptions, Smoothing};
+    let infer = |line: &str| match parse(line) {
+        Command::Infer(a) => a,
+        other => panic!("{other:?}"),
+    };
+    let base = "grouprec infer frames/ --random-weights --boxes d.json";
+    let plain = infer(base);
+    assert!(!plain.clip.track);
+    assert_eq!(infer(&format!("{base} --track")).clip.options(), ClipOptions::default());
+    let set = infer(&format!(
+        "{base} --track --fps 25 --track-thresh 0.6 --track-buffer 60 --match-thresh 0.9 \
+         --smooth-min-cutoff 2 --smooth-beta 0.1 --min-track-frames 8"
+    ))
+    .clip
+    .options();
+    assert_eq!(
+        (set.tracker.frame_rate, set.tracker.track_thresh, set.tracker.track_buffer),
+        (25.0, 0.6, 60)
+    );
+    assert_eq!((set.tracker.match_thresh, set.min_track_frames), (0.9, 8));
+    let Smoothing::OneEuro(p) = set.smoothing else { panic!("{set:?}") };
+    assert_eq!((p.min_cutoff, p.beta), (2.0, 0.1));
+    let off = infer(&format!("{base} --track --smooth off")).clip.options();
+    assert_eq!(off.smoothing, Smoothing::Off);
+    // the clip flags only with --track
+    for flags in ["--fps 25", "--smooth off", "--track-buffer 3", "--min-track-frames 2"] {
+        rejects(&format!("{base} {flags}"));
+    }
+    // values out of range: one error naming the flag
+    let bad = infer(&format!("{base} --track --fps 0")).clip.options();
+    assert!(bad.validate().unwrap_err().to_string().contains("--fps 0"));
+}
+
+#[test]
 fn infer_notes_the_neighbourhoods_for_crowds_beyond_a_sample() {
     use grouprec_model::RelationMode;
     let note = crate::infer_cmd::crowd_note(RelationMode::Chunks, 8, 2).unwrap();

@@ -8,9 +8,14 @@ use std::process::ExitCode;
 use anyhow::bail;
 use clap::{Args, ValueEnum};
 use grouprec_device::DeviceName;
-use grouprec_infer::{BoxSource, CameraChoice, ModelWeights, Pipeline, PipelineOptions, Progress};
+use grouprec_infer::{
+    BoxSource, CameraChoice, ClipOptions, ModelWeights, Pipeline, PipelineOptions, Progress,
+    Smoothing,
+};
 use grouprec_model::{ModelKind, RelationMode};
 use grouprec_smpl::load::BodyModelSpec;
+use grouprec_track::TrackerConfig;
+use grouprec_track::smooth::OneEuro;
 
 use crate::args::DetectorArgs;
 
@@ -98,6 +103,75 @@ pub struct InferArgs {
     pub picture_max_side: u32,
     #[command(flatten)]
     pub image_limit: crate::args::ImageLimitArgs,
+    #[command(flatten)]
+    pub clip: ClipArgs,
+}
+
+/// `--smooth`: how each track's motion is smoothed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SmoothArg {
+    /// The One-Euro filter (rotations on the sphere, translation, joints).
+    OneEuro,
+    /// As predicted.
+    Off,
+}
+
+/// `--track` and its settings: the inputs as the frames of one clip.
+#[derive(Debug, Clone, Args)]
+pub struct ClipArgs {
+    /// The inputs are the frames of one clip, in order (a folder: its images sorted by name):
+    /// people are tracked through it (ByteTrack), each track's motion smoothed, and
+    /// `tracks/<id>.npz` and `clip.json` written beside the frames' files.
+    #[arg(long)]
+    pub track: bool,
+    /// Frames per second of the clip.
+    #[arg(long, default_value_t = 30.0, requires = "track")]
+    pub fps: f64,
+    /// ByteTrack's `track_thresh`: detections above it are confident; new tracks need 0.1 more.
+    #[arg(long, default_value_t = 0.5, requires = "track")]
+    pub track_thresh: f64,
+    /// ByteTrack's `track_buffer`: frames (at 30 fps) a lost track is kept.
+    #[arg(long, default_value_t = 30, requires = "track")]
+    pub track_buffer: usize,
+    /// ByteTrack's `match_thresh`: cost limit (1 − IoU · score) of the first association.
+    #[arg(long, default_value_t = 0.8, requires = "track")]
+    pub match_thresh: f64,
+    /// How each track's motion is smoothed.
+    #[arg(long, value_enum, default_value = "one-euro", requires = "track")]
+    pub smooth: SmoothArg,
+    /// One-Euro cutoff at rest, Hz (lower: smoother, more lag).
+    #[arg(long, default_value_t = 1.0, requires = "track")]
+    pub smooth_min_cutoff: f64,
+    /// One-Euro cutoff increase per unit of speed (higher: less lag in fast motion).
+    #[arg(long, default_value_t = 0.5, requires = "track")]
+    pub smooth_beta: f64,
+    /// Tracks seen on fewer frames are written as predicted and reported.
+    #[arg(long, default_value_t = 5, requires = "track")]
+    pub min_track_frames: usize,
+}
+
+impl ClipArgs {
+    /// The clip run's options.
+    pub fn options(&self) -> ClipOptions {
+        ClipOptions {
+            tracker: TrackerConfig {
+                track_thresh: self.track_thresh,
+                track_buffer: self.track_buffer,
+                match_thresh: self.match_thresh,
+                mot20: false,
+                frame_rate: self.fps,
+            },
+            smoothing: match self.smooth {
+                SmoothArg::Off => Smoothing::Off,
+                SmoothArg::OneEuro => Smoothing::OneEuro(OneEuro {
+                    min_cutoff: self.smooth_min_cutoff,
+                    beta: self.smooth_beta,
+                    ..OneEuro::default()
+                }),
+            },
+            min_track_frames: self.min_track_frames,
+        }
+    }
 }
 
 impl InferArgs {
@@ -206,6 +280,9 @@ pub fn run(args: &InferArgs) -> anyhow::Result<ExitCode> {
     });
     let config = &pipeline.model().config;
     let (relation, slots) = (config.relation, config.slots);
+    if args.clip.track {
+        return run_clip(args, &pipeline, &inputs.images, &bar);
+    }
     let mut crowded = 0;
     let summary = pipeline.run(&inputs.images, &args.output, args.batch_images, |_, outcome| {
         match outcome {
@@ -225,6 +302,44 @@ pub fn run(args: &InferArgs) -> anyhow::Result<ExitCode> {
         summary.written,
         args.output.display(),
         summary.people,
+        summary.failed.len()
+    );
+    for (_, e) in &summary.failed {
+        println!("  failed: {}", crate::error_line::one_line(e));
+    }
+    Ok(if summary.failed.is_empty() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+}
+
+/// `infer --track`: the frames of one clip, tracked.
+fn run_clip(
+    args: &InferArgs,
+    pipeline: &Pipeline,
+    frames: &[PathBuf],
+    bar: &indicatif::ProgressBar,
+) -> anyhow::Result<ExitCode> {
+    let options = args.clip.options();
+    let summary =
+        pipeline.run_clip(frames, &args.output, args.batch_images, &options, |_, r| {
+            if let Err(e) = r {
+                bar.suspend(|| eprintln!("error: {}", crate::error_line::one_line(e)));
+            }
+            bar.set_message("");
+            bar.inc(1);
+        })?;
+    bar.finish_and_clear();
+    if !summary.short.is_empty() {
+        eprintln!(
+            "note: {} track(s) seen on fewer than {} frames were not smoothed: {:?}",
+            summary.short.len(),
+            options.min_track_frames,
+            summary.short
+        );
+    }
+    println!(
+        "{} frame(s) written to {} ({} tracks, clip.json, tracks/<id>.npz), {} failed",
+        summary.written,
+        args.output.display(),
+        summary.tracks.len(),
         summary.failed.len()
     );
     for (_, e) in &summary.failed {

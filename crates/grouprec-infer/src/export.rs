@@ -45,6 +45,7 @@ pub fn image_result(context: ResultContext, rec: &Reconstruction) -> ImageResult
             translation: p.translation,
             keypoints_2d: p.keypoints_2d.clone(),
             joints_3d: p.joints_3d.clone(),
+            track_id: p.track_id,
         })
         .collect();
     ImageResult {
@@ -127,7 +128,7 @@ pub fn joints_npz(rec: &Reconstruction) -> Result<Vec<u8>, InferError> {
 
 /// An `.npz` of float32 members (stored, not deflated: numpy reads both, and the arrays are
 /// small).
-fn npz(members: &[(&str, &[u64], &[f32])]) -> Result<Vec<u8>, InferError> {
+pub(crate) fn npz(members: &[(&str, &[u64], &[f32])]) -> Result<Vec<u8>, InferError> {
     let io = |e: std::io::Error| InferError::Encode(format!("npz: {e}"));
     let zip_error = |e: zip::result::ZipError| InferError::Encode(format!("npz: {e}"));
     let mut zip = zip::ZipWriter::new(Cursor::new(Vec::new()));

@@ -7,9 +7,11 @@
 //! | fixed JTA camera | [`camera::CameraChoice::Jta`]; the default is CLIFF's image diagonal |
 //! | OBJ per person, overlay render | [`scene`] (through `grouprec-render`) |
 //! | `demo.py` as a whole (detector, model, outputs per image) | [`Pipeline`] |
+//! | (not in the official code) frames of a clip, ByteTrack ids, smoothed tracks | [`clip`], [`Pipeline::run_clip`] |
 #![warn(missing_docs)]
 
 pub mod camera;
+pub mod clip;
 pub mod export;
 pub mod finder;
 pub mod pipeline;
@@ -18,6 +20,7 @@ pub mod scene;
 pub mod schema;
 
 pub use camera::{CameraChoice, ImageCamera, intrinsics_from_file, intrinsics_from_json};
+pub use clip::{ClipOptions, ClipSummary, ClipTracker, Smoothing, TrackSequence};
 pub use finder::{BoxFinder, BoxSource, FoundBoxes};
 pub use grouprec_geometry::Intrinsics;
 pub use pipeline::{
@@ -106,6 +109,8 @@ impl InferError {
     }
 }
 
+#[cfg(test)]
+mod clip_tests;
 #[cfg(test)]
 mod pipeline_tests;
 #[cfg(test)]

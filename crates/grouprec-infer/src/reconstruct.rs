@@ -64,6 +64,9 @@ pub struct Person {
     pub keypoints_2d: Vec<[f32; 2]>,
     /// Mesh vertices in the camera frame, for the SMPL models.
     pub vertices: Option<Vec<[f32; 3]>>,
+    /// The person's track through a clip ([`crate::clip`]); `None` for a photo, or a person
+    /// not (yet) on a confirmed track.
+    pub track_id: Option<u64>,
 }
 
 impl Person {
@@ -505,5 +508,6 @@ fn person(p: &Pending, o: &Outputs, row: usize, camera: ImageCamera) -> Person {
         joints_3d,
         keypoints_2d,
         vertices: o.verts.as_ref().map(|v| place(v, o.num_verts)),
+        track_id: None,
     }
 }

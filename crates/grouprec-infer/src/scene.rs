@@ -3,7 +3,7 @@
 //! one GLB scene with every person.
 //!
 //! Every picture uses the camera the people were placed with, so the overlay is where the
-//! network put them; colours come from [`grouprec_render::palette`] by person index, the same in
+//! network put them; colours come from [`grouprec_render::palette`] by person index (by track id in a clip), the same in
 //! every picture and in the GLB. A photo larger than the pictures' longest side
 //! ([`picture_frame`]) is drawn on downscaled, with the camera scaled by the same factor, so
 //! that the overlay of a gigapixel frame is a picture a viewer opens (and not 1.2 GB twice
@@ -125,11 +125,17 @@ fn meshes<'a>(rec: &'a Reconstruction, faces: &'a [[u32; 3]]) -> Scene<'a> {
                 p.vertices.as_deref().map(|v| MeshInstance {
                     vertices: v,
                     faces,
-                    colour: palette(i),
+                    colour: colour_of(i, p),
                 })
             })
             .collect(),
     }
+}
+
+/// A person's colour: by track id through a clip (the same person, the same colour in every
+/// frame), else by position in the image.
+fn colour_of(index: usize, person: &crate::Person) -> [u8; 3] {
+    palette(person.track_id.map_or(index, |id| id as usize))
 }
 
 /// The people's meshes over the photo (z-buffered, shaded, 80 % opaque).
@@ -175,7 +181,7 @@ pub fn skeleton_overlay(
     let thickness = (image.width().max(image.height()) as f32 / 400.0).max(2.0);
     for (i, p) in rec.people.iter().enumerate() {
         let style = SkeletonStyle {
-            line_colour: palette(i),
+            line_colour: colour_of(i, p),
             joint_colour: [255, 255, 255],
             thickness,
             joint_radius: thickness * 1.2,
@@ -209,7 +215,7 @@ pub fn glb(rec: &Reconstruction, faces: &[[u32; 3]]) -> Result<Vec<u8>, InferErr
                 name: format!("person_{i:03}"),
                 vertices: v,
                 faces,
-                colour: palette(i),
+                colour: colour_of(i, p),
             })
         })
         .collect();

@@ -17,7 +17,10 @@ use serde::{Deserialize, Serialize};
 use crate::camera::ImageCamera;
 
 /// Version of the layout below.
-pub const SCHEMA_VERSION: u32 = 1;
+///
+/// - 1: the first layout.
+/// - 2: `people[].track_id` (frames of a clip run with `--track`).
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// One image's result.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -141,6 +144,10 @@ pub struct PersonResult {
     pub keypoints_2d: Vec<[f32; 2]>,
     /// 3D joints in the camera frame (metres), rows named by `joint_names`.
     pub joints_3d: Vec<[f32; 3]>,
+    /// Track id through the clip (`infer --track`); absent for photos and for people on no
+    /// confirmed track.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub track_id: Option<u64>,
 }
 
 /// Group sample and slot of a person.

@@ -266,6 +266,7 @@ fn a_person_with_a_non_finite_value_is_not_finite() {
         joints_3d: vec![[0.0, 0.0, 5.0]; 26],
         keypoints_2d: vec![[1.0, 1.0]; 26],
         vertices: Some(vec![[0.0, 0.0, 5.0]; 4]),
+        track_id: None,
     };
     assert!(person.is_finite());
     let mut bad = person.clone();

@@ -29,10 +29,9 @@ impl OneEuro {
     /// Checks the parameters: cutoffs finite and > 0, β finite and ≥ 0.
     pub fn validate(&self) -> Result<(), String> {
         let ok = |v: f64| v.is_finite() && v > 0.0;
-        if !ok(self.min_cutoff)
-            || !ok(self.d_cutoff)
-            || !(self.beta.is_finite() && self.beta >= 0.0)
-        {
+        let valid =
+            ok(self.min_cutoff) && ok(self.d_cutoff) && self.beta.is_finite() && self.beta >= 0.0;
+        if !valid {
             return Err(format!(
                 "One-Euro min_cutoff {} and d_cutoff {} must be > 0, beta {} ≥ 0",
                 self.min_cutoff, self.d_cutoff, self.beta
