@@ -19,11 +19,19 @@
 //!
 //! Files: `tracks/<id>.npz` (`poses` `(T, 72)`, `betas` `(10,)`, `trans` `(T, 3)`, `frames`
 //! `(T,)`, `mocap_framerate` `()`: AMASS's names; the joint model: `joints` `(T, J, 3)`,
-//! `trans`, `frames`), and `clip.json` ([`ClipRecord`]).
+//! `trans`, `frames`), and `clip.json` ([`ClipRecord`]). For the SMPL models also the
+//! animations: `clip.glb` (every track a skinned character of its own shape, one animation
+//! channel per joint plus the root's translation, shown only from its first to its last frame:
+//! [`grouprec_render::write_animated_glb`]) and `tracks/<id>.bvh` (SMPL's joint tree, y-up as
+//! glTF's; [`grouprec_render::write_bvh`]). Both skin linearly, without the body model's
+//! pose-corrective blend shapes ([`grouprec_smpl::rig`]).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use grouprec_render::{AnimatedCharacter, BvhMotion, palette, write_animated_glb, write_bvh};
+use grouprec_smpl::SmplData;
+use grouprec_smpl::rig::{Rig, SMPL_JOINT_NAMES};
 use grouprec_track::smooth::{OneEuro, one_euro, one_euro_rotations};
 use grouprec_track::{ByteTracker, Detection, TrackerConfig};
 use nalgebra::{UnitQuaternion, Vector3};
@@ -304,6 +312,105 @@ pub fn track_npz(track: &TrackSequence, fps: f64) -> Result<Vec<u8>, InferError>
     }
 }
 
+/// A track's motion on `rig`: per frame each joint's rotation `[x, y, z, w]` (from its
+/// axis-angle pose) and the root joint's camera-frame position (rest root + translation).
+/// `None` for a track without SMPL poses.
+fn rig_motion(track: &TrackSequence, rig: &Rig) -> Option<RigMotion> {
+    let poses = track.poses.as_ref()?;
+    let rotations = poses
+        .iter()
+        .map(|p| {
+            (0..rig.joints.len())
+                .map(|j| {
+                    let v = Vector3::new(p[3 * j], p[3 * j + 1], p[3 * j + 2]).map(f64::from);
+                    let q = UnitQuaternion::from_scaled_axis(v);
+                    [q.i as f32, q.j as f32, q.k as f32, q.w as f32]
+                })
+                .collect()
+        })
+        .collect();
+    let root = rig.joints[0];
+    let positions =
+        track.translation.iter().map(|t| std::array::from_fn(|c| root[c] + t[c])).collect();
+    Some(RigMotion { rotations, positions })
+}
+
+/// A track's motion on its rig ([`rig_motion`]).
+struct RigMotion {
+    /// Per frame, per joint, `[x, y, z, w]`.
+    rotations: Vec<Vec<[f32; 4]>>,
+    /// Per frame, the root joint's camera-frame position.
+    positions: Vec<[f32; 3]>,
+}
+
+/// The animations of the SMPL tracks (module docs): `clip.glb` and a BVH per track, as
+/// `(file name, bytes)`; nothing for the joint model.
+pub fn track_animations(
+    tracks: &[TrackSequence],
+    body: &SmplData,
+    fps: f64,
+    frames: usize,
+) -> Result<Vec<(String, Vec<u8>)>, InferError> {
+    let encode = |e: grouprec_render::Error| InferError::Encode(e.to_string());
+    let mut files = Vec::new();
+    let mut rigs = Vec::new();
+    for track in tracks {
+        let (Some(betas), Some(_)) = (&track.betas, &track.poses) else { continue };
+        let rig = Rig::new(body, betas);
+        let Some(RigMotion { rotations, positions }) = rig_motion(track, &rig) else { continue };
+        // BVH: y-up, as glTF's root node turns the camera frame (x, y, z) → (x, −y, −z); a
+        // rotation R becomes F·R·F, the quaternion (x, −y, −z, w).
+        let flip = |p: [f32; 3]| [p[0], -p[1], -p[2]];
+        let offsets: Vec<[f32; 3]> = rig.offsets().into_iter().map(flip).collect();
+        let bvh_rotations: Vec<Vec<[f32; 4]>> = rotations
+            .iter()
+            .map(|r| r.iter().map(|q| [q[0], -q[1], -q[2], q[3]]).collect())
+            .collect();
+        let bvh_positions: Vec<[f32; 3]> = positions.iter().copied().map(flip).collect();
+        let bvh = write_bvh(&BvhMotion {
+            joint_names: &SMPL_JOINT_NAMES,
+            parents: &rig.parents,
+            offsets: &offsets,
+            frame_time: 1.0 / fps,
+            root_positions: &bvh_positions,
+            rotations: &bvh_rotations,
+        })
+        .map_err(encode)?;
+        files.push((format!("tracks/{}.bvh", track.id), bvh.into_bytes()));
+        rigs.push((track, rig, rotations, positions));
+    }
+    if rigs.is_empty() {
+        return Ok(files);
+    }
+    let times: Vec<Vec<f32>> = rigs
+        .iter()
+        .map(|(t, ..)| t.frames.iter().map(|&f| (f as f64 / fps) as f32).collect())
+        .collect();
+    let characters: Vec<AnimatedCharacter<'_>> = rigs
+        .iter()
+        .zip(&times)
+        .map(|((track, rig, rotations, positions), times)| {
+            let last = track.frames.last().copied().unwrap_or_default();
+            AnimatedCharacter {
+                name: format!("track_{}", track.id),
+                vertices: &rig.vertices,
+                faces: &rig.faces,
+                joint_names: &SMPL_JOINT_NAMES,
+                parents: &rig.parents,
+                joints: &rig.joints,
+                skin: (&rig.skin_joints, &rig.skin_weights),
+                times,
+                rotations,
+                root_positions: positions,
+                hidden_from: (last + 1 < frames).then(|| ((last + 1) as f64 / fps) as f32),
+                colour: palette(track.id as usize),
+            }
+        })
+        .collect();
+    files.push(("clip.glb".into(), write_animated_glb(&characters).map_err(encode)?));
+    Ok(files)
+}
+
 /// `clip.json`: the frames with their people's track ids, the tracks, and the settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClipRecord {
@@ -477,6 +584,9 @@ impl Pipeline {
         let json =
             serde_json::to_vec_pretty(&record).map_err(|e| InferError::Encode(e.to_string()))?;
         write_file(dir, Path::new("clip.json"), &json)?;
+        for (name, bytes) in track_animations(&tracks, self.body_model(), fps, frames.len())? {
+            write_file(dir, Path::new(&name), &bytes)?;
+        }
         summary.tracks = tracks;
         Ok(summary)
     }

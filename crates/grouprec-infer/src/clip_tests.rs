@@ -184,3 +184,130 @@ fn a_clip_of_frames_writes_track_ids_tracks_and_the_clip_record() {
     assert_eq!(npy.shape(), [7, 14, 3]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A track of `t` frames with varied poses on the surrogate (whose `posedirs` are zero, so
+/// the rig's linear blend skinning is the model's own).
+fn smpl_track(t: usize) -> crate::clip::TrackSequence {
+    crate::clip::TrackSequence {
+        id: 3,
+        frames: (0..t).map(|f| 2 + 2 * f).collect(),
+        scores: vec![0.9; t],
+        poses: Some((0..t).map(|f| (0..72).map(|k| 0.4 * noise(f * 72 + k)).collect()).collect()),
+        betas: Some(vec![0.5, -0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        translation: (0..t).map(|f| [0.1 * f as f32, 0.2, 6.0]).collect(),
+        joints: vec![Vec::new(); t],
+        smoothed: true,
+    }
+}
+
+#[test]
+fn the_animated_gltf_skins_each_frame_as_the_body_model_poses_it() {
+    use burn::prelude::*;
+    use grouprec_smpl::{BodyModel, Pose, Smpl, SmplInput};
+    let body = BodyModel::surrogate();
+    let track = smpl_track(4);
+    let files =
+        crate::clip::track_animations(std::slice::from_ref(&track), &body.data, 30.0, 20).unwrap();
+    let names: Vec<&str> = files.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, ["tracks/3.bvh", "clip.glb"]);
+    let glb = &files[1].1;
+    let file = gltf::Gltf::from_slice(glb).expect("a valid glTF");
+    let blob = file.blob.as_deref();
+    let doc = &file.document;
+    assert_eq!((doc.skins().count(), doc.animations().count()), (1, 1));
+    let skin = doc.skins().next().unwrap();
+    let joints: Vec<gltf::Node<'_>> = skin.joints().collect();
+    assert_eq!(joints.len(), 24);
+    let animation = doc.animations().next().unwrap();
+    assert_eq!(animation.channels().count(), 24 + 2, "a rotation per joint, root, visibility");
+    // Frame 2's sample of every channel.
+    let k = 2;
+    let mut rotation = vec![[0.0f32, 0.0, 0.0, 1.0]; 24];
+    let mut root = [0.0f32; 3];
+    let mut scale_keys = Vec::new();
+    for channel in animation.channels() {
+        let reader = channel.reader(|_| blob);
+        let target = channel.target().node().index();
+        let times: Vec<f32> = reader.read_inputs().unwrap().collect();
+        match reader.read_outputs().unwrap() {
+            gltf::animation::util::ReadOutputs::Rotations(r) => {
+                assert_eq!(times, [2.0, 4.0, 6.0, 8.0].map(|f| f / 30.0));
+                let j = joints.iter().position(|n| n.index() == target).unwrap();
+                rotation[j] = r.into_f32().nth(k).unwrap();
+            }
+            gltf::animation::util::ReadOutputs::Translations(t) => {
+                root = t.into_iter().nth(k).unwrap()
+            }
+            gltf::animation::util::ReadOutputs::Scales(s) => {
+                scale_keys = times.into_iter().zip(s.map(|v| v[0])).collect::<Vec<_>>();
+            }
+            _ => panic!("morph-target weights in a skinned character"),
+        }
+    }
+    // hidden before its first frame (2) and after its last (8) of the 20
+    assert_eq!(scale_keys, [(0.0, 0.0), (2.0 / 30.0, 1.0), (9.0 / 30.0, 0.0)]);
+    // Forward kinematics over the joint nodes, then skinning with the file's weights.
+    let parents = grouprec_smpl::data::SMPL_PARENTS;
+    let mut world: Vec<nalgebra::Matrix4<f32>> = Vec::with_capacity(24);
+    for (j, node) in joints.iter().enumerate() {
+        let (t, _, _) = node.transform().decomposed();
+        let t = if j == 0 { root } else { t };
+        let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            rotation[j][3],
+            rotation[j][0],
+            rotation[j][1],
+            rotation[j][2],
+        ));
+        let local = nalgebra::Translation3::from(nalgebra::Vector3::from(t)).to_homogeneous()
+            * q.to_homogeneous();
+        world.push(match usize::try_from(parents[j]) {
+            Ok(p) => world[p] * local,
+            Err(_) => local,
+        });
+    }
+    let ibm: Vec<[[f32; 4]; 4]> =
+        skin.reader(|_| blob).read_inverse_bind_matrices().unwrap().collect();
+    let mesh = doc.meshes().next().unwrap();
+    let prim = mesh.primitives().next().unwrap();
+    let reader = prim.reader(|_| blob);
+    let rest: Vec<[f32; 3]> = reader.read_positions().unwrap().collect();
+    let skin_joints: Vec<[u16; 4]> = reader.read_joints(0).unwrap().into_u16().collect();
+    let skin_weights: Vec<[f32; 4]> = reader.read_weights(0).unwrap().into_f32().collect();
+    let skinned: Vec<nalgebra::Vector3<f32>> = rest
+        .iter()
+        .zip(skin_joints.iter().zip(&skin_weights))
+        .map(|(v, (js, ws))| {
+            let p = nalgebra::Vector4::new(v[0], v[1], v[2], 1.0);
+            let mut out = nalgebra::Vector4::zeros();
+            for (j, w) in js.iter().zip(ws) {
+                let m = world[usize::from(*j)] * nalgebra::Matrix4::from(ibm[usize::from(*j)]);
+                out += *w * (m * p);
+            }
+            out.xyz()
+        })
+        .collect();
+    // The body model's own mesh of the same pose, shape and translation.
+    let device = grouprec_device::flex();
+    let smpl = Smpl::new(&body, &device);
+    let pose = track.poses.as_ref().unwrap()[k].clone();
+    let out = smpl.forward(SmplInput {
+        betas: Tensor::<1>::from_floats(track.betas.as_deref().unwrap(), &device).reshape([1, 10]),
+        pose: Pose::AxisAngle(Tensor::<1>::from_floats(pose.as_slice(), &device).reshape([1, 72])),
+        translation: Some(
+            Tensor::<1>::from_floats(track.translation[k].as_slice(), &device).reshape([1, 3]),
+        ),
+    });
+    let expected: Vec<f32> = out.vertices.into_data().iter::<f32>().collect();
+    let worst = skinned
+        .iter()
+        .enumerate()
+        .map(|(i, v)| (0..3).map(|c| (v[c] - expected[3 * i + c]).abs()).fold(0.0f32, f32::max))
+        .fold(0.0f32, f32::max);
+    // four strongest weights of each vertex (the surrogate's fifth onwards are left out)
+    assert!(worst < 2e-3, "largest vertex difference {worst} m");
+    // The BVH: SMPL's 24 joints, 4 frames at 30 fps.
+    let bvh = String::from_utf8(files[0].1.clone()).unwrap();
+    assert!(bvh.starts_with("HIERARCHY\nROOT pelvis\n"));
+    assert_eq!(bvh.matches("JOINT ").count(), 23);
+    assert!(bvh.contains("Frames: 4\nFrame Time: 0.03333333\n"));
+}

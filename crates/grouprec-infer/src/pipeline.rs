@@ -126,6 +126,8 @@ struct Prepared {
 pub struct Pipeline {
     model: GroupRec,
     smpl: Smpl,
+    /// The body model's host arrays (the rigs of a clip's animation files).
+    body: grouprec_smpl::SmplData,
     boxes: BoxFinder,
     model_info: ModelInfo,
     joint_names: Vec<String>,
@@ -299,6 +301,7 @@ impl Pipeline {
             joint_names: joint_names(head).into_iter().map(str::to_owned).collect(),
             model,
             smpl,
+            body: body.data,
             boxes,
             model_info,
             camera: options.camera,
@@ -328,6 +331,11 @@ impl Pipeline {
     /// What loading read, one line per file (`read <file>: <import report>`).
     pub fn loaded(&self) -> &[String] {
         &self.loaded
+    }
+
+    /// The body model's arrays (what the SMPL models decode with).
+    pub fn body_model(&self) -> &grouprec_smpl::SmplData {
+        &self.body
     }
 
     /// The loaded model.

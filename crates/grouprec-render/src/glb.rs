@@ -15,17 +15,17 @@ use crate::scene::{check_mesh, vertex_normals_unchecked};
 pub const ROOT_NODE_NAME: &str = "camera_to_gltf";
 
 /// glTF constants (glTF 2.0 specification §3.6, §5.1).
-const FLOAT: u32 = 5126;
-const UNSIGNED_INT: u32 = 5125;
-const ARRAY_BUFFER: u32 = 34962;
-const ELEMENT_ARRAY_BUFFER: u32 = 34963;
-const TRIANGLES: u32 = 4;
+pub(crate) const FLOAT: u32 = 5126;
+pub(crate) const UNSIGNED_INT: u32 = 5125;
+pub(crate) const ARRAY_BUFFER: u32 = 34962;
+pub(crate) const ELEMENT_ARRAY_BUFFER: u32 = 34963;
+pub(crate) const TRIANGLES: u32 = 4;
 const GLB_MAGIC: &[u8; 4] = b"glTF";
 const CHUNK_JSON: &[u8; 4] = b"JSON";
 const CHUNK_BIN: &[u8; 4] = b"BIN\0";
 
 /// Roughness of every person's material: matte, like skin and clothes.
-const ROUGHNESS: f32 = 0.8;
+pub(crate) const ROUGHNESS: f32 = 0.8;
 
 /// One person for [`write_glb`].
 #[derive(Debug, Clone)]
@@ -122,7 +122,12 @@ pub fn write_glb(meshes: &[GlbMesh]) -> Result<Vec<u8>, Error> {
 
 /// Appends `bytes` to the BIN buffer as a new buffer view; returns the view's index. Every
 /// element is 4 bytes, so views stay 4-byte aligned without padding.
-fn push_view(bin: &mut Vec<u8>, views: &mut Vec<Value>, bytes: Vec<u8>, target: u32) -> usize {
+pub(crate) fn push_view(
+    bin: &mut Vec<u8>,
+    views: &mut Vec<Value>,
+    bytes: Vec<u8>,
+    target: u32,
+) -> usize {
     views.push(json!({
         "buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len(), "target": target,
     }));
@@ -130,19 +135,19 @@ fn push_view(bin: &mut Vec<u8>, views: &mut Vec<Value>, bytes: Vec<u8>, target: 
     views.len() - 1
 }
 
-fn vec3_bytes(v: &[[f32; 3]]) -> Vec<u8> {
+pub(crate) fn vec3_bytes(v: &[[f32; 3]]) -> Vec<u8> {
     v.iter().flatten().flat_map(|x| x.to_le_bytes()).collect()
 }
 
 /// Per-axis min and max (of a non-empty list), the values glTF requires on `POSITION`.
-fn bounds(v: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
+pub(crate) fn bounds(v: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
     v.iter().fold(([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]), |(lo, hi), p| {
         ([0, 1, 2].map(|i| lo[i].min(p[i])), [0, 1, 2].map(|i| hi[i].max(p[i])))
     })
 }
 
 /// The sRGB transfer function, inverted (IEC 61966-2-1).
-fn srgb_to_linear(c: u8) -> f32 {
+pub(crate) fn srgb_to_linear(c: u8) -> f32 {
     let c = f64::from(c) / 255.0;
     let linear = if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) };
     linear as f32
@@ -150,7 +155,7 @@ fn srgb_to_linear(c: u8) -> f32 {
 
 /// GLB container (glTF 2.0 specification §4.4): 12-byte header, JSON chunk padded with
 /// spaces, then the BIN chunk (if any) padded with zeros, each chunk length a multiple of 4.
-fn assemble(json: &str, bin: &[u8]) -> Result<Vec<u8>, Error> {
+pub(crate) fn assemble(json: &str, bin: &[u8]) -> Result<Vec<u8>, Error> {
     let pad = |n: usize| (4 - n % 4) % 4;
     let json_len = json.len() + pad(json.len());
     let bin_len = bin.len() + pad(bin.len());

@@ -13,15 +13,19 @@
 //! | joints-only model overlay | [`draw_skeleton`] |
 //! | one colour per person | [`palette`] |
 //! | binary glTF 2.0 scene, one node per person | [`write_glb`] |
+//! | binary glTF 2.0 of skinned, animated characters (tracked people of a clip) | [`write_animated_glb`] |
+//! | Biovision Hierarchy motion of one skeleton | [`write_bvh`] |
 //! | Wavefront OBJ per person (the official demo's `save_demo_results`) | [`write_obj`] |
 //!
 //! An [`Image`] is plain RGBA8, row-major; `image::RgbaImage::from_raw(w, h, img.into_rgba8())`
 //! turns it into the `image` crate's buffer without copying.
 #![warn(missing_docs)]
 
+mod bvh;
 mod camera;
 mod error;
 mod glb;
+mod glb_anim;
 mod image;
 mod obj;
 mod palette;
@@ -31,9 +35,11 @@ mod skeleton;
 #[cfg(test)]
 mod test_meshes;
 
+pub use bvh::{BvhMotion, quaternion_to_zxy_degrees, write_bvh};
 pub use camera::{Camera, DEFAULT_NEAR, Intrinsics, Pose};
 pub use error::Error;
 pub use glb::{GlbMesh, ROOT_NODE_NAME, write_glb};
+pub use glb_anim::{AnimatedCharacter, write_animated_glb};
 pub use image::Image;
 pub use obj::write_obj;
 pub use palette::palette;

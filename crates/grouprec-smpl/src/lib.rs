@@ -16,6 +16,7 @@ pub mod joints;
 pub mod lbs;
 pub mod load;
 pub mod mesh;
+pub mod rig;
 mod smpl;
 pub mod surrogate;
 
