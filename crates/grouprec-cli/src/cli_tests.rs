@@ -381,13 +381,13 @@ fn infer_tracks_a_clip_with_the_flags_of_bytetrack_and_the_smoothing() {
     let base = "grouprec infer frames/ --random-weights --boxes d.json";
     let plain = infer(base);
     assert!(!plain.clip.track);
-    assert_eq!(infer(&format!("{base} --track")).clip.options(), ClipOptions::default());
+    assert_eq!(infer(&format!("{base} --track")).clip.options(None), ClipOptions::default());
     let set = infer(&format!(
         "{base} --track --fps 25 --track-thresh 0.6 --track-buffer 60 --match-thresh 0.9 \
          --smooth-min-cutoff 2 --smooth-beta 0.1 --min-track-frames 8"
     ))
     .clip
-    .options();
+    .options(Some(50.0));
     assert_eq!(
         (set.tracker.frame_rate, set.tracker.track_thresh, set.tracker.track_buffer),
         (25.0, 0.6, 60)
@@ -395,14 +395,17 @@ fn infer_tracks_a_clip_with_the_flags_of_bytetrack_and_the_smoothing() {
     assert_eq!((set.tracker.match_thresh, set.min_track_frames), (0.9, 8));
     let Smoothing::OneEuro(p) = set.smoothing else { panic!("{set:?}") };
     assert_eq!((p.min_cutoff, p.beta), (2.0, 0.1));
-    let off = infer(&format!("{base} --track --smooth off")).clip.options();
+    let off = infer(&format!("{base} --track --smooth off --no-mp4")).clip.options(None);
+    assert!(!off.mp4);
+    // a video's own rate unless --fps is given
+    assert_eq!(infer(&format!("{base} --track")).clip.options(Some(25.0)).tracker.frame_rate, 25.0);
     assert_eq!(off.smoothing, Smoothing::Off);
     // the clip flags only with --track
     for flags in ["--fps 25", "--smooth off", "--track-buffer 3", "--min-track-frames 2"] {
         rejects(&format!("{base} {flags}"));
     }
     // values out of range: one error naming the flag
-    let bad = infer(&format!("{base} --track --fps 0")).clip.options();
+    let bad = infer(&format!("{base} --track --fps 0")).clip.options(None);
     assert!(bad.validate().unwrap_err().to_string().contains("--fps 0"));
 }
 

@@ -10,7 +10,7 @@ use clap::{Args, ValueEnum};
 use grouprec_device::DeviceName;
 use grouprec_infer::{
     BoxSource, CameraChoice, ClipOptions, ModelWeights, Pipeline, PipelineOptions, Progress,
-    Smoothing,
+    Smoothing, video,
 };
 use grouprec_model::{ModelKind, RelationMode};
 use grouprec_smpl::load::BodyModelSpec;
@@ -119,14 +119,18 @@ pub enum SmoothArg {
 /// `--track` and its settings: the inputs as the frames of one clip.
 #[derive(Debug, Clone, Args)]
 pub struct ClipArgs {
-    /// The inputs are the frames of one clip, in order (a folder: its images sorted by name):
-    /// people are tracked through it (ByteTrack), each track's motion smoothed, and
-    /// `tracks/<id>.npz` and `clip.json` written beside the frames' files.
+    /// The inputs are one clip: a video file (decoded by FFmpeg, found on the PATH), or its
+    /// frames in order (a folder: its images sorted by name). People are tracked through it
+    /// (ByteTrack), each track's motion smoothed; `tracks/<id>.npz`, `.bvh`, `clip.glb`,
+    /// `clip.json` and `clip_overlay.mp4` (with FFmpeg) are written beside the frames' files.
     #[arg(long)]
     pub track: bool,
-    /// Frames per second of the clip.
-    #[arg(long, default_value_t = 30.0, requires = "track")]
-    pub fps: f64,
+    /// Frames per second of the clip (default: the video's, else 30).
+    #[arg(long, requires = "track")]
+    pub fps: Option<f64>,
+    /// With --track, no `clip_overlay.mp4`.
+    #[arg(long, requires = "track")]
+    pub no_mp4: bool,
     /// ByteTrack's `track_thresh`: detections above it are confident; new tracks need 0.1 more.
     #[arg(long, default_value_t = 0.5, requires = "track")]
     pub track_thresh: f64,
@@ -151,15 +155,16 @@ pub struct ClipArgs {
 }
 
 impl ClipArgs {
-    /// The clip run's options.
-    pub fn options(&self) -> ClipOptions {
+    /// The clip run's options; `fps` is the clip's own rate when `--fps` is not given (a
+    /// video's), else 30.
+    pub fn options(&self, fps: Option<f64>) -> ClipOptions {
         ClipOptions {
             tracker: TrackerConfig {
                 track_thresh: self.track_thresh,
                 track_buffer: self.track_buffer,
                 match_thresh: self.match_thresh,
                 mot20: false,
-                frame_rate: self.fps,
+                frame_rate: self.fps.or(fps).unwrap_or(30.0),
             },
             smoothing: match self.smooth {
                 SmoothArg::Off => Smoothing::Off,
@@ -170,6 +175,7 @@ impl ClipArgs {
                 }),
             },
             min_track_frames: self.min_track_frames,
+            mp4: !self.no_mp4,
         }
     }
 }
@@ -253,8 +259,24 @@ fn progress(len: u64) -> indicatif::ProgressBar {
 /// `grouprec infer …`: an image that fails is reported and skipped, the others go on, and the
 /// exit code is non-zero at the end if any failed.
 pub fn run(args: &InferArgs) -> anyhow::Result<ExitCode> {
+    let videos: Vec<&PathBuf> = args.inputs.iter().filter(|p| video::is_video(p)).collect();
+    let mut video_fps = None;
+    let inputs = match (videos.as_slice(), args.clip.track) {
+        ([], _) => grouprec_infer::list_images(&args.inputs)?,
+        ([video], true) if args.inputs.len() == 1 => {
+            let dir = args.output.join("frames");
+            eprintln!("decoding {} into {} (ffmpeg)", video.display(), dir.display());
+            let decoded = video::extract_frames(video, &dir)?;
+            video_fps = decoded.fps;
+            grouprec_infer::ImageList { images: decoded.frames, empty_folders: Vec::new() }
+        }
+        (_, true) => bail!("--track takes one video file, or the frames of one clip"),
+        ([video, ..], false) => bail!(
+            "{} is a video: add --track to reconstruct it as a clip (people tracked through it)",
+            video.display()
+        ),
+    };
     let device = grouprec_device::device(args.device)?;
-    let inputs = grouprec_infer::list_images(&args.inputs)?;
     for folder in &inputs.empty_folders {
         eprintln!("warning: {}: no images found", folder.display());
     }
@@ -281,7 +303,7 @@ pub fn run(args: &InferArgs) -> anyhow::Result<ExitCode> {
     let config = &pipeline.model().config;
     let (relation, slots) = (config.relation, config.slots);
     if args.clip.track {
-        return run_clip(args, &pipeline, &inputs.images, &bar);
+        return run_clip(args, &pipeline, &inputs.images, video_fps, &bar);
     }
     let mut crowded = 0;
     let summary = pipeline.run(&inputs.images, &args.output, args.batch_images, |_, outcome| {
@@ -315,9 +337,10 @@ fn run_clip(
     args: &InferArgs,
     pipeline: &Pipeline,
     frames: &[PathBuf],
+    video_fps: Option<f64>,
     bar: &indicatif::ProgressBar,
 ) -> anyhow::Result<ExitCode> {
-    let options = args.clip.options();
+    let options = args.clip.options(video_fps);
     let summary =
         pipeline.run_clip(frames, &args.output, args.batch_images, &options, |_, r| {
             if let Err(e) = r {
@@ -334,6 +357,9 @@ fn run_clip(
             options.min_track_frames,
             summary.short
         );
+    }
+    if let Some(why) = &summary.mp4_skipped {
+        eprintln!("note: no clip_overlay.mp4: {why}");
     }
     println!(
         "{} frame(s) written to {} ({} tracks, clip.json, tracks/<id>.npz), {} failed",

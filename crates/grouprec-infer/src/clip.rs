@@ -62,6 +62,9 @@ pub struct ClipOptions {
     pub smoothing: Smoothing,
     /// Tracks seen on fewer frames are written as predicted and listed as short.
     pub min_track_frames: usize,
+    /// Encode the frames' overlays (or skeletons) as `clip_overlay.mp4` when `ffmpeg` is on
+    /// the `PATH` and pictures are written.
+    pub mp4: bool,
 }
 
 impl Default for ClipOptions {
@@ -70,6 +73,7 @@ impl Default for ClipOptions {
             tracker: TrackerConfig::default(),
             smoothing: Smoothing::OneEuro(OneEuro::default()),
             min_track_frames: 5,
+            mp4: true,
         }
     }
 }
@@ -482,6 +486,11 @@ pub struct ClipSummary {
     pub tracks: Vec<TrackSequence>,
     /// Tracks too short to smooth.
     pub short: Vec<u64>,
+    /// `clip_overlay.mp4` when it was written; `None` when not asked for, no pictures, or no
+    /// `ffmpeg` ([`Self::mp4_skipped`] says which).
+    pub mp4: Option<PathBuf>,
+    /// Why no MP4 was written although asked for.
+    pub mp4_skipped: Option<String>,
 }
 
 impl Pipeline {
@@ -586,6 +595,28 @@ impl Pipeline {
         write_file(dir, Path::new("clip.json"), &json)?;
         for (name, bytes) in track_animations(&tracks, self.body_model(), fps, frames.len())? {
             write_file(dir, Path::new(&name), &bytes)?;
+        }
+        if options.mp4 && self.pictures() {
+            let suffix = match self.model().head.config.head_kind {
+                grouprec_model::HeadKind::Smpl => "_overlay.png",
+                grouprec_model::HeadKind::Joints => "_skeleton.png",
+            };
+            let pictures: Vec<PathBuf> = record
+                .frames
+                .iter()
+                .filter(|f| f.result.is_some())
+                .map(|f| dir.join(format!("{}{suffix}", stems[f.index])))
+                .filter(|p| p.is_file())
+                .collect();
+            let video = dir.join("clip_overlay.mp4");
+            if pictures.is_empty() {
+                summary.mp4_skipped = Some("no frame was written".into());
+            } else if crate::video::encode_mp4(&pictures, fps, &video)? {
+                summary.mp4 = Some(video);
+            } else {
+                summary.mp4_skipped =
+                    Some("no `ffmpeg` on the PATH (install FFmpeg for clip_overlay.mp4)".into());
+            }
         }
         summary.tracks = tracks;
         Ok(summary)

@@ -18,6 +18,7 @@ pub mod pipeline;
 pub mod reconstruct;
 pub mod scene;
 pub mod schema;
+pub mod video;
 
 pub use camera::{CameraChoice, ImageCamera, intrinsics_from_file, intrinsics_from_json};
 pub use clip::{ClipOptions, ClipSummary, ClipTracker, Smoothing, TrackSequence};
@@ -74,6 +75,14 @@ pub enum InferError {
     /// A photo could not be read or decoded (the source names it).
     #[error(transparent)]
     Image(#[from] grouprec_image::Error),
+    /// A video that cannot be decoded or encoded (no FFmpeg on the `PATH`, FFmpeg's error).
+    #[error("video {}: {reason}", path.display())]
+    Video {
+        /// The video file.
+        path: PathBuf,
+        /// What is wrong, and the fix where there is one.
+        reason: String,
+    },
     /// An intrinsics file that cannot be read or is not intrinsics.
     #[error("intrinsics {}: {reason}", path.display())]
     Intrinsics {

@@ -333,6 +333,11 @@ impl Pipeline {
         &self.loaded
     }
 
+    /// Whether the PNG pictures are written.
+    pub fn pictures(&self) -> bool {
+        self.pictures
+    }
+
     /// The body model's arrays (what the SMPL models decode with).
     pub fn body_model(&self) -> &grouprec_smpl::SmplData {
         &self.body
