@@ -10,6 +10,7 @@
 //! - `infer`: the inference path stage by stage on a 1920×1080 photo (any YOLOX size);
 //!   `--tiles`: the large-image path on generated 8,000 × 6,000 and gigapixel crowd photos.
 //! - `kernels`: the host convolution kernels against burn's, layer by layer.
+//! - `track`: ByteTrack and the One-Euro smoothing on synthetic clips with known truth.
 //! - `parity`, `devices`: the same as `grouprec parity` / `grouprec devices`, so that the GPU
 //!   check's bundle (`scripts/gpu-bundle.sh`, docs/gpu.md) carries one binary, not two — each
 //!   is ≈ 100 MB with the GPU backends, and the bundle must fit in 64 MiB with the fixtures.
@@ -22,6 +23,7 @@ mod infer;
 mod kernels;
 mod render;
 mod tiles;
+mod track;
 
 use std::process::ExitCode;
 
@@ -65,6 +67,13 @@ enum Command {
         grouprec-bench infer --yolox s --sizes 384x640 --detector-only\n  \
         grouprec-bench infer --tiles --tile-images 8000x6000 --tile-people 1000")]
     Infer(infer::InferBenchArgs),
+    /// ByteTrack and the One-Euro smoothing of `infer --track` on synthetic clips whose truth
+    /// is known: MOTA / IDF1 / ID switches, MPJPE and acceleration error with and without
+    /// smoothing, the tracker's time per frame.
+    #[command(after_help = "Examples:\n  \
+        grouprec-bench track\n  \
+        grouprec-bench track --people 30 --clips 3 --pose-noise 0.1")]
+    Track(track::TrackArgs),
     /// The host convolution kernels (Winograd, im2col + GEMM, fused conv + BN + activation)
     /// against burn's operations, per layer of HRNet-W48, ResNet-50 and YOLOX-X.
     #[command(after_help = "Examples:\n  \
@@ -116,6 +125,7 @@ fn main() -> ExitCode {
         Command::Crowd(args) => crowd::run(&args),
         Command::Infer(args) => infer::run(&args),
         Command::Kernels(args) => kernels::run(&args),
+        Command::Track(args) => track::run(&args),
         Command::Parity { reference, device, float, only } => {
             let options = grouprec_parity::RunOptions { precision: float, only };
             match parity(&reference, device, &options) {

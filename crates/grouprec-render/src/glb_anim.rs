@@ -3,10 +3,12 @@
 //! per joint, a translation channel on the root joint and a step-interpolated scale channel
 //! that shows the character only while it is seen — what a tracked person of a clip becomes.
 //!
-//! Axes as [`crate::write_glb`]: everything in the camera frame under the
-//! [`crate::ROOT_NODE_NAME`] node, which turns it to glTF's y-up. The skin's inverse bind
-//! matrices are the rest pose's joint positions negated (joints at rest carry no rotation),
-//! so a viewer's skinning is the body model's linear blend skinning.
+//! Axes as [`crate::write_glb`]: the skeletons in the camera frame under the
+//! [`crate::ROOT_NODE_NAME`] node, which turns them to glTF's y-up. The skinned mesh nodes are
+//! roots of the scene, as the glTF specification asks (a skinned mesh follows its joints, not
+//! its node's parents). The skin's inverse bind matrices are the rest pose's joint positions
+//! negated (joints at rest carry no rotation), so a viewer's skinning is the body model's
+//! linear blend skinning.
 
 use serde_json::{Value, json};
 
@@ -107,6 +109,7 @@ pub fn write_animated_glb(characters: &[AnimatedCharacter<'_>]) -> Result<Vec<u8
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     nodes.push(json!({ "name": ROOT_NODE_NAME, "rotation": [1.0, 0.0, 0.0, 0.0] }));
     let mut roots = Vec::new();
+    let mut mesh_nodes = Vec::new();
     for (ci, c) in characters.iter().enumerate() {
         check(c, ci)?;
         let mut accessor = |bytes: Vec<u8>, target: Option<u32>, meta: Value| -> usize {
@@ -196,12 +199,11 @@ pub fn write_animated_glb(characters: &[AnimatedCharacter<'_>]) -> Result<Vec<u8
             }
             nodes.push(node);
         }
-        let mesh_node = nodes.len();
+        mesh_nodes.push(nodes.len());
         nodes.push(json!({ "name": format!("{}_mesh", c.name), "mesh": ci, "skin": ci }));
         let top: Vec<usize> = (0..c.joints.len())
             .filter(|&k| c.parents[k].is_none())
             .map(|k| first_joint + k)
-            .chain([mesh_node])
             .collect();
         nodes[character]["children"] = json!(top);
         let inverse_bind: Vec<u8> = c
@@ -295,7 +297,7 @@ pub fn write_animated_glb(characters: &[AnimatedCharacter<'_>]) -> Result<Vec<u8
     let mut doc = json!({
         "asset": { "version": "2.0", "generator": "grouprec-render" },
         "scene": 0,
-        "scenes": [{ "nodes": [0] }],
+        "scenes": [{ "nodes": std::iter::once(0).chain(mesh_nodes).collect::<Vec<_>>() }],
         "nodes": nodes,
     });
     if !characters.is_empty() {
@@ -308,4 +310,55 @@ pub fn write_animated_glb(characters: &[AnimatedCharacter<'_>]) -> Result<Vec<u8
         doc["buffers"] = json!([{ "byteLength": bin.len() }]);
     }
     assemble(&doc.to_string(), &bin)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+
+    #[test]
+    fn a_two_joint_character_is_valid_gltf_and_bad_samples_are_named() {
+        let vertices = [[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.5, 0.0], [0.1, 0.5, 0.0]];
+        let faces = [[0, 1, 2], [1, 3, 2]];
+        let skin_joints = [[0, 1, 0, 0]; 4];
+        let skin_weights = [
+            [1.0, 0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0, 0.0],
+            [0.5, 0.5, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 0.0],
+        ];
+        let rotations = vec![vec![[0.0, 0.0, 0.0, 1.0]; 2]; 3];
+        let c = AnimatedCharacter {
+            name: "track_1".into(),
+            vertices: &vertices,
+            faces: &faces,
+            joint_names: &["root", "top"],
+            parents: &[None, Some(0)],
+            joints: &[[0.05, 0.0, 0.0], [0.05, 0.5, 0.0]],
+            skin: (&skin_joints, &skin_weights),
+            times: &[0.0, 0.1, 0.2],
+            rotations: &rotations,
+            root_positions: &[[0.0, 0.0, 5.0]; 3],
+            hidden_from: Some(0.3),
+            colour: [200, 100, 50],
+        };
+        let glb = write_animated_glb(std::slice::from_ref(&c)).unwrap();
+        let file = ::gltf::Gltf::from_slice(&glb).expect("valid glTF");
+        let scene = file.document.default_scene().unwrap();
+        let roots: Vec<_> = scene.nodes().map(|n| n.name().unwrap_or("").to_owned()).collect();
+        assert_eq!(roots, [ROOT_NODE_NAME, "track_1_mesh"], "skinned mesh nodes are roots");
+        let anim = file.document.animations().next().unwrap();
+        assert_eq!(anim.channels().count(), 2 + 2);
+        // inconsistent samples are refused, naming the character
+        let short = vec![vec![[0.0, 0.0, 0.0, 1.0]; 2]; 2];
+        let bad = AnimatedCharacter { rotations: &short, ..c.clone() };
+        let err = write_animated_glb(&[bad]).unwrap_err().to_string();
+        assert!(err.contains("track_1") && err.contains("3 times, 2 rotations"), "{err}");
+        let bad = AnimatedCharacter { times: &[0.0, 0.2, 0.1], ..c.clone() };
+        assert!(write_animated_glb(&[bad]).unwrap_err().to_string().contains("increase strictly"));
+        let bad = AnimatedCharacter { parents: &[Some(1), None], ..c };
+        assert!(write_animated_glb(&[bad]).unwrap_err().to_string().contains("precede"));
+    }
 }
