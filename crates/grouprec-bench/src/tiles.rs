@@ -385,12 +385,77 @@ fn measure(args: &TilesBenchArgs, device: &Device, path: &Path) -> anyhow::Resul
         ),
         ms(started.elapsed().as_secs_f64()),
     );
+    // The crowd the photo shows, in 3D (each body at the depth its box implies under the
+    // diagonal camera): the side and top views of a sane crowd of this size, beside the
+    // random-weight model's above.
+    let started = Instant::now();
+    let truth_rec = truth_crowd(&truth, &rest_vertices(&body), camera);
+    let frame = grouprec_infer::scene::picture_frame(&img, camera, Some(DEFAULT_PICTURE_MAX_SIDE));
+    for (name, view) in [
+        ("crowd_truth_side.png", grouprec_infer::scene::side_view as ViewFn),
+        ("crowd_truth_top.png", grouprec_infer::scene::top_view as ViewFn),
+    ] {
+        let picture = view(&frame.background, &truth_rec, smpl.faces(), frame.camera)?;
+        write_file(&out, Path::new(name), &grouprec_infer::scene::png(&picture)?)?;
+    }
+    row(
+        &format!("side + top views of the {n} people the photo shows"),
+        ms(started.elapsed().as_secs_f64()),
+    );
     let rgb_mib = 3.0 * f64::from(width) * f64::from(height) / (1 << 20) as f64;
     row("decoded photo (RGB8)", format!("{rgb_mib:.0} MiB"));
     if let Some(peak) = peak_rss_mib() {
         row("peak RSS of the whole run (models included)", format!("{peak:.0} MiB"));
     }
     Ok(())
+}
+
+/// A picture of a reconstruction (`scene::side_view`, `scene::top_view`).
+type ViewFn = fn(
+    &RgbImage,
+    &grouprec_infer::Reconstruction,
+    &[[u32; 3]],
+    grouprec_infer::ImageCamera,
+) -> Result<RgbImage, grouprec_infer::InferError>;
+
+/// The generated people in the camera frame: the rest body (y up turned to the camera's y
+/// down), each at the depth at which its height fills its box, centred on the box.
+fn truth_crowd(
+    boxes: &[[f64; 4]],
+    body: &[[f32; 3]],
+    camera: grouprec_infer::ImageCamera,
+) -> grouprec_infer::Reconstruction {
+    let (lo, hi) = body.iter().fold(([f32::MAX; 3], [f32::MIN; 3]), |(lo, hi), v| {
+        (std::array::from_fn(|k| lo[k].min(v[k])), std::array::from_fn(|k| hi[k].max(v[k])))
+    });
+    let tall = f64::from(hi[1] - lo[1]);
+    let mid: [f32; 3] = std::array::from_fn(|k| (lo[k] + hi[k]) / 2.0);
+    let (f, [cx, cy]) = (camera.focal, camera.principal_point);
+    let people = boxes
+        .iter()
+        .map(|b| {
+            let z = f * tall / (b[3] - b[1]);
+            let x = ((b[0] + b[2]) / 2.0 - cx) * z / f;
+            let y = ((b[1] + b[3]) / 2.0 - cy) * z / f;
+            let t = [x as f32, y as f32, z as f32];
+            let vertices = body
+                .iter()
+                .map(|v| [v[0] - mid[0] + t[0], mid[1] - v[1] + t[1], v[2] - mid[2] + t[2]]);
+            grouprec_infer::Person {
+                bbox: *b,
+                score: 1.0,
+                group: grouprec_infer::schema::GroupSlot { sample: 0, slot: 0 },
+                pose: None,
+                betas: None,
+                translation: t,
+                joints_3d: Vec::new(),
+                keypoints_2d: Vec::new(),
+                vertices: Some(vertices.collect()),
+                track_id: None,
+            }
+        })
+        .collect();
+    grouprec_infer::Reconstruction { people, ..Default::default() }
 }
 
 /// `grouprec-bench infer --tiles`.

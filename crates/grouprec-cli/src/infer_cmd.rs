@@ -119,8 +119,9 @@ pub enum SmoothArg {
 /// `--track` and its settings: the inputs as the frames of one clip.
 #[derive(Debug, Clone, Args)]
 pub struct ClipArgs {
-    /// The inputs are one clip: a video file (decoded by FFmpeg, found on the PATH), or its
-    /// frames in order (a folder: its images sorted by name). People are tracked through it
+    /// The inputs are one clip: a video file (decoded by FFmpeg, found on the PATH), an image
+    /// sequence (`frames/img_%04d.png`), or its frames in order (a folder: its images sorted by
+    /// name). People are tracked through it
     /// (ByteTrack), each track's motion smoothed; `tracks/<id>.npz`, `.bvh`, `clip.glb`,
     /// `clip.json` and `clip_overlay.mp4` (with FFmpeg) are written beside the frames' files.
     #[arg(long)]
@@ -261,7 +262,15 @@ fn progress(len: u64) -> indicatif::ProgressBar {
 pub fn run(args: &InferArgs) -> anyhow::Result<ExitCode> {
     let videos: Vec<&PathBuf> = args.inputs.iter().filter(|p| video::is_video(p)).collect();
     let mut video_fps = None;
+    let sequence = match args.inputs.as_slice() {
+        [one] if args.clip.track => video::sequence_frames(one).transpose()?,
+        _ => None,
+    };
     let inputs = match (videos.as_slice(), args.clip.track) {
+        _ if sequence.is_some() => grouprec_infer::ImageList {
+            images: sequence.unwrap_or_default(),
+            empty_folders: Vec::new(),
+        },
         ([], _) => grouprec_infer::list_images(&args.inputs)?,
         ([video], true) if args.inputs.len() == 1 => {
             let dir = args.output.join("frames");

@@ -5,7 +5,7 @@
 //!
 //! Per image `<stem>` (SMPL models): `<stem>.json` (the [`crate::schema`] record),
 //! `<stem>_smpl.npz`, `<stem>/person_NNN.obj`, `<stem>.glb`, `<stem>_overlay.png`,
-//! `<stem>_side.png`. The joint model (`relation_joint`, no mesh) writes `<stem>.json`,
+//! `<stem>_side.png`, `<stem>_top.png`. The joint model (`relation_joint`, no mesh) writes `<stem>.json`,
 //! `<stem>_joints.npz` and `<stem>_skeleton.png`. Every file is written atomically, each as
 //! soon as it is encoded (a crowd of 1,000 has 1,000 OBJ files: they are never all held at
 //! once). An image that cannot be read, detected or written fails alone, with an error naming
@@ -581,6 +581,9 @@ impl ResultFiles<'_> {
                 drop(overlay);
                 let side = scene::side_view(&f.background, rec, faces, f.camera)?;
                 sink(named("_side.png"), scene::png(&side)?)?;
+                drop(side);
+                let top = scene::top_view(&f.background, rec, faces, f.camera)?;
+                sink(named("_top.png"), scene::png(&top)?)?;
             }
         } else {
             sink(named("_joints.npz"), joints_npz(rec)?)?;

@@ -165,7 +165,7 @@ fn smpl_outputs_hold_every_person_of_a_crowd_larger_than_the_slots() {
     let gltf = gltf::Gltf::from_slice(&glb).unwrap();
     assert_eq!(gltf.meshes().count(), 9);
     assert_eq!(gltf.nodes().filter(|n| n.mesh().is_some()).count(), 9);
-    for name in ["crowd_smpl.npz", "crowd_overlay.png", "crowd_side.png"] {
+    for name in ["crowd_smpl.npz", "crowd_overlay.png", "crowd_side.png", "crowd_top.png"] {
         assert!(out.join(name).is_file(), "{name}");
     }
     let overlay = image::open(out.join("crowd_overlay.png")).unwrap();
@@ -457,6 +457,7 @@ fn pictures_of_a_large_photo_are_downscaled_where_the_people_are() {
     assert_eq!(overlay_full.dimensions(), (800, 320));
     assert_eq!(overlay_small.dimensions(), (200, 80));
     assert_eq!(png(&small, "wide_side.png").dimensions(), (200, 80));
+    assert_eq!(png(&small, "wide_top.png").dimensions(), (200, 80));
     // the mesh mask at full size, reduced to 4 × 4 blocks, against the small mask
     let background = image::imageops::thumbnail(&photo_px, 200, 80);
     let (mut both, mut either) = (0, 0);

@@ -152,6 +152,35 @@ pub fn overlay(
     Ok(to_rgb(&out))
 }
 
+/// People from which a robust framing starts: at least this many, and the side and top views
+/// leave out of their framing the 2 % at either end of each axis of the people's translations.
+const ROBUST_FIT_PEOPLE: usize = 50;
+
+/// The points the side and top views are framed on: every mesh vertex, or — for a crowd of
+/// [`ROBUST_FIT_PEOPLE`] or more — the vertices of the people whose translation lies within
+/// the 2nd–98th percentile on every axis, so that a few people placed far off (a wrong depth)
+/// do not shrink everyone else to a dot. People outside are still drawn, where they fall.
+pub(crate) fn fit_points(rec: &Reconstruction) -> Vec<[f32; 3]> {
+    let with_mesh: Vec<&crate::Person> =
+        rec.people.iter().filter(|p| p.vertices.is_some()).collect();
+    let n = with_mesh.len();
+    let keep: Vec<&crate::Person> = if n >= ROBUST_FIT_PEOPLE {
+        let range = |axis: usize| {
+            let mut v: Vec<f32> = with_mesh.iter().map(|p| p.translation[axis]).collect();
+            v.sort_by(f32::total_cmp);
+            (v[n * 2 / 100], v[(n * 98 / 100).min(n - 1)])
+        };
+        let ranges = [range(0), range(1), range(2)];
+        with_mesh
+            .into_iter()
+            .filter(|p| (0..3).all(|a| (ranges[a].0..=ranges[a].1).contains(&p.translation[a])))
+            .collect()
+    } else {
+        with_mesh
+    };
+    keep.iter().flat_map(|p| p.vertices.iter().flatten().copied()).collect()
+}
+
 /// The same crowd seen from its right-hand side (depth becomes the horizontal axis), on a
 /// white canvas of the photo's size: depth errors invisible from the front show here.
 pub fn side_view(
@@ -161,7 +190,22 @@ pub fn side_view(
     camera: ImageCamera,
 ) -> Result<RgbImage, InferError> {
     let scene = meshes(rec, faces);
-    let cam = render_camera(camera, image.width(), image.height()).side_view(scene.vertices());
+    let cam = render_camera(camera, image.width(), image.height()).side_view(fit_points(rec));
+    let options = RenderOptions { alpha: 1.0, ..RenderOptions::default() };
+    Ok(to_rgb(&render(&scene, &cam, &options, None).map_err(render_error)?))
+}
+
+/// The same crowd seen from above (x across, depth growing upwards), on a white canvas of the
+/// photo's size: where everyone stands. In a crowd of hundreds the side view stacks the people
+/// of one depth on each other; from above they stand apart.
+pub fn top_view(
+    image: &RgbImage,
+    rec: &Reconstruction,
+    faces: &[[u32; 3]],
+    camera: ImageCamera,
+) -> Result<RgbImage, InferError> {
+    let scene = meshes(rec, faces);
+    let cam = render_camera(camera, image.width(), image.height()).top_view(fit_points(rec));
     let options = RenderOptions { alpha: 1.0, ..RenderOptions::default() };
     Ok(to_rgb(&render(&scene, &cam, &options, None).map_err(render_error)?))
 }

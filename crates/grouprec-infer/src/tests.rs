@@ -310,3 +310,30 @@ fn the_whole_crowd_mode_reasons_over_every_person_of_an_image_in_one_sample() {
     let none = r.reconstruct(&[ImageJob { image: &img, boxes: &[], camera }]).unwrap().remove(0);
     assert_eq!((none.people.len(), none.samples), (0, 0));
 }
+
+#[test]
+fn the_crowd_views_are_framed_on_the_bulk_of_a_crowd_not_on_a_stray_person() {
+    use crate::schema::GroupSlot;
+    let person = |t: [f32; 3]| crate::Person {
+        bbox: [0.0, 0.0, 1.0, 1.0],
+        score: 1.0,
+        group: GroupSlot { sample: 0, slot: 0 },
+        pose: None,
+        betas: None,
+        translation: t,
+        joints_3d: Vec::new(),
+        keypoints_2d: Vec::new(),
+        vertices: Some(vec![t]),
+        track_id: None,
+    };
+    let mut people: Vec<crate::Person> =
+        (0..99).map(|k| person([0.1 * k as f32, 0.0, 10.0 + 0.2 * k as f32])).collect();
+    people.push(person([0.0, 0.0, 10_000.0])); // a wrong depth
+    let rec = crate::Reconstruction { people, ..Default::default() };
+    let points = crate::scene::fit_points(&rec);
+    assert!(points.iter().all(|p| p[2] < 100.0), "the stray person is not framed");
+    assert!(points.len() >= 90, "{}", points.len());
+    // a small group is framed whole
+    let few = crate::Reconstruction { people: rec.people[95..].to_vec(), ..Default::default() };
+    assert_eq!(crate::scene::fit_points(&few).len(), 5);
+}

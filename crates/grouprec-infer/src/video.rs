@@ -37,6 +37,33 @@ fn program(name: &str, video: &Path) -> Result<PathBuf, InferError> {
     })
 }
 
+/// An image sequence named as FFmpeg names one, `img_%04d.png` (or `%d`): its files for the
+/// numbers from 0 — or from 1 when there is no 0 — upwards, up to the first one missing.
+/// `None` when the file name holds no such pattern; an error when no file matches.
+pub fn sequence_frames(pattern: &Path) -> Option<Result<Vec<PathBuf>, InferError>> {
+    let name = pattern.file_name()?.to_str()?;
+    let start = name.find('%')?;
+    let rest = &name[start + 1..];
+    let digits = rest.find('d')?;
+    let spec = &rest[..digits];
+    if !spec.chars().all(|c| c.is_ascii_digit()) {
+        return None;
+    }
+    let width: usize = spec.parse().unwrap_or(0);
+    let (head, tail) = (&name[..start], &rest[digits + 1..]);
+    let file = |n: usize| pattern.with_file_name(format!("{head}{n:0width$}{tail}"));
+    let first = if file(0).is_file() { 0 } else { 1 };
+    let frames: Vec<PathBuf> = (first..).map(file).take_while(|p| p.is_file()).collect();
+    Some(if frames.is_empty() {
+        Err(InferError::Video {
+            path: pattern.to_owned(),
+            reason: "no file of the image sequence exists (numbered from 0 or 1)".into(),
+        })
+    } else {
+        Ok(frames)
+    })
+}
+
 /// The frames of a decoded video.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VideoFrames {
@@ -180,5 +207,25 @@ mod tests {
         assert_eq!(parse_rate("N/A"), None);
         assert!(is_video(Path::new("a/clip.MP4")) && is_video(Path::new("b.mkv")));
         assert!(!is_video(Path::new("frame.png")) && !is_video(Path::new("frames")));
+    }
+
+    #[test]
+    fn an_image_sequence_pattern_lists_its_frames_in_order() {
+        let dir = std::env::temp_dir().join(format!("grouprec-seq-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        for n in [1, 2, 3, 5] {
+            std::fs::write(dir.join(format!("img_{n:04}.png")), b"").unwrap();
+        }
+        let frames = sequence_frames(&dir.join("img_%04d.png")).unwrap().unwrap();
+        let names: Vec<String> =
+            frames.iter().map(|p| p.file_name().unwrap().to_string_lossy().into_owned()).collect();
+        assert_eq!(names, ["img_0001.png", "img_0002.png", "img_0003.png"], "up to the first gap");
+        std::fs::write(dir.join("shot0.jpg"), b"").unwrap();
+        assert_eq!(sequence_frames(&dir.join("shot%d.jpg")).unwrap().unwrap().len(), 1);
+        assert!(sequence_frames(&dir.join("none_%03d.png")).unwrap().is_err());
+        assert!(sequence_frames(&dir.join("plain.png")).is_none());
+        assert!(sequence_frames(&dir.join("odd_%xd.png")).is_none());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
