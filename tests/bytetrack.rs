@@ -1,9 +1,9 @@
 //! Tracking (`grouprec_track`): the `bytetrack_golden` rows through `grouprec parity`'s entry
 //! point, and what the golden's sequence shows through the public tracker.
 
-use grouprec_parity::{BYTETRACK_TOLERANCE, Golden};
+use grouprec_parity::{BYTETRACK_TOLERANCE, Golden, golden_detections};
 use grouprec_tests::fixture;
-use grouprec_track::{ByteTracker, Detection, TrackerConfig};
+use grouprec_track::{ByteTracker, TrackerConfig};
 
 #[test]
 fn bytetrack_golden_rows_pass_frame_by_frame() {
@@ -33,16 +33,7 @@ fn the_demo_defaults_give_the_references_ids() {
     let mut tracker = ByteTracker::new(TrackerConfig::default());
     let mut ids = std::collections::BTreeSet::new();
     for t in 0..60 {
-        let dets: Vec<Detection> = golden
-            .get(&format!("frame{t}.detections"))
-            .unwrap()
-            .data
-            .chunks_exact(5)
-            .map(|r| Detection {
-                tlbr: [r[0], r[1], r[2], r[3]].map(f64::from),
-                score: f64::from(r[4]),
-            })
-            .collect();
+        let dets = golden_detections(&golden.get(&format!("frame{t}.detections")).unwrap().data);
         let reference = &golden.get(&format!("frame{t}.tracks")).unwrap().data;
         let ours = tracker.update(&dets);
         assert_eq!(ours.len() * 6, reference.len(), "frame {t}");

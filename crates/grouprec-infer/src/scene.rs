@@ -189,8 +189,19 @@ pub fn side_view(
     faces: &[[u32; 3]],
     camera: ImageCamera,
 ) -> Result<RgbImage, InferError> {
+    orbit_view(image, rec, faces, camera, Camera::side_view)
+}
+
+/// The crowd on a white canvas seen by `view` of the image camera (framed by [`fit_points`]).
+fn orbit_view(
+    image: &RgbImage,
+    rec: &Reconstruction,
+    faces: &[[u32; 3]],
+    camera: ImageCamera,
+    view: fn(&Camera, Vec<[f32; 3]>) -> Camera,
+) -> Result<RgbImage, InferError> {
     let scene = meshes(rec, faces);
-    let cam = render_camera(camera, image.width(), image.height()).side_view(fit_points(rec));
+    let cam = view(&render_camera(camera, image.width(), image.height()), fit_points(rec));
     let options = RenderOptions { alpha: 1.0, ..RenderOptions::default() };
     Ok(to_rgb(&render(&scene, &cam, &options, None).map_err(render_error)?))
 }
@@ -204,10 +215,7 @@ pub fn top_view(
     faces: &[[u32; 3]],
     camera: ImageCamera,
 ) -> Result<RgbImage, InferError> {
-    let scene = meshes(rec, faces);
-    let cam = render_camera(camera, image.width(), image.height()).top_view(fit_points(rec));
-    let options = RenderOptions { alpha: 1.0, ..RenderOptions::default() };
-    Ok(to_rgb(&render(&scene, &cam, &options, None).map_err(render_error)?))
+    orbit_view(image, rec, faces, camera, Camera::top_view)
 }
 
 /// The joint model's people as skeletons over the photo, one colour per person; `scale` maps

@@ -17,6 +17,17 @@ use crate::{Golden, ParityError, ParityRow, relative_l2};
 /// Tolerance (relative L2 per frame) of the boxes and scores; ids are exact.
 pub const BYTETRACK_TOLERANCE: f64 = 1e-6;
 
+/// The golden's detection rows `x1, y1, x2, y2, score` (a flat `(n, 5)` tensor) as the
+/// tracker's input.
+pub fn golden_detections(rows: &[f32]) -> Vec<Detection> {
+    rows.chunks_exact(5)
+        .map(|r| Detection {
+            tlbr: [r[0], r[1], r[2], r[3]].map(f64::from),
+            score: f64::from(r[4]),
+        })
+        .collect()
+}
+
 fn golden_error(golden: &Golden, reason: impl std::fmt::Display) -> ParityError {
     ParityError::Golden { file: golden.name.clone(), reason: reason.to_string() }
 }
@@ -76,14 +87,7 @@ pub(crate) fn check(
         if dets.shape.len() != 2 || (dets.shape[1] != 5 && dets.shape[0] > 0) {
             return Err(golden_error(golden, format!("`{det_key}` is {:?}", dets.shape)));
         }
-        let detections: Vec<Detection> = dets
-            .data
-            .chunks_exact(5)
-            .map(|r| Detection {
-                tlbr: [r[0], r[1], r[2], r[3]].map(f64::from),
-                score: f64::from(r[4]),
-            })
-            .collect();
+        let detections = golden_detections(&dets.data);
         let online = tracker.update(&detections);
         let key = format!("frame{t}.tracks");
         let reference = golden.get(&key)?;

@@ -19,7 +19,7 @@ pub mod formula;
 mod golden;
 mod report;
 
-pub use check_bytetrack::BYTETRACK_TOLERANCE;
+pub use check_bytetrack::{BYTETRACK_TOLERANCE, golden_detections};
 pub use check_full_models::{FULL_MODEL_TOLERANCE, formula_model, manifest};
 pub use check_images::IMAGE_TOLERANCE;
 pub use check_sahi::{SAHI_TOLERANCE, golden_boxes};

@@ -7,32 +7,7 @@
 use crate::data::{NUM_SMPL_JOINTS, SmplData};
 
 /// SMPL's joint names in its order (smplx's `JOINT_NAMES[:24]`).
-pub const SMPL_JOINT_NAMES: [&str; NUM_SMPL_JOINTS] = [
-    "pelvis",
-    "left_hip",
-    "right_hip",
-    "spine1",
-    "left_knee",
-    "right_knee",
-    "spine2",
-    "left_ankle",
-    "right_ankle",
-    "spine3",
-    "left_foot",
-    "right_foot",
-    "neck",
-    "left_collar",
-    "right_collar",
-    "head",
-    "left_shoulder",
-    "right_shoulder",
-    "left_elbow",
-    "right_elbow",
-    "left_wrist",
-    "right_wrist",
-    "left_hand",
-    "right_hand",
-];
+pub use crate::joints::SMPL_24 as SMPL_JOINT_NAMES;
 
 /// A shaped rig in the model's rest pose (the body frame: joints and vertices before any
 /// rotation or translation).
