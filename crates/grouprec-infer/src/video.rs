@@ -83,27 +83,10 @@ pub fn extract_frames(video: &Path, dir: &Path) -> Result<VideoFrames, InferErro
     let ffmpeg = program("ffmpeg", video)?;
     std::fs::create_dir_all(dir).map_err(|e| InferError::io(dir, "creating", e))?;
     let pattern = dir.join("frame_%06d.png");
-    let out = Command::new(&ffmpeg)
-        .args(["-nostdin", "-v", "error", "-y", "-i"])
-        .arg(video)
-        .args(["-vsync", "passthrough"])
-        .arg(&pattern)
-        .output()
-        .map_err(|e| InferError::Video {
-            path: video.to_owned(),
-            reason: format!("running {}: {e}", ffmpeg.display()),
-        })?;
-    if !out.status.success() {
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        return Err(InferError::Video {
-            path: video.to_owned(),
-            reason: format!(
-                "ffmpeg failed ({}): {}",
-                out.status,
-                stderr.lines().last().unwrap_or("no message")
-            ),
-        });
-    }
+    let mut decode = Command::new(&ffmpeg);
+    decode.args(["-nostdin", "-v", "error", "-y", "-i"]).arg(video);
+    decode.args(["-vsync", "passthrough"]).arg(&pattern);
+    run(&mut decode, video)?;
     let mut frames: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(|e| InferError::io(dir, "reading", e))?
         .flatten()
@@ -167,30 +150,28 @@ pub fn encode_mp4(pictures: &[PathBuf], fps: f64, output: &Path) -> Result<bool,
         text.push_str(&format!("file '{}'\n", abs.display().to_string().replace('\'', r"'\''")));
     }
     std::fs::write(&list, text).map_err(|e| InferError::io(&list, "writing", e))?;
-    let out = Command::new(&ffmpeg)
-        .args(["-nostdin", "-v", "error", "-y", "-f", "concat", "-safe", "0", "-i"])
-        .arg(&list)
-        .args(["-vf", "scale=trunc(iw/2)*2:trunc(ih/2)*2", "-pix_fmt", "yuv420p"])
-        .args(["-r", &format!("{fps}")])
-        .arg(output)
-        .output();
+    let mut encode = Command::new(&ffmpeg);
+    encode.args(["-nostdin", "-v", "error", "-y", "-f", "concat", "-safe", "0", "-i"]).arg(&list);
+    encode.args(["-vf", "scale=trunc(iw/2)*2:trunc(ih/2)*2", "-pix_fmt", "yuv420p"]);
+    encode.args(["-r", &format!("{fps}")]).arg(output);
+    let ran = run(&mut encode, output);
     let _ = std::fs::remove_file(&list);
-    let out = out.map_err(|e| InferError::Video {
-        path: output.to_owned(),
-        reason: format!("running {}: {e}", ffmpeg.display()),
-    })?;
+    ran.map(|()| true)
+}
+
+/// Runs an FFmpeg command about `path`; its failure is an error naming `path` with FFmpeg's
+/// last line.
+fn run(command: &mut Command, path: &Path) -> Result<(), InferError> {
+    let error = |reason: String| InferError::Video { path: path.to_owned(), reason };
+    let out = command
+        .output()
+        .map_err(|e| error(format!("running {}: {e}", command.get_program().to_string_lossy())))?;
     if !out.status.success() {
         let stderr = String::from_utf8_lossy(&out.stderr);
-        return Err(InferError::Video {
-            path: output.to_owned(),
-            reason: format!(
-                "ffmpeg failed ({}): {}",
-                out.status,
-                stderr.lines().last().unwrap_or("")
-            ),
-        });
+        let last = stderr.lines().last().unwrap_or("no message");
+        return Err(error(format!("ffmpeg failed ({}): {last}", out.status)));
     }
-    Ok(true)
+    Ok(())
 }
 
 #[cfg(test)]
