@@ -62,10 +62,12 @@ pub fn write_glb(meshes: &[GlbMesh]) -> Result<Vec<u8>, Error> {
         }
         let normals = vertex_normals_unchecked(m.vertices, m.faces);
         let (min, max) = bounds(m.vertices);
-        let position = push_view(&mut bin, &mut buffer_views, vec3_bytes(m.vertices), ARRAY_BUFFER);
-        let normal = push_view(&mut bin, &mut buffer_views, vec3_bytes(&normals), ARRAY_BUFFER);
+        let position =
+            push_view(&mut bin, &mut buffer_views, vec3_bytes(m.vertices), Some(ARRAY_BUFFER));
+        let normal =
+            push_view(&mut bin, &mut buffer_views, vec3_bytes(&normals), Some(ARRAY_BUFFER));
         let index_bytes = m.faces.iter().flatten().flat_map(|i| i.to_le_bytes()).collect();
-        let index = push_view(&mut bin, &mut buffer_views, index_bytes, ELEMENT_ARRAY_BUFFER);
+        let index = push_view(&mut bin, &mut buffer_views, index_bytes, Some(ELEMENT_ARRAY_BUFFER));
         let first = accessors.len();
         accessors.push(json!({
             "bufferView": position, "componentType": FLOAT, "count": m.vertices.len(),
@@ -121,16 +123,20 @@ pub fn write_glb(meshes: &[GlbMesh]) -> Result<Vec<u8>, Error> {
 }
 
 /// Appends `bytes` to the BIN buffer as a new buffer view; returns the view's index. Every
-/// element is 4 bytes, so views stay 4-byte aligned without padding.
+/// element is 4 bytes, so views stay 4-byte aligned without padding. `target` is the view's
+/// vertex or index target; `None` for data no draw call reads (animation samples, inverse
+/// bind matrices), whose views carry none.
 pub(crate) fn push_view(
     bin: &mut Vec<u8>,
     views: &mut Vec<Value>,
     bytes: Vec<u8>,
-    target: u32,
+    target: Option<u32>,
 ) -> usize {
-    views.push(json!({
-        "buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len(), "target": target,
-    }));
+    let mut view = json!({ "buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len() });
+    if let Some(target) = target {
+        view["target"] = json!(target);
+    }
+    views.push(view);
     bin.extend_from_slice(&bytes);
     views.len() - 1
 }

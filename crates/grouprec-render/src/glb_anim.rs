@@ -113,13 +113,7 @@ pub fn write_animated_glb(characters: &[AnimatedCharacter<'_>]) -> Result<Vec<u8
     for (ci, c) in characters.iter().enumerate() {
         check(c, ci)?;
         let mut accessor = |bytes: Vec<u8>, target: Option<u32>, meta: Value| -> usize {
-            let view = push_view(&mut bin, &mut views, bytes, target.unwrap_or(0));
-            if target.is_none() {
-                // animation and skin data: no vertex / index target
-                if let Some(v) = views[view].as_object_mut() {
-                    v.remove("target");
-                }
-            }
+            let view = push_view(&mut bin, &mut views, bytes, target);
             let mut a = meta;
             a["bufferView"] = json!(view);
             accessors.push(a);
