@@ -10,6 +10,10 @@ use burn::prelude::*;
 use burn::tensor::Distribution;
 use grouprec_data::sample::{GroupSample, collate};
 use grouprec_image::crops::RgbImage;
+use grouprec_infer::export::ResultContext;
+use grouprec_infer::schema::{CameraInfo, DetectorInfo, ImageInfo, ModelInfo};
+use grouprec_infer::{ImageCamera, joint_names};
+use grouprec_model::HeadKind;
 use grouprec_model::RelationHeadInput;
 use grouprec_smpl::load::BodyModelSpec;
 use grouprec_smpl::{BodyModel, Pose, Smpl, SmplInput};
@@ -21,6 +25,34 @@ use grouprec_train::{CrowdGenerator, HostRng, SyntheticConfig, Trainer};
 pub const SAMPLES: usize = 32;
 /// See [`SAMPLES`].
 pub const PEOPLE: usize = 8;
+
+/// The results' record of a benchmark's `relation` run: randomly initialised, the surrogate
+/// body, no noise, the diagonal `camera`, the given `relation` text and box source.
+pub fn surrogate_context(
+    image: ImageInfo,
+    camera: ImageCamera,
+    relation: &str,
+    detector: DetectorInfo,
+    head: HeadKind,
+) -> ResultContext {
+    ResultContext {
+        image,
+        camera: CameraInfo {
+            source: "diagonal".into(),
+            focal: camera.focal,
+            principal_point: camera.principal_point,
+        },
+        model: ModelInfo {
+            kind: "relation".into(),
+            weights: None,
+            body_model: Some("surrogate (licence-free; not SMPL)".into()),
+            relation: relation.into(),
+            gumbel_noise: "off".into(),
+        },
+        detector,
+        joint_names: joint_names(head).into_iter().map(str::to_owned).collect(),
+    }
+}
 
 /// Mean seconds per call of `step` over `iters` calls, after one warm-up call.
 pub fn time_it(iters: usize, mut step: impl FnMut()) -> f64 {

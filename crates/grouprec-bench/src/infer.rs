@@ -14,10 +14,10 @@ use grouprec_detect::{Detector, InputSize, YoloxSize, person_filter, postprocess
 use grouprec_device::{DeviceName, FloatPrecision};
 use grouprec_image::crops::{RgbImage, cliff_crop};
 use grouprec_image::letterbox::letterbox;
-use grouprec_infer::export::{ResultContext, image_result};
+use grouprec_infer::export::image_result;
 use grouprec_infer::pipeline::{result_files, write_files};
-use grouprec_infer::schema::{CameraInfo, DetectorInfo, ImageInfo, ModelInfo};
-use grouprec_infer::{CameraChoice, ImageJob, PersonBox, Reconstructor, joint_names};
+use grouprec_infer::schema::{DetectorInfo, ImageInfo};
+use grouprec_infer::{CameraChoice, ImageJob, PersonBox, Reconstructor};
 use grouprec_model::full::{Appearance, GroupRecInput};
 use grouprec_model::{GroupRec, GumbelNoise, ModelKind};
 use grouprec_smpl::{BodyModel, Smpl};
@@ -190,38 +190,20 @@ pub fn run(args: &InferBenchArgs) -> anyhow::Result<()> {
     let rec = reconstructor.reconstruct(&[job])?.remove(0);
     let dir: PathBuf =
         std::env::temp_dir().join(format!("grouprec-bench-infer-{}", std::process::id()));
-    let context = ResultContext {
-        image: ImageInfo { path: "synthetic.png".into(), width: img.width(), height: img.height() },
-        camera: CameraInfo {
-            source: "diagonal".into(),
-            focal: camera.focal,
-            principal_point: camera.principal_point,
-        },
-        model: ModelInfo {
-            kind: "relation".into(),
-            weights: None,
-            body_model: Some("surrogate (licence-free; not SMPL)".into()),
-            relation: "chunks of 8 in detection order (official)".into(),
-            gumbel_noise: "off".into(),
-        },
-        detector: DetectorInfo {
-            source: "boxes".into(),
-            weights: None,
-            min_score: 0.0,
-            tiles: None,
-        },
-        joint_names: joint_names(model.head.config.head_kind)
-            .into_iter()
-            .map(str::to_owned)
-            .collect(),
-    };
+    let context = crate::common::surrogate_context(
+        ImageInfo { path: "synthetic.png".into(), width: img.width(), height: img.height() },
+        camera,
+        "chunks of 8 in detection order (official)",
+        DetectorInfo { source: "boxes".into(), weights: None, min_score: 0.0, tiles: None },
+        model.head.config.head_kind,
+    );
     let result = image_result(context, &rec);
     let (t_write, _) = time(args.iters, || {
         let files = result_files("bench", &result, &rec, &img, smpl.faces(), true)?;
         Ok(write_files(&dir, &files)?)
     })?;
     let _ = std::fs::remove_dir_all(&dir);
-    row("outputs: JSON, npz, 8 OBJ, GLB, overlay + side PNG", t_write, "images", 1.0);
+    row("outputs: JSON, npz, 8 OBJ, GLB, overlay + side + top PNG", t_write, "images", 1.0);
     let model_only = t_crop + t_backbone + t_head;
     for (size, t_det) in detect_seconds {
         let [h, w] = size.0;

@@ -28,11 +28,11 @@ use grouprec_detect::{Detector, InputSize, PersonBox, YoloxSize};
 use grouprec_device::DeviceName;
 use grouprec_image::crops::RgbImage;
 use grouprec_image::{ReadOptions, Rgb, read_rgb_with};
-use grouprec_infer::export::{ResultContext, image_result};
+use grouprec_infer::export::image_result;
 use grouprec_infer::pipeline::{ResultFiles, write_file};
 use grouprec_infer::scene::DEFAULT_PICTURE_MAX_SIDE;
-use grouprec_infer::schema::{CameraInfo, DetectorInfo, ImageInfo, ModelInfo, TileCounts};
-use grouprec_infer::{CameraChoice, ImageJob, Reconstructor, joint_names};
+use grouprec_infer::schema::{DetectorInfo, ImageInfo, TileCounts};
+use grouprec_infer::{CameraChoice, ImageJob, Reconstructor};
 use grouprec_model::{GroupRec, ModelConfig, ModelKind, RelationMode};
 use grouprec_render::{Camera, Image, MeshInstance, RenderOptions, Scene, palette, render};
 use grouprec_smpl::{BodyModel, Smpl};
@@ -335,31 +335,18 @@ fn measure(args: &TilesBenchArgs, device: &Device, path: &Path) -> anyhow::Resul
     );
     row(&format!("relation head (whole crowd) + SMPL ×{n}"), ms(seconds.head));
 
-    let context = ResultContext {
-        image: ImageInfo { path: path.display().to_string(), width, height },
-        camera: CameraInfo {
-            source: "diagonal".into(),
-            focal: camera.focal,
-            principal_point: camera.principal_point,
-        },
-        model: ModelInfo {
-            kind: "relation".into(),
-            weights: None,
-            body_model: Some("surrogate (licence-free; not SMPL)".into()),
-            relation: "neighbourhoods (whole crowd)".into(),
-            gumbel_noise: "off".into(),
-        },
-        detector: DetectorInfo {
+    let context = crate::common::surrogate_context(
+        ImageInfo { path: path.display().to_string(), width, height },
+        camera,
+        "neighbourhoods (whole crowd)",
+        DetectorInfo {
             source: "generated boxes".into(),
             weights: None,
             min_score: 0.0,
             tiles: Some(TileCounts::from(&found)),
         },
-        joint_names: joint_names(model.head.config.head_kind)
-            .into_iter()
-            .map(str::to_owned)
-            .collect(),
-    };
+        model.head.config.head_kind,
+    );
     let result = image_result(context, &rec);
     let out: PathBuf = path.with_file_name("out");
     let mut bytes = 0usize;
