@@ -160,25 +160,22 @@ const ROBUST_FIT_PEOPLE: usize = 50;
 /// [`ROBUST_FIT_PEOPLE`] or more — the vertices of the people whose translation lies within
 /// the 2nd–98th percentile on every axis, so that a few people placed far off (a wrong depth)
 /// do not shrink everyone else to a dot. People outside are still drawn, where they fall.
-pub(crate) fn fit_points(rec: &Reconstruction) -> Vec<[f32; 3]> {
-    let with_mesh: Vec<&crate::Person> =
-        rec.people.iter().filter(|p| p.vertices.is_some()).collect();
-    let n = with_mesh.len();
-    let keep: Vec<&crate::Person> = if n >= ROBUST_FIT_PEOPLE {
-        let range = |axis: usize| {
-            let mut v: Vec<f32> = with_mesh.iter().map(|p| p.translation[axis]).collect();
+pub(crate) fn fit_points(rec: &Reconstruction) -> impl Iterator<Item = [f32; 3]> + '_ {
+    let with_mesh = || rec.people.iter().filter(|p| p.vertices.is_some());
+    let n = with_mesh().count();
+    // Streamed, not collected: a crowd of 1,000 has 6.9 million vertices.
+    let ranges = (n >= ROBUST_FIT_PEOPLE).then(|| {
+        std::array::from_fn::<_, 3, _>(|axis| {
+            let mut v: Vec<f32> = with_mesh().map(|p| p.translation[axis]).collect();
             v.sort_by(f32::total_cmp);
             (v[n * 2 / 100], v[(n * 98 / 100).min(n - 1)])
-        };
-        let ranges = [range(0), range(1), range(2)];
-        with_mesh
-            .into_iter()
-            .filter(|p| (0..3).all(|a| (ranges[a].0..=ranges[a].1).contains(&p.translation[a])))
-            .collect()
-    } else {
-        with_mesh
-    };
-    keep.iter().flat_map(|p| p.vertices.iter().flatten().copied()).collect()
+        })
+    });
+    with_mesh()
+        .filter(move |p| {
+            ranges.is_none_or(|r| (0..3).all(|a| (r[a].0..=r[a].1).contains(&p.translation[a])))
+        })
+        .flat_map(|p| p.vertices.iter().flatten().copied())
 }
 
 /// The same crowd seen from its right-hand side (depth becomes the horizontal axis), on a
@@ -189,7 +186,7 @@ pub fn side_view(
     faces: &[[u32; 3]],
     camera: ImageCamera,
 ) -> Result<RgbImage, InferError> {
-    orbit_view(image, rec, faces, camera, Camera::side_view)
+    orbit_view(image, rec, faces, camera, |c, points| c.side_view(points))
 }
 
 /// The crowd on a white canvas seen by `view` of the image camera (framed by [`fit_points`]).
@@ -198,10 +195,10 @@ fn orbit_view(
     rec: &Reconstruction,
     faces: &[[u32; 3]],
     camera: ImageCamera,
-    view: fn(&Camera, Vec<[f32; 3]>) -> Camera,
+    view: fn(&Camera, &mut dyn Iterator<Item = [f32; 3]>) -> Camera,
 ) -> Result<RgbImage, InferError> {
     let scene = meshes(rec, faces);
-    let cam = view(&render_camera(camera, image.width(), image.height()), fit_points(rec));
+    let cam = view(&render_camera(camera, image.width(), image.height()), &mut fit_points(rec));
     let options = RenderOptions { alpha: 1.0, ..RenderOptions::default() };
     Ok(to_rgb(&render(&scene, &cam, &options, None).map_err(render_error)?))
 }
@@ -215,7 +212,7 @@ pub fn top_view(
     faces: &[[u32; 3]],
     camera: ImageCamera,
 ) -> Result<RgbImage, InferError> {
-    orbit_view(image, rec, faces, camera, Camera::top_view)
+    orbit_view(image, rec, faces, camera, |c, points| c.top_view(points))
 }
 
 /// The joint model's people as skeletons over the photo, one colour per person; `scale` maps

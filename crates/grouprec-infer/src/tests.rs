@@ -330,10 +330,10 @@ fn the_crowd_views_are_framed_on_the_bulk_of_a_crowd_not_on_a_stray_person() {
         (0..99).map(|k| person([0.1 * k as f32, 0.0, 10.0 + 0.2 * k as f32])).collect();
     people.push(person([0.0, 0.0, 10_000.0])); // a wrong depth
     let rec = crate::Reconstruction { people, ..Default::default() };
-    let points = crate::scene::fit_points(&rec);
+    let points: Vec<[f32; 3]> = crate::scene::fit_points(&rec).collect();
     assert!(points.iter().all(|p| p[2] < 100.0), "the stray person is not framed");
     assert!(points.len() >= 90, "{}", points.len());
     // a small group is framed whole
     let few = crate::Reconstruction { people: rec.people[95..].to_vec(), ..Default::default() };
-    assert_eq!(crate::scene::fit_points(&few).len(), 5);
+    assert_eq!(crate::scene::fit_points(&few).count(), 5);
 }
