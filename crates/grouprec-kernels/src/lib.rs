@@ -8,6 +8,11 @@
 //! kernels on in the [`Kernels`] selection; everything else is burn's operations unchanged,
 //! the reason given as a [`Fallback`].
 //!
+//! One kernel has a backward: [`skin_tracked`] records the skinning of a training step on
+//! burn-flex's autodiff as one graph node whose gradients [`skin_backward_host`] computes
+//! (tested against the gradients of burn's operations), because burn's version moves four
+//! `[n, 12, V]` buffers per step through memory.
+//!
 //! Why outside burn: burn-flex lowers every 3×3 convolution to im2col + GEMM, 9 multiplies
 //! per weight and output; Winograd F(4×4, 3×3) needs 2.25 (36 per 16 outputs instead of 144),
 //! and the 3×3 convolutions are most of the backbones' and the detector's work. burn's
@@ -29,6 +34,7 @@ mod scratch;
 mod select;
 mod sgemm;
 mod skinning;
+mod skinning_grad;
 mod winograd;
 
 #[cfg(test)]
@@ -43,4 +49,5 @@ pub use select::{
     ENV_VAR, Fallback, Kernels, Operand, default_kernels, host_eligible, kernels, with_kernels,
 };
 pub use skinning::{skin, skin_host, skin_route};
+pub use skinning_grad::{skin_backward_host, skin_tracked, skin_tracked_route};
 pub use winograd::{Conv3x3Shape, conv3x3};

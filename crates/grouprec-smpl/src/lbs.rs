@@ -114,7 +114,11 @@ pub fn lbs(model: &LbsTensors, betas: Tensor<2>, rotmats: Tensor<4>) -> LbsOutpu
     // [n, V, 3, 4] layout would move its data through fresh allocations and strided
     // broadcasts). Where no gradient flows through, the same sums run fused on the host
     // (`grouprec_kernels::skin`), the per-vertex transforms never stored.
-    let vertices = match grouprec_kernels::skin(&affine, &model.weights_t, &v_posed) {
+    // A training step's skinning is one recorded node with a host backward
+    // (`grouprec_kernels::skin_tracked`) on burn-flex.
+    let host = grouprec_kernels::skin(&affine, &model.weights_t, &v_posed)
+        .or_else(|_| grouprec_kernels::skin_tracked(&affine, &model.weights_t, &v_posed));
+    let vertices = match host {
         Ok(vertices) => vertices,
         Err(_) => {
             let per_vertex =

@@ -261,3 +261,94 @@ fn layers_and_inputs_the_host_kernels_do_not_cover_go_to_burn() {
         );
     });
 }
+
+/// The values and both gradients of `Σ R ⊙ skin(A, W, x)` for a fixed random `R`, by the
+/// tracked host node and by burn's operations.
+fn skinning_gradients(
+    skin_fn: impl Fn(&Tensor<3>, &Tensor<2>, &Tensor<3>) -> Tensor<3>,
+    [n, nj, nv]: [usize; 3],
+) -> [Vec<f32>; 3] {
+    let device = grouprec_device::flex().autodiff();
+    let a = tensor([n, nj, 12], 31, &device).require_grad();
+    // Sparse weights as a body model has them: whole 8-vertex groups with no weight on a
+    // joint (skipped by the kernel) and single zero vertices.
+    let mut w = values(nj * nv, 32);
+    for (i, w) in w.iter_mut().enumerate() {
+        let (j, v) = (i / nv, i % nv);
+        if (j + v / 8) % 3 == 0 || v % 7 == 0 {
+            *w = 0.0;
+        }
+    }
+    let w = Tensor::<2>::from_data(TensorData::new(w, [nj, nv]), &device);
+    let x = tensor([n, 3, nv], 33, &device).require_grad();
+    let r = tensor([n, 3, nv], 34, &device);
+    let out = skin_fn(&a, &w, &x);
+    let grads = (out.clone() * r).sum().backward();
+    let vec = |t: Tensor<3>| t.into_data().try_to_vec::<f32>().unwrap_or_default();
+    let (ga, gx) = (a.grad(&grads), x.grad(&grads));
+    [vec(out.inner()), ga.map(vec).unwrap_or_default(), gx.map(vec).unwrap_or_default()]
+}
+
+#[test]
+fn tracked_skinning_has_burns_values_and_gradients() {
+    // 3 bodies (uneven over 2 threads), 5 joints, 261 vertices (a partial lane group at the
+    // end), and the demo's 24 joints.
+    for dims in [[3, 5, 261], [2, 24, 100]] {
+        let ours = with_kernels(ALL, || {
+            skinning_gradients(
+                |a, w, x| {
+                    assert_eq!(skin_tracked_route(a, w, x), Ok(()));
+                    skin_tracked(a, w, x).expect("host node")
+                },
+                dims,
+            )
+        });
+        let burn = skinning_gradients(|a, w, x| burn_skin(a.clone(), w.clone(), x.clone()), dims);
+        for (what, (ours, burn)) in
+            ["values", "d affine", "d v_posed"].iter().zip(ours.iter().zip(&burn))
+        {
+            assert!(!burn.is_empty() && burn.iter().any(|v| *v != 0.0), "{what} {dims:?}");
+            let err = rel_l2(ours, burn);
+            assert!(err < 1e-6, "{what} {dims:?}: relative L2 {err:e}");
+        }
+    }
+}
+
+#[test]
+fn tracked_skinning_routes() {
+    let (n, nj, nv) = (2, 24, 40);
+    let autodiff = grouprec_device::flex().autodiff();
+    let (a, w, x) = (
+        tensor([n, nj, 12], 1, &autodiff).require_grad(),
+        tensor([nj, nv], 2, &autodiff),
+        tensor([n, 3, nv], 3, &autodiff).require_grad(),
+    );
+    with_kernels(ALL, || {
+        assert_eq!(skin_tracked_route(&a, &w, &x), Ok(()));
+        // Untracked operands on the autodiff device: still one node, an untracked result.
+        let (a0, x0) = (tensor([n, nj, 12], 1, &autodiff), tensor([n, 3, nv], 3, &autodiff));
+        let out = skin_tracked(&a0, &w, &x0).expect("host");
+        assert!(!out.is_tracked());
+        assert_eq!(
+            skin_tracked_route(&a, &w.clone().require_grad(), &x),
+            Err(Fallback::Tracked),
+            "the weights are constants"
+        );
+        let plain = grouprec_device::flex();
+        let on = |t: Tensor<3>| t.inner().to_device(&plain);
+        assert_eq!(skin_tracked_route(&on(a.clone()), &w, &on(x.clone())), Err(Fallback::NotFlex));
+        let nd = grouprec_device::ndarray().autodiff();
+        let (a_nd, x_nd) = (tensor([n, nj, 12], 1, &nd), tensor([n, 3, nv], 3, &nd));
+        assert_eq!(
+            skin_tracked_route(&a_nd, &tensor([nj, nv], 2, &nd), &x_nd),
+            Err(Fallback::NotFlex)
+        );
+        assert_eq!(
+            skin_tracked_route(&a, &tensor([nj, nv + 1], 2, &autodiff), &x),
+            Err(Fallback::Shape)
+        );
+    });
+    with_kernels(BURN, || {
+        assert_eq!(skin_tracked_route(&a, &w, &x), Err(Fallback::Disabled(BURN)));
+    });
+}
