@@ -25,6 +25,7 @@
 //! | paper Eq. 11, `L_smpl` on `[β, θ]` | [`pose_loss`] + 0.001 · [`betas_loss`] (see [`LossWeights::paper`]) |
 //! | paper Eq. 9, `L = λ1 L_reproj + λ2 L_smpl + λ3 L_joint + λ4 L_crowd` | [`compute`] with [`LossWeights::paper`] |
 //! | `modules.LossLoader` (every term ×60, summed) | [`compute`] with [`LossWeights::official`] |
+//! | paper §4 pseudo ground truth, CrowdRec `pseudo_train` (`SMPL_Loss Keyp_Loss Height_Loss`) | [`fit_loss`] with [`FitWeights::crowdrec`] |
 //!
 //! `LossLoader`'s `train_loss` names map to [`LossWeights`] fields: `SMPL_Loss` → `pose` and
 //! `betas`, `Keyp_Loss` → `keypoints_2d`, `Mesh_Loss` → `vertices`, `Joint_Loss` → `joints_3d`,
@@ -33,6 +34,7 @@
 #![warn(missing_docs)]
 
 mod crowd;
+mod fit;
 mod joint_3d;
 mod keypoint_2d;
 mod mask;
@@ -43,6 +45,10 @@ mod smpl_param;
 mod terms;
 
 pub use crowd::{crowd_loss_code, crowd_loss_paper, image_membership};
+pub use fit::{
+    FitInput, FitTerms, FitWeights, fit_loss, height_loss, keypoint_fit_loss, rotation_prior_loss,
+    shape_prior_loss,
+};
 pub use joint_3d::{joint_3d_loss, joint_abs_loss};
 pub use keypoint_2d::{KEYPOINT_DROP_THRESHOLD, keypoint_2d_loss};
 pub use mesh::vertex_loss;
