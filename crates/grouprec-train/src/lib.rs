@@ -21,6 +21,7 @@
 #![warn(missing_docs)]
 
 pub mod adamw;
+pub mod annotate;
 pub mod checkpoint;
 pub mod config;
 pub mod eval_split;
