@@ -16,6 +16,7 @@
 //!   is ≈ 100 MB with the GPU backends, and the bundle must fit in 64 MiB with the fixtures.
 
 mod all;
+mod annotate;
 mod common;
 mod crowd;
 mod flops;
@@ -74,6 +75,13 @@ enum Command {
         grouprec-bench track\n  \
         grouprec-bench track --people 30 --clips 3 --pose-noise 0.1")]
     Track(track::TrackArgs),
+    /// Pseudo ground truth by per-image fine-tuning (CrowdRec's recipe) on the synthetic test
+    /// split, whose 3D truth is known: the network alone, annotation without and with the crowd
+    /// term; MPJPE / PA-MPJPE / PVE, PCOD, reprojection error, time per image.
+    #[command(after_help = "Examples:\n  \
+        grouprec-bench annotate --weights output/demo\n  \
+        grouprec-bench annotate --weights output/demo --images 10 --first-iterations 100 --later-iterations 50")]
+    Annotate(annotate::AnnotateArgs),
     /// The host convolution kernels (Winograd, im2col + GEMM, fused conv + BN + activation)
     /// against burn's operations, per layer of HRNet-W48, ResNet-50 and YOLOX-X.
     #[command(after_help = "Examples:\n  \
@@ -126,6 +134,7 @@ fn main() -> ExitCode {
         Command::Infer(args) => infer::run(&args),
         Command::Kernels(args) => kernels::run(&args),
         Command::Track(args) => track::run(&args),
+        Command::Annotate(args) => annotate::run(&args),
         Command::Parity { reference, device, float, only } => {
             let options = grouprec_parity::RunOptions { precision: float, only };
             match parity(&reference, device, &options) {

@@ -379,7 +379,7 @@ fn fifth_lowest(losses: &[f64]) -> f64 {
 
 /// Person `i`'s mean pixel distance between predicted (`[n · 26 · 2]`) and target
 /// (`[n · 26 · 3]`) keypoints in box units, over the targets of positive confidence.
-fn reprojection_px(pred: &[f32], target: &[f32], i: usize, b: f32) -> f64 {
+pub(crate) fn reprojection_px(pred: &[f32], target: &[f32], i: usize, b: f32) -> f64 {
     let (mut sum, mut count) = (0.0f64, 0usize);
     for j in 0..KEYPOINTS {
         let (p, t) = ((i * KEYPOINTS + j) * 2, (i * KEYPOINTS + j) * 3);

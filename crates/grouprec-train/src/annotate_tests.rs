@@ -137,3 +137,29 @@ fn ground_truth_keypoints_become_box_units() {
     assert!((fb.keypoints[k] - raw[k] * 256.0 / (200.0 * scale)).abs() < 1e-6);
     assert_eq!(fb.keypoints[k + 2], raw[k + 2], "confidence unchanged");
 }
+
+#[test]
+fn keypoint_noise_moves_and_downweights_as_configured() {
+    use crate::annotate_eval::{KeypointNoise, noisy_targets};
+    let f = fixture(50);
+    let batch = f.images[0][0].clone();
+    let exact = FitBatch::from_ground_truth(batch.clone());
+    let mut rng = grouprec_rng::SplitMix64(9);
+    let none = KeypointNoise { sigma_px: 0.0, occluded_fraction: 0.0, ..KeypointNoise::default() };
+    assert_eq!(noisy_targets(&batch, &none, &mut rng).keypoints, exact.keypoints);
+    let all = KeypointNoise { occluded_fraction: 1.0, ..KeypointNoise::default() };
+    let noisy = noisy_targets(&batch, &all, &mut rng).keypoints;
+    let scales = batch.gather(&batch.scale, 1);
+    let mut moved = Vec::new();
+    for (k, (n, e)) in noisy.chunks(3).zip(exact.keypoints.chunks(3)).enumerate() {
+        if e[2] > 0.0 {
+            assert_eq!(n[2], 0.2, "an occluded keypoint's confidence");
+            let b = 200.0 * scales[k / 26];
+            moved.push(f64::from((n[0] - e[0]) * b));
+        } else {
+            assert_eq!(n, e, "a keypoint of confidence 0 stays");
+        }
+    }
+    let rms = (moved.iter().map(|d| d * d).sum::<f64>() / moved.len() as f64).sqrt();
+    assert!((rms - 15.0).abs() < 4.0, "x offsets of σ = 15 px: rms {rms:.1}");
+}

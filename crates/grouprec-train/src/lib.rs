@@ -22,6 +22,7 @@
 
 pub mod adamw;
 pub mod annotate;
+pub mod annotate_eval;
 pub mod checkpoint;
 pub mod config;
 pub mod eval_split;

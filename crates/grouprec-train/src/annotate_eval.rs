@@ -1,0 +1,245 @@
+//! The measured effect of annotation where the 3D truth is known (issue 27, item 3): the
+//! synthetic crowds' test images are annotated from their ground-truth 2D keypoints, made
+//! noisy as a 2D detector's are, and the fits are scored against the 3D truth beside the
+//! network's own prediction.
+//!
+//! Noise ([`KeypointNoise`]): every keypoint moves by an isotropic Gaussian of
+//! [`KeypointNoise::sigma_px`] pixels; a [`KeypointNoise::occluded_fraction`] of each person's
+//! keypoints, drawn at random, is treated as occluded — moved by
+//! [`KeypointNoise::occluded_sigma_px`] and given confidence [`KeypointNoise::occluded_conf`]
+//! (a 2D detector's guess at a hidden joint). Keypoints of confidence 0 stay as they are.
+//!
+//! Scores ([`Score`]): MPJPE / PA-MPJPE / PVE as `grouprec train` reports them (Halpe-26
+//! ground truth, LSP-14 hip-aligned, mean of batch means), and PCOD, the official percentage
+//! of correctly ordered depth pairs per image (camera-frame translation depth, GigaCrowd's
+//! equal band), averaged over images with at least two people.
+
+use std::time::Instant;
+
+use burn::prelude::*;
+use grouprec_data::sample::{Batch, host_tensor};
+use grouprec_eval::BatchInput;
+use grouprec_eval::metrics::{PcodInput, pcod_official};
+use grouprec_model::GumbelNoise;
+use grouprec_model::full::GroupRec;
+use grouprec_rng::{SplitMix64, unit_f64};
+use grouprec_smpl::{Pose, SmplInput};
+use serde::{Deserialize, Serialize};
+
+use crate::TrainError;
+use crate::annotate::{Annotator, FitBatch, PersonFit, to_box_units};
+use crate::step::{EvalBody, EvalSummary, Scores};
+
+/// How the ground-truth keypoints are degraded before annotation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct KeypointNoise {
+    /// Standard deviation of every keypoint's offset, px.
+    pub sigma_px: f64,
+    /// Fraction of each person's keypoints treated as occluded.
+    pub occluded_fraction: f64,
+    /// Standard deviation of an occluded keypoint's offset, px.
+    pub occluded_sigma_px: f64,
+    /// Confidence of an occluded keypoint.
+    pub occluded_conf: f32,
+    /// Seed of the draws.
+    pub seed: u64,
+}
+
+impl Default for KeypointNoise {
+    fn default() -> Self {
+        KeypointNoise {
+            sigma_px: 3.0,
+            occluded_fraction: 0.2,
+            occluded_sigma_px: 15.0,
+            occluded_conf: 0.2,
+            seed: 1,
+        }
+    }
+}
+
+/// A standard normal draw (Box–Muller on two uniform draws).
+fn normal(rng: &mut SplitMix64) -> f64 {
+    let u1 = unit_f64(rng.next_u64()).max(f64::MIN_POSITIVE);
+    let u2 = unit_f64(rng.next_u64());
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// The batch's ground-truth keypoints with `noise` applied, as fit targets in box units.
+pub fn noisy_targets(batch: &Batch, noise: &KeypointNoise, rng: &mut SplitMix64) -> FitBatch {
+    let mut kp = batch.gather(&batch.gt_keypoints_2d, 26 * 3); // (p − c) / 256
+    for person in kp.chunks_mut(26 * 3) {
+        for k in person.chunks_mut(3) {
+            if k[2] <= 0.0 {
+                continue;
+            }
+            let occluded = unit_f64(rng.next_u64()) < noise.occluded_fraction;
+            let sigma = if occluded { noise.occluded_sigma_px } else { noise.sigma_px } / 256.0;
+            k[0] += (sigma * normal(rng)) as f32;
+            k[1] += (sigma * normal(rng)) as f32;
+            if occluded {
+                k[2] = noise.occluded_conf;
+            }
+        }
+    }
+    FitBatch { keypoints: to_box_units(batch, &kp), batch: batch.clone() }
+}
+
+/// One row of the study.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Score {
+    /// MPJPE / PA-MPJPE / PVE.
+    pub summary: EvalSummary,
+    /// Mean per-image PCOD in percent (`None` without an image of two people).
+    pub pcod: Option<f64>,
+    /// Mean reprojection error against the noisy keypoints of positive confidence, px.
+    pub reprojection_px: f64,
+    /// Mean forward passes per image (0 for the network's own prediction).
+    pub iterations_per_image: f64,
+    /// Wall seconds per image.
+    pub seconds_per_image: f64,
+}
+
+/// Host parameters of one person, as [`score`] reads them.
+struct Params<'a> {
+    pose: &'a [f32],
+    betas: &'a [f32],
+    trans: [f32; 3],
+}
+
+#[derive(Default)]
+struct Tally {
+    scores: Scores,
+    pcod: Vec<f64>,
+    reprojection: Vec<f64>,
+    iterations: usize,
+}
+
+impl Tally {
+    /// Scores one image's batches against the fitted parameters (people in batch order).
+    fn add_image(
+        &mut self,
+        batches: &[&Batch],
+        people: &[Params<'_>],
+        body: &EvalBody,
+        device: &Device,
+    ) {
+        let mut offset = 0;
+        let (mut gt_z, mut pred_z) = (Vec::new(), Vec::new());
+        for batch in batches {
+            let n = batch.num_people();
+            let fits = &people[offset..offset + n];
+            offset += n;
+            let pose: Vec<f32> = fits.iter().flat_map(|p| p.pose.iter().copied()).collect();
+            let betas: Vec<f32> = fits.iter().flat_map(|p| p.betas.iter().copied()).collect();
+            let pose = host_tensor(&pose, [n, 72], device);
+            let betas = host_tensor(&betas, [n, 10], device);
+            let out = body.smpl.forward(SmplInput {
+                betas,
+                pose: Pose::AxisAngle(pose),
+                translation: None,
+            });
+            if let Some(joints) = out.halpe {
+                let targets = batch.targets(device, &body.smpl);
+                self.scores.add(batch.num_joints, joints, out.vertices, &targets, body);
+            }
+            gt_z.extend(batch.gather(&batch.gt_cam_t, 3).chunks(3).map(|t| f64::from(t[2])));
+            pred_z.extend(fits.iter().map(|p| f64::from(p.trans[2])));
+        }
+        if let Some(p) = pcod_official(&PcodInput { gt_depths: &gt_z, pred_depths: &pred_z })
+            .and_then(|p| p.percent())
+        {
+            self.pcod.push(p);
+        }
+    }
+
+    fn finish(self, images: usize, seconds: f64) -> Score {
+        let mean = |v: &[f64]| {
+            let v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+            (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+        };
+        Score {
+            summary: self.scores.summary(),
+            pcod: mean(&self.pcod),
+            reprojection_px: mean(&self.reprojection).unwrap_or(f64::NAN),
+            iterations_per_image: self.iterations as f64 / images.max(1) as f64,
+            seconds_per_image: seconds / images.max(1) as f64,
+        }
+    }
+}
+
+/// The network's own prediction (no Gumbel noise) on each image's batches, scored; the
+/// reprojection error is against the same noisy keypoints the annotations fit.
+pub fn score_network(
+    model: &GroupRec,
+    images: &[Vec<FitBatch>],
+    body: &EvalBody,
+    device: &Device,
+) -> Result<Score, TrainError> {
+    let started = Instant::now();
+    let model = model.valid();
+    let mut tally = Tally::default();
+    for image in images {
+        let mut fits = Vec::new();
+        for fb in image {
+            let pred =
+                model.predict(&fb.batch.model_input(device), GumbelNoise::Off, &body.smpl)?;
+            let host = |t: Tensor<2>| t.into_data().try_to_vec::<f32>().unwrap_or_default();
+            let (pose, betas, cam_t) =
+                (host(pred.pred_pose), host(pred.pred_shape), host(pred.pred_cam_t));
+            let b: Vec<f32> = fb.batch.gather(&fb.batch.scale, 1);
+            let n = fb.batch.num_people();
+            let kp = host(pred.pred_keypoints_2d.reshape([n, 52]));
+            for i in 0..n {
+                let f = 256.0 / (200.0 * b[i]);
+                let kp_box: Vec<f32> = kp[i * 52..(i + 1) * 52].iter().map(|v| v * f).collect();
+                tally.reprojection.push(crate::annotate::reprojection_px(
+                    &kp_box,
+                    &fb.keypoints[i * 78..(i + 1) * 78],
+                    0,
+                    200.0 * b[i],
+                ));
+                fits.push(PersonFit {
+                    pose: pose[i * 72..(i + 1) * 72].to_vec(),
+                    betas: betas[i * 10..(i + 1) * 10].to_vec(),
+                    trans: [cam_t[i * 3], cam_t[i * 3 + 1], cam_t[i * 3 + 2]],
+                    reprojection_px: f64::NAN,
+                    initial_reprojection_px: f64::NAN,
+                });
+            }
+        }
+        add(&mut tally, image, &fits, body, device);
+    }
+    Ok(tally.finish(images.len(), started.elapsed().as_secs_f64()))
+}
+
+/// Every image annotated by `annotator` (on its autodiff device), the fits scored on the plain
+/// `device` through `body`.
+pub fn score_annotation(
+    annotator: &Annotator<'_>,
+    images: &[Vec<FitBatch>],
+    body: &EvalBody,
+    device: &Device,
+) -> Result<Score, TrainError> {
+    let started = Instant::now();
+    let mut tally = Tally::default();
+    for image in images {
+        let fit = annotator.fit_image(image)?;
+        tally.iterations += fit.batches.iter().map(|b| b.iterations).sum::<usize>();
+        tally.reprojection.extend(fit.people.iter().map(|p| p.reprojection_px));
+        add(&mut tally, image, &fit.people, body, device);
+    }
+    Ok(tally.finish(images.len(), started.elapsed().as_secs_f64()))
+}
+
+fn add(
+    tally: &mut Tally,
+    image: &[FitBatch],
+    fits: &[PersonFit],
+    body: &EvalBody,
+    device: &Device,
+) {
+    let batches: Vec<&Batch> = image.iter().map(|fb| &fb.batch).collect();
+    let params: Vec<Params<'_>> =
+        fits.iter().map(|p| Params { pose: &p.pose, betas: &p.betas, trans: p.trans }).collect();
+    tally.add_image(&batches, &params, body, device);
+}
