@@ -86,6 +86,7 @@ pub fn skin_host(
     if n == 0 || nv == 0 {
         return;
     }
+    let active = ActiveJoints::of(weights_t, nj, nv);
     let per_task = n.div_ceil(rayon::current_num_threads()).max(1);
     out.par_chunks_mut(per_task * 3 * nv).enumerate().for_each(|(task, out)| {
         let b0 = task * per_task;
@@ -93,6 +94,7 @@ pub fn skin_host(
         skin_bodies(
             &affine[b0 * nj * 12..][..bodies * nj * 12],
             weights_t,
+            &active,
             &v_posed[b0 * 3 * nv..][..bodies * 3 * nv],
             [bodies, nj, nv],
             out,
@@ -100,11 +102,49 @@ pub fn skin_host(
     });
 }
 
+/// Per group of `L` vertices, the joints with a nonzero weight on any of them, in joint order.
+///
+/// Skinning weights are sparse (SMPL: ≤ 4 joints per vertex; the fixtures' model: 2, ≈ 11 of
+/// 24 joints over 8 vertices), and every body shares them: the joints that move none of a
+/// group's vertices are found once per call instead of once per body. Skipping them skips
+/// additions of exact zeros, so the sums are the dense ones, term for term.
+#[derive(Debug)]
+pub(crate) struct ActiveJoints {
+    /// `starts[g]..starts[g + 1]` indexes `joints` for group `g`.
+    starts: Vec<usize>,
+    joints: Vec<usize>,
+}
+
+impl ActiveJoints {
+    pub(crate) fn of(weights_t: &[f32], nj: usize, nv: usize) -> Self {
+        let groups = nv.div_ceil(L);
+        let mut starts = Vec::with_capacity(groups + 1);
+        let mut joints = Vec::new();
+        starts.push(0);
+        for g in 0..groups {
+            let (v, nl) = (g * L, L.min(nv - g * L));
+            joints.extend(
+                (0..nj).filter(|&j| weights_t[j * nv + v..][..nl].iter().any(|w| *w != 0.0)),
+            );
+            starts.push(joints.len());
+        }
+        ActiveJoints { starts, joints }
+    }
+
+    /// The active joints of the group starting at vertex `v` (a multiple of `L`).
+    #[inline(always)]
+    pub(crate) fn at(&self, v: usize) -> &[usize] {
+        let g = v / L;
+        &self.joints[self.starts[g]..self.starts[g + 1]]
+    }
+}
+
 /// One thread's bodies, vertex block by vertex block.
 #[multiversion(targets("x86_64+avx+avx2+fma"))]
 fn skin_bodies(
     affine: &[f32],
     weights_t: &[f32],
+    active: &ActiveJoints,
     v_posed: &[f32],
     [n, nj, nv]: [usize; 3],
     out: &mut [f32],
@@ -119,14 +159,8 @@ fn skin_bodies(
                 let nl = L.min(v1 - v);
                 // t[e][l]: transform entry e (row-major [R | t]) of vertex v + l.
                 let mut t = [[0.0f32; L]; 12];
-                for j in 0..nj {
+                for &j in active.at(v) {
                     let w = lanes(&weights_t[j * nv + v..][..nl]);
-                    // Skinning weights are sparse (SMPL: ≤ 4 joints per vertex; the fixtures'
-                    // model: 2, ≈ 11 of 24 joints over 8 vertices): skip the joints that move
-                    // none of these vertices.
-                    if w == [0.0; L] {
-                        continue;
-                    }
                     for (e, t_e) in t.iter_mut().enumerate() {
                         let a = a_b[j * 12 + e];
                         for l in 0..L {

@@ -30,7 +30,7 @@ use rayon::prelude::*;
 
 use crate::host::HostData;
 use crate::select::{Fallback, Kernels, kernels};
-use crate::skinning::skin_host;
+use crate::skinning::{ActiveJoints, skin_host};
 
 /// Vertices per SIMD step (AVX2: 8 × f32), as in the forward kernel.
 const L: usize = 8;
@@ -208,16 +208,17 @@ pub fn skin_backward_host(
     if n == 0 || nv == 0 {
         return;
     }
+    let active = ActiveJoints::of(weights_t, nj, nv);
     d_affine.par_chunks_mut(nj * 12).zip(d_posed.par_chunks_mut(3 * nv)).enumerate().for_each(
         |(b, (da, dp))| {
             backward_body(
                 &affine[b * nj * 12..][..nj * 12],
                 weights_t,
+                &active,
                 &v_posed[b * 3 * nv..][..3 * nv],
                 &grad[b * 3 * nv..][..3 * nv],
                 [nj, nv],
-                da,
-                dp,
+                (da, dp),
             )
         },
     );
@@ -228,24 +229,22 @@ pub fn skin_backward_host(
 fn backward_body(
     a_b: &[f32],
     weights_t: &[f32],
+    active: &ActiveJoints,
     posed: &[f32],
     grad: &[f32],
     [nj, nv]: [usize; 2],
-    d_affine: &mut [f32],
-    d_posed: &mut [f32],
+    (d_affine, d_posed): (&mut [f32], &mut [f32]),
 ) {
     // acc[j * 12 + e][l]: lane l's share of ∂L/∂A_j entry e.
     let mut acc = vec![[0.0f32; L]; nj * 12];
     for v in (0..nv).step_by(L) {
         let nl = L.min(nv - v);
         let mut t = [[0.0f32; L]; 12];
-        for j in 0..nj {
+        // Sparse weights, as in the forward: a joint that moves none of these vertices adds
+        // nothing to either gradient.
+        let joints = active.at(v);
+        for &j in joints {
             let w = lanes(&weights_t[j * nv + v..][..nl]);
-            // Sparse weights, as in the forward: a joint that moves none of these vertices
-            // adds nothing to either gradient.
-            if w == [0.0; L] {
-                continue;
-            }
             for (e, t_e) in t.iter_mut().enumerate() {
                 let a = a_b[j * 12 + e];
                 for l in 0..L {
@@ -280,11 +279,8 @@ fn backward_body(
             }
             gh[4 * c + 3] = g[c];
         }
-        for j in 0..nj {
+        for &j in joints {
             let w = lanes(&weights_t[j * nv + v..][..nl]);
-            if w == [0.0; L] {
-                continue;
-            }
             for (e, gh_e) in gh.iter().enumerate() {
                 let acc_e = &mut acc[j * 12 + e];
                 for l in 0..L {
