@@ -15,7 +15,7 @@ use grouprec_data::config::{DataConfig, open_source};
 use grouprec_data::groups::{SmplHalpe, SmplJoints};
 use grouprec_data::loader::split_bounds;
 use grouprec_data::loader::{CropMode, Loader, LoaderOptions};
-use grouprec_data::sample::{Batch, GroupSample, Padding, collate_padded};
+use grouprec_data::sample::{Batch, GroupSample, GtTargets, Padding, collate_padded};
 use grouprec_losses::{LossWeights, compute};
 use grouprec_model::BackboneKind;
 use grouprec_model::GumbelNoise;
@@ -490,12 +490,37 @@ impl Trainer {
         self.step_inspect(batch, |_, _| {})
     }
 
+    /// [`Self::step`] with the batch's ground truth already computed by [`TargetMaker`]
+    /// (on another thread, while the previous step ran).
+    pub fn step_with_targets(
+        &mut self,
+        batch: &Batch,
+        targets: GtTargets,
+    ) -> Result<StepRecord, TrainError> {
+        self.step_full(batch, Some(targets), |_, _| {})
+    }
+
+    /// What computes a batch's ground truth off the training thread: the body model on the
+    /// plain device, the result moved onto the training device.
+    pub fn target_maker(&self) -> TargetMaker {
+        TargetMaker { body: self.eval_body.smpl.clone(), device: self.eval_device.clone() }
+    }
+
     /// [`Self::step`] that first shows `inspect` the model and the step's gradients (before
     /// clipping and before the update): the training golden reads the first step's gradients
     /// through it.
     pub fn step_inspect(
         &mut self,
         batch: &Batch,
+        inspect: impl FnOnce(&GroupRec, &GradientsParams),
+    ) -> Result<StepRecord, TrainError> {
+        self.step_full(batch, None, inspect)
+    }
+
+    fn step_full(
+        &mut self,
+        batch: &Batch,
+        targets: Option<GtTargets>,
         inspect: impl FnOnce(&GroupRec, &GradientsParams),
     ) -> Result<StepRecord, TrainError> {
         let params = self
@@ -509,7 +534,7 @@ impl Trainer {
             NoiseMode::Off => GumbelNoise::Off,
         };
         let pred = self.model.predict(&input, noise, &self.smpl)?;
-        let targets = batch.targets(&self.device, &self.smpl);
+        let targets = targets.unwrap_or_else(|| batch.targets(&self.device, &self.smpl));
         let terms = compute(&loss_input(targets, &pred), &self.weights);
         let losses: Vec<(String, f64)> =
             terms.scalars().into_iter().map(|(k, v)| (k.to_owned(), v)).collect();
@@ -614,8 +639,17 @@ impl Trainer {
             );
             let mut sums: Vec<(String, f64)> = Vec::new();
             let mut lr = first.lr;
-            for (i, batch) in batches.enumerate() {
-                let mut rec = self.step(&batch?)?;
+            // The next batch's ground truth (a SMPL forward pass, ≈ 12 % of a demo step) is
+            // computed on a second thread while this one steps: the step alone keeps about one
+            // of two cores busy. Same values as computing it in the step.
+            let maker = self.target_maker();
+            let mut batches = batches.map(|b| b.map(|b| (maker.begin(&b), b)));
+            let mut next = batches.next();
+            let mut i = 0;
+            while let Some(item) = next {
+                let (pending, batch) = item?;
+                next = batches.next();
+                let mut rec = self.step_with_targets(&batch, pending.finish()?)?;
                 rec.step = i;
                 lr = rec.lr;
                 log.step(&rec)?;
@@ -625,7 +659,8 @@ impl Trainer {
                 for ((_, s), (_, v)) in sums.iter_mut().zip(&rec.losses) {
                     *s += v;
                 }
-                progress.update(i + 1, &format!("loss {:.3} lr {:.2e}", rec.total(), rec.lr));
+                i += 1;
+                progress.update(i, &format!("loss {:.3} lr {:.2e}", rec.total(), rec.lr));
             }
             progress.finish();
             let losses = sums.into_iter().map(|(k, s)| (k, s / steps.max(1) as f64)).collect();
@@ -693,6 +728,52 @@ impl Trainer {
             test_best,
             scenes,
             output,
+        })
+    }
+}
+
+/// Computes batches' ground truth on a thread of its own ([`Trainer::target_maker`]).
+#[derive(Debug, Clone)]
+pub struct TargetMaker {
+    body: Smpl,
+    device: Device,
+}
+
+/// A batch's ground truth being computed ([`TargetMaker::begin`]).
+#[derive(Debug)]
+pub struct PendingTargets(std::thread::JoinHandle<GtTargets>);
+
+impl TargetMaker {
+    /// Starts computing `batch`'s ground truth on a new thread.
+    pub fn begin(&self, batch: &Batch) -> PendingTargets {
+        let (maker, batch) = (self.clone(), batch.clone());
+        PendingTargets(std::thread::spawn(move || maker.targets(&batch)))
+    }
+
+    /// `batch`'s ground truth on the training (autodiff) device.
+    pub fn targets(&self, batch: &Batch) -> GtTargets {
+        let t = batch.targets(&self.device, &self.body);
+        GtTargets {
+            gt_pose: Tensor::from_inner(t.gt_pose),
+            gt_betas: Tensor::from_inner(t.gt_betas),
+            gt_keypoints_2d: Tensor::from_inner(t.gt_keypoints_2d),
+            gt_vertices: Tensor::from_inner(t.gt_vertices),
+            gt_joints: Tensor::from_inner(t.gt_joints),
+            gt_cam_t: Tensor::from_inner(t.gt_cam_t),
+            has_smpl: Tensor::from_inner(t.has_smpl),
+            has_3d: Tensor::from_inner(t.has_3d),
+            valid: Tensor::from_inner(t.valid),
+        }
+    }
+}
+
+impl PendingTargets {
+    /// The ground truth, once computed.
+    pub fn finish(self) -> Result<GtTargets, TrainError> {
+        self.0.join().map_err(|_| {
+            TrainError::Data(grouprec_data::DataError::Batch(
+                "the thread computing a batch's ground truth panicked".into(),
+            ))
         })
     }
 }
