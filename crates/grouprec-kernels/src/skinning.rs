@@ -17,7 +17,7 @@ use crate::host::{HostData, output};
 use crate::select::{Fallback, Kernels, Operand, host_eligible, kernels};
 
 /// Vertices per SIMD step (AVX2: 8 × f32).
-const L: usize = 8;
+pub(crate) const L: usize = 8;
 
 /// Vertices per cache block: 24 joint-weight rows of this many vertices (24 KiB) stay in
 /// L1 while every body of a thread's share is skinned over them.
@@ -34,12 +34,22 @@ pub fn skin_route(
     if kernels == Kernels::BurnOnly {
         return Err(Fallback::Disabled(kernels));
     }
+    skin_dims(affine, weights_t, v_posed)?;
+    host_eligible(kernels, &[Operand::of(affine), Operand::of(weights_t), Operand::of(v_posed)])
+}
+
+/// `[n, J, V]` of operands the skinning kernels take: `[n, J, 12]`, `[J, V]`, `[n, 3, V]`.
+pub(crate) fn skin_dims(
+    affine: &Tensor<3>,
+    weights_t: &Tensor<2>,
+    v_posed: &Tensor<3>,
+) -> Result<[usize; 3], Fallback> {
     let [n, nj, twelve] = affine.dims();
     let [nj_w, nv] = weights_t.dims();
     if twelve != 12 || nj_w != nj || v_posed.dims() != [n, 3, nv] {
         return Err(Fallback::Shape);
     }
-    host_eligible(kernels, &[Operand::of(affine), Operand::of(weights_t), Operand::of(v_posed)])
+    Ok([n, nj, nv])
 }
 
 /// `v_c = Σ_k (Σ_j w_jv · A_j[c, k]) · [x, y, z, 1]_k` on the host where [`skin_route`]
@@ -188,7 +198,7 @@ fn skin_bodies(
 
 /// Up to `L` values as a lane vector, zeros past them.
 #[inline(always)]
-fn lanes(values: &[f32]) -> [f32; L] {
+pub(crate) fn lanes(values: &[f32]) -> [f32; L] {
     let mut v = [0.0f32; L];
     match <&[f32; L]>::try_from(values) {
         Ok(full) => v = *full,

@@ -30,10 +30,7 @@ use rayon::prelude::*;
 
 use crate::host::HostData;
 use crate::select::{Fallback, Kernels, kernels};
-use crate::skinning::{ActiveJoints, skin_host};
-
-/// Vertices per SIMD step (AVX2: 8 × f32), as in the forward kernel.
-const L: usize = 8;
+use crate::skinning::{ActiveJoints, L, lanes, skin_dims, skin_host};
 
 /// The autodiff backend a training device on burn-flex runs (`Device::flex().autodiff()`,
 /// no gradient checkpointing).
@@ -52,9 +49,8 @@ pub fn skin_tracked_route(
     if kernels == Kernels::BurnOnly {
         return Err(Fallback::Disabled(kernels));
     }
-    let [n, nj, twelve] = affine.dims();
-    let [nj_w, nv] = weights_t.dims();
-    if twelve != 12 || nj_w != nj || v_posed.dims() != [n, 3, nv] || n == 0 || nv == 0 {
+    let [n, _, nv] = skin_dims(affine, weights_t, v_posed)?;
+    if n == 0 || nv == 0 {
         return Err(Fallback::Shape);
     }
     if weights_t.is_tracked() {
@@ -292,15 +288,4 @@ fn backward_body(
     for (d, a) in d_affine.iter_mut().zip(&acc) {
         *d = a.iter().sum();
     }
-}
-
-/// Up to `L` values as a lane vector, zeros past them.
-#[inline(always)]
-fn lanes(values: &[f32]) -> [f32; L] {
-    let mut v = [0.0f32; L];
-    match <&[f32; L]>::try_from(values) {
-        Ok(full) => v = *full,
-        Err(_) => v[..values.len()].copy_from_slice(values),
-    }
-    v
 }

@@ -38,7 +38,7 @@ pub fn image_membership(valid: Tensor<2>, n: usize) -> Tensor<2> {
 }
 
 /// Per person: unit up vector `l_k` (ankles' midpoint → head top) and hip midpoint, both `[n, 3]`.
-fn up_and_hips(joints: Tensor<3>) -> (Tensor<2>, Tensor<2>) {
+pub(crate) fn up_and_hips(joints: Tensor<3>) -> (Tensor<2>, Tensor<2>) {
     let [n, _, _] = joints.dims();
     let joint = |i: usize| joints.clone().narrow(1, i, 1).reshape([n, 3]);
     let bottom = (joint(halpe::LEFT_ANKLE) + joint(halpe::RIGHT_ANKLE)) / 2.0;
@@ -49,7 +49,11 @@ fn up_and_hips(joints: Tensor<3>) -> (Tensor<2>, Tensor<2>) {
 }
 
 /// Σ_b std_b / B for `d[b, k] = roots_k · directions_b`, the std unbiased over image b's rows.
-fn mean_image_std(membership: Tensor<2>, roots: Tensor<2>, directions: Tensor<2>) -> Tensor<1> {
+pub(crate) fn mean_image_std(
+    membership: Tensor<2>,
+    roots: Tensor<2>,
+    directions: Tensor<2>,
+) -> Tensor<1> {
     let [b, _] = membership.dims();
     let counts = membership.clone().sum_dim(1); // [B, 1]
     let d = directions.matmul(roots.transpose()); // [B, n]

@@ -16,8 +16,8 @@ use burn::prelude::*;
 use grouprec_smpl::joints::halpe;
 use serde::{Deserialize, Serialize};
 
-use crate::crowd::image_membership;
-use crate::mask::{safe_norm, zero};
+use crate::crowd::{image_membership, mean_image_std, up_and_hips};
+use crate::mask::zero;
 
 /// The terms' weights, the global ×60 included.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -175,23 +175,15 @@ pub fn keypoint_fit_loss(pred: Tensor<3>, target: Tensor<3>) -> Tensor<1> {
 /// - returns `[1]`
 pub fn height_loss(joints_cam: Tensor<3>, valid: Tensor<2>) -> Tensor<1> {
     let [n, _, _] = joints_cam.dims();
-    let [b, _] = valid.dims();
-    if n == 0 || b == 0 {
+    if n == 0 || valid.dims()[0] == 0 {
         return zero(&joints_cam.device());
     }
     let membership = image_membership(valid, n); // [B, n]
-    let joint = |i: usize| joints_cam.clone().narrow(1, i, 1).reshape([n, 3]);
-    let bottom = (joint(halpe::LEFT_ANKLE) + joint(halpe::RIGHT_ANKLE)) / 2.0;
-    let axis = joint(halpe::HEAD_TOP) - bottom;
-    let up = axis.clone() / safe_norm(axis); // [n, 3]
-    let counts = membership.clone().sum_dim(1); // [B, 1]
-    let mean_up = membership.clone().matmul(up) / counts.clone().clamp_min(1.0); // [B, 3]
-    let d = mean_up.matmul(joint(halpe::PELVIS).transpose()); // [B, n]
-    let mean = (membership.clone() * d.clone()).sum_dim(1) / counts.clone().clamp_min(1.0);
-    let var = (membership * (d - mean).square()).sum_dim(1) / (counts.clone() - 1.0).clamp_min(1.0);
-    let degenerate = counts.lower_equal_elem(1.0).bool_or(var.clone().lower_equal_elem(0.0));
-    let std = var.mask_fill(degenerate.clone(), 1.0).sqrt().mask_fill(degenerate, 0.0);
-    std.sum() / b as f64
+    let pelvis = joints_cam.clone().narrow(1, halpe::PELVIS, 1).reshape([n, 3]);
+    let (up, _) = up_and_hips(joints_cam);
+    let counts = membership.clone().sum_dim(1).clamp_min(1.0); // [B, 1]
+    let mean_up = membership.clone().matmul(up) / counts; // [B, 3], not renormalised
+    mean_image_std(membership, pelvis, mean_up)
 }
 
 #[cfg(test)]
