@@ -91,11 +91,18 @@ pub fn skin_tracked(
     let primitive =
         |t: &Tensor<3>| t.clone().try_into_primitive::<Ad>().map_err(|_| Fallback::NotFlex);
     let (a, p) = (primitive(affine)?, primitive(v_posed)?);
-    let weights = HostData::of(weights_t);
-    let Some(w) = weights.as_f32() else { return Err(Fallback::NotF32) };
+    // The model's own weight buffer where it lives on burn-flex (a reference-count increment;
+    // a copy per step otherwise).
+    let weights_t = match HostData::of(weights_t) {
+        HostData::Flex(flex) => flex,
+        HostData::Copied(data) => FlexTensor::from_data(data),
+    };
+    if weights_t.as_slice::<f32>().is_none() {
+        return Err(Fallback::NotF32);
+    }
     let state = SkinState {
         affine: contiguous(a.primitive()),
-        weights_t: FlexTensor::from_data(TensorData::new(w.to_vec(), [nj, nv])),
+        weights_t,
         v_posed: contiguous(p.primitive()),
         dims: [n, nj, nv],
     };

@@ -164,14 +164,39 @@ pub fn to_box_units(batch: &Batch, keypoints_256: &[f32]) -> Vec<f32> {
     out
 }
 
-/// One forward pass's prediction on the host, valid people row-major: `[n · 72]` pose,
-/// `[n · 10]` betas, `[n · 3]` translation, `[n · 26 · 2]` keypoints in box units.
+/// One forward pass's prediction, detached, valid people row-major: `[n, 72]` pose, `[n, 10]`
+/// betas, `[n, 3]` translation, `[n, 26 · 2]` keypoints in box units.
+#[derive(Debug)]
+struct Forward {
+    pose: Tensor<2>,
+    betas: Tensor<2>,
+    cam_t: Tensor<2>,
+    keypoints: Tensor<2>,
+}
+
+/// [`Forward`]'s values on the host.
 #[derive(Debug, Default)]
 struct HostForward {
     pose: Vec<f32>,
     betas: Vec<f32>,
     cam_t: Vec<f32>,
     keypoints: Vec<f32>,
+}
+
+impl Forward {
+    fn host(self) -> HostForward {
+        HostForward {
+            pose: host(self.pose),
+            betas: host(self.betas),
+            cam_t: host(self.cam_t),
+            keypoints: host(self.keypoints),
+        }
+    }
+}
+
+/// A tensor's f32 values (empty for another dtype).
+fn host(t: Tensor<2>) -> Vec<f32> {
+    t.into_data().try_to_vec::<f32>().unwrap_or_default()
 }
 
 /// Per-image fine-tuning of a trained model.
@@ -256,8 +281,10 @@ impl<'a> Annotator<'a> {
         let valid = Tensor::<2>::ones([1, people], device);
         let mut prior: Option<Tensor<4>> = None;
         let mut losses: Vec<f64> = Vec::new();
-        let mut kept: Option<HostForward> = None;
-        let mut initial_kp: Option<Vec<f32>> = None;
+        // The kept forward pass stays on the device (detached) until the fit ends: one host
+        // copy per batch, not one per iteration.
+        let mut kept: Option<Forward> = None;
+        let mut initial_kp: Option<Tensor<2>> = None;
         let (mut count, mut not_fitted, mut capped) = (0usize, true, false);
         while count < n || not_fitted {
             if count >= self.settings.max_iterations {
@@ -296,17 +323,14 @@ impl<'a> Annotator<'a> {
                     last_good: None,
                 });
             }
-            let host = |t: Tensor<2>| t.into_data().try_to_vec::<f32>().unwrap_or_default();
-            let kp = kp_box.reshape([people, KEYPOINTS * 2]);
-            kept = Some(HostForward {
-                pose: host(pred.pred_pose.clone().inner()),
-                betas: host(pred.pred_shape.clone().inner()),
-                cam_t: host(pred.pred_cam_t.clone().inner()),
-                keypoints: host(kp.inner()),
-            });
-            if initial_kp.is_none() {
-                initial_kp = kept.as_ref().map(|k| k.keypoints.clone());
-            }
+            let forward = Forward {
+                pose: pred.pred_pose.clone().inner(),
+                betas: pred.pred_shape.clone().inner(),
+                cam_t: pred.pred_cam_t.clone().inner(),
+                keypoints: kp_box.reshape([people, KEYPOINTS * 2]).inner(),
+            };
+            initial_kp.get_or_insert_with(|| forward.keypoints.clone());
+            kept = Some(forward);
             losses.push(loss);
             if count > n && loss < fifth_lowest(&losses) {
                 not_fitted = false;
@@ -317,8 +341,9 @@ impl<'a> Annotator<'a> {
             schedule.batch_step()?;
             count += 1;
         }
-        let HostForward { pose, betas, cam_t, keypoints: kp } = kept.unwrap_or_default();
-        let initial_kp = initial_kp.unwrap_or_default();
+        let HostForward { pose, betas, cam_t, keypoints: kp } =
+            kept.map(Forward::host).unwrap_or_default();
+        let initial_kp = initial_kp.map(host).unwrap_or_default();
         let fits = (0..people)
             .map(|i| PersonFit {
                 pose: pose.get(i * 72..(i + 1) * 72).map(<[f32]>::to_vec).unwrap_or_default(),

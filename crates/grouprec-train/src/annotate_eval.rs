@@ -21,13 +21,14 @@ use grouprec_data::sample::{Batch, host_tensor};
 use grouprec_eval::BatchInput;
 use grouprec_eval::metrics::{PcodInput, pcod_official};
 use grouprec_model::GumbelNoise;
+use grouprec_model::decode::KEYPOINT_NORMALIZER;
 use grouprec_model::full::GroupRec;
 use grouprec_rng::{SplitMix64, unit_f64};
 use grouprec_smpl::{Pose, SmplInput};
 use serde::{Deserialize, Serialize};
 
 use crate::TrainError;
-use crate::annotate::{Annotator, FitBatch, PersonFit, to_box_units};
+use crate::annotate::{Annotator, FitBatch, PersonFit, reprojection_px, to_box_units};
 use crate::step::{EvalBody, EvalSummary, Scores};
 
 /// How the ground-truth keypoints are degraded before annotation.
@@ -73,7 +74,8 @@ pub fn noisy_targets(batch: &Batch, noise: &KeypointNoise, rng: &mut SplitMix64)
                 continue;
             }
             let occluded = unit_f64(rng.next_u64()) < noise.occluded_fraction;
-            let sigma = if occluded { noise.occluded_sigma_px } else { noise.sigma_px } / 256.0;
+            let sigma = if occluded { noise.occluded_sigma_px } else { noise.sigma_px }
+                / KEYPOINT_NORMALIZER;
             k[0] += (sigma * normal(rng)) as f32;
             k[1] += (sigma * normal(rng)) as f32;
             if occluded {
@@ -188,22 +190,19 @@ pub fn score_network(
                 (host(pred.pred_pose), host(pred.pred_shape), host(pred.pred_cam_t));
             let b: Vec<f32> = fb.batch.gather(&fb.batch.scale, 1);
             let n = fb.batch.num_people();
-            let kp = host(pred.pred_keypoints_2d.reshape([n, 52]));
+            // The model's (p − c) / 256 keypoints in box units, as the fit targets are.
+            let mut kp = host(pred.pred_keypoints_2d.reshape([n, 52]));
+            for (person, s) in kp.chunks_mut(52).zip(&b) {
+                person.iter_mut().for_each(|v| *v *= KEYPOINT_NORMALIZER as f32 / (200.0 * s));
+            }
             for i in 0..n {
-                let f = 256.0 / (200.0 * b[i]);
-                let kp_box: Vec<f32> = kp[i * 52..(i + 1) * 52].iter().map(|v| v * f).collect();
-                tally.reprojection.push(crate::annotate::reprojection_px(
-                    &kp_box,
-                    &fb.keypoints[i * 78..(i + 1) * 78],
-                    0,
-                    200.0 * b[i],
-                ));
+                let px = reprojection_px(&kp, &fb.keypoints, i, 200.0 * b[i]);
                 fits.push(PersonFit {
                     pose: pose[i * 72..(i + 1) * 72].to_vec(),
                     betas: betas[i * 10..(i + 1) * 10].to_vec(),
                     trans: [cam_t[i * 3], cam_t[i * 3 + 1], cam_t[i * 3 + 2]],
-                    reprojection_px: f64::NAN,
-                    initial_reprojection_px: f64::NAN,
+                    reprojection_px: px,
+                    initial_reprojection_px: px,
                 });
             }
         }
@@ -225,7 +224,6 @@ pub fn score_annotation(
     for image in images {
         let fit = annotator.fit_image(image)?;
         tally.iterations += fit.batches.iter().map(|b| b.iterations).sum::<usize>();
-        tally.reprojection.extend(fit.people.iter().map(|p| p.reprojection_px));
         add(&mut tally, image, &fit.people, body, device);
     }
     Ok(tally.finish(images.len(), started.elapsed().as_secs_f64()))
@@ -238,6 +236,7 @@ fn add(
     body: &EvalBody,
     device: &Device,
 ) {
+    tally.reprojection.extend(fits.iter().map(|p| p.reprojection_px));
     let batches: Vec<&Batch> = image.iter().map(|fb| &fb.batch).collect();
     let params: Vec<Params<'_>> =
         fits.iter().map(|p| Params { pose: &p.pose, betas: &p.betas, trans: p.trans }).collect();
