@@ -17,10 +17,13 @@
 //! | GigaCrowd / LargeCrowd scene JSON + params | [`gigacrowd::GigaCrowd`] |
 //! | COCO / CrowdPose keypoint JSON | [`coco::CocoKeypoints`] |
 //! | COCO results (detections) JSON | [`detections::Detections`] |
+//! | AlphaPose results / COCO keypoint JSON (annotation input) | [`keypoint_file::KeypointFile`] |
+//! | writing `annot/*.pkl` | [`official::write`] |
 //!
 //! Modules:
 //! - [`annotation`]: what every reader produces and the [`annotation::Dataset`] trait.
 //! - [`sample`]: official per-person ground truth and the padded `(B, N)` batch.
+//! - [`keypoint_file`]: 2D keypoints of photos (AlphaPose, COCO, CrowdPose) for annotation.
 //! - [`joints`]: index maps from each dataset's skeleton to Halpe-26, LSP-14 and BEV-14.
 //! - [`groups`]: frames → group samples (`create_data`).
 //! - [`loader`]: seeded epochs, dataset mixing, multi-threaded prefetch, crops.
@@ -73,6 +76,7 @@ pub mod gigacrowd;
 pub mod groups;
 pub mod joints;
 pub mod jta;
+pub mod keypoint_file;
 pub mod loader;
 pub mod memory;
 pub mod official;

@@ -9,6 +9,7 @@
 //! |---|---|
 //! | `halpe_joints_2d` (26×3, px + conf) | [`PersonAnnotation::keypoints_2d`] (Halpe-26) |
 //! | `pose` (72), `betas` (10) | [`PersonAnnotation::smpl`] (required, as `np.array` of them is taken even for joint datasets) |
+//! | `trans` (3; not in the official files: `grouprec annotate` writes the fit's) | [`SmplParams::translation`] (optional; the ground truth still estimates the translation from the 2D keypoints, as the official loader does) |
 //! | `intri` (9 or 3×3) | [`PersonAnnotation::focal`] = `intri[0][0]`; the frame's intrinsics from the first person |
 //! | `bbox` (4) | [`PersonAnnotation::bbox`] |
 //! | `gt_box_cliff_features_hr48` (2048) | [`PersonAnnotation::feature`] (optional here: crop-mode files lack it) |
@@ -26,6 +27,8 @@
 //! [`Relation_Feature_Data`]: crate::groups
 
 use std::path::{Path, PathBuf};
+
+pub mod write;
 
 use grouprec_pickle::Value;
 use serde::{Deserialize, Serialize};
@@ -367,6 +370,10 @@ fn read_person(
         ));
     }
     let bbox = fixed::<4>(file, record, "bbox", get("bbox")?)?;
+    let translation = match person.get("trans") {
+        None | Some(Value::None) => None,
+        Some(v) => Some(fixed::<3>(file, record, "trans", v)?),
+    };
     let center = fixed::<2>(file, record, "gt_center", get("gt_center")?)?;
     let [scale] = fixed::<1>(file, record, "gt_patch_scale", get("gt_patch_scale")?)?;
     let feature = match person.get("gt_box_cliff_features_hr48") {
@@ -427,7 +434,7 @@ fn read_person(
             bbox: Some(bbox),
             keypoints_2d: Some(keypoints_2d),
             joints_3d: joints3d,
-            smpl: Some(SmplParams { pose, betas, translation: None }),
+            smpl: Some(SmplParams { pose, betas, translation }),
             focal: Some(focal),
             crop: Some(CropWindow { center, scale }),
             feature,

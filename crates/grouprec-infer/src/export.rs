@@ -46,6 +46,7 @@ pub fn image_result(context: ResultContext, rec: &Reconstruction) -> ImageResult
             keypoints_2d: p.keypoints_2d.clone(),
             joints_3d: p.joints_3d.clone(),
             track_id: p.track_id,
+            fit: None,
         })
         .collect();
     ImageResult {
@@ -57,6 +58,7 @@ pub fn image_result(context: ResultContext, rec: &Reconstruction) -> ImageResult
         joint_names: context.joint_names,
         people,
         skipped: rec.skipped.clone(),
+        fit: None,
     }
 }
 

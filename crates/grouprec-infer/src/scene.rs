@@ -186,19 +186,21 @@ pub fn side_view(
     faces: &[[u32; 3]],
     camera: ImageCamera,
 ) -> Result<RgbImage, InferError> {
-    orbit_view(image, rec, faces, camera, |c, points| c.side_view(points))
+    orbit_view(rec, faces, side_view_camera(image, rec, camera))
 }
 
-/// The crowd on a white canvas seen by `view` of the image camera (framed by [`fit_points`]).
+/// The camera [`side_view`] draws `rec` with (for placing labels on the picture).
+pub fn side_view_camera(image: &RgbImage, rec: &Reconstruction, camera: ImageCamera) -> Camera {
+    render_camera(camera, image.width(), image.height()).side_view(fit_points(rec))
+}
+
+/// The crowd on a white canvas seen by the orbiting camera `cam` (framed by [`fit_points`]).
 fn orbit_view(
-    image: &RgbImage,
     rec: &Reconstruction,
     faces: &[[u32; 3]],
-    camera: ImageCamera,
-    view: fn(&Camera, &mut dyn Iterator<Item = [f32; 3]>) -> Camera,
+    cam: Camera,
 ) -> Result<RgbImage, InferError> {
     let scene = meshes(rec, faces);
-    let cam = view(&render_camera(camera, image.width(), image.height()), &mut fit_points(rec));
     let options = RenderOptions { alpha: 1.0, ..RenderOptions::default() };
     Ok(to_rgb(&render(&scene, &cam, &options, None).map_err(render_error)?))
 }
@@ -212,7 +214,8 @@ pub fn top_view(
     faces: &[[u32; 3]],
     camera: ImageCamera,
 ) -> Result<RgbImage, InferError> {
-    orbit_view(image, rec, faces, camera, |c, points| c.top_view(points))
+    let cam = render_camera(camera, image.width(), image.height()).top_view(fit_points(rec));
+    orbit_view(rec, faces, cam)
 }
 
 /// The joint model's people as skeletons over the photo, one colour per person; `scale` maps

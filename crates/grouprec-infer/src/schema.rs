@@ -20,7 +20,8 @@ use crate::camera::ImageCamera;
 ///
 /// - 1: the first layout.
 /// - 2: `people[].track_id` (frames of a clip run with `--track`).
-pub const SCHEMA_VERSION: u32 = 2;
+/// - 3: `fit` and `people[].fit` (results of `grouprec annotate`).
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// One image's result.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -41,6 +42,54 @@ pub struct ImageResult {
     pub people: Vec<PersonResult>,
     /// Boxes that were given but could not be reconstructed (degenerate), with the reason.
     pub skipped: Vec<SkippedBox>,
+    /// How `grouprec annotate` fitted the people to their 2D keypoints; absent in `infer`'s
+    /// results.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fit: Option<ImageFitInfo>,
+}
+
+/// An annotated image's fit (`grouprec annotate`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ImageFitInfo {
+    /// What was fine-tuned: `full` (the network) or `head` (the relation head on the
+    /// pretrained backbone's features).
+    pub fine_tune: String,
+    /// Forward passes over all fit batches.
+    pub iterations: usize,
+    /// Mean over people of the fitted reprojection error, px (`null` without a keypoint of
+    /// positive confidence).
+    pub reprojection_px: Option<f64>,
+    /// The same for the network's own prediction (the first forward pass).
+    pub initial_reprojection_px: Option<f64>,
+    /// Per fit batch (people of one image are fitted together, at most 50 at a time).
+    pub batches: Vec<FitBatchInfo>,
+}
+
+/// One fit batch of an annotated image.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitBatchInfo {
+    /// People in the batch.
+    pub people: usize,
+    /// Forward passes run.
+    pub iterations: usize,
+    /// The objective at the first forward pass.
+    pub initial_loss: f64,
+    /// The objective at the last one (whose prediction is the result).
+    pub final_loss: f64,
+    /// True when the iteration cap ended the fit before the loss settled.
+    pub capped: bool,
+}
+
+/// One annotated person's fit (`grouprec annotate`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PersonFitInfo {
+    /// Mean distance between the fitted projection and the keypoints of positive confidence,
+    /// px (`null` without one).
+    pub reprojection_px: Option<f64>,
+    /// The same for the network's own prediction.
+    pub initial_reprojection_px: Option<f64>,
+    /// The fit batch the person was fitted in ([`ImageFitInfo::batches`]).
+    pub batch: usize,
 }
 
 /// The photo a result belongs to.
@@ -148,6 +197,9 @@ pub struct PersonResult {
     /// confirmed track.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub track_id: Option<u64>,
+    /// The fit (`grouprec annotate`); absent in `infer`'s results.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fit: Option<PersonFitInfo>,
 }
 
 /// Group sample and slot of a person.
