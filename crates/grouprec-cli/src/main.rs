@@ -1,6 +1,7 @@
 //! `grouprec`: the command-line front end — the only crate that parses arguments or picks a
 //! backend.
 
+mod annotate_cmd;
 mod args;
 mod data_cmd;
 mod error_line;
@@ -65,6 +66,9 @@ enum Command {
     /// Reconstruct the people of photos: JSON, smplx npz, OBJ + GLB meshes, overlay and
     /// side-view pictures per image.
     Infer(Box<infer_cmd::InferArgs>),
+    /// Pseudo ground truth for photos of crowds: the network fine-tuned onto each image's 2D
+    /// keypoints (paper §4), written as the official annotation pkl with review sheets.
+    Annotate(Box<annotate_cmd::AnnotateArgs>),
     /// Weight files of GroupRec models and YOLOX detectors: convert (burnpack ↔ official-key
     /// safetensors, from any checkpoint layout), inspect.
     Weights {
@@ -189,6 +193,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Train(a) => train_cmd::run(&a).map(|()| ExitCode::SUCCESS),
         Command::Eval(a) => eval_cmd::run(&a).map(|()| ExitCode::SUCCESS),
         Command::Infer(a) => infer_cmd::run(&a),
+        Command::Annotate(a) => annotate_cmd::run(&a).map(|()| ExitCode::SUCCESS),
         Command::Weights { command } => weights_cmd::run(&command).map(|()| ExitCode::SUCCESS),
         Command::Devices { float } => {
             print!("{}", grouprec_device::availability(float));

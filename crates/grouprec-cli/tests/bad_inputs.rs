@@ -1,4 +1,5 @@
 //! The bad-input matrix: every command that reads files from users (`train`, `eval`, `infer`,
+//! `annotate`,
 //! `weights convert`, `weights inspect`, `smpl convert`, `data stats`) against a missing file, an empty file, a
 //! truncated file, a directory where a file belongs, a file of the wrong kind, NaN / inf inside
 //! tensors, weights of another architecture, an output that cannot be written (a path under a
@@ -565,6 +566,70 @@ fn infer_inputs() {
         ],
     );
     assert_fails(&out, &["afile"]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `annotate`: bad keypoint files, a keypoint file for other photos, bad rejection files, a
+/// model that cannot annotate. Every case fails before any fit.
+#[test]
+fn annotate_inputs() {
+    let dir = scratch("annotate");
+    bad_files(&dir);
+    std::fs::copy(fixture("crop_source.png"), dir.join("photo.png")).unwrap();
+    let kp: Vec<String> = (0..26).map(|j| format!("{}, {}, 0.9", 10 + j, 20 + j)).collect();
+    let entry = |image: &str, values: &str| {
+        format!(r#"[{{"image_id": "{image}", "keypoints": [{values}], "box": [5, 5, 40, 60]}}]"#)
+    };
+    std::fs::write(dir.join("keypoints.json"), entry("photo.png", &kp.join(", "))).unwrap();
+    std::fs::write(dir.join("others.json"), entry("other.png", &kp.join(", "))).unwrap();
+    std::fs::write(dir.join("count.json"), entry("photo.png", "1, 2, 3, 4")).unwrap();
+    std::fs::write(dir.join("top.json"), br#"{"people": []}"#).unwrap();
+    std::fs::write(dir.join("truncated.json"), br#"[{"image_id": "photo.png", "keyp"#).unwrap();
+    std::fs::write(dir.join("reject_names.json"), br#"{"nobody.png": [0]}"#).unwrap();
+    std::fs::write(dir.join("reject_list.json"), br#"[0, 1]"#).unwrap();
+    let annotate = |keypoints: &str, extra: &[&str]| {
+        let mut args = vec![
+            "annotate",
+            "photo.png",
+            "--keypoints",
+            keypoints,
+            "--random-weights",
+            "--output",
+            "out",
+        ];
+        args.extend(extra);
+        run_in(&dir, &args)
+    };
+    assert_fails(&annotate("missing.json", &[]), &["missing.json"]);
+    assert_fails(&annotate("empty.json", &[]), &["empty.json"]);
+    assert_fails(&annotate("picture.json", &[]), &["picture.json"]);
+    assert_fails(&annotate("truncated.json", &[]), &["truncated.json"]);
+    assert_fails(&annotate("adir", &[]), &["adir"]);
+    assert_fails(&annotate("top.json", &[]), &["top.json", "top level"]);
+    assert_fails(&annotate("count.json", &[]), &["count.json", "entry 0", "4 values"]);
+    assert_fails(
+        &annotate("others.json", &[]),
+        &["others.json", "no entry for any of the 1 images"],
+    );
+    assert_fails(
+        &annotate("keypoints.json", &["--reject", "reject_names.json"]),
+        &["reject_names.json", "none of the images"],
+    );
+    assert_fails(
+        &annotate("keypoints.json", &["--reject", "reject_list.json"]),
+        &["reject_list.json", "dict of image name"],
+    );
+    assert_fails(&annotate("keypoints.json", &["--reject", "missing.json"]), &["missing.json"]);
+    assert_fails(
+        &annotate("keypoints.json", &["--model-config", "empty.toml"]),
+        &["empty.toml", "no [model]"],
+    );
+    std::fs::write(dir.join("joint.toml"), "[model]\nmodel = \"relation_joint\"\n").unwrap();
+    assert_fails(
+        &annotate("keypoints.json", &["--model-config", "joint.toml"]),
+        &["relation_joint", "SMPL"],
+    );
+    assert!(tree(&dir.join("out")).is_empty(), "{:?}", tree(&dir.join("out")));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -20,9 +20,18 @@
 //!   [`FitSettings::max_iterations`], which the released code does not have;
 //! - the result: each person's prediction of the last forward pass (before its update).
 //!
+//! What is fine-tuned ([`FineTune`]): every parameter (CrowdRec, [`FineTune::Full`]), with
+//! BatchNorm on its running statistics and dropout off (the released code's `model.eval()`):
+//! burn's layers take their training path on an autodiff device unless their training flag is
+//! off, so the annotator turns every flag off and leaves the parameters trainable. Or, for
+//! large crowds on the CPU, only the relation head ([`FineTune::Head`], a departure): the
+//! pretrained backbone's features are computed once per fit batch and the head is fine-tuned
+//! on them.
+//!
 //! The 2D keypoints and the prediction's projection are in box units, `(pixel − box centre) /
 //! b` with `b = 200 · scale` of the person's crop.
 
+use burn::module::{Flag, Module, ModuleMapper, Param};
 use burn::optim::GradientsParams;
 use burn::prelude::*;
 use grouprec_data::DataError;
@@ -42,7 +51,39 @@ use crate::adamw::{AdamW, AdamWConfig};
 use crate::schedule::{CyclicLrWithRestarts, ScheduleConfig};
 
 /// Halpe-26 keypoints per person.
-const KEYPOINTS: usize = 26;
+pub(crate) const KEYPOINTS: usize = 26;
+
+/// Which parameters the annotation fine-tunes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FineTune {
+    /// The whole network, backbone included (CrowdRec, EFT).
+    #[default]
+    Full,
+    /// The relation head on the pretrained backbone's features, computed once (a departure,
+    /// for large crowds on the CPU).
+    Head,
+}
+
+impl std::fmt::Display for FineTune {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Full => "full",
+            Self::Head => "head",
+        })
+    }
+}
+
+impl std::str::FromStr for FineTune {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "full" => Ok(Self::Full),
+            "head" => Ok(Self::Head),
+            other => Err(format!("fine-tune mode {other:?}: expected full or head")),
+        }
+    }
+}
 
 /// The fine-tuning recipe; [`Default`] is CrowdRec's GigaCrowd run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -72,6 +113,8 @@ pub struct FitSettings {
     pub max_people: usize,
     /// The objective's weights.
     pub weights: FitWeights,
+    /// What is fine-tuned.
+    pub fine_tune: FineTune,
 }
 
 impl Default for FitSettings {
@@ -88,6 +131,7 @@ impl Default for FitSettings {
             max_iterations: 2000,
             max_people: 50,
             weights: FitWeights::crowdrec(),
+            fine_tune: FineTune::Full,
         }
     }
 }
@@ -130,6 +174,19 @@ pub struct ImageFit {
     pub people: Vec<PersonFit>,
     /// Per fit batch.
     pub batches: Vec<BatchReport>,
+}
+
+/// Where a fit is, told after each forward pass ([`Annotator::fit_image_with`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FitProgress {
+    /// Fit batch of the image (0-based).
+    pub batch: usize,
+    /// Fit batches of the image.
+    pub batches: usize,
+    /// Forward passes of this batch so far.
+    pub iteration: usize,
+    /// The objective of the last one.
+    pub loss: f64,
 }
 
 /// One fit batch: a model input and, per valid person (row-major), 26 keypoints
@@ -226,8 +283,46 @@ impl<'a> Annotator<'a> {
 
     /// Fine-tunes the pretrained weights on one image's fit batches, in order.
     pub fn fit_image(&self, batches: &[FitBatch]) -> Result<ImageFit, TrainError> {
+        self.fit_image_with(batches, &mut |_| {})
+    }
+
+    /// [`Self::fit_image`], telling `progress` after each forward pass.
+    pub fn fit_image_with(
+        &self,
+        batches: &[FitBatch],
+        progress: &mut dyn FnMut(FitProgress),
+    ) -> Result<ImageFit, TrainError> {
+        Ok(self.fit_image_tuned(batches, progress)?.0)
+    }
+
+    /// [`Self::fit_image_with`], with the fine-tuned model (the head alone in the head mode)
+    /// as it is after the image's last update.
+    pub fn fit_image_tuned(
+        &self,
+        batches: &[FitBatch],
+        progress: &mut dyn FnMut(FitProgress),
+    ) -> Result<(ImageFit, GroupRec), TrainError> {
         let s = &self.settings;
-        let mut model = self.pretrained.clone();
+        let mut model = match s.fine_tune {
+            FineTune::Full => inference_layers(self.pretrained.clone()),
+            FineTune::Head => inference_layers(head_only(self.pretrained)),
+        };
+        let features;
+        let batches = match (s.fine_tune, &self.pretrained.backbone) {
+            (FineTune::Head, Some(_)) => {
+                features = batches
+                    .iter()
+                    .map(|fb| {
+                        Ok(FitBatch {
+                            batch: backbone_features(self.pretrained, &fb.batch, &self.device)?,
+                            keypoints: fb.keypoints.clone(),
+                        })
+                    })
+                    .collect::<Result<Vec<_>, TrainError>>()?;
+                &features[..]
+            }
+            _ => batches,
+        };
         let mut opt = AdamW::new(AdamWConfig::default());
         let mut weight_decay = s.weight_decay;
         let mut out = ImageFit { people: Vec::new(), batches: Vec::new() };
@@ -246,7 +341,11 @@ impl<'a> Annotator<'a> {
                 restart_period: period,
                 t_mult: s.t_mult,
             });
-            let (next, people, report) = self.fit_batch(model, &mut opt, &mut schedule, fb, n)?;
+            let tell = &mut |iteration, loss| {
+                progress(FitProgress { batch: k, batches: batches.len(), iteration, loss })
+            };
+            let (next, people, report) =
+                self.fit_batch(model, &mut opt, &mut schedule, (fb, n), tell)?;
             model = next;
             if let Some(p) = schedule.current() {
                 weight_decay = p.weight_decay;
@@ -254,7 +353,7 @@ impl<'a> Annotator<'a> {
             out.people.extend(people);
             out.batches.push(report);
         }
-        Ok(out)
+        Ok((out, model))
     }
 
     fn fit_batch(
@@ -262,8 +361,8 @@ impl<'a> Annotator<'a> {
         mut model: GroupRec,
         opt: &mut AdamW,
         schedule: &mut CyclicLrWithRestarts,
-        fb: &FitBatch,
-        n: usize,
+        (fb, n): (&FitBatch, usize),
+        progress: &mut dyn FnMut(usize, f64),
     ) -> Result<(GroupRec, Vec<PersonFit>, BatchReport), TrainError> {
         let batch = &fb.batch;
         let people = batch.num_people();
@@ -332,6 +431,7 @@ impl<'a> Annotator<'a> {
             initial_kp.get_or_insert_with(|| forward.keypoints.clone());
             kept = Some(forward);
             losses.push(loss);
+            progress(count + 1, loss);
             if count > n && loss < fifth_lowest(&losses) {
                 not_fitted = false;
             }
@@ -364,6 +464,47 @@ impl<'a> Annotator<'a> {
     }
 }
 
+/// Turns off every training flag of `model` (BatchNorm on running statistics, no dropout),
+/// its parameters still trainable: the released annotator's `model.eval()` on a model it
+/// still optimises.
+pub fn inference_layers(model: GroupRec) -> GroupRec {
+    struct Off;
+    impl ModuleMapper for Off {
+        fn map_flag(&mut self, flag: Param<Flag>) -> Param<Flag> {
+            flag.with_value(false)
+        }
+    }
+    model.map(&mut Off)
+}
+
+/// The relation head of `model` alone, as a `relation_head` model reading features.
+fn head_only(model: &GroupRec) -> GroupRec {
+    let mut config = model.config.clone();
+    config.model = grouprec_model::ModelKind::RelationHead;
+    GroupRec { backbone: None, head: model.head.clone(), config }
+}
+
+/// `batch` with the pretrained backbone's features of its crops in place of the crops
+/// (computed on `device` without autodiff); a feature batch is returned as it is.
+pub fn backbone_features(
+    model: &GroupRec,
+    batch: &Batch,
+    device: &Device,
+) -> Result<Batch, TrainError> {
+    if batch.crops.is_none() || model.backbone.is_none() {
+        return Ok(batch.clone());
+    }
+    let plain = device.clone().without_autodiff();
+    let prepared = model.valid().prepare(&batch.model_input(&plain))?;
+    let [_, _, dim] = prepared.head_input.features.dims();
+    let features = host3(prepared.head_input.features);
+    Ok(Batch { features, feature_dim: dim, crops: None, ..batch.clone() })
+}
+
+fn host3(t: Tensor<3>) -> Vec<f32> {
+    t.into_data().try_to_vec::<f32>().unwrap_or_default()
+}
+
 /// The fit batches of each image of `samples`: consecutive samples of one frame (dataset,
 /// sequence, frame) are one image, cut into batches of whole samples holding at most
 /// `max_people` people (a sample larger than that alone), padded as `padding` says.
@@ -376,23 +517,33 @@ pub fn image_batches(
         (&a.source.dataset, &a.source.sequence, &a.source.frame)
             == (&b.source.dataset, &b.source.sequence, &b.source.frame)
     };
-    let mut images = Vec::new();
-    for image in samples.chunk_by(same_image) {
-        let mut batches = Vec::new();
-        let mut start = 0;
-        while start < image.len() {
-            let mut end = start + 1;
-            let mut people = image[start].people.len();
-            while end < image.len() && people + image[end].people.len() <= max_people {
-                people += image[end].people.len();
-                end += 1;
-            }
-            batches.push(collate_padded(&image[start..end], padding)?);
-            start = end;
+    samples
+        .chunk_by(same_image)
+        .map(|image| {
+            fit_groups(image, max_people)
+                .into_iter()
+                .map(|range| collate_padded(&image[range], padding))
+                .collect()
+        })
+        .collect()
+}
+
+/// One image's samples cut into runs of whole samples holding at most `max_people` people
+/// (a sample larger than that alone): the samples of each fit batch.
+pub fn fit_groups(image: &[GroupSample], max_people: usize) -> Vec<std::ops::Range<usize>> {
+    let mut groups = Vec::new();
+    let mut start = 0;
+    while start < image.len() {
+        let mut end = start + 1;
+        let mut people = image[start].people.len();
+        while end < image.len() && people + image[end].people.len() <= max_people {
+            people += image[end].people.len();
+            end += 1;
         }
-        images.push(batches);
+        groups.push(start..end);
+        start = end;
     }
-    Ok(images)
+    groups
 }
 
 /// `np.sort(losses)[:5].max()`: the fifth-lowest loss, or the largest of fewer.

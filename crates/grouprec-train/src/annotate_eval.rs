@@ -17,18 +17,21 @@
 use std::time::Instant;
 
 use burn::prelude::*;
-use grouprec_data::sample::{Batch, host_tensor};
+use grouprec_data::DataError;
+use grouprec_data::sample::{Batch, GroupSample, host_tensor};
 use grouprec_eval::BatchInput;
 use grouprec_eval::metrics::{PcodInput, pcod_official};
 use grouprec_model::GumbelNoise;
 use grouprec_model::decode::KEYPOINT_NORMALIZER;
 use grouprec_model::full::GroupRec;
 use grouprec_rng::{SplitMix64, unit_f64};
-use grouprec_smpl::{Pose, SmplInput};
+use grouprec_smpl::{Pose, Smpl, SmplInput};
 use serde::{Deserialize, Serialize};
 
 use crate::TrainError;
-use crate::annotate::{Annotator, FitBatch, PersonFit, reprojection_px, to_box_units};
+use crate::annotate::{
+    Annotator, FitBatch, ImageFit, KEYPOINTS, PersonFit, reprojection_px, to_box_units,
+};
 use crate::step::{EvalBody, EvalSummary, Scores};
 
 /// How the ground-truth keypoints are degraded before annotation.
@@ -220,13 +223,26 @@ pub fn score_annotation(
     device: &Device,
 ) -> Result<Score, TrainError> {
     let started = Instant::now();
+    let fits =
+        images.iter().map(|image| annotator.fit_image(image)).collect::<Result<Vec<_>, _>>()?;
+    Ok(score_fits(images, &fits, body, device, started.elapsed().as_secs_f64()))
+}
+
+/// The fits of `images` (one [`ImageFit`] per image, in order) scored on the plain `device`
+/// through `body`; `seconds` is the time they took.
+pub fn score_fits(
+    images: &[Vec<FitBatch>],
+    fits: &[ImageFit],
+    body: &EvalBody,
+    device: &Device,
+    seconds: f64,
+) -> Score {
     let mut tally = Tally::default();
-    for image in images {
-        let fit = annotator.fit_image(image)?;
+    for (image, fit) in images.iter().zip(fits) {
         tally.iterations += fit.batches.iter().map(|b| b.iterations).sum::<usize>();
         add(&mut tally, image, &fit.people, body, device);
     }
-    Ok(tally.finish(images.len(), started.elapsed().as_secs_f64()))
+    tally.finish(images.len(), seconds)
 }
 
 fn add(
@@ -241,4 +257,71 @@ fn add(
     let params: Vec<Params<'_>> =
         fits.iter().map(|p| Params { pose: &p.pose, betas: &p.betas, trans: p.trans }).collect();
     tally.add_image(&batches, &params, body, device);
+}
+
+/// Copies of `samples` whose labels are the annotation's instead of the truth, as a dataset
+/// built from pseudo ground truth is: per person the fitted pose, betas and translation, the
+/// Halpe-26 joints of that body (zero translation, confidence 1), and as 2D labels the
+/// keypoints the fit saw (`images`' targets, back in `(p − c) / 256` units). The feature,
+/// box and camera stay, and the annotated torso centre is dropped (it is 3D truth).
+///
+/// `images` and `fits` are [`image_batches`](crate::annotate::image_batches) of `samples` and
+/// their fits, in order, so the people of all fits are the people of `samples` in order.
+pub fn pseudo_samples(
+    samples: &[GroupSample],
+    images: &[Vec<FitBatch>],
+    fits: &[ImageFit],
+    smpl: &Smpl,
+    device: &Device,
+) -> Result<Vec<GroupSample>, TrainError> {
+    let people: Vec<&PersonFit> = fits.iter().flat_map(|f| &f.people).collect();
+    let keypoints: Vec<&[f32]> =
+        images.iter().flatten().flat_map(|fb| fb.keypoints.chunks(KEYPOINTS * 3)).collect();
+    let total: usize = samples.iter().map(|s| s.people.len()).sum();
+    if people.len() != total || keypoints.len() != total {
+        return Err(TrainError::Data(DataError::Batch(format!(
+            "{} fitted people and {} keypoint sets for {total} people of the samples",
+            people.len(),
+            keypoints.len()
+        ))));
+    }
+    let n = total;
+    let pose: Vec<f32> = people.iter().flat_map(|p| p.pose.iter().copied()).collect();
+    let betas: Vec<f32> = people.iter().flat_map(|p| p.betas.iter().copied()).collect();
+    let joints = if n == 0 {
+        Vec::new()
+    } else {
+        let out = smpl.forward(SmplInput {
+            betas: host_tensor(&betas, [n, 10], device),
+            pose: Pose::AxisAngle(host_tensor(&pose, [n, 72], device)),
+            translation: None,
+        });
+        let halpe = out.halpe.ok_or_else(|| {
+            DataError::Batch("the body model has no Halpe-26 regressor".to_owned())
+        })?;
+        halpe.into_data().iter::<f32>().collect::<Vec<_>>()
+    };
+    let mut k = 0;
+    let mut out = samples.to_vec();
+    for sample in &mut out {
+        for person in &mut sample.people {
+            let fit = people[k];
+            // Box units (p − c) / (200 · s) back to the samples' (p − c) / 256.
+            let f = 200.0 * person.scale / KEYPOINT_NORMALIZER as f32;
+            person.keypoints_2d =
+                keypoints[k].chunks(3).map(|q| [q[0] * f, q[1] * f, q[2]]).collect();
+            person.pose.clone_from(&fit.pose);
+            person.betas.clone_from(&fit.betas);
+            person.cam_t = fit.trans;
+            person.joints_3d = joints[k * KEYPOINTS * 3..(k + 1) * KEYPOINTS * 3]
+                .chunks(3)
+                .map(|j| [j[0], j[1], j[2], 1.0])
+                .collect();
+            person.has_smpl = true;
+            person.has_3d = true;
+            person.torso = None;
+            k += 1;
+        }
+    }
+    Ok(out)
 }

@@ -16,6 +16,9 @@
 //!   clipping, host snapshots of its moments.
 //! - [`rng`]: the serialisable host RNG (xoshiro256**) every random draw comes from.
 //! - [`eval_split`]: the synthetic crowds as an evaluation split ([`SyntheticEvalSplit`]).
+//! - [`annotate`]: pseudo ground truth by per-image fine-tuning (paper §4, CrowdRec's recipe);
+//!   [`annotate_images`]: `grouprec annotate` over photos and their keypoints, resumable, with
+//!   [`review`] sheets; [`annotate_eval`]: its measured effect on synthetic crowds.
 //! - [`synthetic`]: seeded synthetic crowds (groups sharing pose and yaw on a ground plane) as
 //!   official-format group samples.
 #![warn(missing_docs)]
@@ -23,6 +26,7 @@
 pub mod adamw;
 pub mod annotate;
 pub mod annotate_eval;
+pub mod annotate_images;
 pub mod checkpoint;
 pub mod config;
 pub mod eval_split;
@@ -30,6 +34,7 @@ pub mod features;
 pub mod log;
 pub mod plot;
 pub mod probe;
+pub mod review;
 pub mod rng;
 pub mod scenes;
 pub mod schedule;
@@ -89,6 +94,15 @@ pub enum TrainError {
         path: PathBuf,
         /// Underlying error.
         source: std::io::Error,
+    },
+    /// An input or output file of a run that is not what it should be (a rejection file, a
+    /// run record of another run, a keypoint file that names none of the images).
+    #[error("{path}: {message}")]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
     },
     /// A checkpoint, log or plot that cannot be written or read.
     #[error("{path}: {message}")]

@@ -258,6 +258,35 @@ pub fn synthetic_scenes(
     ])
 }
 
+/// `scenes` further scenes of `config`'s generator, from the stream after the three splits
+/// of [`synthetic_scenes`] (named `synthetic-unlabelled`): crowds no model of the config was
+/// trained, validated or tested on, as a new image collection is (the pseudo-ground-truth
+/// study annotates them).
+pub fn synthetic_unlabelled(
+    config: &TrainConfig,
+    body: &BodyModel,
+    device: &Device,
+    scenes: usize,
+) -> Result<Vec<GroupSample>, TrainError> {
+    let d = &config.data.synthetic;
+    let generator = CrowdGenerator::new(d.generator.clone(), body, device)?;
+    let mut rng = HostRng::seeded(d.seed);
+    // The train, val and test streams, in synthetic_scenes' order.
+    for _ in 0..3 {
+        rng.fork();
+    }
+    let mut r = rng.fork();
+    let slots = config.model.slots;
+    let whole = config.model.relation.whole_frames();
+    Ok((0..scenes)
+        .flat_map(|i| {
+            let sc = generator.scene(&mut r);
+            let per = if whole { sc.people.len().max(1) } else { slots };
+            sc.to_samples(per, "synthetic-unlabelled", &i.to_string())
+        })
+        .collect())
+}
+
 /// The body model of a config: the file it names with the `[run] halpe` / `h36m` regressors
 /// added, or the bundled surrogate.
 pub fn body_model(config: &TrainConfig) -> Result<BodyModel, TrainError> {
