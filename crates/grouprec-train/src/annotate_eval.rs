@@ -325,3 +325,124 @@ pub fn pseudo_samples(
     }
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use super::*;
+    use crate::annotate::{BatchReport, image_batches};
+    use crate::config::TrainConfig;
+    use crate::trainer::{SampleSet, TrainData, body_model, padding, synthetic_unlabelled};
+
+    const TINY: &str = r#"
+[model]
+scales = [1, 3]
+slots = 4
+feature_dim = 32
+appearance_dim = 32
+hidden_dim = 16
+
+[data.synthetic]
+train_scenes = 2
+val_scenes = 1
+test_scenes = 3
+seed = 3
+
+[data.synthetic.generator]
+feature_dim = 32
+groups = [2, 3]
+group_size = [2, 3]
+"#;
+
+    /// Fits that are the truth give back the samples' labels; the 2D labels survive the trip
+    /// through box units; the torso (3D truth) is dropped.
+    #[test]
+    fn pseudo_labels_of_the_truth_are_the_truth() {
+        let c = TrainConfig::from_toml(TINY, Path::new("tiny.toml")).expect("config");
+        let body = body_model(&c).expect("body");
+        let plain = grouprec_device::flex();
+        let d = TrainData::synthetic(&c, &body, &plain).expect("data");
+        let SampleSet::Memory(samples) = &d.test else { panic!("in memory") };
+        let images: Vec<Vec<FitBatch>> = image_batches(samples, padding(&c), 50)
+            .expect("batches")
+            .into_iter()
+            .map(|bs| bs.into_iter().map(FitBatch::from_ground_truth).collect())
+            .collect();
+        let fits: Vec<ImageFit> = images
+            .iter()
+            .map(|image| {
+                let mut people = Vec::new();
+                for fb in image {
+                    let b = &fb.batch;
+                    let (pose, betas, t) = (
+                        b.gather(&b.gt_pose, 72),
+                        b.gather(&b.gt_betas, 10),
+                        b.gather(&b.gt_cam_t, 3),
+                    );
+                    for i in 0..b.num_people() {
+                        people.push(PersonFit {
+                            pose: pose[i * 72..(i + 1) * 72].to_vec(),
+                            betas: betas[i * 10..(i + 1) * 10].to_vec(),
+                            trans: [t[3 * i], t[3 * i + 1], t[3 * i + 2]],
+                            reprojection_px: 0.0,
+                            initial_reprojection_px: 0.0,
+                        });
+                    }
+                }
+                let report = BatchReport {
+                    people: people.len(),
+                    iterations: 0,
+                    initial_loss: 0.0,
+                    final_loss: 0.0,
+                    capped: false,
+                };
+                ImageFit { people, batches: vec![report] }
+            })
+            .collect();
+        let smpl = Smpl::new(&body, &plain);
+        let pseudo = pseudo_samples(samples, &images, &fits, &smpl, &plain).expect("pseudo");
+        assert_eq!(pseudo.len(), samples.len());
+        let mut people = 0;
+        for (p, s) in pseudo.iter().zip(samples) {
+            for (q, r) in p.people.iter().zip(&s.people) {
+                people += 1;
+                assert_eq!((&q.pose, &q.betas, q.cam_t), (&r.pose, &r.betas, r.cam_t));
+                assert_eq!(q.feature, r.feature);
+                assert!(q.torso.is_none() && q.has_smpl && q.has_3d);
+                for (a, b) in q.keypoints_2d.iter().zip(&r.keypoints_2d) {
+                    for k in 0..3 {
+                        assert!((a[k] - b[k]).abs() < 1e-6, "keypoint {a:?} vs {b:?}");
+                    }
+                }
+                for (a, b) in q.joints_3d.iter().zip(&r.joints_3d) {
+                    for k in 0..3 {
+                        assert!((a[k] - b[k]).abs() < 1e-5, "joint {a:?} vs {b:?}");
+                    }
+                }
+            }
+        }
+        assert!(people > 5, "{people} people");
+        // One fit too few: refused, not misaligned.
+        let mut short = fits.clone();
+        short[0].people.pop();
+        assert!(pseudo_samples(samples, &images, &short, &smpl, &plain).is_err());
+    }
+
+    /// The unlabelled scenes are none of the three splits' and do not move them.
+    #[test]
+    fn unlabelled_scenes_are_a_fourth_stream() {
+        let c = TrainConfig::from_toml(TINY, Path::new("tiny.toml")).expect("config");
+        let body = body_model(&c).expect("body");
+        let plain = grouprec_device::flex();
+        let d = TrainData::synthetic(&c, &body, &plain).expect("data");
+        let u = synthetic_unlabelled(&c, &body, &plain, 2).expect("unlabelled");
+        assert_eq!(u[0].source.dataset, "synthetic-unlabelled");
+        for split in [&d.train, &d.val, &d.test] {
+            let SampleSet::Memory(s) = split else { panic!("in memory") };
+            assert_ne!(s[0].people[0].pose, u[0].people[0].pose);
+        }
+        let again = synthetic_unlabelled(&c, &body, &plain, 3).expect("unlabelled");
+        assert_eq!(again[0], u[0], "the stream does not depend on its length");
+    }
+}
