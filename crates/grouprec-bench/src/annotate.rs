@@ -16,14 +16,16 @@ use clap::Args;
 use grouprec_model::full::GroupRec;
 use grouprec_rng::SplitMix64;
 use grouprec_smpl::Smpl;
-use grouprec_train::annotate::{Annotator, FitSettings, image_batches};
+use grouprec_train::Trainer;
+use grouprec_train::annotate::{Annotator, FitSettings, ImageFit, image_batches};
 use grouprec_train::annotate_eval::{
-    KeypointNoise, Score, noisy_targets, score_annotation, score_network,
+    KeypointNoise, Score, noisy_targets, pseudo_samples, score_annotation, score_fits,
+    score_network,
 };
 use grouprec_train::checkpoint;
 use grouprec_train::config::TrainConfig;
 use grouprec_train::step::EvalBody;
-use grouprec_train::trainer::{SampleSet, TrainData, body_model, padding};
+use grouprec_train::trainer::{SampleSet, TrainData, body_model, padding, synthetic_unlabelled};
 
 /// `grouprec-bench annotate` options.
 #[derive(Debug, Args)]
@@ -53,6 +55,26 @@ pub struct AnnotateArgs {
     /// AdamW's base learning rate.
     #[arg(long, default_value_t = 1e-5)]
     pub lr: f64,
+    /// Instead of the test-split table: annotate this many fresh scenes of the config's
+    /// generator (none of its splits), then train a fresh model on their pseudo labels and
+    /// one on their true labels, with the config's recipe, and print both test errors.
+    #[arg(long, value_name = "SCENES")]
+    pub retrain: Option<usize>,
+    /// Where `--retrain` keeps the fits (reused when it exists) and the two runs.
+    #[arg(long, default_value = "output/annotate-retrain")]
+    pub retrain_output: PathBuf,
+    /// The training seeds of `--retrain` (default: the config's); each trains both models.
+    #[arg(long, value_delimiter = ',')]
+    pub retrain_seeds: Vec<u64>,
+    /// Instead of the test-split table: time `grouprec annotate` on one photo of this many
+    /// people (comma-separated) with the official `relation` model (HRNet-W48, random
+    /// weights), fine-tuning the head and the full network.
+    #[arg(long, value_delimiter = ',', value_name = "PEOPLE")]
+    pub time_modes: Vec<usize>,
+    /// With --time-modes, the largest crowd the full mode is timed on (its activations for
+    /// the backward pass grow with the people).
+    #[arg(long, default_value_t = 8)]
+    pub full_max_people: usize,
 }
 
 fn weights_file(path: &Path) -> anyhow::Result<PathBuf> {
@@ -65,6 +87,9 @@ fn weights_file(path: &Path) -> anyhow::Result<PathBuf> {
 
 /// Runs the study and prints its table.
 pub fn run(args: &AnnotateArgs) -> anyhow::Result<()> {
+    if !args.time_modes.is_empty() {
+        return time_modes(args);
+    }
     let config = TrainConfig::from_file(&args.config)?;
     let body = body_model(&config)?;
     let plain = grouprec_device::flex();
@@ -111,6 +136,9 @@ pub fn run(args: &AnnotateArgs) -> anyhow::Result<()> {
     );
     let body_eval = EvalBody::new(&body, &plain);
     let smpl = Smpl::new(&body, &ad);
+    if let Some(scenes) = args.retrain {
+        return retrain(args, &config, &data, &model, settings, (scenes, noise), &body);
+    }
     let mut rows: Vec<(&str, Score)> = Vec::new();
     rows.push((
         "network (no fine-tuning)",
@@ -125,6 +153,11 @@ pub fn run(args: &AnnotateArgs) -> anyhow::Result<()> {
         eprintln!("{name} …");
         rows.push((name, score_annotation(&annotator, &images, &body_eval, &plain)?));
     }
+    print_scores(&rows);
+    Ok(())
+}
+
+fn print_scores(rows: &[(&str, Score)]) {
     println!(
         "| | MPJPE (mm) | PA-MPJPE (mm) | PVE (mm) | PCOD (%) | reprojection (px) | iterations / image | s / image |"
     );
@@ -141,6 +174,287 @@ pub fn run(args: &AnnotateArgs) -> anyhow::Result<()> {
             s.iterations_per_image,
             s.seconds_per_image
         );
+    }
+}
+
+/// `--retrain`: pseudo labels of fresh scenes, and a fresh model trained on them against one
+/// trained on their truth.
+fn retrain(
+    args: &AnnotateArgs,
+    config: &TrainConfig,
+    data: &TrainData,
+    model: &GroupRec,
+    settings: FitSettings,
+    (scenes, noise): (usize, KeypointNoise),
+    body: &grouprec_smpl::BodyModel,
+) -> anyhow::Result<()> {
+    let plain = grouprec_device::flex();
+    let ad = plain.clone().autodiff();
+    let unlabelled = synthetic_unlabelled(config, body, &plain, scenes)?;
+    // Its own noise stream, so the test-split table's draws are not shifted.
+    let mut rng = SplitMix64(noise.seed ^ 0x005e_ed0f_u64);
+    let images: Vec<Vec<_>> = image_batches(&unlabelled, padding(config), settings.max_people)?
+        .iter()
+        .map(|batches| batches.iter().map(|b| noisy_targets(b, &noise, &mut rng)).collect())
+        .collect();
+    let people: usize = images.iter().flatten().map(|fb| fb.batch.num_people()).sum();
+    let out = &args.retrain_output;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let cache = out.join("fits.json");
+    let body_eval = EvalBody::new(body, &plain);
+    let (fits, seconds): (Vec<ImageFit>, f64) = match std::fs::read(&cache) {
+        Ok(bytes) => {
+            let fits: Vec<ImageFit> = serde_json::from_slice(&bytes)
+                .with_context(|| format!("{}: not a fits file", cache.display()))?;
+            if fits.len() != images.len() {
+                bail!(
+                    "{}: {} images, the run has {}; remove it to annotate again",
+                    cache.display(),
+                    fits.len(),
+                    images.len()
+                );
+            }
+            eprintln!("fits of {} images read from {}", fits.len(), cache.display());
+            (fits, f64::NAN)
+        }
+        Err(_) => {
+            eprintln!("annotating {} fresh scenes ({people} people) …", images.len());
+            let smpl = Smpl::new(body, &ad);
+            let annotator = Annotator::new(model, &smpl, ad.clone(), settings);
+            let started = std::time::Instant::now();
+            let mut fits = Vec::with_capacity(images.len());
+            for (i, image) in images.iter().enumerate() {
+                fits.push(annotator.fit_image(image)?);
+                if (i + 1) % 10 == 0 || i + 1 == images.len() {
+                    eprintln!(
+                        "  {}/{} images, {:.0} s",
+                        i + 1,
+                        images.len(),
+                        started.elapsed().as_secs_f64()
+                    );
+                }
+            }
+            grouprec_io::write_atomic(&cache, &serde_json::to_vec(&fits)?)
+                .with_context(|| format!("writing {}", cache.display()))?;
+            (fits, started.elapsed().as_secs_f64())
+        }
+    };
+    let annotation = score_fits(&images, &fits, &body_eval, &plain, seconds);
+    let network = score_network(&model.valid(), &images, &body_eval, &plain)?;
+    println!(
+        "Pseudo labels of {} fresh scenes ({people} people) against their truth:\n",
+        images.len()
+    );
+    print_scores(&[("network (no fine-tuning)", network), ("annotation, crowd term", annotation)]);
+    let pseudo = pseudo_samples(&unlabelled, &images, &fits, &body_eval.smpl, &plain)?;
+    let seeds = if args.retrain_seeds.is_empty() {
+        vec![config.run.seed]
+    } else {
+        args.retrain_seeds.clone()
+    };
+    let mut rows: Vec<(&str, u64, grouprec_train::step::EvalSummary)> = Vec::new();
+    for &seed in &seeds {
+        for (name, slug, train) in
+            [("true labels", "true", &unlabelled), ("pseudo labels", "pseudo", &pseudo)]
+        {
+            let mut run = config.clone();
+            run.run.seed = seed;
+            run.run.name = format!("{}-{slug}-{seed}", config.run.name);
+            run.run.output = Some(out.join(format!("{slug}-{seed}")));
+            let split = TrainData {
+                train: SampleSet::Memory(train.clone()),
+                val: data.val.clone(),
+                test: data.test.clone(),
+            };
+            eprintln!("training on the {name}, seed {seed} …");
+            let mut trainer = Trainer::new(run, &plain, split.train.len())?;
+            let report = trainer.fit(&split)?;
+            rows.push((name, seed, report.test_last.unwrap_or_default()));
+        }
+    }
+    println!(
+        "\nA fresh model ({}, {} epochs) trained on the fresh scenes, on the test split:\n",
+        config.run.name, config.run.epochs
+    );
+    println!("| trained on | seed | MPJPE (mm) | PA-MPJPE (mm) | PVE (mm) |");
+    println!("|---|---:|---:|---:|---:|");
+    let f = |v: Option<f64>| v.map_or("–".to_owned(), |v| format!("{v:.1}"));
+    for (name, seed, s) in &rows {
+        println!("| {name} | {seed} | {} | {} | {} |", f(s.mpjpe), f(s.pa_mpjpe), f(s.pve));
+    }
+    if seeds.len() > 1 {
+        // Paired over seeds: pseudo − true, mean ± standard error.
+        let metric = |s: &grouprec_train::step::EvalSummary, k: usize| {
+            [s.mpjpe, s.pa_mpjpe, s.pve][k].unwrap_or(f64::NAN)
+        };
+        println!("\n| pseudo − true (paired over {} seeds) | MPJPE | PA-MPJPE | PVE |", seeds.len());
+        println!("|---|---:|---:|---:|");
+        let cells: Vec<String> = (0..3)
+            .map(|k| {
+                let d: Vec<f64> = rows
+                    .chunks(2)
+                    .map(|pair| metric(&pair[1].2, k) - metric(&pair[0].2, k))
+                    .collect();
+                let n = d.len() as f64;
+                let mean = d.iter().sum::<f64>() / n;
+                let sd = (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+                format!("{mean:+.1} ± {:.1}", sd / n.sqrt())
+            })
+            .collect();
+        println!("| | {} |", cells.join(" | "));
+    }
+    Ok(())
+}
+
+/// A photo-sized canvas with `n` people standing in rows, and their boxes and Halpe-26
+/// keypoints (a stick figure inside each box).
+fn crowd_photo(
+    n: usize,
+) -> (grouprec_image::RgbImage, Vec<grouprec_data::annotation::PersonAnnotation>) {
+    use grouprec_data::annotation::{JointLayout, Keypoints2d, PersonAnnotation};
+    let (w, h) = (1920u32, 1080u32);
+    let image = grouprec_image::RgbImage::from_fn(w, h, |x, y| {
+        image::Rgb([(x % 256) as u8, (y % 256) as u8, ((x + y) % 256) as u8])
+    });
+    let per_row = 10usize;
+    let people = (0..n)
+        .map(|i| {
+            let (col, row) = ((i % per_row) as f64, (i / per_row) as f64);
+            let (x, y) = (60.0 + 180.0 * col, 80.0 + 190.0 * (row % 5.0));
+            let (bw, bh) = (70.0, 170.0);
+            let points = (0..26)
+                .map(|j| {
+                    let t = j as f64 / 25.0;
+                    [x + bw * (0.3 + 0.4 * ((j % 3) as f64 / 2.0)), y + bh * t, 0.9]
+                })
+                .collect();
+            PersonAnnotation {
+                id: i.to_string(),
+                bbox: Some([x, y, x + bw, y + bh]),
+                keypoints_2d: Some(Keypoints2d { layout: JointLayout::Halpe26, points }),
+                ..Default::default()
+            }
+        })
+        .collect();
+    (image, people)
+}
+
+/// One fit of a one-person photo in each mode (results dropped).
+fn warm_up(
+    model: &GroupRec,
+    (smpl, body): (&Smpl, &Smpl),
+    (plain, ad): (&Device, &Device),
+    info: &grouprec_infer::schema::ModelInfo,
+) -> anyhow::Result<()> {
+    use grouprec_train::annotate::FineTune;
+    use grouprec_train::annotate_images::{AnnotateJob, AnnotateSetup, ImageAnnotator};
+    let (image, people) = crowd_photo(1);
+    for fine_tune in [FineTune::Head, FineTune::Full] {
+        let annotator = ImageAnnotator::new(AnnotateSetup {
+            model,
+            smpl,
+            body,
+            plain: plain.clone(),
+            device: ad.clone(),
+            settings: FitSettings {
+                first_iterations: 0,
+                later_iterations: 0,
+                max_iterations: 2,
+                fine_tune,
+                ..FitSettings::default()
+            },
+            model_info: info.clone(),
+        })?;
+        let camera =
+            grouprec_infer::CameraChoice::Diagonal.resolve(image.width(), image.height())?;
+        let job = AnnotateJob {
+            path: Path::new("warm-up.png"),
+            image: &image,
+            people: &people,
+            camera,
+            camera_source: "diagonal",
+            keypoints: Path::new("keypoints.json"),
+        };
+        annotator.annotate(&job, &mut |_| {})?;
+    }
+    Ok(())
+}
+
+/// `--time-modes`: seconds per forward pass and per photo of both fine-tuning modes, from two
+/// fits of one photo of 2 and 42 (head) or 2 and 6 (full) forward passes (slope = one pass with its backward and update;
+/// intercept = crops, backbone features, results), projected to CrowdRec's 262 passes of an
+/// image's first fit batch.
+fn time_modes(args: &AnnotateArgs) -> anyhow::Result<()> {
+    use grouprec_infer::CameraChoice;
+    use grouprec_train::annotate::FineTune;
+    use grouprec_train::annotate_images::{AnnotateJob, AnnotateSetup, ImageAnnotator};
+    let plain = grouprec_device::flex();
+    let ad = plain.clone().autodiff();
+    let model = GroupRec::official(grouprec_model::ModelKind::Relation, &ad);
+    let body = grouprec_smpl::BodyModel::surrogate();
+    let (smpl, body_plain) = (Smpl::new(&body, &ad), Smpl::new(&body, &plain));
+    let info = grouprec_infer::schema::ModelInfo {
+        kind: "relation".into(),
+        weights: None,
+        body_model: None,
+        relation: "chunks of 8".into(),
+        gumbel_noise: "off".into(),
+    };
+    // burn initialises parameters at their first use: one throwaway fit per mode, so that no
+    // row pays for it.
+    warm_up(&model, (&smpl, &body_plain), (&plain, &ad), &info)?;
+    println!(
+        "| mode | people | s / forward pass (with backward and update) | s fixed per photo | s per photo at 262 passes |"
+    );
+    println!("|---|---:|---:|---:|---:|");
+    for mode in [FineTune::Head, FineTune::Full] {
+        for &n in &args.time_modes {
+            if mode == FineTune::Full && n > args.full_max_people {
+                continue;
+            }
+            let (image, people) = crowd_photo(n);
+            let mut seconds = Vec::new();
+            // Head passes are cheap: more of them, so the slope stands out of the fixed cost.
+            let counts = if mode == FineTune::Head { [2usize, 42] } else { [2, 6] };
+            for passes in counts {
+                let annotator = ImageAnnotator::new(AnnotateSetup {
+                    model: &model,
+                    smpl: &smpl,
+                    body: &body_plain,
+                    plain: plain.clone(),
+                    device: ad.clone(),
+                    settings: FitSettings {
+                        // N + 2 passes at least; the cap stops it there.
+                        first_iterations: passes - 2,
+                        later_iterations: passes - 2,
+                        max_iterations: passes,
+                        fine_tune: mode,
+                        ..FitSettings::default()
+                    },
+                    model_info: info.clone(),
+                })?;
+                let camera = CameraChoice::Diagonal.resolve(image.width(), image.height())?;
+                let job = AnnotateJob {
+                    path: Path::new("crowd.png"),
+                    image: &image,
+                    people: &people,
+                    camera,
+                    camera_source: "diagonal",
+                    keypoints: Path::new("keypoints.json"),
+                };
+                let started = std::time::Instant::now();
+                let done = annotator.annotate(&job, &mut |_| {})?;
+                let total: usize = done.fit.batches.iter().map(|b| b.iterations).sum();
+                let batches = done.fit.batches.len();
+                seconds
+                    .push((total as f64 / batches.max(1) as f64, started.elapsed().as_secs_f64()));
+            }
+            let (p0, t0) = seconds[0];
+            let (p1, t1) = seconds[1];
+            let slope = (t1 - t0) / (p1 - p0);
+            let fixed = t0 - slope * p0;
+            println!("| {mode} | {n} | {slope:.2} | {fixed:.1} | {:.0} |", fixed + 262.0 * slope);
+        }
     }
     Ok(())
 }
