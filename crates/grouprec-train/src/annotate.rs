@@ -146,10 +146,17 @@ pub struct PersonFit {
     /// Camera-frame translation, m.
     pub trans: [f32; 3],
     /// Mean distance in pixels between the fitted projection and the keypoints of positive
-    /// confidence (NaN when none has).
+    /// confidence (NaN when none has; JSON `null`).
+    #[serde(deserialize_with = "nan_from_null")]
     pub reprojection_px: f64,
     /// The same for the batch's first forward pass (the network's own prediction).
+    #[serde(deserialize_with = "nan_from_null")]
     pub initial_reprojection_px: f64,
+}
+
+/// serde_json writes a NaN as `null`; read it back as NaN.
+fn nan_from_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// How one fit batch went.
@@ -160,8 +167,10 @@ pub struct BatchReport {
     /// Forward passes run.
     pub iterations: usize,
     /// The objective at the first forward pass.
+    #[serde(deserialize_with = "nan_from_null")]
     pub initial_loss: f64,
     /// The objective at the last forward pass (the one whose prediction is kept).
+    #[serde(deserialize_with = "nan_from_null")]
     pub final_loss: f64,
     /// True when [`FitSettings::max_iterations`] ended the fit.
     pub capped: bool,

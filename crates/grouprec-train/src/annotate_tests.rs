@@ -163,3 +163,30 @@ fn keypoint_noise_moves_and_downweights_as_configured() {
     let rms = (moved.iter().map(|d| d * d).sum::<f64>() / moved.len() as f64).sqrt();
     assert!((rms - 15.0).abs() < 4.0, "x offsets of σ = 15 px: rms {rms:.1}");
 }
+
+/// A fit with no visible keypoint (NaN error) survives a JSON round trip (the cache of
+/// `grouprec-bench annotate --retrain`).
+#[test]
+fn fits_round_trip_through_json_with_nan() {
+    let fit = ImageFit {
+        people: vec![PersonFit {
+            pose: vec![0.5; 72],
+            betas: vec![0.1; 10],
+            trans: [0.0, 1.0, 5.0],
+            reprojection_px: f64::NAN,
+            initial_reprojection_px: 2.5,
+        }],
+        batches: vec![BatchReport {
+            people: 1,
+            iterations: 3,
+            initial_loss: 1.0,
+            final_loss: f64::NAN,
+            capped: false,
+        }],
+    };
+    let text = serde_json::to_string(&fit).expect("json");
+    let back: ImageFit = serde_json::from_str(&text).expect("read back");
+    assert!(back.people[0].reprojection_px.is_nan() && back.batches[0].final_loss.is_nan());
+    assert_eq!(back.people[0].initial_reprojection_px, 2.5);
+    assert_eq!(back.people[0].pose, fit.people[0].pose);
+}
