@@ -1,5 +1,5 @@
-//! `grouprec data stats` and `grouprec data cache-features`: dataset statistics and the
-//! backbone feature cache.
+//! `grouprec data stats`, `grouprec data cache-features` and `grouprec data render`: dataset
+//! statistics, the backbone feature cache, and the rendered crowds.
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -34,6 +34,20 @@ pub enum DataCommand {
         grouprec data cache-features --config configs/data/cache_features.toml\n  \
         grouprec data cache-features --config configs/data/cache_features.toml --output output/features")]
     CacheFeatures(CacheFeaturesArgs),
+    /// Draw a training config's synthetic crowds as photos with their ground truth in the
+    /// official annotation layout (`<output>/{train,val,test}/`), as `[data] source =
+    /// "rendered"` does at its first run.
+    #[command(after_help = "Examples:\n  \
+        grouprec data render --config configs/rendered_demo.toml\n  \
+        grouprec data render --config configs/rendered_demo.toml --output output/rendered-b")]
+    Render {
+        /// Training config: its `[data.synthetic]` scenes and `[data.rendered]` look.
+        #[arg(long)]
+        config: PathBuf,
+        /// Where the set is written (default: `[data.rendered] cache`).
+        #[arg(long)]
+        output: Option<PathBuf>,
+    },
 }
 
 #[derive(Debug, Args)]
@@ -57,6 +71,7 @@ pub fn run(command: DataCommand) -> anyhow::Result<()> {
             Ok(())
         }
         DataCommand::CacheFeatures(args) => cache_features(&args),
+        DataCommand::Render { config, output } => render(&config, output),
     }
 }
 
@@ -88,7 +103,11 @@ fn stats(path: &Path) -> anyhow::Result<String> {
     } else if training {
         let config = grouprec_train::TrainConfig::from_toml(&text, path)?;
         match config.data.source {
-            DataSourceKind::Synthetic => synthetic_stats(&config, &mut out)?,
+            // The rendered set draws the synthetic scenes (before leaving out the people
+            // too hidden to annotate).
+            DataSourceKind::Synthetic | DataSourceKind::Rendered => {
+                synthetic_stats(&config, &mut out)?
+            }
             DataSourceKind::Datasets => {
                 for (split, d) in [
                     ("train", &config.data.train),
@@ -363,4 +382,31 @@ mod tests {
             (ModelKind::Relation, "cpu", 256, 8)
         );
     }
+}
+
+/// `grouprec data render`.
+fn render(path: &Path, output: Option<PathBuf>) -> anyhow::Result<()> {
+    let config = grouprec_train::TrainConfig::from_file(path)?;
+    let mut rendered = config.data.rendered.clone();
+    if let Some(dir) = output {
+        rendered.cache = dir;
+    }
+    let body = grouprec_train::trainer::body_model(&config)?;
+    let device = grouprec_device::flex();
+    let d = &config.data.synthetic;
+    let total = d.train_scenes + d.val_scenes + d.test_scenes;
+    let bar =
+        crate::progress::bar(total as u64, "render {bar:40} {pos}/{len} scenes [{elapsed}<{eta}]");
+    let summary =
+        grouprec_train::rendered::write_rendered(d, &rendered, &body, &device, &mut |done, _| {
+            bar.set_position(done as u64);
+        })?;
+    bar.finish_and_clear();
+    let [(tf, tp), (vf, vp), (sf, sp)] = summary.counts;
+    println!(
+        "{} {}: train {tf} photos / {tp} people, val {vf} / {vp}, test {sf} / {sp}",
+        if summary.rendered { "rendered into" } else { "already rendered in" },
+        rendered.cache.display()
+    );
+    Ok(())
 }

@@ -39,7 +39,8 @@ pub fn train_surrogate_warning(config: &grouprec_train::TrainConfig) -> Option<S
     use grouprec_train::config::DataSourceKind;
     let d = &config.data;
     let names: Vec<&str> = match d.source {
-        DataSourceKind::Synthetic => Vec::new(),
+        // Rendered crowds are drawn with the config's own body model.
+        DataSourceKind::Synthetic | DataSourceKind::Rendered => Vec::new(),
         DataSourceKind::Datasets => [&d.train, &d.val, &d.test]
             .into_iter()
             .flat_map(|split| &split.datasets)

@@ -344,6 +344,9 @@ pub enum DataSourceKind {
     Synthetic,
     /// Dataset readers (`[data.train]`, `[data.val]`, `[data.test]`).
     Datasets,
+    /// The synthetic crowds (`[data.synthetic]`) rendered as photos (`[data.rendered]`),
+    /// read back as official annotation files: end-to-end training from pixels.
+    Rendered,
 }
 
 /// `[data]`.
@@ -354,6 +357,8 @@ pub struct DataSection {
     pub source: DataSourceKind,
     /// The synthetic crowds.
     pub synthetic: SyntheticData,
+    /// How `source = "rendered"` draws them.
+    pub rendered: crate::rendered::RenderedData,
     /// Training datasets (`[data.train]` + `[[data.train.datasets]]`, the data crate's
     /// schema: format, root, split, weight, cache_dir, …), shuffled (mixed by weight).
     pub train: DataConfig,
@@ -368,6 +373,7 @@ impl Default for DataSection {
         Self {
             source: DataSourceKind::Synthetic,
             synthetic: SyntheticData::default(),
+            rendered: crate::rendered::RenderedData::default(),
             train: DataConfig::default(),
             val: DataConfig::default(),
             test: DataConfig::default(),
@@ -544,6 +550,21 @@ impl TrainConfig {
                          features only"
                             .into(),
                     );
+                }
+            }
+            DataSourceKind::Rendered => {
+                if self.data.synthetic.train_scenes == 0 {
+                    return bad("[data.synthetic] train_scenes must be ≥ 1".into());
+                }
+                if self.run.mode == TrainMode::HeadOnly {
+                    return bad(
+                        "[data] source = \"rendered\" gives photos, not features: use [run] \
+                         mode = \"end_to_end\""
+                            .into(),
+                    );
+                }
+                if !(1..=8).contains(&self.data.rendered.ssaa) {
+                    return bad("[data.rendered] ssaa must be in 1..=8".into());
                 }
             }
             DataSourceKind::Datasets => {

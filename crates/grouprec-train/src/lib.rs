@@ -19,6 +19,8 @@
 //! - [`annotate`]: pseudo ground truth by per-image fine-tuning (paper §4, CrowdRec's recipe);
 //!   [`annotate_images`]: `grouprec annotate` over photos and their keypoints, resumable, with
 //!   [`review`] sheets; [`annotate_eval`]: its measured effect on synthetic crowds.
+//! - [`rendered`]: the synthetic crowds drawn as photos with official-layout ground truth
+//!   (`[data] source = "rendered"`, `grouprec data render`).
 //! - [`synthetic`]: seeded synthetic crowds (groups sharing pose and yaw on a ground plane) as
 //!   official-format group samples.
 #![warn(missing_docs)]
@@ -34,6 +36,7 @@ pub mod features;
 pub mod log;
 pub mod plot;
 pub mod probe;
+pub mod rendered;
 pub mod review;
 pub mod rng;
 pub mod scenes;

@@ -172,6 +172,9 @@ impl TrainData {
     ) -> Result<Self, TrainError> {
         match config.data.source {
             DataSourceKind::Synthetic => Self::synthetic(config, body, device),
+            DataSourceKind::Rendered => {
+                Self::from_config(&rendered_datasets(config, body, device)?, body, device)
+            }
             DataSourceKind::Datasets => {
                 let smpl: Arc<dyn SmplJoints> = Arc::new(SmplHalpe::new(body, device)?);
                 let open = |d: &DataConfig, shuffle: bool| -> Result<SampleSet, TrainError> {
@@ -256,6 +259,57 @@ pub fn synthetic_scenes(
         ("synthetic-val", split(d.val_scenes)),
         ("synthetic-test", split(d.test_scenes)),
     ])
+}
+
+/// `config` with `source = "rendered"` as the datasets it stands for: the rendered set
+/// (rendered into `[data.rendered] cache` unless it is there already) as three official
+/// annotation datasets, train / val / test.
+pub fn rendered_datasets(
+    config: &TrainConfig,
+    body: &BodyModel,
+    device: &Device,
+) -> Result<TrainConfig, TrainError> {
+    use grouprec_data::annotation::Split;
+    use grouprec_data::config::{DatasetConfig, DatasetFormat};
+    let d = &config.data;
+    let quiet = !std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let summary = crate::rendered::write_rendered(
+        &d.synthetic,
+        &d.rendered,
+        body,
+        device,
+        &mut |done, total| {
+            if !quiet && (done % 25 == 0 || done == total) {
+                eprint!("\rrendering scenes {done}/{total}");
+                if done == total {
+                    eprintln!();
+                }
+            }
+        },
+    )?;
+    // Every other key at its default, as a config file that names only these would have.
+    let dataset = |root: &Path, split: Split| -> Result<DatasetConfig, TrainError> {
+        serde_json::from_value(serde_json::json!({
+            "name": crate::rendered::DATASET,
+            "format": DatasetFormat::OfficialPkl,
+            "root": root,
+            "split": split,
+        }))
+        .map_err(|e| TrainError::File { path: root.to_owned(), message: e.to_string() })
+    };
+    let mut out = config.clone();
+    out.data.source = DataSourceKind::Datasets;
+    let [train, val, test] = &summary.splits;
+    let slots = config.model.slots;
+    for (section, root, split, n) in [
+        (&mut out.data.train, train, Split::Train, d.synthetic.train_scenes),
+        (&mut out.data.val, val, Split::Test, d.synthetic.val_scenes),
+        (&mut out.data.test, test, Split::Test, d.synthetic.test_scenes),
+    ] {
+        section.slots = slots;
+        section.datasets = if n == 0 { Vec::new() } else { vec![dataset(root, split)?] };
+    }
+    Ok(out)
 }
 
 /// `scenes` further scenes of `config`'s generator, from the stream after the three splits

@@ -1,0 +1,162 @@
+//! Rendered crowds: keypoints lie on their person's pixels, hidden ones get confidence 0, the
+//! written set reads back through the official reader and is reused while its record holds.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use grouprec_data::annotation::{Dataset, Split};
+use grouprec_data::official::OfficialPkl;
+use grouprec_smpl::{BodyModel, Smpl};
+
+use super::*;
+use crate::synthetic::{CrowdGenerator, SyntheticConfig};
+
+fn generator_config() -> SyntheticConfig {
+    SyntheticConfig {
+        image_w: 320,
+        image_h: 240,
+        groups: (2, 3),
+        group_size: (2, 4),
+        feature_dim: 16,
+        ..SyntheticConfig::default()
+    }
+}
+
+fn scene(seed: u64) -> (SyntheticScene, Vec<[u32; 3]>) {
+    let body = BodyModel::surrogate();
+    let device = grouprec_device::flex();
+    let g = CrowdGenerator::new(generator_config(), &body, &device).expect("generator");
+    let faces = Smpl::new(&body, &device).faces().to_vec();
+    (g.scene(&mut HostRng::seeded(seed)), faces)
+}
+
+#[test]
+fn visible_keypoints_lie_on_their_persons_pixels() {
+    let mut annotated = 0;
+    let mut visible = 0;
+    for seed in 0..4 {
+        let (s, faces) = scene(seed);
+        let r = render_scene(&s, &faces, 1.6, &mut HostRng::seeded(seed), 1).expect("render");
+        let w = s.image_w as usize;
+        assert_eq!(r.labels.len(), w * s.image_h as usize);
+        for p in &r.people {
+            let i: u32 = p.id.parse().expect("scene index");
+            let kp = p.keypoints_2d.as_ref().expect("keypoints");
+            assert_eq!(kp.points.len(), 26);
+            for k in kp.points.iter().filter(|k| k[2] > 0.0) {
+                assert_eq!(r.labels[k[1] as usize * w + k[0] as usize], i, "{k:?} of {i}");
+                visible += 1;
+            }
+            // The box holds every visible keypoint.
+            let [x1, y1, x2, y2] = p.bbox.expect("box");
+            for k in kp.points.iter().filter(|k| k[2] > 0.0) {
+                assert!(
+                    k[0] >= x1 - 1.0 && k[0] <= x2 + 1.0 && k[1] >= y1 - 1.0 && k[1] <= y2 + 1.0
+                );
+            }
+            annotated += 1;
+        }
+        // The photo is not the background alone: the people's pixels differ from it.
+        let drawn = r.labels.iter().filter(|&&l| l != u32::MAX).count();
+        assert!(drawn > 100, "seed {seed}: {drawn} person pixels");
+    }
+    assert!(annotated >= 8 && visible >= annotated * 10, "{annotated} people, {visible} visible");
+}
+
+#[test]
+fn a_person_behind_another_loses_the_keypoints_it_hides() {
+    let (mut s, faces) = scene(3);
+    s.people.truncate(2);
+    // The second person straight behind the first, two metres further.
+    let front = s.people[0].clone();
+    let mut back = front.clone();
+    let dz = 2.0;
+    back.translation[2] += dz;
+    back.joints_cam = front.joints_cam.iter().map(|j| [j[0], j[1], j[2] + dz]).collect();
+    s.people[1] = back;
+    let r = render_scene(&s, &faces, 1.6, &mut HostRng::seeded(1), 1).expect("render");
+    let conf = |i: usize| -> Vec<f64> {
+        let mut c = vec![0.0; 26];
+        if let Some(p) = r.people.iter().find(|p| p.id == i.to_string()) {
+            c = p.keypoints_2d.as_ref().expect("kp").points.iter().map(|k| k[2]).collect();
+        }
+        c
+    };
+    let (a, b) = (conf(0), conf(1));
+    let seen_a = a.iter().filter(|&&c| c > 0.0).count();
+    let seen_b = b.iter().filter(|&&c| c > 0.0).count();
+    assert!(seen_a >= 10, "the front person shows {seen_a} keypoints");
+    assert!(seen_b < seen_a, "the hidden person shows {seen_b} of {seen_a}");
+    // Every keypoint of the person behind whose pixel shows the front person has confidence 0.
+    let w = s.image_w as usize;
+    let f = f64::from(s.focal);
+    let mut covered = 0;
+    for (j, q) in s.people[1].joints_cam.iter().enumerate() {
+        let u = f * f64::from(q[0]) / f64::from(q[2]) + f64::from(s.image_w) / 2.0;
+        let v = f * f64::from(q[1]) / f64::from(q[2]) + f64::from(s.image_h) / 2.0;
+        if u >= 0.0 && v >= 0.0 && r.labels.get(v as usize * w + u as usize) == Some(&0) {
+            assert_eq!(b[j], 0.0, "joint {j} is covered by the front person");
+            covered += 1;
+        }
+    }
+    assert!(covered >= 5, "{covered} keypoints covered");
+}
+
+#[test]
+fn the_written_set_reads_back_and_is_reused() {
+    let dir = std::env::temp_dir().join(format!("grouprec-rendered-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let synthetic = SyntheticData {
+        train_scenes: 2,
+        val_scenes: 1,
+        test_scenes: 1,
+        seed: 5,
+        generator: generator_config(),
+    };
+    let rendered = RenderedData { cache: dir.clone(), ssaa: 1, look_seed: 2 };
+    let body = BodyModel::surrogate();
+    let device = grouprec_device::flex();
+    let mut calls = 0;
+    let s = write_rendered(&synthetic, &rendered, &body, &device, &mut |_, total| {
+        calls += 1;
+        assert_eq!(total, 4);
+    })
+    .expect("render");
+    assert!(s.rendered);
+    assert_eq!(calls, 4);
+    // The scenes are the synthetic splits' own: the same people (before the visibility cut).
+    let g = CrowdGenerator::new(synthetic.generator.clone(), &body, &device).expect("generator");
+    let mut rng = HostRng::seeded(synthetic.seed);
+    let first = g.scene(&mut rng.fork());
+    let train = OfficialPkl::open_dir(DATASET, &s.splits[0], Split::Train).expect("train.pkl");
+    assert_eq!(train.len(), 2);
+    let frame = train.frame(0).expect("frame");
+    assert!(frame.image.as_ref().is_some_and(|p| p.is_file()));
+    assert_eq!((frame.width, frame.height), (320, 240));
+    let p = &frame.people[0];
+    let i: usize = p.id.parse().expect("index");
+    let smpl = p.smpl.as_ref().expect("smpl");
+    let truth = &first.people[i];
+    for (a, b) in smpl.pose.iter().zip(&truth.pose) {
+        assert!((a - f64::from(*b)).abs() < 1e-6);
+    }
+    let t = smpl.translation.expect("trans");
+    assert!((t[2] - f64::from(truth.translation[2])).abs() < 1e-6);
+    assert!(
+        p.keypoints_2d
+            .as_ref()
+            .is_some_and(|k| k.points.iter().any(|q| q[2] == 0.0 || q[2] == 1.0))
+    );
+    for (k, split) in [(1, Split::Test), (2, Split::Test)] {
+        let pkl = OfficialPkl::open_dir(DATASET, &s.splits[k], split).expect("pkl");
+        assert_eq!(pkl.len(), 1);
+    }
+    // Reused while the record holds; rendered again when it does not.
+    let again =
+        write_rendered(&synthetic, &rendered, &body, &device, &mut |_, _| {}).expect("reuse");
+    assert!(!again.rendered);
+    assert_eq!(again.counts, s.counts);
+    let other = RenderedData { look_seed: 3, ..rendered };
+    let redone = write_rendered(&synthetic, &other, &body, &device, &mut |_, _| {}).expect("redo");
+    assert!(redone.rendered);
+    let _ = std::fs::remove_dir_all(&dir);
+}
