@@ -287,7 +287,10 @@ fn retrain(
         let metric = |s: &grouprec_train::step::EvalSummary, k: usize| {
             [s.mpjpe, s.pa_mpjpe, s.pve][k].unwrap_or(f64::NAN)
         };
-        println!("\n| pseudo − true (paired over {} seeds) | MPJPE | PA-MPJPE | PVE |", seeds.len());
+        println!(
+            "\n| pseudo − true (paired over {} seeds) | MPJPE | PA-MPJPE | PVE |",
+            seeds.len()
+        );
         println!("|---|---:|---:|---:|");
         let cells: Vec<String> = (0..3)
             .map(|k| {

@@ -17,13 +17,19 @@ pub struct BackboneCounts {
     pub resnet50: usize,
     /// HRNet-W48-C without its classifier.
     pub hrnet_w48: usize,
+    /// ResNet-18 without `fc` (not official).
+    pub resnet18: usize,
 }
 
 impl BackboneCounts {
     /// Builds both backbones on `device` and counts them.
     pub fn count(device: &Device) -> Self {
         let n = |kind| Backbone::new(kind, device).trainable_params();
-        Self { resnet50: n(BackboneKind::Resnet50), hrnet_w48: n(BackboneKind::HrnetW48) }
+        Self {
+            resnet50: n(BackboneKind::Resnet50),
+            hrnet_w48: n(BackboneKind::HrnetW48),
+            resnet18: n(BackboneKind::Resnet18),
+        }
     }
 
     /// The count of `kind`.
@@ -31,6 +37,7 @@ impl BackboneCounts {
         match kind {
             BackboneKind::Resnet50 => self.resnet50,
             BackboneKind::HrnetW48 => self.hrnet_w48,
+            BackboneKind::Resnet18 => self.resnet18,
         }
     }
 }

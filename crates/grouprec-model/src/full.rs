@@ -29,6 +29,8 @@ pub enum Backbone {
     Hrnet(Hrnet),
     /// ResNet-50 without fc, `AvgPool2d(7, 7)` (`relation_joint`, Table 5).
     Resnet(Resnet),
+    /// ResNet-18 without fc, global average pool (not official: CPU training from pixels).
+    Resnet18(Resnet),
 }
 
 impl Backbone {
@@ -39,6 +41,7 @@ impl Backbone {
             BackboneKind::Resnet50 => {
                 Self::Resnet(ResnetConfig::resnet50_relation_joint().init(device))
             }
+            BackboneKind::Resnet18 => Self::Resnet18(ResnetConfig::resnet18().init(device)),
         }
     }
 
@@ -47,6 +50,7 @@ impl Backbone {
         match self {
             Self::Hrnet(_) => BackboneKind::HrnetW48,
             Self::Resnet(_) => BackboneKind::Resnet50,
+            Self::Resnet18(_) => BackboneKind::Resnet18,
         }
     }
 
@@ -61,7 +65,7 @@ impl Backbone {
     pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
         match self {
             Self::Hrnet(m) => m.forward(x),
-            Self::Resnet(m) => m.forward(x),
+            Self::Resnet(m) | Self::Resnet18(m) => m.forward(x),
         }
     }
 }

@@ -100,6 +100,10 @@ pub enum BackboneKind {
     /// ResNet-50 with 7×7 average pooling, no fc (SPIN's `resnet.py`), used by `relation_joint`
     /// and by every row of the paper's Table 5.
     Resnet50,
+    /// ResNet-18 with a global average pool, no fc, on the same 224×224 SPIN crops: not an
+    /// official backbone — a departure for training from pixels on a CPU (a fifth of
+    /// ResNet-50's multiply-adds), 512-d features.
+    Resnet18,
 }
 
 impl BackboneKind {
@@ -108,6 +112,7 @@ impl BackboneKind {
         match self {
             Self::HrnetW48 => "hrnet_w48",
             Self::Resnet50 => "resnet50",
+            Self::Resnet18 => "resnet18",
         }
     }
 
@@ -115,13 +120,16 @@ impl BackboneKind {
     pub fn input_hw(self) -> [usize; 2] {
         match self {
             Self::HrnetW48 => [256, 192],
-            Self::Resnet50 => [224, 224],
+            Self::Resnet50 | Self::Resnet18 => [224, 224],
         }
     }
 
-    /// Width of the pooled feature `q` (2048 for both).
+    /// Width of the pooled feature `q` (2048 for the official ones, 512 for ResNet-18).
     pub fn feature_dim(self) -> usize {
-        2048
+        match self {
+            Self::HrnetW48 | Self::Resnet50 => 2048,
+            Self::Resnet18 => 512,
+        }
     }
 
     /// Reference parameter count, from the official constructors (BN running statistics excluded).
@@ -129,6 +137,8 @@ impl BackboneKind {
         match self {
             Self::HrnetW48 => HRNET_W48_PARAMS,
             Self::Resnet50 => RESNET50_PARAMS,
+            // torchvision's resnet18 (11,689,512) without its fc (512 × 1000 + 1000).
+            Self::Resnet18 => 11_176_512,
         }
     }
 }

@@ -126,7 +126,7 @@ impl<'a> ImageAnnotator<'a> {
     pub fn new(setup: AnnotateSetup<'a>) -> Result<Self, TrainError> {
         let kind = match setup.model.backbone.as_ref().map(|b| b.kind()) {
             Some(BackboneKind::HrnetW48) => CropKind::Cliff,
-            Some(BackboneKind::Resnet50) => CropKind::Spin,
+            Some(BackboneKind::Resnet50 | BackboneKind::Resnet18) => CropKind::Spin,
             None => {
                 return Err(fit_error(format!(
                     "model {} has no image backbone: annotating photos needs relation",

@@ -3,6 +3,8 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+use std::path::Path;
+
 use grouprec_data::annotation::{Dataset, Split};
 use grouprec_data::official::OfficialPkl;
 use grouprec_smpl::{BodyModel, Smpl};
@@ -158,5 +160,83 @@ fn the_written_set_reads_back_and_is_reused() {
     let other = RenderedData { look_seed: 3, ..rendered };
     let redone = write_rendered(&synthetic, &other, &body, &device, &mut |_, _| {}).expect("redo");
     assert!(redone.rendered);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `source = "rendered"` end to end: the loader crops the rendered photos, and two training
+/// steps on one batch move the backbone's first convolution and lower the loss.
+#[test]
+fn one_end_to_end_step_on_rendered_photos_moves_the_backbone() {
+    let dir = std::env::temp_dir().join(format!("grouprec-rendered-e2e-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let text = format!(
+        r#"
+[run]
+mode = "end_to_end"
+batch_size = 2
+seed = 3
+progress_lines = 1
+noise = "off"
+
+[model]
+model = "relation"
+backbone = "resnet18"
+feature_dim = 512
+scales = [1, 3]
+slots = 4
+appearance_dim = 32
+hidden_dim = 16
+
+[optimizer]
+lr = 1e-4
+
+[data]
+source = "rendered"
+
+[data.rendered]
+cache = "{}"
+ssaa = 1
+
+[data.synthetic]
+train_scenes = 2
+val_scenes = 0
+test_scenes = 0
+seed = 4
+
+[data.synthetic.generator]
+image_w = 320
+image_h = 240
+feature_dim = 16
+groups = [1, 1]
+group_size = [2, 3]
+"#,
+        dir.join("set").display()
+    );
+    let c =
+        crate::config::TrainConfig::from_toml(&text, Path::new("rendered.toml")).expect("config");
+    let body = crate::trainer::body_model(&c).expect("body");
+    let device = grouprec_device::flex();
+    let d = crate::trainer::TrainData::from_config(&c, &body, &device).expect("data");
+    assert!(d.val.is_empty() && d.test.is_empty());
+    let (_, mut batches) = d.train.batches(None, 2, crate::trainer::padding(&c));
+    let batch = batches.next().expect("a batch").expect("collate");
+    assert!(batch.crops.is_some(), "end to end: the loader cut crops");
+    let _run = crate::e2e_tests::run_lock();
+    // An epoch of three batches: the three steps below.
+    let mut t = crate::trainer::Trainer::new(c, &device, 6).expect("trainer");
+    t.quiet = true;
+    let conv1 = |t: &crate::trainer::Trainer| match &t.model().backbone {
+        Some(grouprec_model::full::Backbone::Resnet18(r)) => {
+            r.conv1.weight.val().into_data().iter::<f32>().collect::<Vec<f32>>()
+        }
+        _ => panic!("a ResNet-18 backbone"),
+    };
+    t.start_epoch();
+    let first = t.step(&batch).expect("step").total();
+    let before = conv1(&t);
+    let second = t.step(&batch).expect("step").total();
+    let third = t.step(&batch).expect("step").total();
+    assert_ne!(conv1(&t), before, "the first convolution did not move");
+    assert!(third < first && first.is_finite(), "loss {first} → {second} → {third}");
     let _ = std::fs::remove_dir_all(&dir);
 }
