@@ -742,6 +742,13 @@ mod tests {
             .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(paper.run.mode, TrainMode::EndToEnd);
         assert_eq!(paper.losses.weights(), LossWeights::paper());
+        let rendered = TrainConfig::from_file(&dir.join("rendered_demo.toml"))
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(rendered.data.source, DataSourceKind::Rendered);
+        assert_eq!(
+            rendered.model.backbone().ok().flatten(),
+            Some(grouprec_model::BackboneKind::Resnet18)
+        );
     }
 
     #[test]
