@@ -10,7 +10,6 @@ use clap::{Args, ValueEnum};
 use grouprec_data::annotation::Split;
 use grouprec_data::keypoint_file::KeypointFile;
 use grouprec_device::DeviceName;
-use grouprec_infer::CameraChoice;
 use grouprec_infer::schema::ModelInfo;
 use grouprec_model::full::GroupRec;
 use grouprec_model::{ModelConfig, ModelKind, RelationMode};
@@ -21,8 +20,6 @@ use grouprec_train::annotate_images::{
     AnnotateOptions, AnnotateSetup, ImageAnnotator, Rejections, RunProgress, check_inputs,
     run as annotate,
 };
-
-use crate::infer_cmd::CameraArg;
 
 /// Default output folder.
 pub const DEFAULT_OUTPUT: &str = "output/annotate";
@@ -118,15 +115,8 @@ pub struct AnnotateArgs {
     /// Leave out the crowd term (the people's pelvis heights along the mean up direction).
     #[arg(long)]
     pub no_crowd_term: bool,
-    /// Focal length in pixels (principal point at the image centre).
-    #[arg(long, conflicts_with_all = ["intrinsics", "camera"])]
-    pub focal: Option<f64>,
-    /// Intrinsics JSON: {"fx", "fy", "cx", "cy"} or {"K": 3×3}.
-    #[arg(long, conflicts_with = "camera")]
-    pub intrinsics: Option<PathBuf>,
-    /// Named camera (default: diagonal, focal = image diagonal).
-    #[arg(long, value_enum)]
-    pub camera: Option<CameraArg>,
+    #[command(flatten)]
+    pub camera: crate::args::CameraArgs,
     /// No review sheets.
     #[arg(long)]
     pub no_review: bool,
@@ -159,17 +149,6 @@ impl AnnotateArgs {
             },
             ..FitSettings::default()
         }
-    }
-
-    fn camera(&self) -> anyhow::Result<CameraChoice> {
-        Ok(match (self.focal, &self.intrinsics, self.camera) {
-            (Some(f), _, _) => CameraChoice::Focal(f),
-            (None, Some(path), _) => {
-                CameraChoice::Intrinsics(grouprec_infer::intrinsics_from_file(path)?)
-            }
-            (None, None, Some(CameraArg::Jta)) => CameraChoice::Jta,
-            (None, None, _) => CameraChoice::Diagonal,
-        })
     }
 
     fn model_config(&self) -> anyhow::Result<ModelConfig> {
@@ -266,7 +245,7 @@ pub fn run(args: &AnnotateArgs) -> anyhow::Result<()> {
             SplitArg::Train => Split::Train,
             SplitArg::Test => Split::Test,
         },
-        camera: args.camera()?,
+        camera: args.camera.choice()?,
         read: args.image_limit.read_options(),
         review_sheets: !args.no_review,
         sheet_max_side: (args.review_max_side > 0).then_some(args.review_max_side),

@@ -225,3 +225,41 @@ pub fn read_model_config(path: &Path) -> anyhow::Result<ModelConfig> {
     config.validate().with_context(|| format!("checking {}", path.display()))?;
     Ok(config)
 }
+
+/// A named camera (`--camera`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum CameraArg {
+    /// Focal = image diagonal, principal point at the centre (CLIFF).
+    Diagonal,
+    /// The official demo's fixed JTA camera (f = 1158, c = (960, 540)).
+    Jta,
+}
+
+/// The camera of every photo a command reads (`infer`, `annotate`).
+#[derive(Debug, Clone, Default, Args)]
+pub struct CameraArgs {
+    /// Focal length in pixels (principal point at the image centre).
+    #[arg(long, conflicts_with_all = ["intrinsics", "camera"])]
+    pub focal: Option<f64>,
+    /// Intrinsics JSON: {"fx", "fy", "cx", "cy"} or {"K": 3×3}.
+    #[arg(long, conflicts_with = "camera")]
+    pub intrinsics: Option<std::path::PathBuf>,
+    /// Named camera (default: diagonal).
+    #[arg(long, value_enum)]
+    pub camera: Option<CameraArg>,
+}
+
+impl CameraArgs {
+    /// The choice the flags make; an intrinsics file is read here.
+    pub fn choice(&self) -> anyhow::Result<grouprec_infer::CameraChoice> {
+        use grouprec_infer::CameraChoice;
+        Ok(match (self.focal, &self.intrinsics, self.camera) {
+            (Some(f), _, _) => CameraChoice::Focal(f),
+            (None, Some(path), _) => {
+                CameraChoice::Intrinsics(grouprec_infer::intrinsics_from_file(path)?)
+            }
+            (None, None, Some(CameraArg::Jta)) => CameraChoice::Jta,
+            (None, None, _) => CameraChoice::Diagonal,
+        })
+    }
+}

@@ -77,11 +77,15 @@ fn the_top_level_help_lists_the_developer_tools_apart() {
     let options = help.find("Options:").unwrap();
     assert!(commands < tools && tools < options, "{help}");
     let (users, developers) = (&help[commands..tools], &help[tools..options]);
-    for user in ["train", "eval", "infer", "weights", "smpl", "model", "data"] {
+    for user in ["train", "eval", "infer", "annotate", "weights", "smpl", "model", "data"] {
         assert!(users.contains(&format!("\n  {user} ")), "{user} under Commands:\n{help}");
     }
+    // (The column width follows the longest command name.)
+    let parity = developers.lines().find(|l| l.starts_with("  parity ")).unwrap_or_default();
     assert!(
-        developers.contains("\n  parity   Compare against the golden outputs of the official"),
+        parity["  parity ".len()..]
+            .trim_start()
+            .starts_with("Compare against the golden outputs of the official"),
         "{help}"
     );
     assert!(!users.contains("parity"), "{help}");
@@ -125,7 +129,9 @@ fn commands_that_write_take_output() {
         "train",
         "eval",
         "infer",
+        "annotate",
         "data cache-features",
+        "data render",
     ];
     let mut all = Vec::new();
     leaves(&Cli::command(), Vec::new(), &mut all);
@@ -154,7 +160,7 @@ fn commands_that_write_take_output() {
 
 #[test]
 fn commands_that_read_a_body_model_take_body_model() {
-    let readers = ["smpl convert", "smpl info", "smpl export-obj", "infer"];
+    let readers = ["smpl convert", "smpl info", "smpl export-obj", "infer", "annotate"];
     let mut all = Vec::new();
     leaves(&Cli::command(), Vec::new(), &mut all);
     for (path, cmd) in &all {
@@ -253,7 +259,7 @@ fn default_outputs_share_one_root() {
 #[test]
 fn commands_that_decode_images_take_image_max_bytes() {
     // `data stats` counts annotations and decodes no image, so it has no decoder limit
-    let decoders = ["train", "eval", "infer", "data cache-features"];
+    let decoders = ["train", "eval", "infer", "annotate", "data cache-features"];
     let mut all = Vec::new();
     leaves(&Cli::command(), Vec::new(), &mut all);
     for (path, cmd) in &all {

@@ -9,8 +9,7 @@ use anyhow::bail;
 use clap::{Args, ValueEnum};
 use grouprec_device::DeviceName;
 use grouprec_infer::{
-    BoxSource, CameraChoice, ClipOptions, ModelWeights, Pipeline, PipelineOptions, Progress,
-    Smoothing, video,
+    BoxSource, ClipOptions, ModelWeights, Pipeline, PipelineOptions, Progress, Smoothing, video,
 };
 use grouprec_model::{ModelKind, RelationMode};
 use grouprec_smpl::load::BodyModelSpec;
@@ -21,14 +20,6 @@ use crate::args::DetectorArgs;
 
 /// Default output root, beside the trainer's `output/`.
 pub const DEFAULT_OUTPUT: &str = "output/infer";
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum CameraArg {
-    /// Focal = image diagonal, principal point at the centre (CLIFF).
-    Diagonal,
-    /// The official demo's fixed JTA camera (f = 1158, c = (960, 540)).
-    Jta,
-}
 
 #[derive(Debug, Args)]
 #[command(after_help = "Examples:\n  \
@@ -78,15 +69,8 @@ pub struct InferArgs {
     /// Device (cpu, ndarray, flex, wgpu, cuda).
     #[arg(long, default_value = "cpu")]
     pub device: DeviceName,
-    /// Focal length in pixels (principal point at the image centre).
-    #[arg(long, conflicts_with_all = ["intrinsics", "camera"])]
-    pub focal: Option<f64>,
-    /// Intrinsics JSON: {"fx", "fy", "cx", "cy"} or {"K": 3×3}.
-    #[arg(long, conflicts_with = "camera")]
-    pub intrinsics: Option<PathBuf>,
-    /// Named camera (default: diagonal).
-    #[arg(long, value_enum)]
-    pub camera: Option<CameraArg>,
+    #[command(flatten)]
+    pub camera: crate::args::CameraArgs,
     /// Images whose people share one forward pass.
     #[arg(long, default_value_t = 4)]
     pub batch_images: usize,
@@ -212,14 +196,7 @@ impl InferArgs {
                 bail!("give --detector-weights (YOLOX checkpoint) or --boxes (detections file)")
             }
         };
-        let camera = match (self.focal, &self.intrinsics, self.camera) {
-            (Some(f), _, _) => CameraChoice::Focal(f),
-            (None, Some(path), _) => {
-                CameraChoice::Intrinsics(grouprec_infer::intrinsics_from_file(path)?)
-            }
-            (None, None, Some(CameraArg::Jta)) => CameraChoice::Jta,
-            (None, None, _) => CameraChoice::Diagonal,
-        };
+        let camera = self.camera.choice()?;
         Ok(PipelineOptions {
             weights,
             arch: self.arch,

@@ -67,7 +67,7 @@ enum Command {
     /// side-view pictures per image.
     Infer(Box<infer_cmd::InferArgs>),
     /// Pseudo ground truth for photos of crowds: the network fine-tuned onto each image's 2D
-    /// keypoints (paper §4), written as the official annotation pkl with review sheets.
+    /// keypoints, as the paper does, written as the official annotation pkl with review sheets.
     Annotate(Box<annotate_cmd::AnnotateArgs>),
     /// Weight files of GroupRec models and YOLOX detectors: convert (burnpack ↔ official-key
     /// safetensors, from any checkpoint layout), inspect.
