@@ -340,6 +340,33 @@ pub fn cache_features(args: &CacheFeaturesArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `grouprec data render`.
+fn render(path: &Path, output: Option<PathBuf>) -> anyhow::Result<()> {
+    let config = grouprec_train::TrainConfig::from_file(path)?;
+    let mut rendered = config.data.rendered.clone();
+    if let Some(dir) = output {
+        rendered.cache = dir;
+    }
+    let body = grouprec_train::trainer::body_model(&config)?;
+    let device = grouprec_device::flex();
+    let d = &config.data.synthetic;
+    let total = d.train_scenes + d.val_scenes + d.test_scenes;
+    let bar =
+        crate::progress::bar(total as u64, "render {bar:40} {pos}/{len} scenes [{elapsed}<{eta}]");
+    let summary =
+        grouprec_train::rendered::write_rendered(d, &rendered, &body, &device, &mut |done, _| {
+            bar.set_position(done as u64);
+        })?;
+    bar.finish_and_clear();
+    let [(tf, tp), (vf, vp), (sf, sp)] = summary.counts;
+    println!(
+        "{} {}: train {tf} photos / {tp} people, val {vf} / {vp}, test {sf} / {sp}",
+        if summary.rendered { "rendered into" } else { "already rendered in" },
+        rendered.cache.display()
+    );
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -382,31 +409,4 @@ mod tests {
             (ModelKind::Relation, "cpu", 256, 8)
         );
     }
-}
-
-/// `grouprec data render`.
-fn render(path: &Path, output: Option<PathBuf>) -> anyhow::Result<()> {
-    let config = grouprec_train::TrainConfig::from_file(path)?;
-    let mut rendered = config.data.rendered.clone();
-    if let Some(dir) = output {
-        rendered.cache = dir;
-    }
-    let body = grouprec_train::trainer::body_model(&config)?;
-    let device = grouprec_device::flex();
-    let d = &config.data.synthetic;
-    let total = d.train_scenes + d.val_scenes + d.test_scenes;
-    let bar =
-        crate::progress::bar(total as u64, "render {bar:40} {pos}/{len} scenes [{elapsed}<{eta}]");
-    let summary =
-        grouprec_train::rendered::write_rendered(d, &rendered, &body, &device, &mut |done, _| {
-            bar.set_position(done as u64);
-        })?;
-    bar.finish_and_clear();
-    let [(tf, tp), (vf, vp), (sf, sp)] = summary.counts;
-    println!(
-        "{} {}: train {tf} photos / {tp} people, val {vf} / {vp}, test {sf} / {sp}",
-        if summary.rendered { "rendered into" } else { "already rendered in" },
-        rendered.cache.display()
-    );
-    Ok(())
 }

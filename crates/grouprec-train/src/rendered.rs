@@ -320,11 +320,11 @@ pub fn write_rendered(
     };
     let record_path = dir.join("render.json");
     let splits = split_dirs(dir);
-    if let Ok(bytes) = std::fs::read(&record_path) {
-        if serde_json::from_slice::<RenderRecord>(&bytes).ok().as_ref() == Some(&record) {
-            let counts = [0, 1, 2].map(|k| count(&splits[k], k == 0).unwrap_or((0, 0)));
-            return Ok(RenderSummary { splits, counts, rendered: false });
-        }
+    if let Ok(bytes) = std::fs::read(&record_path)
+        && serde_json::from_slice::<RenderRecord>(&bytes).ok().as_ref() == Some(&record)
+    {
+        let counts = [0, 1, 2].map(|k| count(&splits[k], k == 0).unwrap_or((0, 0)));
+        return Ok(RenderSummary { splits, counts, rendered: false });
     }
     let _ = std::fs::remove_file(&record_path);
     let generator =
