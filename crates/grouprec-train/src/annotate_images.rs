@@ -340,15 +340,7 @@ impl<'a> ImageAnnotator<'a> {
                 v.chunks_exact(3).map(|q| [q[0] + t[0], q[1] + t[1], q[2] + t[2]]).collect()
             };
             let joints_3d = moved(&joints[i * 26 * 3..(i + 1) * 26 * 3]);
-            let keypoints_2d = joints_3d
-                .iter()
-                .map(|j| {
-                    let z = f64::from(j[2]);
-                    [0, 1].map(|a| {
-                        (camera.focal * f64::from(j[a]) / z + camera.principal_point[a]) as f32
-                    })
-                })
-                .collect();
+            let keypoints_2d = joints_3d.iter().map(|&j| camera.project(j)).collect();
             rec.people.push(Person {
                 bbox: p.bbox.map(f64::from),
                 score: scores.get(i).copied().unwrap_or(1.0),
