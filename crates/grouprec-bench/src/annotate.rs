@@ -342,70 +342,88 @@ fn crowd_photo(
     (image, people)
 }
 
-/// One fit of a one-person photo in each mode (results dropped).
-fn warm_up(
-    model: &GroupRec,
-    (smpl, body): (&Smpl, &Smpl),
-    (plain, ad): (&Device, &Device),
-    info: &grouprec_infer::schema::ModelInfo,
-) -> anyhow::Result<()> {
-    use grouprec_train::annotate::FineTune;
-    use grouprec_train::annotate_images::{AnnotateJob, AnnotateSetup, ImageAnnotator};
-    let (image, people) = crowd_photo(1);
-    for fine_tune in [FineTune::Head, FineTune::Full] {
+/// The official `relation` model (random weights) and the surrogate body, on both devices.
+struct Timing {
+    model: GroupRec,
+    smpl: Smpl,
+    body: Smpl,
+    plain: Device,
+    ad: Device,
+}
+
+impl Timing {
+    /// One fit of `photo` in `mode` stopped at `passes` forward passes: (passes per fit
+    /// batch, wall seconds).
+    fn fit(
+        &self,
+        mode: grouprec_train::annotate::FineTune,
+        photo: &(grouprec_image::RgbImage, Vec<grouprec_data::annotation::PersonAnnotation>),
+        passes: usize,
+    ) -> anyhow::Result<(f64, f64)> {
+        use grouprec_train::annotate_images::{AnnotateJob, AnnotateSetup, ImageAnnotator};
         let annotator = ImageAnnotator::new(AnnotateSetup {
-            model,
-            smpl,
-            body,
-            plain: plain.clone(),
-            device: ad.clone(),
+            model: &self.model,
+            smpl: &self.smpl,
+            body: &self.body,
+            plain: self.plain.clone(),
+            device: self.ad.clone(),
             settings: FitSettings {
-                first_iterations: 0,
-                later_iterations: 0,
-                max_iterations: 2,
-                fine_tune,
+                // N + 2 passes at least; the cap stops it there.
+                first_iterations: passes - 2,
+                later_iterations: passes - 2,
+                max_iterations: passes,
+                fine_tune: mode,
                 ..FitSettings::default()
             },
-            model_info: info.clone(),
+            model_info: grouprec_infer::schema::ModelInfo {
+                kind: "relation".into(),
+                weights: None,
+                body_model: None,
+                relation: "chunks of 8".into(),
+                gumbel_noise: "off".into(),
+            },
         })?;
+        let (image, people) = photo;
         let camera =
             grouprec_infer::CameraChoice::Diagonal.resolve(image.width(), image.height())?;
         let job = AnnotateJob {
-            path: Path::new("warm-up.png"),
-            image: &image,
-            people: &people,
+            path: Path::new("crowd.png"),
+            image,
+            people,
             camera,
             camera_source: "diagonal",
             keypoints: Path::new("keypoints.json"),
         };
-        annotator.annotate(&job, &mut |_| {})?;
+        let started = std::time::Instant::now();
+        let done = annotator.annotate(&job, &mut |_| {})?;
+        let total: usize = done.fit.batches.iter().map(|b| b.iterations).sum();
+        let batches = done.fit.batches.len().max(1);
+        Ok((total as f64 / batches as f64, started.elapsed().as_secs_f64()))
     }
-    Ok(())
 }
 
 /// `--time-modes`: seconds per forward pass and per photo of both fine-tuning modes, from two
-/// fits of one photo of 2 and 42 (head) or 2 and 6 (full) forward passes (slope = one pass with its backward and update;
-/// intercept = crops, backbone features, results), projected to CrowdRec's 262 passes of an
-/// image's first fit batch.
+/// fits of one photo of 2 and 42 (head) or 2 and 6 (full) forward passes (slope = one pass
+/// with its backward and update; intercept = crops, backbone features, results), projected to
+/// CrowdRec's 262 passes of an image's first fit batch.
 fn time_modes(args: &AnnotateArgs) -> anyhow::Result<()> {
-    use grouprec_infer::CameraChoice;
     use grouprec_train::annotate::FineTune;
-    use grouprec_train::annotate_images::{AnnotateJob, AnnotateSetup, ImageAnnotator};
     let plain = grouprec_device::flex();
     let ad = plain.clone().autodiff();
-    let model = GroupRec::official(grouprec_model::ModelKind::Relation, &ad);
     let body = grouprec_smpl::BodyModel::surrogate();
-    let (smpl, body_plain) = (Smpl::new(&body, &ad), Smpl::new(&body, &plain));
-    let info = grouprec_infer::schema::ModelInfo {
-        kind: "relation".into(),
-        weights: None,
-        body_model: None,
-        relation: "chunks of 8".into(),
-        gumbel_noise: "off".into(),
+    let t = Timing {
+        model: GroupRec::official(grouprec_model::ModelKind::Relation, &ad),
+        smpl: Smpl::new(&body, &ad),
+        body: Smpl::new(&body, &plain),
+        plain,
+        ad,
     };
     // burn initialises parameters at their first use: one throwaway fit per mode, so that no
     // row pays for it.
-    warm_up(&model, (&smpl, &body_plain), (&plain, &ad), &info)?;
+    let one = crowd_photo(1);
+    for mode in [FineTune::Head, FineTune::Full] {
+        t.fit(mode, &one, 2)?;
+    }
     println!(
         "| mode | people | s / forward pass (with backward and update) | s fixed per photo | s per photo at 262 passes |"
     );
@@ -415,45 +433,11 @@ fn time_modes(args: &AnnotateArgs) -> anyhow::Result<()> {
             if mode == FineTune::Full && n > args.full_max_people {
                 continue;
             }
-            let (image, people) = crowd_photo(n);
-            let mut seconds = Vec::new();
+            let photo = crowd_photo(n);
             // Head passes are cheap: more of them, so the slope stands out of the fixed cost.
-            let counts = if mode == FineTune::Head { [2usize, 42] } else { [2, 6] };
-            for passes in counts {
-                let annotator = ImageAnnotator::new(AnnotateSetup {
-                    model: &model,
-                    smpl: &smpl,
-                    body: &body_plain,
-                    plain: plain.clone(),
-                    device: ad.clone(),
-                    settings: FitSettings {
-                        // N + 2 passes at least; the cap stops it there.
-                        first_iterations: passes - 2,
-                        later_iterations: passes - 2,
-                        max_iterations: passes,
-                        fine_tune: mode,
-                        ..FitSettings::default()
-                    },
-                    model_info: info.clone(),
-                })?;
-                let camera = CameraChoice::Diagonal.resolve(image.width(), image.height())?;
-                let job = AnnotateJob {
-                    path: Path::new("crowd.png"),
-                    image: &image,
-                    people: &people,
-                    camera,
-                    camera_source: "diagonal",
-                    keypoints: Path::new("keypoints.json"),
-                };
-                let started = std::time::Instant::now();
-                let done = annotator.annotate(&job, &mut |_| {})?;
-                let total: usize = done.fit.batches.iter().map(|b| b.iterations).sum();
-                let batches = done.fit.batches.len();
-                seconds
-                    .push((total as f64 / batches.max(1) as f64, started.elapsed().as_secs_f64()));
-            }
-            let (p0, t0) = seconds[0];
-            let (p1, t1) = seconds[1];
+            let [few, many] = if mode == FineTune::Head { [2usize, 42] } else { [2, 6] };
+            let (p0, t0) = t.fit(mode, &photo, few)?;
+            let (p1, t1) = t.fit(mode, &photo, many)?;
             let slope = (t1 - t0) / (p1 - p0);
             let fixed = t0 - slope * p0;
             println!("| {mode} | {n} | {slope:.2} | {fixed:.1} | {:.0} |", fixed + 262.0 * slope);
