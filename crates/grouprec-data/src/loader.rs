@@ -29,7 +29,7 @@ use crate::DataError;
 use crate::annotation::Dataset;
 use crate::groups::{SampleOptions, SmplJoints, build_chunk};
 use crate::sample::{Batch, BatchCrops, Padding, collate_padded};
-use grouprec_image::crops::{cliff_crop, spin_crop};
+use grouprec_image::crops::{cliff_crop, spin_crop, spin_crop_sized};
 use grouprec_image::decode::read_rgb_with;
 
 /// A source of random 64-bit words (the trainer's RNG, a seeded generator, or any closure).
@@ -104,6 +104,8 @@ pub enum CropMode {
     Cliff,
     /// SPIN 224×224 crops of each person's box (`relation_joint`; no pixel noise).
     Spin,
+    /// SPIN's window at 64×64 (the ResNet-18 departure; no pixel noise).
+    SpinSmall,
 }
 
 /// Loader options.
@@ -399,6 +401,10 @@ fn build_batch(shared: &Shared, refs: &[SampleRef]) -> Result<Batch, DataError> 
         CropMode::Spin => {
             (grouprec_image::crops::SpinCrop::SIZE, grouprec_image::crops::SpinCrop::SIZE)
         }
+        CropMode::SpinSmall => (
+            grouprec_image::crops::SpinCrop::SMALL_SIZE,
+            grouprec_image::crops::SpinCrop::SMALL_SIZE,
+        ),
     };
     let per = 3 * rows * cols;
     let mut data = vec![0.0f32; samples.len() * slots * per];
@@ -415,6 +421,7 @@ fn build_batch(shared: &Shared, refs: &[SampleRef]) -> Result<Batch, DataError> 
             let bbox = p.bbox.map(f64::from);
             let crop = match opts.crops {
                 CropMode::Spin => spin_crop(&img, bbox)?,
+                CropMode::SpinSmall => spin_crop_sized(&img, bbox, [1.0; 3], rows)?,
                 _ => cliff_crop(&img, bbox)?,
             };
             let o = (si * slots + k) * per;

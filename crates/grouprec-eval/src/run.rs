@@ -561,7 +561,8 @@ fn dataset_crop_loader(
         shuffle: false,
         crops: match backbone {
             BackboneKind::HrnetW48 => CropMode::Cliff,
-            BackboneKind::Resnet50 | BackboneKind::Resnet18 => CropMode::Spin,
+            BackboneKind::Resnet50 => CropMode::Spin,
+            BackboneKind::Resnet18 => CropMode::SpinSmall,
         },
         ..LoaderOptions::default()
     };

@@ -167,6 +167,10 @@ impl SpinCrop {
     /// Output side (rows = columns).
     pub const SIZE: usize = 224;
 
+    /// Output side of [`CropKind::SpinSmall`]: the same window at less than a third of the
+    /// official side.
+    pub const SMALL_SIZE: usize = 64;
+
     /// Centre and scale of a box `[x1, y1, x2, y2]`.
     pub fn from_box(bbox: [f64; 4]) -> Result<Self, Error> {
         check_box(bbox)?;
@@ -215,9 +219,19 @@ pub fn spin_crop_with_pixel_noise(
     bbox: [f64; 4],
     pn: [f64; 3],
 ) -> Result<Crop, Error> {
+    spin_crop_sized(img, bbox, pn, SpinCrop::SIZE)
+}
+
+/// [`spin_crop_with_pixel_noise`] resized to `n × n` instead of 224 × 224: the same window,
+/// the same bicubic resize, the same normalization.
+pub fn spin_crop_sized(
+    img: &RgbImage,
+    bbox: [f64; 4],
+    pn: [f64; 3],
+    n: usize,
+) -> Result<Crop, Error> {
     let geom = SpinCrop::from_box(bbox)?;
     let window = box_window(bbox, geom.window())?;
-    let n = SpinCrop::SIZE;
     let hwc = resize_window(img, window, n, n, Kernel::Cubic);
     Ok(Crop {
         data: normalize_chw(&hwc, n, n, Some(pn)),
@@ -236,6 +250,10 @@ pub enum CropKind {
     Cliff,
     /// [`spin_crop`] (`relation_joint`, 224×224).
     Spin,
+    /// SPIN's window at 64×64 ([`spin_crop_sized`]): not an official crop — the ResNet-18
+    /// departure for training from pixels on a CPU (a twelfth of the 224 crop's convolution
+    /// work; the rendered demo's people are 60–250 px tall in the photo).
+    SpinSmall,
 }
 
 impl CropKind {
@@ -244,6 +262,7 @@ impl CropKind {
         match self {
             Self::Cliff => (CliffCrop::ROWS, CliffCrop::COLS),
             Self::Spin => (SpinCrop::SIZE, SpinCrop::SIZE),
+            Self::SpinSmall => (SpinCrop::SMALL_SIZE, SpinCrop::SMALL_SIZE),
         }
     }
 
@@ -256,7 +275,7 @@ impl CropKind {
                 box_window(bbox, geom.window())?;
                 Ok((geom.center, geom.scale))
             }
-            Self::Spin => {
+            Self::Spin | Self::SpinSmall => {
                 let geom = SpinCrop::from_box(bbox)?;
                 box_window(bbox, geom.window())?;
                 Ok((geom.center, geom.scale))
@@ -269,6 +288,7 @@ impl CropKind {
         match self {
             Self::Cliff => cliff_crop(img, bbox),
             Self::Spin => spin_crop(img, bbox),
+            Self::SpinSmall => spin_crop_sized(img, bbox, [1.0; 3], SpinCrop::SMALL_SIZE),
         }
     }
 }
@@ -464,7 +484,7 @@ mod tests {
             [0.0, 0.0, f64::NAN, 3.0],
             [1.0, 1.0, 1.0 + 1e-9, 1.0 + 1e-9],
         ];
-        for kind in [CropKind::Cliff, CropKind::Spin] {
+        for kind in [CropKind::Cliff, CropKind::Spin, CropKind::SpinSmall] {
             for b in boxes {
                 match (kind.check(b), kind.cut(&img, b)) {
                     (Ok((center, scale)), Ok(crop)) => {
@@ -476,5 +496,44 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn the_small_crop_is_the_224_crops_window_at_a_smaller_side() {
+        // On a linear gradient OpenCV's resizes reproduce the gradient, so every output pixel
+        // holds the gradient at its source position `ul + (k + ½)·side/n − ½` away from the
+        // clamped border, whatever the output side n: both crops read the same window.
+        let img = RgbImage::from_fn(240, 220, |x, y| Rgb([x as u8, y as u8, 90]));
+        let bbox = [60.0, 40.0, 180.0, 180.0];
+        let full = CropKind::Spin.cut(&img, bbox).expect("224 crop");
+        let small = CropKind::SpinSmall.cut(&img, bbox).expect("small crop");
+        assert_eq!((small.center, small.scale), (full.center, full.scale));
+        let window = SpinCrop::from_box(bbox).and_then(|c| c.window()).expect("window");
+        let side = (window.br[0] - window.ul[0]) as f64;
+        // normalize_chw's red and green channels: (v/255 − mean) / std.
+        let norm = |v: f64, c: usize| (v / 255.0 - [0.485, 0.456][c]) / [0.229, 0.224][c];
+        for crop in [&full, &small] {
+            let n = crop.rows;
+            let mut worst = 0.0f64;
+            for i in 3..n - 3 {
+                for j in 3..n - 3 {
+                    let at = |k: usize| (k as f64 + 0.5) * side / n as f64 - 0.5;
+                    let x = window.ul[0] as f64 + at(j);
+                    let y = window.ul[1] as f64 + at(i);
+                    for (c, want) in [(0, x), (1, y)] {
+                        let got = f64::from(crop.data[c * n * n + i * n + j]);
+                        worst = worst.max((got - norm(want, c)).abs());
+                    }
+                }
+            }
+            // One 8-bit level is 1/(255·0.229) ≈ 0.017: the resize rounds to levels.
+            assert!(worst < 0.02, "{n}: worst {worst}");
+        }
+        // A window shifted by two source pixels is off by two levels.
+        let shifted =
+            CropKind::SpinSmall.cut(&img, [62.0, 40.0, 182.0, 180.0]).expect("shifted crop");
+        let n = small.rows;
+        let d = (0..n * n).map(|k| (shifted.data[k] - small.data[k]).abs()).fold(0.0, f32::max);
+        assert!(d > 0.02, "a shifted window should differ: {d}");
     }
 }

@@ -14,7 +14,9 @@ pub mod decode;
 mod error;
 pub mod letterbox;
 
-pub use crops::{Crop, CropKind, Rgb, RgbImage, cliff_crop, crops_to_tensor, spin_crop};
+pub use crops::{
+    Crop, CropKind, Rgb, RgbImage, cliff_crop, crops_to_tensor, spin_crop, spin_crop_sized,
+};
 pub use decode::{
     DECODE_MAX_ALLOC, Orientation, ReadOptions, decode_rgb, read_rgb, read_rgb_with,
     stored_dimensions,

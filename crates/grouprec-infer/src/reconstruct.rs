@@ -206,7 +206,8 @@ impl Reconstructor<'_> {
         })?;
         Ok(match kind {
             BackboneKind::HrnetW48 => CropKind::Cliff,
-            BackboneKind::Resnet50 | BackboneKind::Resnet18 => CropKind::Spin,
+            BackboneKind::Resnet50 => CropKind::Spin,
+            BackboneKind::Resnet18 => CropKind::SpinSmall,
         })
     }
 

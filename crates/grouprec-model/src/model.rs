@@ -100,9 +100,9 @@ pub enum BackboneKind {
     /// ResNet-50 with 7×7 average pooling, no fc (SPIN's `resnet.py`), used by `relation_joint`
     /// and by every row of the paper's Table 5.
     Resnet50,
-    /// ResNet-18 with a global average pool, no fc, on the same 224×224 SPIN crops: not an
-    /// official backbone — a departure for training from pixels on a CPU (a fifth of
-    /// ResNet-50's multiply-adds), 512-d features.
+    /// ResNet-18 with a global average pool, no fc, on SPIN's crop window at 64×64: not an
+    /// official backbone — a departure for training from pixels on a CPU (1/28 of
+    /// ResNet-50's multiply-adds at 224), 512-d features.
     Resnet18,
 }
 
@@ -116,11 +116,13 @@ impl BackboneKind {
         }
     }
 
-    /// Crop size `[H, W]` the backbone is run on: 256×192 (CLIFF) or 224×224 (SPIN).
+    /// Crop size `[H, W]` the backbone is run on: 256×192 (CLIFF), 224×224 (SPIN) or 64×64
+    /// (SPIN's window, ResNet-18).
     pub fn input_hw(self) -> [usize; 2] {
         match self {
             Self::HrnetW48 => [256, 192],
-            Self::Resnet50 | Self::Resnet18 => [224, 224],
+            Self::Resnet50 => [224, 224],
+            Self::Resnet18 => [64, 64],
         }
     }
 

@@ -126,7 +126,8 @@ impl<'a> ImageAnnotator<'a> {
     pub fn new(setup: AnnotateSetup<'a>) -> Result<Self, TrainError> {
         let kind = match setup.model.backbone.as_ref().map(|b| b.kind()) {
             Some(BackboneKind::HrnetW48) => CropKind::Cliff,
-            Some(BackboneKind::Resnet50 | BackboneKind::Resnet18) => CropKind::Spin,
+            Some(BackboneKind::Resnet50) => CropKind::Spin,
+            Some(BackboneKind::Resnet18) => CropKind::SpinSmall,
             None => {
                 return Err(fit_error(format!(
                     "model {} has no image backbone: annotating photos needs relation",
@@ -201,7 +202,7 @@ impl<'a> ImageAnnotator<'a> {
             branch: GtBranch::Auto,
             crop: match self.kind {
                 CropKind::Cliff => CropStyle::Cliff,
-                CropKind::Spin => CropStyle::Spin,
+                CropKind::Spin | CropKind::SpinSmall => CropStyle::Spin,
             },
             features: false,
             image: ReadOptions::default(),
@@ -247,7 +248,7 @@ impl<'a> ImageAnnotator<'a> {
                     center: ps.center.map(f64::from),
                     scale: f64::from(ps.scale),
                 }),
-                CropKind::Spin => p
+                CropKind::Spin | CropKind::SpinSmall => p
                     .bbox
                     .and_then(|b| CliffCrop::from_box(b).ok())
                     .map(|c| CropWindow { center: c.center, scale: c.scale }),

@@ -189,10 +189,8 @@ impl TrainData {
                         .collect::<Result<Vec<_>, _>>()?;
                     let crops = match (config.run.mode, config.model.backbone()?) {
                         (TrainMode::EndToEnd, Some(BackboneKind::HrnetW48)) => CropMode::Cliff,
-                        (
-                            TrainMode::EndToEnd,
-                            Some(BackboneKind::Resnet50 | BackboneKind::Resnet18),
-                        ) => CropMode::Spin,
+                        (TrainMode::EndToEnd, Some(BackboneKind::Resnet50)) => CropMode::Spin,
+                        (TrainMode::EndToEnd, Some(BackboneKind::Resnet18)) => CropMode::SpinSmall,
                         _ => CropMode::None,
                     };
                     let options = LoaderOptions {
