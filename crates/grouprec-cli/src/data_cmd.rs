@@ -364,6 +364,11 @@ fn render(path: &Path, output: Option<PathBuf>) -> anyhow::Result<()> {
         if summary.rendered { "rendered into" } else { "already rendered in" },
         rendered.cache.display()
     );
+    println!(
+        "boxes for grouprec infer --boxes: {}/{{train,val,test}}/{}",
+        rendered.cache.display(),
+        grouprec_train::rendered::BOXES_FILE
+    );
     Ok(())
 }
 

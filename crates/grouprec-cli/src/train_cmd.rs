@@ -124,9 +124,21 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let report = trainer.fit(&data)?;
     // The floor the test numbers are measured against: linear read-outs of the same features.
     let probes = grouprec_train::probe::synthetic_probes(&config, &body, &device)?;
-    let probe_rows: Vec<(&str, _)> =
+    // And the floor of any model: every test person predicted as the training split's mean.
+    let mean = grouprec_train::baseline::mean_baseline(
+        &data.train,
+        &data.test,
+        config.run.batch_size,
+        trainer.padding(),
+        trainer.eval_body(),
+        trainer.eval_device(),
+    )?;
+    let mut extra_rows: Vec<(&str, _)> =
         probes.iter().flatten().map(|p| (p.kind.label(), p.test)).collect();
-    let table = report_table(&config.run.name, &report, &probe_rows);
+    if let Some(m) = &mean {
+        extra_rows.push((grouprec_train::baseline::LABEL, m.test));
+    }
+    let table = report_table(&config.run.name, &report, &extra_rows);
     let wall = started.elapsed().as_secs_f64();
     let probe_note = if probes.is_some() {
         "\nThe probe rows are ridge read-outs of the same test features (the person's own, and \
@@ -136,10 +148,27 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     } else {
         ""
     };
+    let mean_note = if mean.is_some() {
+        "\nThe mean row predicts every test person as the training split's mean person (each \
+         joint's mean rotation, the mean shape, the mean camera translation): the floor a model \
+         that learned anything from its input lies well below.\n"
+    } else {
+        ""
+    };
+    let step = grouprec_train::log::StepSeconds::mean(
+        report.history.iter().flat_map(|e| std::iter::repeat_n(&e.step_seconds, e.steps)),
+    );
     let md = format!(
-        "# {} — training report\n\n{table}{probe_note}\nBest validation epoch: {}. Wall time \
-         {wall:.1} s. Config: {}.\n",
+        "# {} — training report\n\n{table}{probe_note}{mean_note}\nTime per training step \
+         (mean of {} steps): {:.3} s — data {:.3} s, forward {:.3} s, backward {:.3} s, \
+         optimizer {:.3} s.\n\nBest validation epoch: {}. Wall time {wall:.1} s. Config: {}.\n",
         config.run.name,
+        report.history.iter().map(|e| e.steps).sum::<usize>(),
+        step.total(),
+        step.data,
+        step.forward,
+        step.backward,
+        step.optimizer,
         report.best.map_or("n/a".to_owned(), |b| format!("{} ({:.1})", b.epoch + 1, b.value)),
         args.config.display()
     );
@@ -151,6 +180,8 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         "test_last": report.test_last,
         "test_best": report.test_best,
         "probes": probes,
+        "mean_baseline": mean,
+        "step_seconds": step,
         "wall_seconds": wall,
     });
     write_atomic(&output.join("report.json"), serde_json::to_string_pretty(&json)?.as_bytes())?;

@@ -84,6 +84,10 @@ pub struct EpochSummary {
     pub val: Option<crate::step::EvalSummary>,
     /// Wall time of the epoch in seconds (training + validation).
     pub seconds: f64,
+    /// The mean training step's time by phase (absent in states written before it was
+    /// recorded).
+    #[serde(default)]
+    pub step_seconds: crate::log::StepSeconds,
 }
 
 impl EpochSummary {
@@ -392,6 +396,12 @@ mod tests {
                     lr: 0.1 + 0.2,
                     val: None,
                     seconds: 1.5,
+                    step_seconds: crate::log::StepSeconds {
+                        data: 0.1,
+                        forward: 0.2,
+                        backward: 0.3,
+                        optimizer: 0.4,
+                    },
                 }],
             },
             config_toml: "[run]\n".into(),

@@ -91,9 +91,15 @@ fn fit(
     t.fit(d)
 }
 
-/// Epoch summaries without their wall times (the only field that may differ).
+/// Epoch summaries without their wall times (the only fields that may differ).
 fn untimed(h: &[crate::checkpoint::EpochSummary]) -> Vec<crate::checkpoint::EpochSummary> {
-    h.iter().map(|e| crate::checkpoint::EpochSummary { seconds: 0.0, ..e.clone() }).collect()
+    h.iter()
+        .map(|e| crate::checkpoint::EpochSummary {
+            seconds: 0.0,
+            step_seconds: Default::default(),
+            ..e.clone()
+        })
+        .collect()
 }
 
 /// Every tensor of a safetensors file (name → dtype, shape, bytes); the header's key order is
@@ -122,6 +128,15 @@ fn training_lowers_the_loss_and_resume_is_bit_for_bit() {
     eprintln!("epoch losses {totals:?}");
     assert_eq!(totals.len(), 4);
     assert!(totals[3] < totals[0], "loss did not fall: {totals:?}");
+    // Every step's time is split into its phases, and each epoch holds their mean.
+    let steps = RunLog::read_steps(&straight.join("steps.jsonl")).expect("steps");
+    for s in &steps {
+        let t = s.seconds;
+        assert!(t.forward > 0.0 && t.backward > 0.0 && t.optimizer > 0.0 && t.data >= 0.0, "{t:?}");
+    }
+    let first: Vec<_> = steps.iter().filter(|s| s.epoch == 0).map(|s| &s.seconds).collect();
+    let mean = crate::log::StepSeconds::mean(first.iter().copied());
+    assert!((r.history[0].step_seconds.backward - mean.backward).abs() < 1e-12);
     assert!(r.test_last.and_then(|t| t.mpjpe).is_some_and(f64::is_finite));
     assert!(straight.join("loss_curves.png").is_file());
     assert!(checkpoint::checkpoints_dir(&straight).join("best").is_dir());
@@ -133,9 +148,15 @@ fn training_lowers_the_loss_and_resume_is_bit_for_bit() {
     assert!(dir.ends_with("epoch_0002"));
     let r2 = fit(config(&split, 4), &d, Some(&dir)).expect("resumed half");
 
-    let a = RunLog::read_steps(&straight.join("steps.jsonl")).expect("steps");
-    let b = RunLog::read_steps(&split.join("steps.jsonl")).expect("steps");
-    assert_eq!(a, b, "resumed step logs differ");
+    // Step records without their wall times (the only field that may differ).
+    let read = |dir: &Path| -> Vec<_> {
+        RunLog::read_steps(&dir.join("steps.jsonl"))
+            .expect("steps")
+            .into_iter()
+            .map(|s| crate::log::StepRecord { seconds: Default::default(), ..s })
+            .collect()
+    };
+    assert_eq!(read(&straight), read(&split), "resumed step logs differ");
     assert_eq!(untimed(&r.history), untimed(&r2.history), "epoch summaries differ");
     let last_a = checkpoint::epoch_dir(&straight, 4);
     let last_b = checkpoint::epoch_dir(&split, 4);

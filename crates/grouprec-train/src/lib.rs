@@ -29,6 +29,7 @@ pub mod adamw;
 pub mod annotate;
 pub mod annotate_eval;
 pub mod annotate_images;
+pub mod baseline;
 pub mod checkpoint;
 pub mod config;
 pub mod eval_split;

@@ -31,6 +31,51 @@ pub struct StepRecord {
     pub people: usize,
     /// Weighted loss terms, `total` last.
     pub losses: Vec<(String, f64)>,
+    /// Where the step's wall time went (absent in logs written before it was recorded).
+    #[serde(default)]
+    pub seconds: StepSeconds,
+}
+
+/// Wall time of one training step by phase, in seconds. The CPU backends run eagerly, so each
+/// phase's time is its own work; on a GPU backend a phase may end before its kernels do, and
+/// the wait shows up in the next phase that reads a result.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct StepSeconds {
+    /// Waiting for the batch (the loader's crops) and its ground truth (computed on a
+    /// second thread while the previous step ran).
+    pub data: f64,
+    /// The model's forward pass (backbone, relation head, body model) and the losses.
+    pub forward: f64,
+    /// The backward pass and collecting the gradients.
+    pub backward: f64,
+    /// Gradient clipping and the AdamW update.
+    pub optimizer: f64,
+}
+
+impl StepSeconds {
+    /// The four phases together.
+    pub fn total(&self) -> f64 {
+        self.data + self.forward + self.backward + self.optimizer
+    }
+
+    /// The mean of `steps` (zero without steps).
+    pub fn mean<'a>(steps: impl IntoIterator<Item = &'a StepSeconds>) -> StepSeconds {
+        let (mut sum, mut n) = (StepSeconds::default(), 0usize);
+        for s in steps {
+            sum.data += s.data;
+            sum.forward += s.forward;
+            sum.backward += s.backward;
+            sum.optimizer += s.optimizer;
+            n += 1;
+        }
+        let k = 1.0 / n.max(1) as f64;
+        StepSeconds {
+            data: sum.data * k,
+            forward: sum.forward * k,
+            backward: sum.backward * k,
+            optimizer: sum.optimizer * k,
+        }
+    }
 }
 
 impl StepRecord {
@@ -204,6 +249,7 @@ mod tests {
             grad_norm: 1.5,
             people: 7,
             losses: vec![("pose".into(), 2.0), ("total".into(), 3.0)],
+            seconds: StepSeconds { data: 0.5, forward: 1.0, backward: 2.0, optimizer: 0.25 },
         }
     }
 

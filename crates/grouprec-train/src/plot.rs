@@ -178,6 +178,7 @@ mod tests {
                     ..Default::default()
                 }),
                 seconds: 1.0,
+                step_seconds: Default::default(),
             })
             .collect();
         let (w, h) = (640, 320);

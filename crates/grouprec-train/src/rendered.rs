@@ -5,7 +5,8 @@
 //!
 //! A scene ([`render_scene`]) is the generator's people (groups sharing pose and orientation,
 //! varied shape) as the body model's meshes, each person in their own colours — skin above the
-//! neck, a shirt between neck and pelvis, trousers below — with smooth shading, over a
+//! neck with hair behind the ears and above the hairline, a shirt between neck and pelvis,
+//! trousers below — with smooth shading, over a
 //! background of sky and a checkered ground plane at the generator's ground height, seen by
 //! the generator's camera (focal = image diagonal by default, principal point at the centre).
 //! People occlude each other through the z-buffer.
@@ -19,8 +20,9 @@
 //! see).
 //!
 //! On disk ([`write_rendered`]): `<dir>/{train,val,test}/` each an official dataset folder
-//! (`images/NNNNN.png`, `annot/train.pkl` for train, `annot/test.pkl` for val and test) and
-//! `<dir>/render.json`, the record a later run compares before reusing the folder.
+//! (`images/NNNNN.png`, `annot/train.pkl` for train, `annot/test.pkl` for val and test) with
+//! its annotated boxes as a detections file ([`BOXES_FILE`]), and `<dir>/render.json`, the
+//! record a later run compares before reusing the folder.
 
 use std::path::{Path, PathBuf};
 
@@ -38,11 +40,15 @@ use crate::synthetic::{SyntheticPerson, SyntheticScene};
 /// The dataset name of rendered frames (an SMPL dataset for the official loader's rule).
 pub const DATASET: &str = "Rendered";
 
+/// Each split's annotated boxes in the COCO results layout (`image_id` = the file name, score
+/// 1), the detections file `grouprec infer --boxes` reads.
+pub const BOXES_FILE: &str = "boxes.json";
+
 /// People with fewer visible keypoints are not annotated.
 pub const MIN_VISIBLE: usize = 4;
 
 /// Version of the rendering below: a folder written by another version is rendered again.
-const RENDER_VERSION: u32 = 1;
+const RENDER_VERSION: u32 = 2;
 
 /// `[data.rendered]`: how the synthetic scenes (`[data.synthetic]`) are drawn.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -113,32 +119,111 @@ fn background(w: u32, h: u32, focal: f64, ground_y: f64, rng: &mut HostRng) -> I
     Image::from_rgba8(w, h, rgba).unwrap_or_else(|_| Image::filled(w, h, [128, 128, 128, 255]))
 }
 
-/// The faces of one person split by height: above the neck, neck to pelvis, below the pelvis
-/// (camera frame, y down).
-fn body_parts(p: &SyntheticPerson, faces: &[[u32; 3]]) -> [Vec<[u32; 3]>; 3] {
-    let neck = p.joints_body.get(18).map_or(f32::NEG_INFINITY, |j| j[1]);
-    let pelvis = p.joints_body.get(19).map_or(f32::INFINITY, |j| j[1]);
-    let mut parts: [Vec<[u32; 3]>; 3] = Default::default();
-    for f in faces {
-        let y =
-            f.iter().map(|&i| p.vertices_body.get(i as usize).map_or(0.0, |v| v[1])).sum::<f32>()
-                / 3.0;
-        let part = if y < neck {
-            0
-        } else if y < pelvis {
-            1
-        } else {
-            2
-        };
-        parts[part].push(*f);
-    }
-    parts
+/// The clothing of a body part.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Part {
+    /// Neck and head: skin, hair behind the ears and above the hairline.
+    Head,
+    /// Forearms and hands.
+    Skin,
+    /// Torso and upper arms.
+    Shirt,
+    /// Pelvis and legs.
+    Trousers,
+    /// Ankles and feet.
+    Shoes,
 }
 
-/// Draws `scene` (meshes with `faces`; the ground at `ground_y`), its looks from `look`.
+/// Parts drawn per person, in this order.
+const PARTS: usize = 6;
+
+/// The body model's faces with the part each belongs to, by the SMPL joint that skins most of
+/// its vertices (the surrogate and SMPL share the 24-joint tree).
+#[derive(Debug, Clone)]
+pub struct Figure {
+    faces: Vec<[u32; 3]>,
+    parts: Vec<Part>,
+}
+
+impl Figure {
+    /// The figure of `data`.
+    pub fn new(data: &grouprec_smpl::SmplData) -> Self {
+        let joints = data.parents.len().max(1);
+        let part_of = |v: usize| {
+            let w = data.weights.get(v * joints..(v + 1) * joints).unwrap_or(&[]);
+            let j = (0..w.len()).max_by(|&a, &b| w[a].total_cmp(&w[b])).unwrap_or(0);
+            match j {
+                12 | 15 => Part::Head,
+                18..=23 => Part::Skin,
+                3 | 6 | 9 | 13 | 14 | 16 | 17 => Part::Shirt,
+                7 | 8 | 10 | 11 => Part::Shoes,
+                _ => Part::Trousers,
+            }
+        };
+        let parts = data
+            .faces
+            .iter()
+            .map(|f| {
+                let p = f.map(|i| part_of(i as usize));
+                // The part of two of its corners, else the first's.
+                if p[1] == p[2] { p[1] } else { p[0] }
+            })
+            .collect();
+        Self { faces: data.faces.clone(), parts }
+    }
+
+    /// Every face of the body.
+    pub fn faces(&self) -> &[[u32; 3]] {
+        &self.faces
+    }
+
+    /// The faces of one person by what they are drawn in: face skin, hair, arm skin, shirt,
+    /// trousers, shoes (camera frame, y down). Hair tells a face from the back of a head:
+    /// without it a person facing the camera and one facing away differ only in shading.
+    fn split(&self, p: &SyntheticPerson) -> [Vec<[u32; 3]>; PARTS] {
+        let joint = |k: usize| p.joints_body.get(k).copied().unwrap_or([0.0; 3]);
+        // Halpe-26: 0 nose, 3/4 ears, 18 neck.
+        let ears = [0, 1, 2].map(|a| (joint(3)[a] + joint(4)[a]) / 2.0);
+        let unit = |v: [f32; 3]| {
+            let n = v.iter().map(|x| x * x).sum::<f32>().sqrt().max(1e-6);
+            v.map(|x| x / n)
+        };
+        let forward = unit([0, 1, 2].map(|a| joint(0)[a] - ears[a]));
+        let up = unit([0, 1, 2].map(|a| ears[a] - joint(18)[a]));
+        let dot = |a: [f32; 3], b: [f32; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        let mut out: [Vec<[u32; 3]>; PARTS] = Default::default();
+        for (f, part) in self.faces.iter().zip(&self.parts) {
+            let k = match part {
+                Part::Head => {
+                    let mut c = [0.0f32; 3];
+                    for &i in f {
+                        let v = p.vertices_body.get(i as usize).copied().unwrap_or([0.0; 3]);
+                        for a in 0..3 {
+                            c[a] += v[a] / 3.0 - ears[a] / 3.0;
+                        }
+                    }
+                    let hair =
+                        dot(c, up) > HAIRLINE || (dot(c, forward) < 0.0 && dot(c, up) > -HAIRLINE);
+                    usize::from(hair)
+                }
+                Part::Skin => 2,
+                Part::Shirt => 3,
+                Part::Trousers => 4,
+                Part::Shoes => 5,
+            };
+            out[k].push(*f);
+        }
+        out
+    }
+}
+
+/// Height of the hairline above the ears (m); hair behind the ears reaches as far below them.
+const HAIRLINE: f32 = 0.05;
+
+/// Draws `scene` (the people as `figure`s; the ground at `ground_y`), its looks from `look`.
 pub fn render_scene(
     scene: &SyntheticScene,
-    faces: &[[u32; 3]],
+    figure: &Figure,
     ground_y: f64,
     look: &mut HostRng,
     ssaa: u32,
@@ -158,8 +243,8 @@ pub fn render_scene(
             p.vertices_body.iter().map(|v| [v[0] + t[0], v[1] + t[1], v[2] + t[2]]).collect()
         })
         .collect();
-    let parts: Vec<[Vec<[u32; 3]>; 3]> =
-        scene.people.iter().map(|p| body_parts(p, faces)).collect();
+    let faces = figure.faces();
+    let parts: Vec<[Vec<[u32; 3]>; PARTS]> = scene.people.iter().map(|p| figure.split(p)).collect();
     let mut meshes = Vec::new();
     for (verts, parts) in placed.iter().zip(&parts) {
         // Skin between a light and a dark tone; clothes any colour.
@@ -168,7 +253,15 @@ pub fn render_scene(
             let (light, dark) = ([255.0, 220.0, 185.0][k], [90.0, 56.0, 37.0][k]);
             (light * (1.0 - t) + dark * t) as u8
         });
-        let colours = [skin, colour(look, 20.0, 235.0), colour(look, 20.0, 200.0)];
+        // Hair from black through browns to blond.
+        let h = look.uniform_f64();
+        let hair = [0, 1, 2].map(|k| {
+            let (dark, fair) = ([25.0, 20.0, 15.0][k], [200.0, 170.0, 110.0][k]);
+            (dark * (1.0 - h) + fair * h * h) as u8
+        });
+        let shoes = colour(look, 10.0, 90.0);
+        let colours =
+            [skin, hair, skin, colour(look, 20.0, 235.0), colour(look, 20.0, 200.0), shoes];
         for (part, c) in parts.iter().zip(colours) {
             meshes.push(MeshInstance { vertices: verts, faces: part, colour: c });
         }
@@ -329,7 +422,7 @@ pub fn write_rendered(
     let _ = std::fs::remove_file(&record_path);
     let generator =
         crate::synthetic::CrowdGenerator::new(synthetic.generator.clone(), body, device)?;
-    let faces = grouprec_smpl::Smpl::new(body, device).faces().to_vec();
+    let figure = Figure::new(&body.data);
     let mut scenes_rng = HostRng::seeded(synthetic.seed);
     let mut look = HostRng::seeded(rendered.look_seed);
     let sizes = [synthetic.train_scenes, synthetic.val_scenes, synthetic.test_scenes];
@@ -340,11 +433,12 @@ pub fn write_rendered(
         // The same streams as `synthetic_scenes`: the rendered scenes are the synthetic ones.
         let mut r = scenes_rng.fork();
         let mut frames = Vec::with_capacity(n);
+        let mut boxes = Vec::new();
         for i in 0..n {
             let scene = generator.scene(&mut r);
             let drawn = render_scene(
                 &scene,
-                &faces,
+                &figure,
                 synthetic.generator.ground_y,
                 &mut look,
                 rendered.ssaa,
@@ -361,6 +455,14 @@ pub fn write_rendered(
             grouprec_io::write_atomic(&path, png.get_ref())
                 .map_err(|e| TrainError::Io { path: e.path, source: e.source })?;
             counts[k].1 += drawn.people.len();
+            for b in drawn.people.iter().filter_map(|p| p.bbox) {
+                boxes.push(serde_json::json!({
+                    "image_id": format!("{i:05}.png"),
+                    "category_id": 1,
+                    "bbox": [b[0], b[1], b[2] - b[0], b[3] - b[1]],
+                    "score": 1.0,
+                }));
+            }
             frames.push(FrameAnnotation {
                 dataset: DATASET.into(),
                 sequence: "0".into(),
@@ -387,6 +489,13 @@ pub fn write_rendered(
             split_dir,
             &[frames],
         )?;
+        // The annotated boxes as a detections file, for `grouprec infer --boxes` (no person
+        // detector is trained on these photos).
+        let boxes_path = split_dir.join(BOXES_FILE);
+        let bytes = serde_json::to_vec(&boxes)
+            .map_err(|e| TrainError::File { path: boxes_path.clone(), message: e.to_string() })?;
+        grouprec_io::write_atomic(&boxes_path, &bytes)
+            .map_err(|e| TrainError::Io { path: e.path, source: e.source })?;
     }
     let bytes = serde_json::to_vec_pretty(&record)
         .map_err(|e| TrainError::File { path: record_path.clone(), message: e.to_string() })?;

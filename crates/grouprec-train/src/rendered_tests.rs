@@ -7,7 +7,7 @@ use std::path::Path;
 
 use grouprec_data::annotation::{Dataset, Split};
 use grouprec_data::official::OfficialPkl;
-use grouprec_smpl::{BodyModel, Smpl};
+use grouprec_smpl::BodyModel;
 
 use super::*;
 use crate::synthetic::{CrowdGenerator, SyntheticConfig};
@@ -23,12 +23,11 @@ fn generator_config() -> SyntheticConfig {
     }
 }
 
-fn scene(seed: u64) -> (SyntheticScene, Vec<[u32; 3]>) {
+fn scene(seed: u64) -> (SyntheticScene, Figure) {
     let body = BodyModel::surrogate();
     let device = grouprec_device::flex();
     let g = CrowdGenerator::new(generator_config(), &body, &device).expect("generator");
-    let faces = Smpl::new(&body, &device).faces().to_vec();
-    (g.scene(&mut HostRng::seeded(seed)), faces)
+    (g.scene(&mut HostRng::seeded(seed)), Figure::new(&body.data))
 }
 
 #[test]
@@ -36,8 +35,8 @@ fn visible_keypoints_lie_on_their_persons_pixels() {
     let mut annotated = 0;
     let mut visible = 0;
     for seed in 0..4 {
-        let (s, faces) = scene(seed);
-        let r = render_scene(&s, &faces, 1.6, &mut HostRng::seeded(seed), 1).expect("render");
+        let (s, figure) = scene(seed);
+        let r = render_scene(&s, &figure, 1.6, &mut HostRng::seeded(seed), 1).expect("render");
         let w = s.image_w as usize;
         assert_eq!(r.labels.len(), w * s.image_h as usize);
         for p in &r.people {
@@ -66,7 +65,7 @@ fn visible_keypoints_lie_on_their_persons_pixels() {
 
 #[test]
 fn a_person_behind_another_loses_the_keypoints_it_hides() {
-    let (mut s, faces) = scene(3);
+    let (mut s, figure) = scene(3);
     s.people.truncate(2);
     // The second person straight behind the first, two metres further.
     let front = s.people[0].clone();
@@ -75,7 +74,7 @@ fn a_person_behind_another_loses_the_keypoints_it_hides() {
     back.translation[2] += dz;
     back.joints_cam = front.joints_cam.iter().map(|j| [j[0], j[1], j[2] + dz]).collect();
     s.people[1] = back;
-    let r = render_scene(&s, &faces, 1.6, &mut HostRng::seeded(1), 1).expect("render");
+    let r = render_scene(&s, &figure, 1.6, &mut HostRng::seeded(1), 1).expect("render");
     let conf = |i: usize| -> Vec<f64> {
         let mut c = vec![0.0; 26];
         if let Some(p) = r.people.iter().find(|p| p.id == i.to_string()) {
@@ -148,6 +147,15 @@ fn the_written_set_reads_back_and_is_reused() {
             .as_ref()
             .is_some_and(|k| k.points.iter().any(|q| q[2] == 0.0 || q[2] == 1.0))
     );
+    // The boxes file holds the annotation's boxes, as `infer --boxes` reads it.
+    let boxes = grouprec_data::detections::parse_detections(&s.splits[0].join(BOXES_FILE))
+        .expect("boxes.json");
+    let first_image = boxes.iter().find(|d| d.file_name == "00000.png").expect("00000.png");
+    assert_eq!(first_image.people.len(), frame.people.len());
+    for (d, a) in first_image.people.iter().zip(&frame.people) {
+        let (d, a) = (d.bbox.expect("box"), a.bbox.expect("box"));
+        assert!((0..4).all(|k| (d[k] - a[k]).abs() < 1e-9), "{d:?} vs {a:?}");
+    }
     for (k, split) in [(1, Split::Test), (2, Split::Test)] {
         let pkl = OfficialPkl::open_dir(DATASET, &s.splits[k], split).expect("pkl");
         assert_eq!(pkl.len(), 1);
@@ -238,5 +246,56 @@ group_size = [2, 3]
     let third = t.step(&batch).expect("step").total();
     assert_ne!(conv1(&t), before, "the first convolution did not move");
     assert!(third < first && first.is_finite(), "loss {first} → {second} → {third}");
+    // Pictures of more samples than a loader batch holds (here 1), each over its photo.
+    let mut one = t.config().clone();
+    one.run.batch_size = 1;
+    let d1 = crate::trainer::TrainData::from_config(&one, &body, &device).expect("data");
+    let scenes = dir.join("scenes");
+    let written = t.write_scene_pictures(&d1.train, &scenes, 2).expect("pictures");
+    let images = d1.train.first_images(2).expect("images");
+    assert_eq!(images.len(), 2);
+    assert!(images.iter().all(|p| p.as_ref().is_some_and(|p| p.is_file())));
+    assert_eq!(written.len(), 2, "{written:?}");
+    let picture = image::open(&written[0]).expect("png").to_rgb8();
+    let photo = image::open(images[0].as_ref().unwrap()).expect("photo").to_rgb8();
+    // The top-left panel is the photo, scaled to the panel's width (480 px) below the 28 px
+    // header; a pixel of its sky, clear of the panel's label.
+    let s = 480.0 / photo.width() as f32;
+    let (x, y) = (300u32, 40u32);
+    let want = photo.get_pixel((x as f32 / s) as u32, (y as f32 / s) as u32);
+    let got = picture.get_pixel(x, 28 + y);
+    let close = (0..3).all(|c| (i32::from(want[c]) - i32::from(got[c])).abs() < 24);
+    assert!(close, "photo pixel {want:?}, picture pixel {got:?}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn every_face_is_drawn_once_with_hair_behind_the_face() {
+    let (s, figure) = scene(5);
+    let total = figure.faces().len();
+    for p in &s.people {
+        let parts = figure.split(p);
+        assert_eq!(parts.iter().map(Vec::len).sum::<usize>(), total);
+        for (k, part) in parts.iter().enumerate() {
+            assert!(!part.is_empty(), "part {k} has no faces");
+        }
+        let centroid = |faces: &[[u32; 3]]| {
+            let mut c = [0.0f64; 3];
+            for f in faces {
+                for &i in f {
+                    let v = p.vertices_body[i as usize];
+                    for a in 0..3 {
+                        c[a] += f64::from(v[a]) / (3 * faces.len()) as f64;
+                    }
+                }
+            }
+            c
+        };
+        let (face, hair) = (centroid(&parts[0]), centroid(&parts[1]));
+        let (nose, ears) = (p.joints_body[0], [p.joints_body[3], p.joints_body[4]]);
+        let forward: Vec<f64> =
+            (0..3).map(|a| f64::from(nose[a]) - f64::from(ears[0][a] + ears[1][a]) / 2.0).collect();
+        let along = (0..3).map(|a| (face[a] - hair[a]) * forward[a]).sum::<f64>();
+        assert!(along > 0.0, "the face skin should be in front of the hair: {along}");
+    }
 }

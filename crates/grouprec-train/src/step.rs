@@ -53,6 +53,10 @@ pub struct EvalSummary {
     pub pa_mpjpe: Option<f64>,
     /// PVE without translation, mm.
     pub pve: Option<f64>,
+    /// Distance between the predicted and the ground-truth camera translation (the root's
+    /// position, mostly its depth), mm; absent in summaries written before it was recorded.
+    #[serde(default)]
+    pub translation: Option<f64>,
     /// People evaluated.
     pub people: usize,
     /// People whose prediction was not finite (left out of the means, reported).
@@ -75,6 +79,7 @@ pub fn evaluate(
         let batch = batch?;
         let pred = model.predict(&batch.model_input(device), GumbelNoise::Off, &smpl.smpl)?;
         let t = batch.targets(device, &smpl.smpl);
+        scores.add_translation(pred.pred_cam_t, &t);
         scores.add(batch.num_joints, pred.pred_joints, pred.pred_verts, &t, smpl);
     }
     Ok(scores.summary())
@@ -87,6 +92,7 @@ pub struct Scores {
     mpjpe: Vec<PerPerson>,
     pa_mpjpe: Vec<PerPerson>,
     pve: Vec<PerPerson>,
+    translation: Vec<PerPerson>,
 }
 
 impl Scores {
@@ -124,6 +130,30 @@ impl Scores {
         }
     }
 
+    /// Scores one batch's predicted camera translations `[n, 3]` (metres) against `targets`
+    /// (people with SMPL ground truth; the others have none to compare with).
+    pub fn add_translation(&mut self, pred_cam_t: Tensor<2>, targets: &GtTargets) {
+        let pred: Vec<f32> = pred_cam_t.into_data().iter::<f32>().collect();
+        let gt: Vec<f32> = targets.gt_cam_t.clone().into_data().iter::<f32>().collect();
+        let has: Vec<f32> = targets.has_smpl.clone().into_data().iter::<f32>().collect();
+        let mut out = PerPerson { values: Vec::new(), non_finite: Vec::new() };
+        for (i, (p, g)) in pred.chunks_exact(3).zip(gt.chunks_exact(3)).enumerate() {
+            if has.get(i).is_none_or(|&h| h < 0.5) {
+                continue;
+            }
+            let d = (0..3).map(|a| f64::from(p[a] - g[a]).powi(2)).sum::<f64>().sqrt() * 1000.0;
+            if d.is_finite() {
+                out.values.push(d);
+            } else {
+                out.non_finite.push(out.values.len());
+                out.values.push(f64::NAN);
+            }
+        }
+        if !out.values.is_empty() {
+            self.translation.push(out);
+        }
+    }
+
     /// The mean of batch means of every metric.
     pub fn summary(&self) -> EvalSummary {
         let a = mean_of_batch_means(&self.mpjpe);
@@ -131,6 +161,7 @@ impl Scores {
             mpjpe: a.value,
             pa_mpjpe: mean_of_batch_means(&self.pa_mpjpe).value,
             pve: mean_of_batch_means(&self.pve).value,
+            translation: mean_of_batch_means(&self.translation).value,
             people: a.persons,
             non_finite: a.non_finite,
         }

@@ -28,7 +28,7 @@ use crate::checkpoint::{
     self, BestRecord, CheckpointFiles, EpochSummary, STATE_FORMAT, Schedule, TrainState,
 };
 use crate::config::{BestMetric, DataSourceKind, NoiseMode, ScheduleKind, TrainConfig, TrainMode};
-use crate::log::{Progress, RunLog, StepRecord};
+use crate::log::{Progress, RunLog, StepRecord, StepSeconds};
 use crate::rng::HostRng;
 use crate::schedule::{CyclicLrWithRestarts, ScheduleConfig, StepParams};
 use crate::step::{EvalBody, EvalSummary, evaluate, loss_input};
@@ -64,6 +64,25 @@ impl SampleSet {
     /// True without samples.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+
+    /// The image files of the first `n` samples in the order [`Self::batches`] gives them
+    /// without a generator (`None` for a sample without one: synthetic crowds).
+    pub fn first_images(&self, n: usize) -> Result<Vec<Option<std::path::PathBuf>>, TrainError> {
+        match self {
+            Self::Memory(v) => Ok(v.iter().take(n).map(|s| s.image.clone()).collect()),
+            Self::Loader(l) => l
+                .plan_epoch(&mut grouprec_data::loader::SplitMix64(0))
+                .iter()
+                .take(n)
+                .map(|r| {
+                    let source = l.sources().get(r.source).ok_or_else(|| {
+                        TrainError::Data(DataError::Batch(format!("no source {}", r.source)))
+                    })?;
+                    Ok(source.dataset.frame(r.frame)?.image)
+                })
+                .collect(),
+        }
     }
 
     /// The in-memory samples (for tests that edit them).
@@ -611,6 +630,7 @@ impl Trainer {
             .schedule
             .current()
             .ok_or(TrainError::Schedule(crate::schedule::ScheduleError::NotStarted))?;
+        let started = Instant::now();
         let input = batch.model_input(&self.device);
         let mut gumbel = self.rng.gumbel_rng();
         let noise = match self.config.run.noise {
@@ -631,13 +651,24 @@ impl Trainer {
             grad_norm: f64::NAN,
             people: batch.num_people(),
             losses,
+            seconds: StepSeconds::default(),
         };
         if let Some((k, v)) = record.losses.iter().find(|(_, v)| !v.is_finite()) {
             return Err(self.non_finite(format!("loss term {k} = {v}")));
         }
+        // The loss values above were read back from the device: the forward pass is done.
+        let forward_done = Instant::now();
         let grads = GradientsParams::from_grads(terms.total.backward(), &self.model);
+        let backward_done = Instant::now();
         inspect(&self.model, &grads);
+        let inspected = Instant::now();
         let (next, report) = self.opt.step(params, self.model.clone(), grads);
+        record.seconds = StepSeconds {
+            data: 0.0,
+            forward: (forward_done - started).as_secs_f64(),
+            backward: (backward_done - forward_done).as_secs_f64(),
+            optimizer: inspected.elapsed().as_secs_f64(),
+        };
         record.grad_norm = report.grad_norm;
         if !report.grad_norm.is_finite() {
             return Err(self.non_finite(format!("gradient norm = {}", report.grad_norm)));
@@ -728,12 +759,23 @@ impl Trainer {
             // of two cores busy. Same values as computing it in the step.
             let maker = self.target_maker();
             let mut batches = batches.map(|b| b.map(|b| (maker.begin(&b), b)));
+            // A step's data time is the wall time outside the step: drawing the next batch
+            // (waiting for the loader's workers; it starts that batch's ground truth) and
+            // waiting for this batch's ground truth.
+            let fetched = Instant::now();
             let mut next = batches.next();
+            let mut waiting = fetched.elapsed().as_secs_f64();
             let mut i = 0;
+            let mut times = Vec::with_capacity(steps);
             while let Some(item) = next {
+                let waited = Instant::now();
                 let (pending, batch) = item?;
                 next = batches.next();
-                let mut rec = self.step_with_targets(&batch, pending.finish()?)?;
+                let targets = pending.finish()?;
+                waiting += waited.elapsed().as_secs_f64();
+                let mut rec = self.step_with_targets(&batch, targets)?;
+                rec.seconds.data = std::mem::take(&mut waiting);
+                times.push(rec.seconds);
                 rec.step = i;
                 lr = rec.lr;
                 log.step(&rec)?;
@@ -756,6 +798,7 @@ impl Trainer {
                 lr,
                 val,
                 seconds: started.elapsed().as_secs_f64(),
+                step_seconds: StepSeconds::mean(&times),
             };
             self.epoch += 1;
             let metric = match self.config.checkpoint.best_metric {
@@ -890,15 +933,17 @@ pub fn epoch_line(s: &EpochSummary, best: bool) -> String {
 /// model's — the feature probes, the floor a trained model is measured against.
 pub fn report_table(name: &str, r: &FitReport, extra: &[(&str, EvalSummary)]) -> String {
     let mut out = String::from(
-        "| model | split | people | MPJPE (mm) | PA-MPJPE (mm) | PVE (mm) |\n|---|---|---:|---:|---:|---:|\n",
+        "| model | split | people | MPJPE (mm) | PA-MPJPE (mm) | PVE (mm) | translation (mm) |\n\
+         |---|---|---:|---:|---:|---:|---:|\n",
     );
     let row = |model: &str, label: &str, e: &EvalSummary| {
         format!(
-            "| {model} | {label} | {} | {} | {} | {} |\n",
+            "| {model} | {label} | {} | {} | {} | {} | {} |\n",
             e.people,
             mm(e.mpjpe),
             mm(e.pa_mpjpe),
-            mm(e.pve)
+            mm(e.pve),
+            mm(e.translation)
         )
     };
     if let Some(e) = &r.test_last {
