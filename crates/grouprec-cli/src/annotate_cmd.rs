@@ -69,7 +69,8 @@ pub struct AnnotateArgs {
     #[command(flatten)]
     pub layout: crate::args::LayoutArgs,
     /// A TOML file whose `[model]` section is the model (a training config, e.g. of a model
-    /// trained end to end); default: the official `relation` (HRNet-W48).
+    /// trained end to end); default: the run's config when `--weights` is a training
+    /// checkpoint, else the official `relation` (HRNet-W48).
     #[arg(long)]
     pub model_config: Option<PathBuf>,
     /// Who reasons with whom (with the official model): `chunks` of 8 in box order, or
@@ -152,20 +153,16 @@ impl AnnotateArgs {
     }
 
     fn model_config(&self) -> anyhow::Result<ModelConfig> {
-        match &self.model_config {
-            Some(path) => {
-                // Only the `[model]` table: the rest of a training config (its data) is not
-                // this command's.
-                let text = std::fs::read_to_string(path)
-                    .with_context(|| format!("reading {}", path.display()))?;
-                let doc: toml::Table =
-                    toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
-                let model = doc
-                    .get("model")
-                    .cloned()
-                    .ok_or_else(|| anyhow::anyhow!("{}: no [model] section", path.display()))?;
-                model.try_into().with_context(|| format!("{}: [model]", path.display()))
-            }
+        if let Some(path) = &self.model_config {
+            return Ok(grouprec_infer::pipeline::read_model_config(path)?);
+        }
+        // A training checkpoint carries its run's architecture.
+        let trained = match &self.weights {
+            Some(w) => grouprec_infer::pipeline::trained_model_config(w)?,
+            None => None,
+        };
+        match trained {
+            Some(trained) => Ok(ModelConfig { relation: self.relation, ..trained }),
             None => Ok(ModelConfig {
                 relation: self.relation,
                 ..ModelConfig::official(ModelKind::Relation)

@@ -31,7 +31,8 @@ pub struct InferArgs {
     #[arg(required = true)]
     pub inputs: Vec<PathBuf>,
     /// GroupRec weights: official checkpoint (.pkl/.pth/.tar), official-key safetensors,
-    /// burnpack, or a training checkpoint directory. Must hold the backbone.
+    /// burnpack, or a training checkpoint directory (whose `config.toml` then gives the
+    /// architecture, e.g. of a model trained end to end). Must hold the backbone.
     #[arg(long, required_unless_present = "random_weights")]
     pub weights: Option<PathBuf>,
     /// Run with random weights (pipeline checks; the people are meaningless).

@@ -236,18 +236,55 @@ fn relation_text(config: &ModelConfig) -> String {
     }
 }
 
+/// The `[model]` table of the training run that wrote `weights`, when they are a training
+/// checkpoint (a directory holding `model.safetensors` and the run's `config.toml`, or that
+/// `model.safetensors`): such weights are the run's architecture, not an official one.
+pub fn trained_model_config(weights: &Path) -> Result<Option<ModelConfig>, InferError> {
+    let dir = if weights.is_dir() {
+        weights
+    } else if weights.file_name().is_some_and(|n| n == "model.safetensors") {
+        weights.parent().unwrap_or(Path::new("."))
+    } else {
+        return Ok(None);
+    };
+    let file = dir.join("config.toml");
+    if !file.is_file() || !dir.join("model.safetensors").is_file() {
+        return Ok(None);
+    }
+    read_model_config(&file).map(Some)
+}
+
+/// The `[model]` table of a TOML config (a training config, or a checkpoint's `config.toml`):
+/// only that table is read, the rest of a training config (its data) is not inference's.
+pub fn read_model_config(file: &Path) -> Result<ModelConfig, InferError> {
+    let bad = |e: String| InferError::Options(format!("{}: {e}", file.display()));
+    let text = std::fs::read_to_string(file).map_err(|e| bad(e.to_string()))?;
+    let table: toml::Table =
+        toml::from_str(&text).map_err(|e: toml::de::Error| bad(e.message().trim().into()))?;
+    let model = table.get("model").ok_or_else(|| bad("no [model] section".into()))?;
+    model
+        .clone()
+        .try_into()
+        .map_err(|e: toml::de::Error| bad(format!("[model]: {}", e.message().trim())))
+}
+
 /// Builds the model and reads its weights strictly; the file read and its report.
 fn load_model(
     options: &PipelineOptions,
     device: &Device,
 ) -> Result<(GroupRec, Option<(PathBuf, ImportReport)>), InferError> {
-    let config = ModelConfig { relation: options.relation, ..ModelConfig::official(options.arch) };
+    let trained = match &options.weights {
+        ModelWeights::Checkpoint(spec) => trained_model_config(&spec.path)?,
+        ModelWeights::Random => None,
+    };
+    let base = trained.unwrap_or_else(|| ModelConfig::official(options.arch));
+    let config = ModelConfig { relation: options.relation, ..base };
     let model = GroupRec::new(&config, device).map_err(|e| InferError::Options(e.to_string()))?;
     if model.backbone.is_none() {
         return Err(InferError::Options(format!(
             "{}: inference from photos needs a model with an image backbone (relation or \
              relation_joint)",
-            options.arch
+            config.model
         )));
     }
     let spec = match &options.weights {
@@ -261,7 +298,7 @@ fn load_model(
     let spec = CheckpointSpec { path: file.clone(), ..spec.clone() };
     let (model, report) = model
         .import_checkpoint(&spec)
-        .map_err(|source| InferError::Weights { arch: options.arch, source })?;
+        .map_err(|source| InferError::Weights { arch: config.model, source })?;
     Ok((model, Some((file, report))))
 }
 
@@ -289,7 +326,7 @@ impl Pipeline {
         let boxes = BoxFinder::load(options.boxes, device)?;
         loaded.extend(boxes.loaded().map(str::to_owned));
         let model_info = ModelInfo {
-            kind: options.arch.to_string(),
+            kind: model.config.model.to_string(),
             weights: weights_name,
             body_model: (head == HeadKind::Smpl).then_some(body_name),
             relation: relation_text(&model.config),

@@ -478,3 +478,39 @@ fn pictures_of_a_large_photo_are_downscaled_where_the_people_are() {
     assert!(iou > 0.8, "downscaled overlay vs full-size overlay: IoU {iou:.3}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_training_checkpoint_gives_its_architecture() {
+    use crate::pipeline::{read_model_config, trained_model_config};
+    let dir = scratch("trained-config");
+    std::fs::create_dir_all(&dir).unwrap();
+    let weights = dir.join("model.safetensors");
+    std::fs::write(&weights, b"not read here").unwrap();
+    // Neither a lone weights file nor a folder without its config is a training checkpoint.
+    assert!(trained_model_config(&weights).unwrap().is_none());
+    assert!(trained_model_config(&dir).unwrap().is_none());
+    let config = dir.join("config.toml");
+    std::fs::write(
+        &config,
+        "[run]\nname = \"x\"\n\n[model]\nmodel = \"relation\"\nbackbone = \"resnet18\"\nfeature_dim = 512\nappearance_dim = 32\n",
+    )
+    .unwrap();
+    for path in [&dir, &weights] {
+        let c = trained_model_config(path).unwrap().expect("a training checkpoint");
+        assert_eq!(c.model, ModelKind::Relation);
+        assert_eq!(c.backbone, Some(grouprec_model::BackboneKind::Resnet18));
+        assert_eq!((c.feature_dim, c.appearance_dim), (512, 32));
+    }
+    // A file of another name beside a config is not one.
+    assert!(trained_model_config(&dir.join("other.pkl")).unwrap().is_none());
+    // Bad configs are one error naming the file.
+    std::fs::write(&config, "[model]\nmodel = \"nope\"\n").unwrap();
+    let e = trained_model_config(&dir).unwrap_err().to_string();
+    assert!(e.contains("config.toml") && e.contains("[model]"), "{e}");
+    std::fs::write(&config, "[run]\n").unwrap();
+    let e = read_model_config(&config).unwrap_err().to_string();
+    assert!(e.contains("config.toml") && e.contains("no [model] section"), "{e}");
+    std::fs::write(&config, "[model\n").unwrap();
+    assert!(read_model_config(&config).unwrap_err().to_string().contains("config.toml"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
