@@ -4,12 +4,12 @@
 //! `grouprec data render`).
 //!
 //! A scene ([`render_scene`]) is the generator's people (groups sharing pose and orientation,
-//! varied shape) as the body model's meshes, each person in their own colours — skin above the
-//! neck with hair behind the ears and above the hairline, a shirt between neck and pelvis,
-//! trousers below — with smooth shading, over a
-//! background of sky and a checkered ground plane at the generator's ground height, seen by
-//! the generator's camera (focal = image diagonal by default, principal point at the centre).
-//! People occlude each other through the z-buffer.
+//! varied shape) as the body model's meshes, each person in their own colours by body part
+//! ([`Figure`]: skin on the head with hair behind the ears and above the hairline, a shirt
+//! with sleeves to the elbows, skin on the forearms and hands, trousers, shoes), with smooth
+//! shading, over a background of sky and a checkered ground plane at the generator's ground
+//! height, seen by the generator's camera (focal = image diagonal by default, principal point
+//! at the centre). People occlude each other through the z-buffer.
 //!
 //! Ground truth per person: the box of the projected mesh (clipped to the photo), the
 //! Halpe-26 keypoints projected from the body's joints — confidence 1 where the keypoint's
