@@ -29,7 +29,7 @@ use crate::DataError;
 use crate::annotation::Dataset;
 use crate::groups::{SampleOptions, SmplJoints, build_chunk};
 use crate::sample::{Batch, BatchCrops, Padding, collate_padded};
-use grouprec_image::crops::{cliff_crop, spin_crop, spin_crop_sized};
+use grouprec_image::crops::CropKind;
 use grouprec_image::decode::read_rgb_with;
 
 /// A source of random 64-bit words (the trainer's RNG, a seeded generator, or any closure).
@@ -106,6 +106,18 @@ pub enum CropMode {
     Spin,
     /// SPIN's window at 64×64 (the ResNet-18 departure; no pixel noise).
     SpinSmall,
+}
+
+impl CropMode {
+    /// The crop cut for this mode (`None`: no crops).
+    pub fn kind(self) -> Option<CropKind> {
+        match self {
+            Self::None => None,
+            Self::Cliff => Some(CropKind::Cliff),
+            Self::Spin => Some(CropKind::Spin),
+            Self::SpinSmall => Some(CropKind::SpinSmall),
+        }
+    }
 }
 
 /// Loader options.
@@ -393,19 +405,8 @@ fn build_batch(shared: &Shared, refs: &[SampleRef]) -> Result<Batch, DataError> 
     }
     let mut batch = collate_padded(&samples, Padding::for_samples(opts.whole_frames, opts.slots))?;
     let slots = batch.slots;
-    let (rows, cols) = match opts.crops {
-        CropMode::None => return Ok(batch),
-        CropMode::Cliff => {
-            (grouprec_image::crops::CliffCrop::ROWS, grouprec_image::crops::CliffCrop::COLS)
-        }
-        CropMode::Spin => {
-            (grouprec_image::crops::SpinCrop::SIZE, grouprec_image::crops::SpinCrop::SIZE)
-        }
-        CropMode::SpinSmall => (
-            grouprec_image::crops::SpinCrop::SMALL_SIZE,
-            grouprec_image::crops::SpinCrop::SMALL_SIZE,
-        ),
-    };
+    let Some(kind) = opts.crops.kind() else { return Ok(batch) };
+    let (rows, cols) = kind.size();
     let per = 3 * rows * cols;
     let mut data = vec![0.0f32; samples.len() * slots * per];
     for ((si, s), r) in samples.iter().enumerate().zip(refs) {
@@ -419,11 +420,7 @@ fn build_batch(shared: &Shared, refs: &[SampleRef]) -> Result<Batch, DataError> 
         let img = read_rgb_with(path, &read)?;
         for (k, p) in s.people.iter().enumerate() {
             let bbox = p.bbox.map(f64::from);
-            let crop = match opts.crops {
-                CropMode::Spin => spin_crop(&img, bbox)?,
-                CropMode::SpinSmall => spin_crop_sized(&img, bbox, [1.0; 3], rows)?,
-                _ => cliff_crop(&img, bbox)?,
-            };
+            let crop = kind.cut(&img, bbox)?;
             let o = (si * slots + k) * per;
             data[o..o + per].copy_from_slice(&crop.data);
         }

@@ -2,6 +2,7 @@ use super::*;
 use crate::annotation::{FrameAnnotation, JointLayout, Keypoints2d, PersonAnnotation, Split};
 use crate::groups::GtBranch;
 use crate::memory::InMemory;
+use grouprec_image::crops::cliff_crop;
 
 fn person(id: usize) -> PersonAnnotation {
     PersonAnnotation {
