@@ -71,8 +71,7 @@ impl SampleSet {
     pub fn first_images(&self, n: usize) -> Result<Vec<Option<std::path::PathBuf>>, TrainError> {
         match self {
             Self::Memory(v) => Ok(v.iter().take(n).map(|s| s.image.clone()).collect()),
-            Self::Loader(l) => l
-                .plan_epoch(&mut grouprec_data::loader::SplitMix64(0))
+            Self::Loader(l) => plan_without_generator(l)
                 .iter()
                 .take(n)
                 .map(|r| {
@@ -148,7 +147,7 @@ impl SampleSet {
             Self::Loader(l) => {
                 let plan = match rng {
                     Some(r) => l.plan_epoch(r),
-                    None => l.plan_epoch(&mut grouprec_data::loader::SplitMix64(0)),
+                    None => plan_without_generator(l),
                 };
                 match cut {
                     Cut::Size(_) => (l.num_batches(plan.len()), Box::new(l.batches(plan))),
@@ -160,6 +159,13 @@ impl SampleSet {
             }
         }
     }
+}
+
+/// The plan of a loader's epoch when no generator is given ([`SampleSet::batches`] with
+/// `None`; [`SampleSet::first_images`] names the same samples): a fixed seed, so evaluation
+/// and pictures see the same order every time.
+fn plan_without_generator(l: &Loader) -> Vec<grouprec_data::loader::SampleRef> {
+    l.plan_epoch(&mut grouprec_data::loader::SplitMix64(0))
 }
 
 /// How an epoch is cut into batches.
