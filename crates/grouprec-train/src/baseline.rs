@@ -10,7 +10,6 @@
 
 use burn::prelude::*;
 use grouprec_data::sample::Batch;
-use grouprec_smpl::{Pose, SmplInput};
 use nalgebra::{Matrix3, SVD};
 use serde::{Deserialize, Serialize};
 
@@ -124,10 +123,10 @@ impl MeanPerson {
         body: &EvalBody,
         device: &Device,
     ) -> Result<EvalSummary, TrainError> {
-        let num_betas = body.smpl.num_betas();
         let rot: Vec<f32> = self.rotations.iter().flatten().map(|&v| v as f32).collect();
+        // The first 10 betas, as the head predicts them.
         let mut betas: Vec<f32> = self.betas.iter().map(|&b| b as f32).collect();
-        betas.resize(num_betas, 0.0);
+        betas.resize(10, 0.0);
         let mut scores = Scores::default();
         for batch in batches {
             let batch = batch?;
@@ -139,20 +138,13 @@ impl MeanPerson {
                 .reshape([1, JOINTS, 3, 3])
                 .repeat_dim(0, n);
             let b = Tensor::<1>::from_floats(betas.as_slice(), device)
-                .reshape([1, num_betas])
+                .reshape([1, 10])
                 .repeat_dim(0, n);
-            let out = body.smpl.forward(SmplInput {
-                betas: b,
-                pose: Pose::RotationMatrices(rotmats),
-                translation: None,
-            });
-            let joints = out.halpe.ok_or(TrainError::Synthetic(crate::SyntheticError::NoHalpe))?;
+            let targets = scores.add_smpl(&batch, rotmats, b, body, device)?;
             let t = self.translation.map(|v| v as f32);
             let cam_t =
                 Tensor::<1>::from_floats(t.as_slice(), device).reshape([1, 3]).repeat_dim(0, n);
-            let targets = batch.targets(device, &body.smpl);
             scores.add_translation(cam_t, &targets);
-            scores.add(batch.num_joints, joints, out.vertices, &targets, body);
         }
         Ok(scores.summary())
     }

@@ -23,7 +23,7 @@
 
 use burn::prelude::*;
 use grouprec_geometry::{BboxInfoMode, CameraBatch, Rot6dConvention, bbox_info, rot6d_to_matrix};
-use grouprec_smpl::{BodyModel, Pose, SmplInput};
+use grouprec_smpl::BodyModel;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
@@ -313,21 +313,8 @@ fn score(
         let d6 = Tensor::<1>::from_floats(d6.as_slice(), device).reshape([n * JOINTS, 6]);
         let rotmats =
             rot6d_to_matrix(d6, Rot6dConvention::RowsPytorch3d).reshape([n, JOINTS, 3, 3]);
-        let num_betas = body.smpl.num_betas();
         let betas = Tensor::<1>::from_floats(betas.as_slice(), device).reshape([n, 10]);
-        let betas = if num_betas > 10 {
-            Tensor::cat(vec![betas, Tensor::zeros([n, num_betas - 10], device)], 1)
-        } else {
-            betas
-        };
-        let out = body.smpl.forward(SmplInput {
-            betas,
-            pose: Pose::RotationMatrices(rotmats),
-            translation: None,
-        });
-        let joints = out.halpe.ok_or(TrainError::Synthetic(crate::SyntheticError::NoHalpe))?;
-        let targets = batch.targets(device, &body.smpl);
-        scores.add(batch.num_joints, joints, out.vertices, &targets, body);
+        scores.add_smpl(&batch, rotmats, betas, body, device)?;
     }
     Ok(scores.summary())
 }

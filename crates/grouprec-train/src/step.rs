@@ -130,6 +130,37 @@ impl Scores {
         }
     }
 
+    /// Scores `batch`'s people predicted as the body model's meshes of `rotmats` `[n, 24, 3,
+    /// 3]` and `betas` `[n, 10]` (the body's further betas zero, no translation), as the
+    /// head's outputs are decoded; returns the batch's ground truth (for
+    /// [`Self::add_translation`]). Predictions that are not the model's — the probes, the
+    /// mean floor — are scored this way.
+    pub fn add_smpl(
+        &mut self,
+        batch: &Batch,
+        rotmats: Tensor<4>,
+        betas: Tensor<2>,
+        body: &EvalBody,
+        device: &Device,
+    ) -> Result<GtTargets, TrainError> {
+        let [n, _] = betas.dims();
+        let num_betas = body.smpl.num_betas();
+        let betas = if num_betas > 10 {
+            Tensor::cat(vec![betas, Tensor::zeros([n, num_betas - 10], device)], 1)
+        } else {
+            betas
+        };
+        let out = body.smpl.forward(grouprec_smpl::SmplInput {
+            betas,
+            pose: grouprec_smpl::Pose::RotationMatrices(rotmats),
+            translation: None,
+        });
+        let joints = out.halpe.ok_or(TrainError::Synthetic(crate::SyntheticError::NoHalpe))?;
+        let targets = batch.targets(device, &body.smpl);
+        self.add(batch.num_joints, joints, out.vertices, &targets, body);
+        Ok(targets)
+    }
+
     /// Scores one batch's predicted camera translations `[n, 3]` (metres) against `targets`
     /// (people with SMPL ground truth; the others have none to compare with).
     pub fn add_translation(&mut self, pred_cam_t: Tensor<2>, targets: &GtTargets) {
