@@ -106,5 +106,84 @@ pub fn run(args: &KernelsArgs) -> anyhow::Result<()> {
             burn_unit_ms / fused_ms,
         );
     }
+    if filter.is_empty() || filter.iter().any(|f| "AdamW".contains(f.as_str())) {
+        adamw_table(args, &device);
+    }
     Ok(())
+}
+
+/// The parameter shapes of ResNet-18 without fc (its convolutions; BatchNorm's are small)
+/// and of the rendered demo's relation head as one matrix of its size: 12.8 M values, the
+/// optimizer step of `configs/rendered_demo.toml`.
+const ADAMW_SHAPES: [([usize; 2], usize); 9] = [
+    ([64, 3 * 49], 1),
+    ([64, 64 * 9], 4),
+    ([128, 64 * 9], 1),
+    ([128, 128 * 9], 3),
+    ([256, 128 * 9], 1),
+    ([256, 256 * 9], 3),
+    ([512, 256 * 9], 1),
+    ([512, 512 * 9], 3),
+    ([1024, 1616], 1),
+];
+
+/// One AdamW step over [`ADAMW_SHAPES`] (moments carried from step to step, as in training)
+/// through burn's operations and through `grouprec_kernels::adamw`.
+fn adamw_table(args: &KernelsArgs, device: &Device) {
+    let params: Vec<Tensor<2>> = ADAMW_SHAPES
+        .iter()
+        .flat_map(|&(dims, count)| std::iter::repeat_n(dims, count))
+        .map(|dims| Tensor::random(dims, burn::tensor::Distribution::Default, device))
+        .collect();
+    let grads: Vec<Tensor<2>> = params
+        .iter()
+        .map(|p| Tensor::random(p.dims(), burn::tensor::Distribution::Default, device))
+        .collect();
+    let numel: usize = params.iter().map(|p| p.shape().num_elements()).sum();
+    let update = grouprec_kernels::AdamWUpdate {
+        clip: 1.0,
+        beta_1: 0.9,
+        beta_2: 0.999,
+        epsilon: 1e-8,
+        lr: 1e-3,
+        weight_decay: 0.01,
+        step: 10,
+    };
+    type Step = fn(
+        &grouprec_kernels::AdamWUpdate,
+        Tensor<2>,
+        Tensor<2>,
+        Option<grouprec_kernels::AdamWMoments>,
+    ) -> grouprec_kernels::AdamWStep<2>;
+    let time = |step: Step| {
+        // Each parameter owned by its slot alone, as a module owns its weights: the host
+        // update then writes in place.
+        let mut state: Vec<(Option<Tensor<2>>, Option<grouprec_kernels::AdamWMoments>)> =
+            params.iter().map(|p| (Some(p.clone() + 0.0), None)).collect();
+        time_ms(10, || {
+            for ((p, mo), g) in state.iter_mut().zip(&grads) {
+                let Some(value) = p.take() else { continue };
+                let done = step(&update, value, g.clone(), mo.take());
+                *p = Some(done.param);
+                *mo = Some(done.moments);
+            }
+        })
+    };
+    let burn_ms = if args.kernels_only { f64::NAN } else { time(grouprec_kernels::adamw_burn) };
+    let ours_ms = time(grouprec_kernels::adamw);
+    println!();
+    println!(
+        "| optimizer step | parameters | burn ms | grouprec-kernels ms | speed-up | GB/s burn · grouprec-kernels |"
+    );
+    println!("|---|---:|---:|---:|---:|---|");
+    // The fused pass reads the parameter, its gradient and both moments and writes three
+    // (and takes the gradient's norm on the way; burn's side reads the gradient again).
+    let bytes = 7.0 * 4.0 * numel as f64;
+    println!(
+        "| AdamW (ResNet-18 + head) | {:.1} M | {burn_ms:.1} | {ours_ms:.1} | {:.1}× | {:.1} · {:.1} |",
+        numel as f64 / 1e6,
+        burn_ms / ours_ms,
+        bytes / burn_ms / 1e6,
+        bytes / ours_ms / 1e6,
+    );
 }

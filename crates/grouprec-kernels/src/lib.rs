@@ -3,7 +3,8 @@
 //! (`activation(bn.forward(conv.forward(x)))`) through Winograd F(4×4, 3×3) (3×3, stride 1)
 //! or im2col + GEMM per image (strided kernels; 1×1 as a plain GEMM) with bias, BatchNorm and
 //! activation folded into the output as it is written; [`max_pool2d`], [`upsample_nearest`]
-//! and the linear-blend skinning [`skin`]. Each runs under one rule ([`host_eligible`]): no
+//! and the linear-blend skinning [`skin`]; and the optimizer's [`adamw`] update, in place.
+//! Each runs under one rule ([`host_eligible`]): no
 //! operand tracked by autodiff, float32 burn-flex tensors (with or without autodiff), host
 //! kernels on in the [`Kernels`] selection; everything else is burn's operations unchanged,
 //! the reason given as a [`Fallback`].
@@ -25,6 +26,7 @@
 //! [`release_scratch_in_pool`].
 #![warn(missing_docs)]
 
+mod adamw;
 mod conv;
 mod epilogue;
 mod host;
@@ -40,6 +42,10 @@ mod winograd;
 #[cfg(test)]
 mod tests;
 
+pub use adamw::{
+    AdamWMoments, AdamWStep, AdamWUpdate, adamw, adamw_burn, adamw_route, adamw_slices,
+    adamw_slices_into, sum_of_squares,
+};
 pub use conv::{MIN_CHANNELS, Route, conv_bn_act, conv2d, route, route_fused};
 pub use epilogue::{Activation, BatchNormParams, Epilogue};
 pub use im2col::{ConvShape, conv_gemm};

@@ -16,7 +16,9 @@
 //! `matches_torch_adamw_with_per_step_lr_and_wd`). Moments are keyed by the parameter's module
 //! path (`head.0.weight`), which is stable across processes, unlike burn's `ParamId`;
 //! [`AdamW::snapshot`] turns them into host vectors for a checkpoint. Parameters without a
-//! gradient (e.g. frozen ones) are left untouched and keep no state, like PyTorch.
+//! gradient (e.g. frozen ones) are left untouched and keep no state, like PyTorch. Each
+//! parameter's update is `grouprec_kernels::adamw`: one pass in place on burn-flex, burn's
+//! operations on other devices, bit for bit the same values.
 
 use std::collections::BTreeMap;
 
@@ -24,6 +26,8 @@ use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
 use burn::optim::GradientsParams;
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
+
+use grouprec_kernels::{AdamWMoments, AdamWUpdate};
 
 use crate::schedule::StepParams;
 
@@ -215,8 +219,7 @@ impl ModuleVisitor for PathVisitor<'_> {
     }
     fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
         if let Some(g) = self.grads.get::<D>(param.id) {
-            let s: f32 = g.square().sum().into_scalar();
-            self.sum_sq += f64::from(s);
+            self.sum_sq += grouprec_kernels::sum_of_squares(&g);
         }
     }
 }
@@ -229,6 +232,8 @@ struct StepMapper<'a> {
     config: AdamWConfig,
     clip_factor: f64,
     updated: usize,
+    /// `Σ g²` of the gradients the step read.
+    sum_sq: f64,
 }
 
 impl StepMapper<'_> {
@@ -238,46 +243,31 @@ impl StepMapper<'_> {
         };
         let key = self.path.join(".");
         let shape = value.dims().to_vec();
-        let numel: usize = shape.iter().product();
         let was_autodiff = value.is_autodiff();
         let require_grad = value.is_require_grad();
         let p = if was_autodiff { value.inner() } else { value };
-        let device = p.device();
-        let p = p.reshape([numel]);
-        let mut g = grad.reshape([numel]);
-        if self.clip_factor != 1.0 {
-            g = g.mul_scalar(self.clip_factor);
-        }
         let c = self.config;
-        let (m, v, step) = match self.moments.remove(&key) {
-            // PyTorch's forms: `exp_avg.lerp_(grad, 1 − β₁)`,
-            // `exp_avg_sq.mul_(β₂).addcmul_(grad, grad, 1 − β₂)`.
-            Some(Moments { m, v, step, .. }) => (
-                m.clone().add((g.clone() - m).mul_scalar(1.0 - c.beta_1)),
-                v.mul_scalar(c.beta_2).add(g.square().mul_scalar(1.0 - c.beta_2)),
-                step + 1,
-            ),
-            None => {
-                let z = Tensor::<1>::zeros([numel], &device);
-                (
-                    z.clone().add(g.clone().mul_scalar(1.0 - c.beta_1)),
-                    z.add(g.square().mul_scalar(1.0 - c.beta_2)),
-                    1,
-                )
-            }
+        let (moments, step) = match self.moments.remove(&key) {
+            Some(Moments { m, v, step, .. }) => (Some(AdamWMoments { m, v }), step + 1),
+            None => (None, 1),
         };
-        let t = i32::try_from(step).unwrap_or(i32::MAX);
-        let bc1 = 1.0 - c.beta_1.powi(t);
-        let bc2 = 1.0 - c.beta_2.powi(t);
         let StepParams { lr, weight_decay } = self.params;
-        let p = p.mul_scalar(1.0 - lr * weight_decay);
-        let denom = v.clone().sqrt().div_scalar(bc2.sqrt()).add_scalar(c.epsilon);
-        let p = p - m.clone().div(denom).mul_scalar(lr / bc1);
-        self.moments.insert(key, Moments { m, v, step, shape: shape.clone() });
+        let update = AdamWUpdate {
+            clip: self.clip_factor,
+            beta_1: c.beta_1,
+            beta_2: c.beta_2,
+            epsilon: c.epsilon,
+            lr,
+            weight_decay,
+            step,
+        };
+        // One pass on the host for burn-flex tensors, burn's operations elsewhere (wgpu);
+        // the two agree bit for bit (grouprec-kernels' tests).
+        let done = grouprec_kernels::adamw(&update, p, grad, moments);
+        self.sum_sq += done.grad_sum_sq;
+        let (p, AdamWMoments { m, v }) = (done.param, done.moments);
+        self.moments.insert(key, Moments { m, v, step, shape });
         self.updated += 1;
-        let mut dims = [0usize; D];
-        dims.copy_from_slice(&shape);
-        let p = p.reshape(dims);
         if was_autodiff {
             let p = Tensor::from_inner(p);
             if require_grad { p.require_grad() } else { p }
@@ -336,11 +326,13 @@ impl AdamW {
         module: M,
         mut grads: GradientsParams,
     ) -> (M, StepReport) {
-        let grad_norm = Self::grad_norm(&module, &grads);
-        let clip_factor = match self.config.clip_grad_norm {
-            Some(max) => clip_factor(grad_norm, max),
-            None => 1.0,
-        };
+        // Clipping needs the norm before the update; without it the update's own pass over
+        // the gradients reads it.
+        let norm_first = self.config.clip_grad_norm.map(|max| {
+            let norm = Self::grad_norm(&module, &grads);
+            (norm, clip_factor(norm, max))
+        });
+        let clip_factor = norm_first.map_or(1.0, |(_, c)| c);
         self.step += 1;
         let mut mapper = StepMapper {
             path: Vec::new(),
@@ -350,9 +342,11 @@ impl AdamW {
             config: self.config,
             clip_factor,
             updated: 0,
+            sum_sq: 0.0,
         };
         let module = module.map(&mut mapper);
         let updated = mapper.updated;
+        let grad_norm = norm_first.map_or(mapper.sum_sq.sqrt(), |(norm, _)| norm);
         (module, StepReport { grad_norm, clip_factor, updated })
     }
 
@@ -570,6 +564,20 @@ mod tests {
         let m = &opt.snapshot().moments["weight"].m;
         assert!((f64::from(m[0]) - 0.1 * 3.0 * rep.clip_factor).abs() < 1e-6);
         assert_eq!(clip_factor(0.5, 1.0), 1.0);
+    }
+
+    #[test]
+    fn without_clipping_the_update_reports_the_same_norm() {
+        // The norm then comes from the update's own pass over the gradients.
+        let device = device();
+        let l = linear(&device);
+        let g = grads_for(&l, [3.0, 4.0], 1.0, &device);
+        let norm = AdamW::grad_norm(&l, &g);
+        let mut opt = AdamW::new(AdamWConfig::default());
+        let (_, rep) = opt.step(StepParams { lr: 1e-3, weight_decay: 0.0 }, l, g);
+        assert!((rep.grad_norm - norm).abs() < 1e-9 * norm, "{} vs {norm}", rep.grad_norm);
+        assert!((rep.grad_norm - 26f64.sqrt()).abs() < 1e-5);
+        assert_eq!((rep.clip_factor, rep.updated), (1.0, 2));
     }
 
     #[test]

@@ -203,3 +203,36 @@ fn skinning_follows_the_rule() {
         }
     });
 }
+
+#[test]
+fn adamw_follows_the_rule() {
+    // The optimizer updates a parameter's untracked value; a tracked one keeps burn's
+    // operations. Either way the values are burn's and the results on the inputs' device.
+    with_kernels(Kernels::All, || {
+        for (name, device, tracked, rule) in cases() {
+            let p = operand([3, 7], 90, &device, tracked);
+            let g = tensor([3, 7], 91, &device);
+            let moments =
+                AdamWMoments { m: tensor([21], 92, &device), v: tensor([21], 93, &device).abs() };
+            assert_eq!(adamw_route(&p, &g, Some(&moments)), rule, "{name}");
+            let update = AdamWUpdate {
+                clip: 1.0,
+                beta_1: 0.9,
+                beta_2: 0.999,
+                epsilon: 1e-8,
+                lr: 1e-3,
+                weight_decay: 0.01,
+                step: 2,
+            };
+            let AdamWStep { param: ours, moments: mo, .. } =
+                adamw(&update, p.clone(), g.clone(), Some(moments.clone()));
+            let AdamWStep { param: theirs, moments: mo_ref, .. } =
+                adamw_burn(&update, p, g, Some(moments));
+            assert_placed(&ours, &device, tracked, name);
+            assert_placed(&mo.m, &device, false, name);
+            assert_placed(&mo.v, &device, false, name);
+            assert_eq!(tensor_rel_l2(ours, theirs), 0.0, "{name}: parameter");
+            assert_eq!(tensor_rel_l2(mo.v, mo_ref.v), 0.0, "{name}: v");
+        }
+    });
+}

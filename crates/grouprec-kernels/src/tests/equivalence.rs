@@ -352,3 +352,112 @@ fn tracked_skinning_routes() {
         assert_eq!(skin_tracked_route(&a, &w, &x), Err(Fallback::Disabled(BURN)));
     });
 }
+
+/// Three AdamW updates (the first from zero moments, one with clipping, changing lr and
+/// weight decay) of `param` with gradients of its shape.
+fn adamw_three_steps<const D: usize>(
+    param: Tensor<D>,
+    grad_seed: u64,
+    step: impl Fn(&AdamWUpdate, Tensor<D>, Tensor<D>, Option<AdamWMoments>) -> AdamWStep<D>,
+) -> (Tensor<D>, AdamWMoments) {
+    let device = param.device();
+    let dims = param.dims();
+    let mut p = param;
+    let mut moments = None;
+    for (t, (clip, lr, wd)) in
+        [(1.0, 1e-3, 0.01), (0.37, 3e-4, 0.02), (1.0, 2e-4, 0.0)].into_iter().enumerate()
+    {
+        let update = AdamWUpdate {
+            clip,
+            beta_1: 0.9,
+            beta_2: 0.999,
+            epsilon: 1e-8,
+            lr,
+            weight_decay: wd,
+            step: t as u64 + 1,
+        };
+        let g = tensor(dims, grad_seed + t as u64, &device);
+        let exact: f64 = host_values(g.clone()).iter().map(|&x| f64::from(x).powi(2)).sum();
+        let done = step(&update, p, g, moments);
+        // The gradient's norm as given, whichever path read it (burn's in f32).
+        let err = (done.grad_sum_sq - exact).abs() / exact;
+        assert!(err < 1e-5, "step {t}: Σ g² {} vs {exact}", done.grad_sum_sq);
+        p = done.param;
+        moments = Some(done.moments);
+    }
+    (p, moments.expect("three steps were taken"))
+}
+
+fn host_values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data().try_to_vec::<f32>().expect("f32 values")
+}
+
+#[test]
+fn adamw_matches_burns_operations_bit_for_bit() {
+    let device = grouprec_device::flex();
+    for kernels in Kernels::SETTINGS {
+        with_kernels(kernels, || {
+            // 150,000 values: ten rayon chunks, the last one short.
+            let param = tensor([300, 500], 31, &device);
+            let expected_route =
+                if kernels == BURN { Err(Fallback::Disabled(BURN)) } else { Ok(()) };
+            assert_eq!(adamw_route(&param, &param, None), expected_route, "{kernels}");
+            let (p, mo) = adamw_three_steps(param.clone(), 40, adamw);
+            let (p_ref, mo_ref) = adamw_three_steps(param, 40, adamw_burn);
+            assert_eq!(host_values(p), host_values(p_ref), "{kernels}: parameter");
+            assert_eq!(host_values(mo.m), host_values(mo_ref.m), "{kernels}: m");
+            assert_eq!(host_values(mo.v), host_values(mo_ref.v), "{kernels}: v");
+        });
+    }
+}
+
+#[test]
+fn adamw_updates_views_and_leaves_shared_buffers_alone() {
+    // A transposed parameter is updated at the values it shows; a parameter whose buffer the
+    // caller still holds is updated out of place, the held tensor unchanged.
+    let device = grouprec_device::flex();
+    with_kernels(ALL, || {
+        let base = tensor([40, 30], 50, &device);
+        let transposed = base.clone().swap_dims(0, 1);
+        let (p, _) = adamw_three_steps(transposed.clone(), 60, adamw);
+        let (p_ref, _) = adamw_three_steps(transposed, 60, adamw_burn);
+        assert_eq!(host_values(p), host_values(p_ref), "transposed");
+        assert_eq!(host_values(base.clone()), host_values(tensor([40, 30], 50, &device)), "base");
+        // The caller keeps a handle on the parameter (as the trainer keeps its module).
+        let kept = base.clone();
+        let (p, _) = adamw_three_steps(base.clone(), 61, adamw);
+        let (p_ref, _) = adamw_three_steps(base, 61, adamw_burn);
+        assert_eq!(host_values(p), host_values(p_ref), "shared");
+        assert_eq!(host_values(kept), host_values(tensor([40, 30], 50, &device)), "kept");
+    });
+}
+
+#[test]
+fn adamw_moments_of_another_length_go_to_burn() {
+    let device = grouprec_device::flex();
+    with_kernels(ALL, || {
+        let p = tensor([4, 5], 70, &device);
+        let moments = AdamWMoments { m: tensor([19], 71, &device), v: tensor([19], 72, &device) };
+        assert_eq!(adamw_route(&p, &p, Some(&moments)), Err(Fallback::Shape));
+    });
+}
+
+#[test]
+fn sum_of_squares_is_the_f64_sum_under_every_selection() {
+    let device = grouprec_device::flex();
+    let g = tensor([300, 500], 100, &device);
+    let exact: f64 = host_values(g.clone()).iter().map(|&x| f64::from(x).powi(2)).sum();
+    for kernels in Kernels::SETTINGS {
+        with_kernels(kernels, || {
+            let ours = sum_of_squares(&g);
+            // Host: f64 throughout; burn: its f32 sum of the squares.
+            let tolerance = if kernels == BURN { 1e-5 } else { 1e-12 };
+            assert!((ours - exact).abs() <= tolerance * exact, "{kernels}: {ours} vs {exact}");
+        });
+    }
+    // A transposed view sums the same values.
+    with_kernels(ALL, || {
+        let t = g.clone().swap_dims(0, 1);
+        assert!((sum_of_squares(&t) - exact).abs() <= 1e-12 * exact);
+    });
+}

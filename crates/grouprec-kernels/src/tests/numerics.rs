@@ -154,3 +154,47 @@ fn branch_free_exp_and_silu_match_f64_within_a_few_ulp() {
     assert!(Activation::Silu.apply(f32::NAN).is_nan());
     assert_eq!(Activation::Silu.apply(0.0), 0.0);
 }
+
+#[test]
+fn adamw_slices_follow_the_update_in_f64() {
+    // An independent reference: PyTorch's AdamW formula in f64 over two steps.
+    let n = 1000;
+    let mut p = values(n, 80);
+    let (mut m, mut v) = (vec![0.0f32; n], vec![0.0f32; n]);
+    let mut reference: Vec<[f64; 3]> = p.iter().map(|&x| [f64::from(x), 0.0, 0.0]).collect();
+    for (t, (clip, lr, wd)) in [(1.0, 1e-3, 0.01), (0.5, 5e-4, 0.1)].into_iter().enumerate() {
+        let step = t as u64 + 1;
+        let g = values(n, 81 + t as u64);
+        let update = AdamWUpdate {
+            clip,
+            beta_1: 0.9,
+            beta_2: 0.999,
+            epsilon: 1e-8,
+            lr,
+            weight_decay: wd,
+            step,
+        };
+        // In place and into a second buffer: the same values.
+        let (mut m2, mut v2, mut out) = (m.clone(), v.clone(), vec![0.0f32; n]);
+        let sum_sq_into = adamw_slices_into(&update, &p, &mut out, &g, &mut m2, &mut v2);
+        let sum_sq = adamw_slices(&update, &mut p, &g, &mut m, &mut v);
+        assert_eq!((&out, &m2, &v2), (&p, &m, &v));
+        let exact: f64 = g.iter().map(|&x| f64::from(x).powi(2)).sum();
+        assert!((sum_sq - exact).abs() < 1e-12 * exact, "{sum_sq} vs {exact}");
+        assert_eq!(sum_sq, sum_sq_into);
+        let (bc1, bc2) = (1.0 - 0.9f64.powi(step as i32), 1.0 - 0.999f64.powi(step as i32));
+        for ([rp, rm, rv], &g) in reference.iter_mut().zip(&g) {
+            let g = f64::from(g) * clip;
+            *rm = 0.9 * *rm + 0.1 * g;
+            *rv = 0.999 * *rv + 0.001 * g * g;
+            *rp *= 1.0 - lr * wd;
+            *rp -= lr / bc1 * *rm / ((*rv).sqrt() / bc2.sqrt() + 1e-8);
+        }
+    }
+    for (i, [rp, rm, rv]) in reference.iter().enumerate() {
+        assert!((f64::from(p[i]) - rp).abs() < 1e-6, "p[{i}] {} vs {rp}", p[i]);
+        // Gradients of order 1 round to f32 at ~6e-8: the tolerance is relative plus that.
+        assert!((f64::from(m[i]) - rm).abs() < 1e-6 * rm.abs() + 1e-7, "m[{i}] {} vs {rm}", m[i]);
+        assert!((f64::from(v[i]) - rv).abs() < 1e-6 * rv.abs() + 1e-9, "v[{i}] {} vs {rv}", v[i]);
+    }
+}
