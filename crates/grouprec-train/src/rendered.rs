@@ -8,7 +8,8 @@
 //! ([`Figure`]: skin on the head with hair behind the ears and above the hairline, a shirt
 //! with sleeves to the elbows, skin on the forearms and hands, trousers, shoes), with smooth
 //! shading, over a background of sky and a checkered ground plane at the generator's ground
-//! height, seen by the generator's camera (focal = image diagonal by default, principal point
+//! height, in half the scenes with a brick wall across the view behind the people, seen by
+//! the generator's camera (focal = image diagonal by default, principal point
 //! at the centre). People occlude each other through the z-buffer.
 //!
 //! Ground truth per person: the box of the projected mesh (clipped to the photo), the
@@ -48,7 +49,7 @@ pub const BOXES_FILE: &str = "boxes.json";
 pub const MIN_VISIBLE: usize = 4;
 
 /// Version of the rendering below: a folder written by another version is rendered again.
-const RENDER_VERSION: u32 = 2;
+const RENDER_VERSION: u32 = 3;
 
 /// `[data.rendered]`: how the synthetic scenes (`[data.synthetic]`) are drawn.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -59,7 +60,7 @@ pub struct RenderedData {
     pub cache: PathBuf,
     /// Supersampling per axis (default 2).
     pub ssaa: u32,
-    /// Seed of the looks (clothing, skin, sky and ground colours), apart from the scenes'.
+    /// Seed of the looks (clothing, skin, sky, ground and wall), apart from the scenes'.
     pub look_seed: u64,
 }
 
@@ -85,38 +86,129 @@ fn colour(rng: &mut HostRng, lo: f64, hi: f64) -> [u8; 3] {
     [0; 3].map(|_| rng.range_f64(lo, hi).round() as u8)
 }
 
-/// Sky above the horizon (a vertical gradient), a checkered ground plane `y = ground_y` below,
-/// fading with distance so that far squares do not alias.
-fn background(w: u32, h: u32, focal: f64, ground_y: f64, rng: &mut HostRng) -> Image {
-    let sky_top = colour(rng, 90.0, 200.0);
-    let sky_low = colour(rng, 170.0, 250.0);
-    let ground = [colour(rng, 40.0, 150.0), colour(rng, 60.0, 200.0)];
-    let haze = colour(rng, 120.0, 200.0);
-    let square = rng.range_f64(0.4, 1.2);
-    let (cx, cy) = (f64::from(w) / 2.0, f64::from(h) / 2.0);
-    let mut rgba = Vec::with_capacity(w as usize * h as usize * 4);
-    for v in 0..h {
-        let dy = (f64::from(v) + 0.5 - cy) / focal;
-        for u in 0..w {
-            let dx = (f64::from(u) + 0.5 - cx) / focal;
-            let c = if dy > 1e-6 {
-                // The ray (dx, dy, 1) meets the ground at depth z = ground_y / dy.
-                let z = ground_y / dy;
-                let x = dx * z;
-                let cell = ((x / square).floor() + (z / square).floor()).rem_euclid(2.0) as usize;
-                let fade = (z / 60.0).min(1.0);
-                [0, 1, 2].map(|k| {
-                    (f64::from(ground[cell][k]) * (1.0 - fade) + f64::from(haze[k]) * fade) as u8
-                })
-            } else {
-                let t = (f64::from(v) / cy.max(1.0)).clamp(0.0, 1.0);
-                [0, 1, 2]
-                    .map(|k| (f64::from(sky_top[k]) * (1.0 - t) + f64::from(sky_low[k]) * t) as u8)
-            };
-            rgba.extend_from_slice(&[c[0], c[1], c[2], 255]);
+/// A brick wall facing the camera (the plane `z = depth`), standing on the ground.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Wall {
+    /// Camera-frame depth of the wall (metres), behind every person of the scene.
+    depth: f64,
+    /// A brick's width and height (metres).
+    brick: [f64; 2],
+    /// Mortar joints as a fraction of a brick's height.
+    mortar: f64,
+    brick_colour: [u8; 3],
+    mortar_colour: [u8; 3],
+    /// Seed of each brick's shade.
+    shade_seed: u64,
+}
+
+impl Wall {
+    /// The wall's colour at the point `(x, y)` of its plane: running bond (every other row
+    /// shifted by half a brick), each brick's shade its own.
+    fn colour_at(&self, x: f64, y: f64) -> [u8; 3] {
+        let [bw, bh] = self.brick;
+        let row = (y / bh).floor();
+        let shifted = x / bw + if row.rem_euclid(2.0) == 1.0 { 0.5 } else { 0.0 };
+        let col = shifted.floor();
+        let (fx, fy) = (shifted - col, y / bh - row);
+        let joint = self.mortar / 2.0;
+        let joint_x = joint * bh / bw;
+        if fy < joint || fy > 1.0 - joint || fx < joint_x || fx > 1.0 - joint_x {
+            return self.mortar_colour;
         }
+        let mut state = self.shade_seed
+            ^ (row as i64 as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            ^ (col as i64 as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+        let shade = 0.8 + 0.4 * grouprec_rng::unit_f64(grouprec_rng::splitmix64(&mut state));
+        self.brick_colour.map(|c| (f64::from(c) * shade).min(255.0) as u8)
     }
-    Image::from_rgba8(w, h, rgba).unwrap_or_else(|_| Image::filled(w, h, [128, 128, 128, 255]))
+}
+
+/// What a scene's background shows: a sky (a vertical gradient) above the horizon, a
+/// checkered ground plane `y = ground_y` below, both fading into haze with distance so that
+/// far squares do not alias, and in some scenes a brick wall across the view behind the
+/// people.
+#[derive(Debug, Clone, PartialEq)]
+struct Backdrop {
+    sky_top: [u8; 3],
+    sky_low: [u8; 3],
+    ground: [[u8; 3]; 2],
+    haze: [u8; 3],
+    /// A ground square's side (metres).
+    square: f64,
+    ground_y: f64,
+    wall: Option<Wall>,
+}
+
+/// Share of scenes with a wall behind the people.
+const WALL_SHARE: f64 = 0.5;
+
+/// Depth (metres) at which the ground and the wall have faded into the haze.
+const HAZE_DEPTH: f64 = 60.0;
+
+impl Backdrop {
+    /// Draws a backdrop from `rng`; a wall stands 2–12 m behind the farthest of the people,
+    /// whose camera-frame depth is `farthest`.
+    fn draw(ground_y: f64, farthest: f64, rng: &mut HostRng) -> Self {
+        let sky_top = colour(rng, 90.0, 200.0);
+        let sky_low = colour(rng, 170.0, 250.0);
+        let ground = [colour(rng, 40.0, 150.0), colour(rng, 60.0, 200.0)];
+        let haze = colour(rng, 120.0, 200.0);
+        let square = rng.range_f64(0.4, 1.2);
+        let wall = rng.bernoulli(WALL_SHARE).then(|| {
+            let width = rng.range_f64(0.5, 0.9);
+            Wall {
+                depth: farthest + rng.range_f64(2.0, 12.0),
+                brick: [width, width / rng.range_f64(2.0, 3.0)],
+                mortar: rng.range_f64(0.08, 0.18),
+                brick_colour: colour(rng, 90.0, 200.0),
+                mortar_colour: colour(rng, 150.0, 220.0),
+                shade_seed: rng.next_u64(),
+            }
+        });
+        Self { sky_top, sky_low, ground, haze, square, ground_y, wall }
+    }
+
+    /// The colour seen along the ray `(dx, dy, 1)` at row fraction `t` of the upper half
+    /// (0 at the top, 1 at the horizon: the sky's gradient).
+    fn colour_at(&self, dx: f64, dy: f64, t: f64) -> [u8; 3] {
+        let hazed = |c: [u8; 3], z: f64| {
+            let fade = (z / HAZE_DEPTH).min(1.0);
+            [0, 1, 2]
+                .map(|k| (f64::from(c[k]) * (1.0 - fade) + f64::from(self.haze[k]) * fade) as u8)
+        };
+        // The ray meets the ground at depth ground_y / dy (below the horizon only).
+        let ground_z = if dy > 1e-6 { self.ground_y / dy } else { f64::INFINITY };
+        if let Some(wall) = self.wall.filter(|w| w.depth < ground_z) {
+            // Heights on the wall from its foot on the ground, upwards.
+            let (x, up) = (dx * wall.depth, self.ground_y - dy * wall.depth);
+            return hazed(wall.colour_at(x, up), wall.depth);
+        }
+        if ground_z.is_finite() {
+            let z = ground_z;
+            let x = dx * z;
+            let cell = ((x / self.square).floor() + (z / self.square).floor()).rem_euclid(2.0);
+            return hazed(self.ground[cell as usize], z);
+        }
+        [0, 1, 2].map(|k| {
+            (f64::from(self.sky_top[k]) * (1.0 - t) + f64::from(self.sky_low[k]) * t) as u8
+        })
+    }
+
+    /// The backdrop as a `w × h` photo seen with `focal` from the centre.
+    fn image(&self, w: u32, h: u32, focal: f64) -> Image {
+        let (cx, cy) = (f64::from(w) / 2.0, f64::from(h) / 2.0);
+        let mut rgba = Vec::with_capacity(w as usize * h as usize * 4);
+        for v in 0..h {
+            let dy = (f64::from(v) + 0.5 - cy) / focal;
+            let t = (f64::from(v) / cy.max(1.0)).clamp(0.0, 1.0);
+            for u in 0..w {
+                let dx = (f64::from(u) + 0.5 - cx) / focal;
+                let c = self.colour_at(dx, dy, t);
+                rgba.extend_from_slice(&[c[0], c[1], c[2], 255]);
+            }
+        }
+        Image::from_rgba8(w, h, rgba).unwrap_or_else(|_| Image::filled(w, h, [128, 128, 128, 255]))
+    }
 }
 
 /// The clothing of a body part.
@@ -233,7 +325,8 @@ pub fn render_scene(
     let bad = |e: grouprec_render::Error| {
         TrainError::Data(grouprec_data::DataError::Batch(format!("rendering a scene: {e}")))
     };
-    let bg = background(w, h, focal, ground_y, look);
+    let farthest = scene.people.iter().map(|p| f64::from(p.translation[2])).fold(0.0, f64::max);
+    let bg = Backdrop::draw(ground_y, farthest, look).image(w, h, focal);
     let camera = Camera::pinhole(scene.focal, w, h);
     let placed: Vec<Vec<[f32; 3]>> = scene
         .people

@@ -299,3 +299,63 @@ fn every_face_is_drawn_once_with_hair_behind_the_face() {
         assert!(along > 0.0, "the face skin should be in front of the hair: {along}");
     }
 }
+
+#[test]
+fn a_wall_stands_behind_the_people_on_the_ground() {
+    // Backdrops drawn until one has a wall and one has none (about half of them do).
+    let mut rng = HostRng::seeded(3);
+    let (ground_y, farthest) = (1.6, 12.0);
+    let draws: Vec<Backdrop> =
+        (0..16).map(|_| Backdrop::draw(ground_y, farthest, &mut rng)).collect();
+    let walled = draws.iter().filter(|b| b.wall.is_some()).count();
+    assert!((3..=13).contains(&walled), "{walled} of 16 backdrops have a wall");
+    let with = draws.iter().find(|b| b.wall.is_some()).expect("a backdrop with a wall");
+    let wall = with.wall.expect("the wall");
+    assert!(wall.depth >= farthest + 2.0 && wall.depth <= farthest + 12.0, "{}", wall.depth);
+    // A ray just above the horizon meets the wall: its colour is a brick's or the mortar's,
+    // hazed; without the wall the same ray shows the sky's lowest colour.
+    let hazed = |c: [u8; 3]| {
+        let fade = (wall.depth / HAZE_DEPTH).min(1.0);
+        [0, 1, 2].map(|k| (f64::from(c[k]) * (1.0 - fade) + f64::from(with.haze[k]) * fade) as u8)
+    };
+    let on_wall = with.colour_at(0.013, -0.001, 1.0);
+    let (x, up) = (0.013 * wall.depth, ground_y + 0.001 * wall.depth);
+    assert_eq!(on_wall, hazed(wall.colour_at(x, up)));
+    let open = Backdrop { wall: None, ..with.clone() };
+    assert_eq!(open.colour_at(0.013, -0.001, 1.0), with.sky_low);
+    // Below the horizon, ground nearer than the wall is ground; farther, it is hidden.
+    let near = ground_y / (wall.depth * 0.5);
+    assert_eq!(with.colour_at(0.0, near, 1.0), open.colour_at(0.0, near, 1.0));
+    let far = ground_y / (wall.depth * 2.0);
+    assert_ne!(with.colour_at(0.0, far, 1.0), open.colour_at(0.0, far, 1.0));
+}
+
+#[test]
+fn bricks_are_laid_in_running_bond_with_mortar_between() {
+    let wall = Wall {
+        depth: 20.0,
+        brick: [0.6, 0.25],
+        mortar: 0.1,
+        brick_colour: [150, 60, 40],
+        mortar_colour: [200, 200, 190],
+        shade_seed: 5,
+    };
+    // Joints: the bottom of every row, a brick's ends.
+    assert_eq!(wall.colour_at(0.3, 0.005), wall.mortar_colour);
+    assert_eq!(wall.colour_at(0.001, 0.125), wall.mortar_colour);
+    // The middle of a brick is brick-coloured, its shade within ±20 %.
+    let c = wall.colour_at(0.3, 0.125);
+    assert_ne!(c, wall.mortar_colour);
+    for k in 0..3 {
+        let ratio = f64::from(c[k]) / f64::from(wall.brick_colour[k]);
+        assert!((0.78..=1.21).contains(&ratio), "{c:?}");
+    }
+    // The next row is shifted by half a brick: its joint sits under the brick's middle.
+    assert_eq!(wall.colour_at(0.3, 0.375), wall.mortar_colour);
+    assert_ne!(wall.colour_at(0.0, 0.375), wall.mortar_colour);
+    // Bricks differ in shade, and each keeps its own wherever it is sampled.
+    let shades: std::collections::BTreeSet<[u8; 3]> =
+        (0..20).map(|i| wall.colour_at(0.3 + 0.6 * f64::from(i), 0.125)).collect();
+    assert!(shades.len() > 10, "{shades:?}");
+    assert_eq!(wall.colour_at(0.25, 0.1), wall.colour_at(0.35, 0.15));
+}
