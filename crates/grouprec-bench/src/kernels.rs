@@ -140,15 +140,7 @@ fn adamw_table(args: &KernelsArgs, device: &Device) {
         .map(|p| Tensor::random(p.dims(), burn::tensor::Distribution::Default, device))
         .collect();
     let numel: usize = params.iter().map(|p| p.shape().num_elements()).sum();
-    let update = grouprec_kernels::AdamWUpdate {
-        clip: 1.0,
-        beta_1: 0.9,
-        beta_2: 0.999,
-        epsilon: 1e-8,
-        lr: 1e-3,
-        weight_decay: 0.01,
-        step: 10,
-    };
+    let update = grouprec_kernels::AdamWUpdate::torch_defaults(1e-3, 0.01, 10);
     type Step = fn(
         &grouprec_kernels::AdamWUpdate,
         Tensor<2>,

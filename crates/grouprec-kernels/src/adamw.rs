@@ -15,8 +15,10 @@
 //! p ← p − m / (√v / √(1 − β₂ᵗ) + ε) · (lr / (1 − β₁ᵗ))
 //! ```
 //!
-//! so the two agree bit for bit (test `adamw_matches_burns_operations_bit_for_bit`). And the
-//! gradients' [`sum_of_squares`], for the global norm, in one pass.
+//! so the two agree bit for bit (test `adamw_matches_burns_operations_bit_for_bit`). The
+//! update also returns the gradient's `Σ g²`, summed from cache after each chunk's update, so
+//! the global norm costs no pass of its own; [`sum_of_squares`] is that sum alone, for
+//! clipping, which needs the norm before the update.
 
 use burn::backend::Flex;
 use burn::backend::flex::FlexTensor;
@@ -35,8 +37,8 @@ const CHUNK: usize = 1 << 14;
 /// Running sums of [`sum_of_squares`]: two AVX-512 registers of f64.
 const LANES: usize = 16;
 
-/// The scalars of one AdamW update of one parameter, each rounded to f32 as burn's scalar
-/// operations round them.
+/// The scalars of one AdamW update of one parameter (both paths round them to f32, as burn's
+/// scalar operations do).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AdamWUpdate {
     /// The gradient clipping factor (1 = the gradient as it is, and no multiply).
@@ -69,6 +71,11 @@ struct Scalars {
 }
 
 impl AdamWUpdate {
+    /// An update with PyTorch's default betas (0.9, 0.999) and ε (1e-8), without clipping.
+    pub fn torch_defaults(lr: f64, weight_decay: f64, step: u64) -> Self {
+        Self { clip: 1.0, beta_1: 0.9, beta_2: 0.999, epsilon: 1e-8, lr, weight_decay, step }
+    }
+
     fn scalars(&self) -> Scalars {
         let t = i32::try_from(self.step).unwrap_or(i32::MAX);
         let bc1 = 1.0 - self.beta_1.powi(t);

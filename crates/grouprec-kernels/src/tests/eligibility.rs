@@ -215,15 +215,7 @@ fn adamw_follows_the_rule() {
             let moments =
                 AdamWMoments { m: tensor([21], 92, &device), v: tensor([21], 93, &device).abs() };
             assert_eq!(adamw_route(&p, &g, Some(&moments)), rule, "{name}");
-            let update = AdamWUpdate {
-                clip: 1.0,
-                beta_1: 0.9,
-                beta_2: 0.999,
-                epsilon: 1e-8,
-                lr: 1e-3,
-                weight_decay: 0.01,
-                step: 2,
-            };
+            let update = AdamWUpdate::torch_defaults(1e-3, 0.01, 2);
             let AdamWStep { param: ours, moments: mo, .. } =
                 adamw(&update, p.clone(), g.clone(), Some(moments.clone()));
             let AdamWStep { param: theirs, moments: mo_ref, .. } =

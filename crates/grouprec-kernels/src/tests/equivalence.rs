@@ -367,15 +367,7 @@ fn adamw_three_steps<const D: usize>(
     for (t, (clip, lr, wd)) in
         [(1.0, 1e-3, 0.01), (0.37, 3e-4, 0.02), (1.0, 2e-4, 0.0)].into_iter().enumerate()
     {
-        let update = AdamWUpdate {
-            clip,
-            beta_1: 0.9,
-            beta_2: 0.999,
-            epsilon: 1e-8,
-            lr,
-            weight_decay: wd,
-            step: t as u64 + 1,
-        };
+        let update = AdamWUpdate { clip, ..AdamWUpdate::torch_defaults(lr, wd, t as u64 + 1) };
         let g = tensor(dims, grad_seed + t as u64, &device);
         let exact: f64 = host_values(g.clone()).iter().map(|&x| f64::from(x).powi(2)).sum();
         let done = step(&update, p, g, moments);

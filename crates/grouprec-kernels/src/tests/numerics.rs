@@ -165,15 +165,7 @@ fn adamw_slices_follow_the_update_in_f64() {
     for (t, (clip, lr, wd)) in [(1.0, 1e-3, 0.01), (0.5, 5e-4, 0.1)].into_iter().enumerate() {
         let step = t as u64 + 1;
         let g = values(n, 81 + t as u64);
-        let update = AdamWUpdate {
-            clip,
-            beta_1: 0.9,
-            beta_2: 0.999,
-            epsilon: 1e-8,
-            lr,
-            weight_decay: wd,
-            step,
-        };
+        let update = AdamWUpdate { clip, ..AdamWUpdate::torch_defaults(lr, wd, step) };
         // In place and into a second buffer: the same values.
         let (mut m2, mut v2, mut out) = (m.clone(), v.clone(), vec![0.0f32; n]);
         let sum_sq_into = adamw_slices_into(&update, &p, &mut out, &g, &mut m2, &mut v2);
