@@ -749,6 +749,9 @@ mod tests {
             rendered.model.backbone().ok().flatten(),
             Some(grouprec_model::BackboneKind::Resnet18)
         );
+        // One cosine cycle over the whole run: the learning rate anneals to its floor at the
+        // last epoch, which is where the rendered demo's descent happens.
+        assert_eq!(rendered.schedule.restart_period, rendered.run.epochs as f64);
     }
 
     #[test]
