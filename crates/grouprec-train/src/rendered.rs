@@ -86,6 +86,11 @@ fn colour(rng: &mut HostRng, lo: f64, hi: f64) -> [u8; 3] {
     [0; 3].map(|_| rng.range_f64(lo, hi).round() as u8)
 }
 
+/// The colour `t` of the way from `a` to `b` (each channel rounded down).
+fn mix(a: [u8; 3], b: [u8; 3], t: f64) -> [u8; 3] {
+    [0, 1, 2].map(|k| (f64::from(a[k]) * (1.0 - t) + f64::from(b[k]) * t) as u8)
+}
+
 /// A brick wall facing the camera (the plane `z = depth`), standing on the ground.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Wall {
@@ -171,11 +176,7 @@ impl Backdrop {
     /// The colour seen along the ray `(dx, dy, 1)` at row fraction `t` of the upper half
     /// (0 at the top, 1 at the horizon: the sky's gradient).
     fn colour_at(&self, dx: f64, dy: f64, t: f64) -> [u8; 3] {
-        let hazed = |c: [u8; 3], z: f64| {
-            let fade = (z / HAZE_DEPTH).min(1.0);
-            [0, 1, 2]
-                .map(|k| (f64::from(c[k]) * (1.0 - fade) + f64::from(self.haze[k]) * fade) as u8)
-        };
+        let hazed = |c: [u8; 3], z: f64| mix(c, self.haze, (z / HAZE_DEPTH).min(1.0));
         // The ray meets the ground at depth ground_y / dy (below the horizon only).
         let ground_z = if dy > 1e-6 { self.ground_y / dy } else { f64::INFINITY };
         if let Some(wall) = self.wall.filter(|w| w.depth < ground_z) {
@@ -189,9 +190,7 @@ impl Backdrop {
             let cell = ((x / self.square).floor() + (z / self.square).floor()).rem_euclid(2.0);
             return hazed(self.ground[cell as usize], z);
         }
-        [0, 1, 2].map(|k| {
-            (f64::from(self.sky_top[k]) * (1.0 - t) + f64::from(self.sky_low[k]) * t) as u8
-        })
+        mix(self.sky_top, self.sky_low, t)
     }
 
     /// The backdrop as a `w × h` photo seen with `focal` from the centre.
